@@ -15,6 +15,7 @@ quantities are in the config's joint order.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -106,6 +107,16 @@ def torque_map(
 ) -> TorqueMap:
     """Build the eq. 23 torque map for one step.
 
+    Every term comes from one Cholesky factor of ``M`` with the base first and the joints in
+    config order, ``M = L L^T``, ``L = [[L_B, 0], [L_sB, L_s]]``, and
+    ``W = L^-1 [J^T, h]``:
+
+    * ``J M^-1 [J^T, h] = W_J^T W`` and ``Lambda = J M^-1 B = W_Js^T L_s^-1``
+      (``W_Js``: the joint rows of ``W_J``);
+    * ``M_bar_s = L_s L_s^T`` (the Schur complement of ``M_B``);
+    * ``tau_0 = L_s W_s [-f; 1] + u_0``, because ``M_sB M_B^-1 = L_sB L_B^-1`` and
+      ``[J_s^T, h_s] - L_sB W_B = L_s W_s`` (forward substitution).
+
     Args:
         state: Dynamics snapshot.
         contacts: Active contacts.
@@ -114,56 +125,64 @@ def torque_map(
         reference: Posture reference (``posture``, ``posture_velocity``).
 
     Returns:
-        The affine map and the pieces the jerk backend reuses.
+        The affine map and its pieces ``Lambda^+`` and ``N_Lambda``.
+
+    Raises:
+        ValueError: ``M`` is not positive definite (not finite, or not a valid model).
     """
-    mass_matrix, bias = state.mass_matrix, state.bias
-    jac = contacts.jacobian
-    base = slice(0, 6)
-    # One Cholesky factor of M serves both M^-1 and M_B^-1: the leading 6x6 block of the
-    # (lower) factor of M is the factor of M_B.
-    factor, info = _potrf(mass_matrix, lower=1)
-    rhs = np.column_stack([jac.T, bias])
+    order = _base_then_joints(joint_v_index)
+    mass_matrix = state.mass_matrix[_block_index(order)]
+    factor, info = _potrf(mass_matrix, lower=1, clean=1)  # upper triangle zeroed
     if info == 0:
-        minv_rhs, _ = _potrs(factor, rhs, lower=1)
-    else:  # not positive definite (cannot happen for a valid model): the general solve
-        minv_rhs = np.linalg.solve(mass_matrix, rhs)
-    minv_jt, minv_h = minv_rhs[:, :-1], minv_rhs[:, -1]
-    lam = minv_jt.T[:, joint_v_index]
+        factor_inv, info = _trtri(factor, lower=1)
+    # LAPACK does not fail on NaN; a NaN or inf anywhere in M reaches the factor's diagonal.
+    if info != 0 or not math.isfinite(float(factor_inv.trace())):
+        raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
+    k = contacts.size
+    rhs = np.empty((mass_matrix.shape[0], k + 1))
+    rhs[:, :k] = contacts.jacobian[:, order].T
+    rhs[:, k] = state.bias[order]
+    w = factor_inv @ rhs  # (nv, k + 1)
+    w_joints = w[6:]
+    lam = w_joints[:, :k].T @ factor_inv[6:, 6:]  # (k, n)
     lambda_pinv = _right_pseudo_inverse(lam)
     nullspace = -(lambda_pinv @ lam)
     nullspace.flat[:: lam.shape[1] + 1] += 1.0  # I - Lambda^+ Lambda
 
-    m_sb = mass_matrix[joint_v_index, base]
-    m_s = mass_matrix[_block_index(joint_v_index)]
-    if info == 0:
-        mbinv_mbs, _ = _potrs(factor[base, base], m_sb.T, lower=1)
-    else:
-        mbinv_mbs = np.linalg.solve(mass_matrix[base, base], m_sb.T)
-    msb_mbinv = mbinv_mbs.T
-    m_bar_s = m_s - msb_mbinv @ m_sb.T
-    j_b, j_s = jac[:, base], jac[:, joint_v_index]
-    h_b, h_s = bias[base], bias[joint_v_index]
-
-    posture_error = state.s - reference.posture
-    velocity_error = state.s_dot - reference.posture_velocity
-    projected_inertia = nullspace @ m_bar_s
-    u0 = -(
-        np.asarray(posture_gains.kp) * (projected_inertia @ posture_error)
-        + np.asarray(posture_gains.kd) * (projected_inertia @ velocity_error)
+    chol_joints = factor[6:, 6:]  # L_s
+    errors = np.empty((lam.shape[1], 2))
+    errors[:, 0] = state.s - reference.posture
+    errors[:, 1] = state.s_dot - reference.posture_velocity
+    projected = nullspace @ (chol_joints @ (chol_joints.T @ errors))  # N M_bar_s [e, e_dot]
+    tau0 = chol_joints @ w_joints  # [-d tau_0 / d f, tau_0 at f = 0 without u_0]
+    tau0[:, k] -= (
+        np.asarray(posture_gains.kp) * projected[:, 0]
+        + np.asarray(posture_gains.kd) * projected[:, 1]
+    )  # + u_0
+    task = w[:, :k].T @ w  # J M^-1 [J^T, h]
+    task[:, k] -= contacts.jdot_v
+    terms = lambda_pinv @ task + nullspace @ tau0  # [-gain, offset]
+    return TorqueMap(
+        gain=-terms[:, :k], offset=terms[:, k], lambda_pinv=lambda_pinv, nullspace=nullspace
     )
-    tau0_gain = -j_s.T + msb_mbinv @ j_b.T
-    tau0_offset = h_s - msb_mbinv @ h_b + u0
-
-    gain = -lambda_pinv @ (jac @ minv_jt) + nullspace @ tau0_gain
-    offset = lambda_pinv @ (jac @ minv_h - contacts.jdot_v) + nullspace @ tau0_offset
-    return TorqueMap(gain=gain, offset=offset, lambda_pinv=lambda_pinv, nullspace=nullspace)
 
 
 _potrf = scipy.linalg.lapack.dpotrf
-_potrs = scipy.linalg.lapack.dpotrs
 _trtri = scipy.linalg.lapack.dtrtri
 
 _BLOCK_INDEX_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+_ORDER_CACHE: dict[bytes, np.ndarray] = {}
+
+
+def _base_then_joints(joint_v_index: np.ndarray) -> np.ndarray:
+    """Velocity indices of the base (0..5) then of the joints in config order, cached."""
+    key = np.asarray(joint_v_index).tobytes()
+    order = _ORDER_CACHE.get(key)
+    if order is None:
+        if len(_ORDER_CACHE) > 64:
+            _ORDER_CACHE.clear()
+        order = _ORDER_CACHE[key] = np.concatenate([np.arange(6), joint_v_index])
+    return order
 
 
 def _block_index(index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -195,8 +214,9 @@ def _right_pseudo_inverse(matrix: np.ndarray, rcond: float = 1e-10) -> np.ndarra
     if info == 0:
         factor_inv, info = _trtri(factor, lower=1)
         if info == 0:
-            inv_norm = float(np.einsum("ij,ij->", factor_inv, factor_inv))
-            if inv_norm * rcond * float(np.trace(gram)) < 1.0:
+            flat = factor_inv.ravel()
+            inv_norm = float(flat @ flat)
+            if inv_norm * rcond * float(gram.trace()) < 1.0:
                 return (factor_inv.T @ (factor_inv @ matrix)).T
     eigenvalues = np.linalg.eigvalsh(gram)
     if eigenvalues[0] > rcond * eigenvalues[-1]:

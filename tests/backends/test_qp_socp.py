@@ -18,7 +18,11 @@ from wbc.backends import Controller, WrenchRequest, make_backend
 from wbc.backends.fallback import FALLBACK_POLICIES
 from wbc.backends.qp import DEFAULT_SOLVER, QPBackend
 from wbc.backends.socp import SOCPBackend
-from wbc.backends.wrench_problem import WrenchBackend, build_wrench_problem
+from wbc.backends.wrench_problem import (
+    WrenchBackend,
+    build_wrench_problem,
+    minimum_norm_split,
+)
 from wbc.contacts import RectangularContact, stack_linearized
 from wbc.exceptions import BackendNotFoundError
 from wbc.robot import Robot, standing_configuration
@@ -481,6 +485,46 @@ def test_warm_start_does_not_change_the_answer(icub: Robot, slippery) -> None:
         np.testing.assert_allclose(
             warm.choose(request).wrenches, cold.choose(request).wrenches, atol=1e-9
         )
+
+
+@pytest.mark.parametrize("feet", [TWO, ONE], ids=["two_feet", "one_foot"])
+def test_direct_daqp_is_qpsolvers_daqp(icub: Robot, slippery, feet) -> None:
+    """The direct call and qpsolvers' DAQP agree on answers and on failures."""
+    rng = np.random.default_rng(21)
+    direct, wrapped = QPBackend(), QPBackend(direct=False)
+    assert direct.direct and not wrapped.direct
+    weight = icub.model.mass * GRAVITY
+    requests = [make_request(icub, feet, slippery, rng, spread=0.98) for _ in range(4)]
+    requests += [
+        make_request(icub, feet, slippery, rng, target=infeasible_target(kind, weight))
+        for kind in ("pulling", "lateral")
+    ]
+    for request in requests:
+        a, b = direct.choose(request), wrapped.choose(request)
+        assert bool(a.fallback) == bool(b.fallback)
+        np.testing.assert_allclose(a.wrenches, b.wrenches, atol=1e-9 * scale(b.wrenches))
+    # With two feet the infeasible targets cannot be met; one foot only minimises the miss.
+    assert direct.fallback_count == wrapped.fallback_count == (2 if feet == TWO else 0)
+    assert a.status == ("infeasible" if feet == TWO else "solved")
+
+
+def test_direct_call_only_for_solvers_that_have_one() -> None:
+    with pytest.raises(ValueError, match=r"direct=True.*daqp"):
+        QPBackend(solver="quadprog", direct=True)
+
+
+@pytest.mark.parametrize("size", [12, 18])
+def test_minimum_norm_split(size: int) -> None:
+    """``A^+ b`` solves ``A f = b`` with no component in ``ker A``; ``Z`` is an orthonormal
+    basis of ``ker A``."""
+    rng = np.random.default_rng(size)
+    matrix, rhs = rng.standard_normal((6, size)), rng.standard_normal(6)
+    particular, basis = minimum_norm_split(matrix, rhs)
+    np.testing.assert_allclose(particular, np.linalg.pinv(matrix) @ rhs, atol=1e-12)
+    np.testing.assert_allclose(matrix @ basis, 0.0, atol=1e-12)
+    np.testing.assert_allclose(basis.T @ basis, np.eye(size - 6), atol=1e-12)
+    with pytest.raises(ValueError, match="full row rank"):
+        minimum_norm_split(np.vstack([matrix[:5], matrix[:1]]), rhs)
 
 
 def test_clarabel_data_updates_match_a_fresh_solver(icub: Robot, slippery) -> None:

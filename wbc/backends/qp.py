@@ -12,18 +12,25 @@ the reference implementation's 12 facets). With ``(H, g)`` of
 The default solver, DAQP (dual active set), was chosen by measurement on 1200 iCub problems
 (``python -m wbc.bench.wrench_backends``, ``docs/backends.md``): with quadprog it is exact (f* equal
 to ~1e-16, every infeasible problem reported, no silent error) and the fastest (solver alone
-~5 us vs ~9 us for quadprog; the two tie within noise once qpsolvers' overhead is included,
-~40-60 us per call); interior-point and ADMM solvers are 5-25x slower. Unlike quadprog it also
-accepts a semidefinite Hessian (``eps = nullspace_reg = 0`` at a singular configuration).
+~5 us vs ~9 us for quadprog); interior-point and ADMM solvers are 5-25x slower. Unlike
+quadprog it also accepts a semidefinite Hessian (``eps = nullspace_reg = 0`` at a singular
+configuration).
+
+DAQP is called directly (``daqp.solve``, with its constant arrays built once per contact set),
+not through qpsolvers, whose problem conversion cost ~40 us per call, eight times the solve
+(``make bench``). Same solver, same settings, same answer; ``direct=False`` routes it through
+qpsolvers like every other solver.
 """
 
 from __future__ import annotations
 
+import ctypes
 import time
 import warnings
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
+import daqp
 import numpy as np
 import qpsolvers
 import scipy.sparse as sp
@@ -39,7 +46,7 @@ from wbc.backends.wrench_problem import (
 from wbc.contacts import LinearConstraints, RectangularContact, stack_linearized
 from wbc.exceptions import BackendNotFoundError
 
-__all__ = ["ACCURATE_SETTINGS", "DEFAULT_SOLVER", "QPBackend"]
+__all__ = ["ACCURATE_SETTINGS", "DEFAULT_SOLVER", "DIRECT_SOLVERS", "QPBackend"]
 
 #: Default solver (see the module docstring for why).
 DEFAULT_SOLVER = "daqp"
@@ -57,11 +64,39 @@ ACCURATE_SETTINGS: dict[str, dict[str, Any]] = {
 #: Solvers whose qpsolvers interface uses ``initvals`` (the others ignore it or warn).
 _WARM_STARTED = frozenset({"daqp", "osqp", "proxqp", "scs"})
 
+#: Solvers that :class:`QPBackend` can call without qpsolvers.
+DIRECT_SOLVERS = frozenset({"daqp"})
+
+#: DAQP's exit flags (``daqp.solve``), as its documentation names them.
+_DAQP_EXIT_FLAGS = {
+    1: "optimal",
+    2: "soft optimal",
+    -1: "infeasible",
+    -2: "cycling",
+    -3: "unbounded",
+    -4: "iteration limit",
+    -5: "nonconvex",
+    -6: "initial point overdetermined",
+}
+
+#: DAQP's "no lower bound".
+_DAQP_NO_BOUND = -1e30
+
 #: Errors qpsolvers and its solvers raise on a problem they cannot handle.
 _SOLVER_ERRORS = (qpsolvers.QPError, ValueError, ArithmeticError)
 
 
-class QPBackend(WrenchBackend[LinearConstraints]):
+class _Structure:
+    """The linearised K of one contact set and the constant arrays of a direct DAQP call."""
+
+    def __init__(self, constraints: LinearConstraints) -> None:
+        self.constraints = constraints
+        rows = constraints.b.size
+        self.lower = np.full(rows, _DAQP_NO_BOUND)
+        self.sense = np.zeros(rows, dtype=ctypes.c_int)  # 0: an inequality row
+
+
+class QPBackend(WrenchBackend[_Structure]):
     """Momentum QP with inscribed polygonal friction cones, solved by a qpsolvers solver.
 
     Args:
@@ -82,12 +117,14 @@ class QPBackend(WrenchBackend[LinearConstraints]):
             solver returns duals.
         solver_options: Extra keyword arguments for the solver; they override
             :data:`ACCURATE_SETTINGS`.
+        direct: Call the solver without qpsolvers (only for :data:`DIRECT_SOLVERS`). None
+            (default): directly when possible; False: always through qpsolvers.
 
     Raises:
         BackendNotFoundError: ``solver`` is unknown or not installed (the message lists the
             installed ones and how to install a missing one).
-        ValueError: An option is out of range, the fallback is unknown, or the solver rejects
-            ``solver_options``.
+        ValueError: An option is out of range, the fallback is unknown, the solver rejects
+            ``solver_options``, or ``direct=True`` for a solver that has no direct call.
     """
 
     name: ClassVar[str] = "qp"
@@ -103,6 +140,7 @@ class QPBackend(WrenchBackend[LinearConstraints]):
         feasibility_tol: float = 1e-6,
         optimality_tol: float = 1e-6,
         solver_options: Mapping[str, Any] | None = None,
+        direct: bool | None = None,
     ) -> None:
         super().__init__(
             eps=eps,
@@ -124,13 +162,19 @@ class QPBackend(WrenchBackend[LinearConstraints]):
         self.warm_start = bool(warm_start)
         self.uses_warm_start = self.warm_start and solver in _WARM_STARTED
         self.settings = {**ACCURATE_SETTINGS.get(solver, {}), **(solver_options or {})}
+        if direct and solver not in DIRECT_SOLVERS:
+            raise ValueError(
+                f"direct=True: solver {solver!r} has no direct call; those that have one: "
+                f"{', '.join(sorted(DIRECT_SOLVERS))}"
+            )
+        self.direct = solver in DIRECT_SOLVERS if direct is None else bool(direct)
         self._dense = solver in qpsolvers.dense_solvers
         self._check_settings()
 
     def _check_settings(self) -> None:
         """Solve a one-variable QP so that bad ``solver_options`` fail here, not at step 1."""
         probe = WrenchProblem(np.zeros(1), np.eye(1), np.eye(1), np.ones(1))
-        structure = LinearConstraints(C=np.ones((1, 1)), b=np.zeros(1))
+        structure = _Structure(LinearConstraints(C=np.ones((1, 1)), b=np.zeros(1)))
         try:
             self._call(structure, probe, None)
         except Exception as exc:  # any error here comes from the user's solver options
@@ -138,14 +182,15 @@ class QPBackend(WrenchBackend[LinearConstraints]):
                 f"solver {self.solver!r} rejected the options {self.settings}: {exc}"
             ) from exc
 
-    def _structure(self, cones: tuple[RectangularContact, ...]) -> LinearConstraints:
-        return stack_linearized(cones, self.n_facets)
+    def _structure(self, cones: tuple[RectangularContact, ...]) -> _Structure:
+        return _Structure(stack_linearized(cones, self.n_facets))
 
-    def _violation(self, structure: LinearConstraints, wrenches: np.ndarray) -> float:
-        return max(0.0, float((structure.C @ wrenches - structure.b).max()))
+    def _violation(self, structure: _Structure, wrenches: np.ndarray) -> float:
+        constraints = structure.constraints
+        return max(0.0, float((constraints.C @ wrenches - constraints.b).max()))
 
     def _solve(
-        self, structure: LinearConstraints, problem: WrenchProblem, warm: np.ndarray | None
+        self, structure: _Structure, problem: WrenchProblem, warm: np.ndarray | None
     ) -> ConeSolution:
         try:
             return self._call(structure, problem, warm)
@@ -153,12 +198,14 @@ class QPBackend(WrenchBackend[LinearConstraints]):
             return ConeSolution(None, f"{self.solver} error: {exc}", False, 0, np.nan, 0.0)
 
     def _call(
-        self, structure: LinearConstraints, problem: WrenchProblem, warm: np.ndarray | None
+        self, structure: _Structure, problem: WrenchProblem, warm: np.ndarray | None
     ) -> ConeSolution:
-        """One qpsolvers call; solver exceptions propagate."""
+        """One solver call; solver exceptions propagate."""
         start = time.perf_counter()
         hessian, gradient = problem.quadratic()
-        rows, bound = restrict(structure.C, structure.b, problem)
+        rows, bound = restrict(structure.constraints.C, structure.constraints.b, problem)
+        if self.direct:
+            return self._call_daqp(structure, hessian, gradient, rows, bound, warm, start)
         if self._dense:
             qp = qpsolvers.Problem(hessian, gradient, rows, bound)
         else:
@@ -179,6 +226,41 @@ class QPBackend(WrenchBackend[LinearConstraints]):
             solved=bool(solution.found),
             iterations=_iterations(solution.extras),
             stationarity=kkt_residual,
+            setup_time=setup_time,
+        )
+
+    def _call_daqp(
+        self,
+        structure: _Structure,
+        hessian: np.ndarray,
+        gradient: np.ndarray,
+        rows: np.ndarray,
+        bound: np.ndarray,
+        warm: np.ndarray | None,
+        start: float,
+    ) -> ConeSolution:
+        """``daqp.solve`` on ``min 0.5 x^T H x + g^T x`` s.t. ``rows x <= bound``."""
+        setup_time = time.perf_counter() - start
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            x, _, exitflag, info = daqp.solve(
+                hessian,
+                gradient,
+                rows,
+                bound,
+                structure.lower,
+                structure.sense,
+                primal_start=warm,
+                **self.settings,
+            )
+        found = exitflag > 0
+        status = _DAQP_EXIT_FLAGS.get(exitflag, f"exit flag {exitflag}")
+        return ConeSolution(
+            x=x if found else None,
+            status=with_warnings(status, caught),
+            solved=found,
+            iterations=int(info["iterations"]),
+            stationarity=stationarity(hessian, gradient, rows, x, info["lam"]) if found else np.nan,
             setup_time=setup_time,
         )
 

@@ -18,9 +18,9 @@ where ``Z`` has orthonormal columns and ``x = 0`` is the unconstrained minimiser
 
 * One foot: ``Z = 1_6`` and, before centring, ``f = x``, ``L = [A; sqrt(eps) 1_6]``,
   ``l = [-b; 0]`` (``eps = 1e-7`` as in the paper, dimensionless).
-* Two feet: ``A = U S [V_1 V_2]^T`` (full SVD), ``f_p = V_1 S^-1 U^T b = A^+ b`` and
-  ``Z = V_2``, an orthonormal basis of the null space of ``A`` (6 nc x (6 nc - 6)); the SVD
-  of a 6 x 12 matrix is cheaper here than a complete QR. ``f_p + Z x`` spans exactly
+* Two feet: ``A^T = [Q_1 Q_2] [R; 0]`` (complete QR, :func:`minimum_norm_split`),
+  ``f_p = Q_1 R^-T b = A^+ b`` and ``Z = Q_2``, an orthonormal basis of the null space of
+  ``A`` (6 nc x (6 nc - 6)). ``f_p + Z x`` spans exactly
   the set ``A^+ b + N_A f_0`` (``N_A = Z Z^T``), but with ``6 nc - 6`` coordinates instead of
   ``6 nc``, and the Hessian ``Z^T Theta^T Theta Z`` is definite where the projector form's is
   singular (``f_0`` has 6 directions that ``N_A`` annihilates). Before centring,
@@ -55,6 +55,7 @@ import warnings
 from typing import Generic, NamedTuple, TypeVar
 
 import numpy as np
+import scipy.linalg
 
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.backends.fallback import FailurePolicy
@@ -68,6 +69,7 @@ __all__ = [
     "WrenchProblem",
     "basis_pattern",
     "build_wrench_problem",
+    "minimum_norm_split",
     "restrict",
     "stationarity",
     "with_warnings",
@@ -121,13 +123,59 @@ class WrenchProblem(NamedTuple):
 
 
 def _finite_request(request: WrenchRequest) -> bool:
-    """Whether every array the problem is built from is finite."""
-    return bool(
-        np.isfinite(request.momentum.rate).all()
-        and np.isfinite(request.contacts.momentum_map).all()
-        and np.isfinite(request.torques.gain).all()
-        and np.isfinite(request.torques.offset).all()
+    """Whether every array the problem is built from is finite.
+
+    A sum is finite exactly when no term is NaN or infinite (or overflows, which only
+    junk data does): one reduction per array instead of an element-wise test.
+    """
+    return math.isfinite(
+        float(request.momentum.rate.sum())
+        + float(request.contacts.momentum_map.sum())
+        + float(request.torques.gain.sum())
+        + float(request.torques.offset.sum())
     )
+
+
+_geqrf = scipy.linalg.lapack.dgeqrf
+_orgqr = scipy.linalg.lapack.dorgqr
+_trtrs = scipy.linalg.lapack.dtrtrs
+_posv = scipy.linalg.lapack.dposv
+
+#: Relative size of the smallest diagonal entry of ``R`` below which ``A`` counts as rank
+#: deficient (about 100 ulp).
+_RANK_TOL = 1e-14
+
+_IDENTITY = np.eye(6)
+_IDENTITY.setflags(write=False)
+
+
+def minimum_norm_split(matrix: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A^+ b`` and an orthonormal basis of ``ker A`` for a wide matrix of full row rank.
+
+    From the complete QR factorisation ``A^T = [Q_1 Q_2] [R; 0]``: ``A^+ b = Q_1 R^-T b``
+    and ``ker A = range Q_2``.
+
+    Args:
+        matrix: ``A``, shape (m, k) with m < k and rank m.
+        rhs: ``b``, shape (m,).
+
+    Returns:
+        ``(A^+ b, Q_2)``, shapes (k,) and (k, k - m).
+
+    Raises:
+        ValueError: ``A`` is rank deficient (a diagonal entry of ``R`` is below
+            :data:`_RANK_TOL` times the largest) or not finite.
+    """
+    rows, size = matrix.shape
+    packed, reflectors, _, _ = _geqrf(matrix.T)
+    square = np.zeros((size, size))
+    square[:, :rows] = packed
+    q, _, _ = _orgqr(square, reflectors)
+    pivots = np.abs(packed.diagonal())
+    if not pivots.min() > _RANK_TOL * pivots.max():
+        raise ValueError(f"the {rows} x {size} matrix does not have full row rank")
+    coefficients, _ = _trtrs(packed[:rows], rhs, lower=0, trans=1)  # R^T y = b
+    return q[:, :rows] @ coefficients, q[:, rows:]
 
 
 def build_wrench_problem(
@@ -149,20 +197,20 @@ def build_wrench_problem(
     Returns:
         The centred problem.
     """
-    size = momentum_map.shape[1]
-    if size == 6:
-        offset, basis, regularization = np.zeros(6), np.eye(6), eps
-        cost_matrix, cost_vector = momentum_map, -target
+    if momentum_map.shape[1] == 6:
+        offset, basis, regularization = np.zeros(6), _IDENTITY, eps
+        reduced, residual = momentum_map, -target
     else:
-        left, singular, right_t = np.linalg.svd(momentum_map)
-        basis = right_t[6:].T
-        offset = right_t[:6].T @ ((left.T @ target) / singular)
-        cost_matrix = torques.gain @ basis
-        cost_vector = torques.gain @ offset + torques.offset
+        offset, basis = minimum_norm_split(momentum_map, target)
+        reduced = torques.gain @ basis
+        residual = torques.gain @ offset + torques.offset
         regularization = nullspace_reg
-    nx = basis.shape[1]
-    cost_matrix = np.vstack([cost_matrix, math.sqrt(regularization) * np.eye(nx)])
-    cost_vector = np.concatenate([cost_vector, np.zeros(nx)])
+    rows, nx = reduced.shape
+    cost_matrix = np.zeros((rows + nx, nx))
+    cost_matrix[:rows] = reduced
+    cost_matrix[rows:].flat[:: nx + 1] = math.sqrt(regularization)
+    cost_vector = np.zeros(rows + nx)
+    cost_vector[:rows] = residual
     x_u = _least_squares(cost_matrix, cost_vector)
     return WrenchProblem(
         offset=offset + basis @ x_u,
@@ -174,11 +222,11 @@ def build_wrench_problem(
 
 def _least_squares(matrix: np.ndarray, vector: np.ndarray) -> np.ndarray:
     """``argmin ||M x + v||``: normal equations (M has full column rank whenever a regulariser
-    is > 0), minimum-norm ``lstsq`` when they are singular."""
-    try:
-        return np.linalg.solve(matrix.T @ matrix, -(matrix.T @ vector))
-    except np.linalg.LinAlgError:
-        return np.linalg.lstsq(matrix, -vector, rcond=None)[0]
+    is > 0), minimum-norm ``lstsq`` when they are not positive definite."""
+    _, x, info = _posv(matrix.T @ matrix, matrix.T @ vector)
+    if info == 0:
+        return -x
+    return np.linalg.lstsq(matrix, -vector, rcond=None)[0]
 
 
 def basis_pattern(n_contacts: int) -> np.ndarray:

@@ -162,7 +162,6 @@ class RobotModel:
         # centroidal momentum (data.hg, via ccrba) and, since it runs the forward kinematics
         # with zero joint acceleration, the drift accelerations J_dot v of every joint.
         pin.computeAllTerms(model, data, q, v)
-        pin.updateFramePlacements(model, data)
         mass_matrix = data.M.copy()  # pinocchio fills the upper triangle only
         mass_matrix[self._lower] = mass_matrix.T[self._lower]
         bias = data.nle.copy()
@@ -173,21 +172,22 @@ class RobotModel:
         foot_states = {}
         for name in self.foot_names if feet is None else feet:
             fid = self.foot_frame_ids[name]
-            placement = data.oMf[fid]
-            rotation = placement.rotation.copy()
-            position = placement.translation.copy()
-            twist = pin.getFrameVelocity(model, data, fid, local).vector.copy()
-            a_k, a_k_dot = _wrench_to_momentum_maps(
-                rotation, position - com, rotation @ twist[3:], rotation @ twist[:3] - com_velocity
-            )
+            placement = pin.updateFramePlacement(model, data, fid)
+            rotation = placement.rotation
+            twist = pin.getFrameVelocity(model, data, fid, local)
+            # A_k is the dual action of the sole pose relative to a world-aligned frame at the
+            # CoM; its rate is A_k times the force cross product of the sole's velocity
+            # relative to that frame (in sole axes): (v - R^T c_dot, omega).
+            a_k = pin.SE3(rotation, placement.translation - com).toDualActionMatrix()
+            relative = pin.Motion(twist.linear - rotation.T @ com_velocity, twist.angular)
             foot_states[name] = FootState(
                 rotation,
-                position,
+                placement.translation,
                 pin.getFrameJacobian(model, data, fid, local),
-                pin.getFrameAcceleration(model, data, fid, local).vector.copy(),
-                twist,
+                pin.getFrameAcceleration(model, data, fid, local).vector,
+                twist.vector,
                 a_k,
-                a_k_dot,
+                a_k @ relative.dualAction,
             )
         return RobotState(
             q=q.copy(),
@@ -240,32 +240,6 @@ def wrench_to_momentum_maps(
     a_k_dot = np.zeros((6, 6))
     a_k_dot[:3, :3] = rotation_rate
     a_k_dot[3:, :3] = skew(lever_rate) @ rotation + skew(lever) @ rotation_rate
-    a_k_dot[3:, 3:] = rotation_rate
-    return a_k, a_k_dot
-
-
-_SKEW_ROWS = (2, 1, 0, 2, 1, 0)
-_SKEW_COLS = (1, 2, 2, 0, 0, 1)
-_SKEW_SOURCE = (0, 0, 1, 1, 2, 2)
-_SKEW_SIGN = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
-
-
-def _wrench_to_momentum_maps(
-    rotation: np.ndarray, lever: np.ndarray, omega: np.ndarray, lever_rate: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`wrench_to_momentum_maps` with the three skew products batched (same numbers)."""
-    vectors = np.array((omega, lever, lever_rate))
-    skews = np.zeros((3, 3, 3))
-    skews[:, _SKEW_ROWS, _SKEW_COLS] = vectors[:, _SKEW_SOURCE] * _SKEW_SIGN
-    products = skews @ rotation  # S(omega) R, S(lever) R, S(lever_rate) R
-    rotation_rate = products[0]
-    a_k = np.zeros((6, 6))
-    a_k[:3, :3] = rotation
-    a_k[3:, :3] = products[1]
-    a_k[3:, 3:] = rotation
-    a_k_dot = np.zeros((6, 6))
-    a_k_dot[:3, :3] = rotation_rate
-    a_k_dot[3:, :3] = products[2] + skews[1] @ rotation_rate
     a_k_dot[3:, 3:] = rotation_rate
     return a_k, a_k_dot
 

@@ -1,0 +1,71 @@
+"""The eq. 23 torque map against a literal transcription of the paper's formulas."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wbc.robot import Robot
+from wbc.tasks import PostureGains, References
+from wbc.torques import contact_set, torque_map
+
+
+def literal_eq23(state, contacts, v_index, gains: PostureGains, reference: References):
+    """Eq. 23 written term by term with general inverses (slow, independent of wbc.torques)."""
+    M, h, J = state.mass_matrix, state.bias, contacts.jacobian
+    base = np.arange(6)
+    B = np.zeros((M.shape[0], v_index.size))
+    B[v_index, np.arange(v_index.size)] = 1.0
+    M_inv = np.linalg.inv(M)
+    Lambda = J @ M_inv @ B
+    Lambda_pinv = np.linalg.pinv(Lambda)
+    N = np.eye(v_index.size) - Lambda_pinv @ Lambda
+    M_B, M_sB, M_s = M[np.ix_(base, base)], M[np.ix_(v_index, base)], M[np.ix_(v_index, v_index)]
+    M_bar_s = M_s - M_sB @ np.linalg.inv(M_B) @ M_sB.T
+    u0 = -np.asarray(gains.kp) * (N @ M_bar_s @ (state.s - reference.posture)) - np.asarray(
+        gains.kd
+    ) * (N @ M_bar_s @ (state.s_dot - reference.posture_velocity))
+    J_B, J_s, h_B, h_s = J[:, base], J[:, v_index], h[base], h[v_index]
+
+    def tau(f: np.ndarray) -> np.ndarray:
+        tau0 = h_s - J_s.T @ f - M_sB @ np.linalg.solve(M_B, h_B - J_B.T @ f) + u0
+        return Lambda_pinv @ (J @ M_inv @ (h - J.T @ f) - contacts.jdot_v) + N @ tau0
+
+    return tau, Lambda_pinv, N
+
+
+@pytest.mark.parametrize("feet", [("left", "right"), ("left",), ("right",)])
+@pytest.mark.parametrize("seed", range(3))
+def test_torque_map_is_eq23(icub: Robot, feet, seed: int) -> None:
+    model = icub.model
+    rng = np.random.default_rng(seed)
+    q = model.home_configuration()
+    q[model.q_index] += 0.2 * rng.standard_normal(model.n)
+    quat = rng.standard_normal(4)
+    q[3:7] = quat / np.linalg.norm(quat)
+    state = model.snapshot(q, rng.standard_normal(model.nv))
+    reference = References.hold(state.com, state.s + 0.1 * rng.standard_normal(model.n))
+    reference = reference._replace(posture_velocity=rng.standard_normal(model.n))
+    gains = PostureGains(kp=rng.uniform(1.0, 50.0, model.n), kd=rng.uniform(0.1, 5.0, model.n))
+    contacts = contact_set(state, feet)
+
+    result = torque_map(state, contacts, model.v_index, gains, reference)
+    tau, lambda_pinv, nullspace = literal_eq23(state, contacts, model.v_index, gains, reference)
+
+    np.testing.assert_allclose(result.lambda_pinv, lambda_pinv, atol=1e-9)
+    np.testing.assert_allclose(result.nullspace, nullspace, atol=1e-9)
+    for _ in range(3):
+        f = rng.normal(0.0, 100.0, contacts.size)
+        expected = tau(f)
+        np.testing.assert_allclose(
+            result.torques(f), expected, atol=1e-9 * max(1.0, np.abs(expected).max())
+        )
+
+
+def test_non_finite_state_is_an_error_not_nan_torques(icub: Robot) -> None:
+    model = icub.model
+    state = model.snapshot(model.home_configuration(), np.zeros(model.nv))
+    broken = state._replace(mass_matrix=np.full_like(state.mass_matrix, np.nan))
+    reference = References.hold(state.com, state.s)
+    with pytest.raises(ValueError, match="positive definite"):
+        torque_map(broken, contact_set(broken, ("left",)), model.v_index, PostureGains(), reference)
