@@ -133,22 +133,22 @@ class MomentumTask:
     def update(self, state: RobotState, reference: References, dt: float) -> MomentumCommand:
         """Compute ``H_dot*`` and advance the integral by ``dt`` seconds."""
         g = self.gains
-        momentum_ref, _, _ = reference.momentum(state.mass)
-        angular = state.momentum[3:] - reference.angular_momentum
-        self._angular_integral += angular * dt
-        linear_rate = state.mass * (
+        error = state.momentum.copy()  # H - H_d, H_d = (m x_dot_d, L_d)
+        error[:3] -= state.mass * reference.com_velocity
+        error[3:] -= reference.angular_momentum
+        self._angular_integral += error[3:] * dt
+        rate = np.empty(6)
+        rate[:3] = state.mass * (
             reference.com_acceleration
             - g.kp_com * (state.com - reference.com)
             - g.kd_com * (state.com_velocity - reference.com_velocity)
         )
-        angular_rate = (
+        rate[3:] = (
             reference.angular_momentum_rate
-            - g.kp_angular * angular
+            - g.kp_angular * error[3:]
             - g.ki_angular * self._angular_integral
         )
-        return MomentumCommand(
-            rate=np.concatenate([linear_rate, angular_rate]), error=state.momentum - momentum_ref
-        )
+        return MomentumCommand(rate=rate, error=error)
 
 
 @dataclass(frozen=True)

@@ -68,14 +68,19 @@ def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
         raise ValueError("at least one contact must be active")
     if len(set(feet)) != len(feet):
         raise ValueError(f"a foot is listed twice in the active contacts {feet}")
-    chosen = [state.feet[foot] for foot in feet]
-    return ContactSet(
-        feet=feet,
-        jacobian=np.vstack([f.jacobian for f in chosen]),
-        jdot_v=np.concatenate([f.jdot_v for f in chosen]),
-        momentum_map=np.hstack([f.wrench_to_momentum for f in chosen]),
-        momentum_map_dot=np.hstack([f.wrench_to_momentum_dot for f in chosen]),
-    )
+    size = 6 * len(feet)
+    jacobian = np.empty((size, state.v.size))
+    jdot_v = np.empty(size)
+    momentum_map = np.empty((6, size))
+    momentum_map_dot = np.empty((6, size))
+    for i, foot in enumerate(feet):
+        block = slice(6 * i, 6 * i + 6)
+        kinematics = state.feet[foot]
+        jacobian[block] = kinematics.jacobian
+        jdot_v[block] = kinematics.jdot_v
+        momentum_map[:, block] = kinematics.wrench_to_momentum
+        momentum_map_dot[:, block] = kinematics.wrench_to_momentum_dot
+    return ContactSet(feet, jacobian, jdot_v, momentum_map, momentum_map_dot)
 
 
 class TorqueMap(NamedTuple):

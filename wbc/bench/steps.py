@@ -110,14 +110,21 @@ class BackendSpec:
 
 
 def default_specs() -> list[BackendSpec]:
-    """qp with every installed qpsolvers solver (the default one first), socp (clarabel
+    """qp with every installed qpsolvers solver (the default one first; a solver that the
+    backend calls directly also through qpsolvers, as ``SOLVER-qpsolvers``), socp (clarabel
     direct and through cvxpy), jerk."""
     import qpsolvers
 
-    from wbc.backends.qp import DEFAULT_SOLVER
+    from wbc.backends.qp import DEFAULT_SOLVER, DIRECT_SOLVERS
 
     solvers = sorted(qpsolvers.available_solvers, key=lambda s: (s != DEFAULT_SOLVER, s))
-    specs = [BackendSpec("qp", s, {"solver": s}) for s in solvers]
+    specs = []
+    for solver in solvers:
+        specs.append(BackendSpec("qp", solver, {"solver": solver}))
+        if solver in DIRECT_SOLVERS:
+            specs.append(
+                BackendSpec("qp", f"{solver}-qpsolvers", {"solver": solver, "direct": False})
+            )
     specs += [BackendSpec("socp", s, {"solver": s}) for s in ("clarabel", "cvxpy")]
     specs.append(BackendSpec("jerk", NO_SOLVER))
     return specs
