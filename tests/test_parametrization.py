@@ -16,6 +16,7 @@ from wbc.parametrization import (
     Phi,
     det_Phi_closed_form,
     phi,
+    phi_and_Phi,
     phi_inv,
     reachable_friction_fraction,
 )
@@ -158,6 +159,27 @@ def test_margin_matches_reference_clamp():
     xi = phi_inv(f, FOOT, margin=0.1)
     assert np.tanh(xi[4]) == pytest.approx(0.9)
     assert np.tanh(xi[5]) == pytest.approx(0.9)
+
+
+# --------------------------------------------------------------------------- phi and Phi at once
+@MAPS
+@pytest.mark.parametrize(
+    "contacts",
+    [(FOOT,), (FOOT, ICUB, RectangularContact(mu=0.9, x=(0.0, 0.2), y=(-0.1, -0.05)))],
+    ids=["one_contact", "three_contacts"],
+)
+def test_phi_and_Phi_is_phi_and_Phi(tangential, contacts):
+    """The fused evaluation gives phi's and Phi's numbers, for one xi and for a batch."""
+    rng = np.random.default_rng(18)
+    nc = len(contacts)
+    xi = rand_xi(rng, 50, 4.0, nc=nc)
+    xi[:10] *= 10.0  # deep in the tanh tails
+    xi[10:20, 0::6] = 0.0  # radial map: r = 0, the series and the closed form
+    xi[10:20, 1::6] = rng.choice([0.0, 1e-9, 0.049, 0.051, 2.0], (10, nc))
+    for x in (xi, xi[0], xi[15]):
+        f, gradient = phi_and_Phi(x, contacts, tangential)
+        np.testing.assert_array_equal(f, phi(x, contacts, tangential))
+        np.testing.assert_array_equal(gradient, Phi(x, contacts, tangential))
 
 
 # --------------------------------------------------------------------------- gradient

@@ -58,6 +58,7 @@ __all__ = [
     "Phi",
     "det_Phi_closed_form",
     "phi",
+    "phi_and_Phi",
     "phi_inv",
     "reachable_friction_fraction",
 ]
@@ -210,15 +211,87 @@ def _radial_block(
     return tuple(np.where(small, a, b) for a, b in zip(near, far, strict=True))  # type: ignore
 
 
-def _tangential_unit(
-    t1: np.ndarray, t2: np.ndarray, x1: np.ndarray, x2: np.ndarray, name: str
-) -> tuple[np.ndarray, np.ndarray]:
-    """Tangential map ``T`` (in units of ``mu f_z``): returns ``(Tx, Ty)``."""
-    if name == "paper":
-        return t1 / np.sqrt(1.0 + t2 * t2), t2 / np.sqrt(1.0 + t1 * t1)
-    r = np.hypot(x1, x2)
-    g = _radial_g(r)
-    return g * x1, g * x2
+def _evaluate(
+    x: np.ndarray, p: _Params, tangential: str, gradient: bool
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """``phi`` and, when ``gradient``, its 6x6 gradient blocks, from one set of tanh/exp.
+
+    Args:
+        x: Free parameters, shape ``(..., nc, 6)``.
+        p: The contacts' constants.
+        tangential: Tangential map, one of :data:`TANGENTIAL_MAPS`.
+        gradient: Also compute the blocks.
+
+    Returns:
+        ``(f, B)``: wrenches, shape ``(..., nc, 6)``, and the blocks ``B[..., k, i, j] =
+        d f_i / d xi_j`` of contact ``k``, shape ``(..., nc, 6, 6)`` (None unless
+        ``gradient``).
+    """
+    t = np.tanh(x)
+    e3 = np.exp(x[..., 2])
+    F = e3 + p.fz_min
+    muF = p.mu * F
+    # CoP clipped so that float round-off of delta*t + delta0 never leaves [min, max].
+    cop_y = np.minimum(np.maximum(p.dy * t[..., 3] + p.dy0, p.ymin), p.ymax)
+    cop_x = np.minimum(np.maximum(p.dx * t[..., 4] + p.dx0, p.xmin), p.xmax)
+    f = np.empty_like(x)
+    B = np.zeros((*x.shape, 6)) if gradient else None
+    if tangential == "paper":
+        a, b = t[..., 0], t[..., 1]
+        P = 1.0 + a * a  # 1 + tanh^2(xi_1)
+        Q = 1.0 + b * b  # 1 + tanh^2(xi_2)
+        rP, rQ = 1.0 / np.sqrt(P), 1.0 / np.sqrt(Q)
+        f[..., 0] = muF * a * rQ
+        f[..., 1] = muF * b * rP
+    else:
+        x1, x2 = x[..., 0], x[..., 1]
+        r = np.hypot(x1, x2)
+        g = _radial_g(r)
+        f[..., 0] = muF * g * x1
+        f[..., 1] = muF * g * x2
+    f[..., 2] = F
+    f[..., 3] = cop_y * F
+    f[..., 4] = -cop_x * F
+    f[..., 5] = p.mu_z * t[..., 5] * F
+    if B is None:
+        return f, None
+    s = _sech2(x)
+    if tangential == "paper":
+        # F_ij = d phi_i / d xi_j. NB: the Appendix prints F_12 and F_21 with their
+        # expressions swapped; the product F_12 F_21 (hence the determinant) is unaffected.
+        B[..., 0, 0] = muF * s[..., 0] * rQ
+        B[..., 0, 1] = -muF * a * b * s[..., 1] * rQ / Q
+        B[..., 0, 2] = p.mu * e3 * a * rQ
+        B[..., 1, 0] = -muF * a * b * s[..., 0] * rP / P
+        B[..., 1, 1] = muF * s[..., 1] * rP
+        B[..., 1, 2] = p.mu * e3 * b * rP
+    else:
+        j11, j12, j22 = _radial_block(x1, x2, r, g)
+        B[..., 0, 0] = muF * j11
+        B[..., 0, 1] = muF * j12
+        B[..., 1, 0] = B[..., 0, 1]
+        B[..., 1, 1] = muF * j22
+        B[..., 0, 2] = p.mu * e3 * g * x1
+        B[..., 1, 2] = p.mu * e3 * g * x2
+    B[..., 2, 2] = e3
+    B[..., 3, 2] = cop_y * e3
+    B[..., 3, 3] = p.dy * s[..., 3] * F
+    B[..., 4, 2] = -cop_x * e3
+    B[..., 4, 4] = -p.dx * s[..., 4] * F
+    B[..., 5, 2] = p.mu_z * t[..., 5] * e3
+    B[..., 5, 5] = p.mu_z * s[..., 5] * F
+    return f, B
+
+
+def _block_diagonal(B: np.ndarray) -> np.ndarray:
+    """Blocks of shape ``(..., nc, 6, 6)`` as one block-diagonal ``(..., 6 nc, 6 nc)``."""
+    nc = B.shape[-3]
+    if nc == 1:
+        return B[..., 0, :, :]
+    out = np.zeros((*B.shape[:-3], 6 * nc, 6 * nc))
+    for k in range(nc):
+        out[..., 6 * k : 6 * k + 6, 6 * k : 6 * k + 6] = B[..., k, :, :]
+    return out
 
 
 def phi(
@@ -243,64 +316,7 @@ def phi(
         InvalidContactError: If a contact has ``mu_z == 0`` (phi would not be one-to-one).
     """
     x, p, _ = _setup(xi, contact, tangential, "xi")
-    t = np.tanh(x)
-    e3 = np.exp(x[..., 2])
-    F = e3 + p.fz_min
-    Tx, Ty = _tangential_unit(t[..., 0], t[..., 1], x[..., 0], x[..., 1], tangential)
-    muF = p.mu * F
-    out = np.empty_like(x)
-    out[..., 0] = muF * Tx
-    out[..., 1] = muF * Ty
-    out[..., 2] = F
-    # CoP clipped so that float round-off of delta*t + delta0 never leaves [min, max].
-    out[..., 3] = np.minimum(np.maximum(p.dy * t[..., 3] + p.dy0, p.ymin), p.ymax) * F
-    out[..., 4] = -np.minimum(np.maximum(p.dx * t[..., 4] + p.dx0, p.xmin), p.xmax) * F
-    out[..., 5] = p.mu_z * t[..., 5] * F
-    return out.reshape(np.shape(xi))
-
-
-def _blocks(
-    x: np.ndarray, p: _Params, tangential: str
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-contact 6x6 gradient blocks, shape ``(..., nc, 6, 6)``, plus ``F`` and ``e3``."""
-    t = np.tanh(x)
-    s = _sech2(x)
-    e3 = np.exp(x[..., 2])
-    F = e3 + p.fz_min
-    muF = p.mu * F
-    B = np.zeros((*x.shape, 6))
-    if tangential == "paper":
-        a, b = t[..., 0], t[..., 1]
-        P = 1.0 + a * a  # 1 + tanh^2(xi_1)
-        Q = 1.0 + b * b  # 1 + tanh^2(xi_2)
-        rP, rQ = 1.0 / np.sqrt(P), 1.0 / np.sqrt(Q)
-        # F_ij = d phi_i / d xi_j. NB: the Appendix prints F_12 and F_21 with their
-        # expressions swapped; the product F_12 F_21 (hence the determinant) is unaffected.
-        B[..., 0, 0] = muF * s[..., 0] * rQ
-        B[..., 0, 1] = -muF * a * b * s[..., 1] * rQ / Q
-        B[..., 0, 2] = p.mu * e3 * a * rQ
-        B[..., 1, 0] = -muF * a * b * s[..., 0] * rP / P
-        B[..., 1, 1] = muF * s[..., 1] * rP
-        B[..., 1, 2] = p.mu * e3 * b * rP
-    else:
-        x1, x2 = x[..., 0], x[..., 1]
-        r = np.hypot(x1, x2)
-        g = _radial_g(r)
-        j11, j12, j22 = _radial_block(x1, x2, r, g)
-        B[..., 0, 0] = muF * j11
-        B[..., 0, 1] = muF * j12
-        B[..., 1, 0] = B[..., 0, 1]
-        B[..., 1, 1] = muF * j22
-        B[..., 0, 2] = p.mu * e3 * g * x1
-        B[..., 1, 2] = p.mu * e3 * g * x2
-    B[..., 2, 2] = e3
-    B[..., 3, 2] = np.minimum(np.maximum(p.dy * t[..., 3] + p.dy0, p.ymin), p.ymax) * e3
-    B[..., 3, 3] = p.dy * s[..., 3] * F
-    B[..., 4, 2] = -np.minimum(np.maximum(p.dx * t[..., 4] + p.dx0, p.xmin), p.xmax) * e3
-    B[..., 4, 4] = -p.dx * s[..., 4] * F
-    B[..., 5, 2] = p.mu_z * t[..., 5] * e3
-    B[..., 5, 5] = p.mu_z * s[..., 5] * F
-    return B, F, e3
+    return _evaluate(x, p, tangential, False)[0].reshape(np.shape(xi))
 
 
 def Phi(
@@ -321,15 +337,23 @@ def Phi(
     Returns:
         Gradient, shape ``(..., 6 nc, 6 nc)``, N (rows 1-3) and N m (rows 4-6) per unit of xi.
     """
-    x, p, nc = _setup(xi, contact, tangential, "xi")
-    B, _, _ = _blocks(x, p, tangential)
-    if nc == 1:
-        return B[..., 0, :, :]
-    batch = x.shape[:-2]
-    out = np.zeros((*batch, 6 * nc, 6 * nc))
-    for k in range(nc):
-        out[..., 6 * k : 6 * k + 6, 6 * k : 6 * k + 6] = B[..., k, :, :]
-    return out
+    x, p, _ = _setup(xi, contact, tangential, "xi")
+    _, B = _evaluate(x, p, tangential, True)
+    return _block_diagonal(B)
+
+
+def phi_and_Phi(
+    xi: np.ndarray | Sequence[float],
+    contact: RectangularContact | Sequence[RectangularContact],
+    tangential: str = "paper",
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(phi(xi), Phi(xi))`` from one evaluation (they share every tanh and exp).
+
+    Same arguments, shapes and errors as :func:`phi` and :func:`Phi`; the same numbers.
+    """
+    x, p, _ = _setup(xi, contact, tangential, "xi")
+    f, B = _evaluate(x, p, tangential, True)
+    return f.reshape(np.shape(xi)), _block_diagonal(B)
 
 
 def det_Phi_closed_form(

@@ -284,6 +284,104 @@ def test_regularisation_pulls_xi_toward_min_norm_target(scene) -> None:
     np.testing.assert_allclose(contribution, -2.0 * gap, rtol=1e-9, atol=1e-12)
 
 
+def paper_rate(backend: JerkBackend, request: WrenchRequest) -> np.ndarray:
+    """Eq. 21 + Appendix II at the backend's last step (its ``xi`` and ``I``), recomputed with
+    the SVD formula of the damped ``(A Phi)^+``, the paper's projector and pseudo-inverses."""
+    g, last = backend.gains, backend.last
+    h_d, h_dot_d, h_ddot_d = request.reference.momentum(request.state.mass)
+    cs = request.contacts
+    error = request.state.momentum - h_d
+    error_rate = cs.momentum_map @ request.measured - request.gravity_wrench - h_dot_d
+    rhs = (
+        h_ddot_d
+        - (g.kd + 1.0) * error_rate
+        - (g.kd + 1.0 / g.ko + g.kp) * error
+        - g.kp * last.integral
+        - cs.momentum_map_dot @ request.measured
+    )
+    grad = Phi(last.xi, request.cones)
+    a_phi = cs.momentum_map @ grad
+    u, s, vt = np.linalg.svd(a_phi)
+    xi_dot_1 = vt[:6].T @ (s / (s * s + backend.damping) * (u.T @ rhs))
+    if len(request.cones) == 1:
+        return xi_dot_1
+    null = np.eye(a_phi.shape[1]) - np.linalg.pinv(a_phi) @ a_phi
+    theta_phi = request.torques.gain @ grad
+    tau = request.torques.torques(phi(last.xi, request.cones))
+    # The round-off singular values of Theta Phi N (rank <= 6) are cut.
+    xi_dot_0 = -np.linalg.pinv(theta_phi @ null, rcond=1e-10) @ (
+        theta_phi @ xi_dot_1 + g.k_tau * tau
+    )
+    return xi_dot_1 + null @ xi_dot_0
+
+
+@pytest.mark.parametrize("damping", [1e-5, 0.0])
+def test_rate_matches_paper_formula_along_a_run_with_switches(scene, damping) -> None:
+    """``Phi`` is taken at the integrated ``xi`` at every step, across contact switches."""
+    rng = np.random.default_rng(7)
+    backend = JerkBackend(damping=damping, xi_dot_bound=math.inf)
+    dt, started = 1e-3, []
+    for feet in [TWO_FEET] * 4 + [("left",)] * 4 + [TWO_FEET] * 4:
+        request = perturbed_request(scene, feet, rng)._replace(dt=dt)
+        decision = backend.choose(request)
+        last = backend.last
+        np.testing.assert_allclose(last.xi_dot, paper_rate(backend, request), rtol=1e-7, atol=1e-9)
+        # f* = phi(xi + dt xi_dot), bit for bit.
+        np.testing.assert_array_equal(
+            decision.wrenches, phi(last.xi + dt * last.xi_dot, request.cones)
+        )
+        started.append(last.started)
+    assert started == [TWO_FEET] + [()] * 7 + [("right",)] + [()] * 3
+
+
+def test_rank_deficient_torque_map_gets_the_minimum_norm_null_space_term(scene) -> None:
+    """``Theta Phi Z`` of rank 3 (< 6): the null-space term is still ``N (Theta Phi N)^+ ...``."""
+    rng = np.random.default_rng(8)
+    request = perturbed_request(scene, TWO_FEET, rng)
+    torques = request.torques
+    gain = rng.normal(0.0, 0.1, (torques.gain.shape[0], 3)) @ rng.normal(0.0, 1.0, (3, 12))
+    request = request._replace(torques=torques._replace(gain=gain))
+    backend = JerkBackend(xi_dot_bound=math.inf)
+    backend.choose(request)
+    np.testing.assert_allclose(
+        backend.last.xi_dot, paper_rate(backend, request), rtol=1e-7, atol=1e-9
+    )
+
+
+@pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
+def test_rank_deficient_a_phi_without_damping_gets_the_pseudo_inverse(scene, feet) -> None:
+    """A zero row of ``A`` (no control of ``L_z``): ``A Phi`` has rank 5; ``damping=0``."""
+    rng = np.random.default_rng(9)
+    request = perturbed_request(scene, feet, rng)
+    a_map = request.contacts.momentum_map.copy()
+    a_map[5] = 0.0
+    request = request._replace(contacts=request.contacts._replace(momentum_map=a_map))
+    backend = JerkBackend(damping=0.0, xi_dot_bound=math.inf)
+    backend.choose(request)
+    a_phi, rhs = law_terms(backend, request)
+    xi_dot = backend.last.xi_dot
+    assert np.all(np.isfinite(xi_dot))
+    np.testing.assert_allclose(a_phi @ xi_dot, a_phi @ np.linalg.pinv(a_phi) @ rhs, atol=1e-9)
+    if len(feet) == 1:
+        np.testing.assert_allclose(xi_dot, np.linalg.pinv(a_phi) @ rhs, rtol=1e-9)
+
+
+def test_damped_rate_is_accurate_when_a_phi_is_ill_conditioned(scene) -> None:
+    """CoP and torsion at the sole's edge (``sech^2 xi`` ~ 2e-6): ``cond(A Phi)`` > 1e7, where
+    the damping matters; the rate must match the SVD formula to far better than
+    ``cond^2 eps`` (the normal equations ``(A Phi)(A Phi)^T + lambda 1`` are off by 5e-8)."""
+    rng = np.random.default_rng(10)
+    request = perturbed_request(scene, ("left",), rng)
+    fz = 300.0
+    edge = np.array([0.0, 0.0, fz, CONE.y[1] * fz, -CONE.x[1] * fz, CONE.mu_z * fz])
+    request = request._replace(measured=edge)
+    backend = JerkBackend(margin=1e-6, xi_dot_bound=math.inf)
+    backend.choose(request)
+    a_phi, _ = law_terms(backend, request)
+    assert np.linalg.cond(a_phi) > 1e7
+    np.testing.assert_allclose(backend.last.xi_dot, paper_rate(backend, request), rtol=1e-10)
+
+
 # --------------------------------------------------------------------------- switching
 def run_steps(
     backend: JerkBackend,

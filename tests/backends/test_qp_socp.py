@@ -18,13 +18,10 @@ from wbc.backends import Controller, WrenchRequest, make_backend
 from wbc.backends.fallback import FALLBACK_POLICIES
 from wbc.backends.qp import DEFAULT_SOLVER, QPBackend
 from wbc.backends.socp import SOCPBackend
-from wbc.backends.wrench_problem import (
-    WrenchBackend,
-    build_wrench_problem,
-    minimum_norm_split,
-)
+from wbc.backends.wrench_problem import WrenchBackend, build_wrench_problem
 from wbc.contacts import RectangularContact, stack_linearized
 from wbc.exceptions import BackendNotFoundError
+from wbc.linalg import minimum_norm_split
 from wbc.robot import Robot, standing_configuration
 from wbc.robot.model import GRAVITY
 from wbc.tasks import MomentumCommand, PostureGains, References

@@ -13,11 +13,16 @@ measured wrenches ``f_m`` of the active contacts (eq. 16, 20, 21, 24, 31-33)::
     xi_d   = phi^-1(A^+ (H_dot_d + m g e3))                                  (only if k_e > 0)
     xi    <- xi + dt sat(xi_dot)           f* = phi(xi)
 
-``(A Phi)^+`` is the Tikhonov-damped pseudo-inverse ``V diag(s / (s^2 + lambda)) U^T`` from
-the SVD of ``A Phi``; the null-space term uses the orthonormal basis ``Z`` of ``ker(A Phi)``
-from the same SVD: ``N xi_dot_0 = Z w`` with ``w`` the least-squares solution of
-``Theta Phi Z w = -(Theta Phi (A Phi)^+ r + K_tau tau*)``, which equals the paper's
-``N (Theta Phi N)^+ (...)``. See ``docs/jerk.md`` for every choice where the paper is silent.
+``(A Phi)^+`` is the Tikhonov-damped pseudo-inverse
+``(A Phi)^T ((A Phi)(A Phi)^T + lambda 1)^-1`` (``= V diag(s / (s^2 + lambda)) U^T`` with the
+SVD ``A Phi = U S V^T``); ``(A Phi)^+ r`` is computed as the least-squares solution of
+``[A Phi; sqrt(lambda) 1] x = [r; 0]`` (QR). The null-space term uses an orthonormal basis
+``Z`` of ``ker(A Phi)`` (the last ``6 nc - 6`` columns of the Q factor of ``(A Phi)^T``):
+``N xi_dot_0 = Z w`` with ``w`` the minimum-norm least-squares solution of
+``Theta Phi Z w = -(Theta Phi (A Phi)^+ r + K_tau tau*)`` (rank-revealing QR), which equals
+the paper's ``N (Theta Phi N)^+ (...)`` for every orthonormal ``Z`` (``N = Z Z^T``). ``phi``
+and ``Phi`` are evaluated together, once per step, at the integrated ``xi``. See
+``docs/jerk.md`` for every choice where the paper is silent.
 """
 
 from __future__ import annotations
@@ -28,10 +33,12 @@ from collections.abc import Sequence
 from typing import ClassVar, NamedTuple
 
 import numpy as np
+from scipy.linalg import lapack
 
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.contacts import RectangularContact
-from wbc.parametrization import TANGENTIAL_MAPS, Phi, phi, phi_inv
+from wbc.linalg import row_space_qr
+from wbc.parametrization import TANGENTIAL_MAPS, phi_and_Phi, phi_inv
 
 __all__ = ["JerkBackend", "JerkGains", "JerkStep"]
 
@@ -115,6 +122,82 @@ def _positive(name: str, value: float, allow_zero: bool = False, allow_inf: bool
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name} must be {'' if allow_inf else 'finite and '}{bound}, got {out}")
     return out
+
+
+_EPS = float(np.finfo(float).eps)
+#: Basis of the null space of an invertible 6x6 matrix.
+_NO_BASIS = np.zeros((6, 0))
+_ZERO6 = np.zeros(6)
+for _constant in (_NO_BASIS, _ZERO6):
+    _constant.setflags(write=False)
+
+
+def _damped_least_squares(
+    matrix: np.ndarray, rhs: np.ndarray, root_damping: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``x = M^T (M M^T + lambda 1)^-1 rhs`` and an orthonormal basis of ``ker(M)``.
+
+    ``M`` (6, n), n >= 6, of full row rank; ``x`` minimises ``|M x - rhs|^2 + lambda |x|^2``.
+    A wide ``M`` is first reduced with ``M^T = Q [R; 0]`` (:func:`wbc.linalg.row_space_qr`):
+    ``x = Q_1 z`` where ``z`` minimises ``|R^T z - rhs|^2 + lambda |z|^2``, and ``Q_2``
+    spans ``ker(M)``. The 6-variable problem is the least-squares problem
+    ``[R^T; sqrt(lambda) 1] z = [rhs; 0]``, solved by QR (LAPACK ``gels``). As accurate as the
+    SVD formula ``V diag(s / (s^2 + lambda)) U^T rhs``: no step squares the condition number
+    of ``M`` (as ``M M^T`` would), and none is worse conditioned than ``M`` (as
+    ``[M; sqrt(lambda) 1]`` would be for a wide ``M``). With ``lambda = 0``, ``x`` is the
+    minimum-norm solution of ``M x = rhs``; should ``M`` then be exactly rank deficient, the
+    SVD-based minimum-norm solution is returned instead.
+
+    Args:
+        matrix: ``M``, shape (6, n).
+        rhs: Shape (6,).
+        root_damping: ``sqrt(lambda) 1_6``, or None for ``lambda = 0``.
+
+    Returns:
+        ``x``, shape (n,), and the basis, shape (n, n - 6).
+    """
+    if matrix.shape[1] == 6:
+        reduced, qr = matrix, None
+    else:
+        qr = row_space_qr(matrix)
+        reduced = qr.r.T
+    if root_damping is None:
+        _, solution, info = lapack.dgels(reduced, rhs)
+    else:
+        _, solution, info = lapack.dgels(
+            np.concatenate((reduced, root_damping)), np.concatenate((rhs, _ZERO6))
+        )
+    if info != 0:  # lambda = 0 and M exactly rank deficient
+        return np.linalg.lstsq(matrix, rhs, rcond=None)[0], (
+            _NO_BASIS if qr is None else qr.null_basis
+        )
+    if qr is None:
+        return solution[:6], _NO_BASIS
+    return qr.row_basis @ solution[:6], qr.null_basis
+
+
+def _least_squares(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Minimum-norm least-squares solution of ``matrix x = rhs`` (as ``numpy.linalg.lstsq``).
+
+    QR with column pivoting (LAPACK ``gelsy``); the effective rank uses numpy's default
+    cut-off, ``eps max(rows, cols)`` relative, so a rank-deficient ``matrix`` gets the
+    minimum-norm solution.
+    """
+    rows, cols = matrix.shape
+    if rows >= cols:
+        column = rhs[:, None]
+    else:  # gelsy returns the solution in the right-hand side, which needs cols rows
+        column = np.zeros((cols, 1))
+        column[:rows, 0] = rhs
+    small = min(rows, cols)
+    solution = lapack.dgelsy(
+        matrix,
+        column,
+        np.zeros(cols, dtype=np.int32),  # no column fixed in front (overwritten by gelsy)
+        _EPS * max(rows, cols),
+        max(small + 3 * cols + 1, 2 * small + 1),  # the minimum workspace
+    )[1]
+    return solution[:cols, 0]
 
 
 def _diagonal(name: str, value: float | Sequence[float] | np.ndarray) -> np.ndarray:
@@ -208,6 +291,7 @@ class JerkBackend(Backend):
         # Constant coefficients of r = H_ddot_d - c1 H~_dot - c2 H~ - K_p I - A_dot f_m.
         self._c1 = g.kd + 1.0
         self._c2 = g.kd + 1.0 / g.ko + g.kp
+        self._root_damping = math.sqrt(self.damping) * np.eye(6) if self.damping > 0.0 else None
         self.reset()
 
     def reset(self) -> None:
@@ -215,7 +299,8 @@ class JerkBackend(Backend):
         self._feet: tuple[str, ...] | None = None
         self._cones: tuple[RectangularContact, ...] = ()
         self._xi = np.zeros(0)
-        self._wrench = np.zeros(0)
+        self._wrench = np.zeros(0)  # phi(xi)
+        self._gradient = np.zeros((0, 0))  # Phi(xi)
         self._integral = np.zeros(6)
         self.saturation_events = 0
         self.last: JerkStep | None = None
@@ -256,7 +341,8 @@ class JerkBackend(Backend):
         A contact that stays active (same foot, same K) keeps its ``xi``; a removed contact's
         block is dropped; an added one starts from :meth:`_start`, whose default normal force
         is ``touchdown_fz`` for a touch-down and the weight shared equally among the contacts
-        (``weight / nc``) at the first step after a reset.
+        (``weight / nc``) at the first step after a reset. ``phi(xi)`` and ``Phi(xi)`` are
+        re-evaluated for the new stack.
         """
         if feet == self._feet and cones == self._cones:
             return (), ()
@@ -265,21 +351,20 @@ class JerkBackend(Backend):
         else:
             old = {foot: k for k, foot in enumerate(self._feet)}
             default_fz = self.touchdown_fz
-        xi, wrench = np.empty(6 * len(feet)), np.empty(6 * len(feet))
+        xi = np.empty(6 * len(feet))
         started, defaulted = [], []
         for k, (foot, cone) in enumerate(zip(feet, cones, strict=True)):
             block = slice(6 * k, 6 * k + 6)
             j = old.get(foot)
             if j is not None and self._cones[j] == cone:
                 xi[block] = self._xi[6 * j : 6 * j + 6]
-                wrench[block] = self._wrench[6 * j : 6 * j + 6]
                 continue
             xi[block], is_default = self._start(cone, measured[block], default_fz)
-            wrench[block] = phi(xi[block], cone, self.tangential)
             started.append(foot)
             if is_default:
                 defaulted.append(foot)
-        self._feet, self._cones, self._xi, self._wrench = feet, cones, xi, wrench
+        self._feet, self._cones, self._xi = feet, cones, xi
+        self._wrench, self._gradient = phi_and_Phi(xi, cones, self.tangential)
         return tuple(started), tuple(defaulted)
 
     # ------------------------------------------------------------------ the law
@@ -295,18 +380,18 @@ class JerkBackend(Backend):
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"the jerk backend needs a positive finite dt, got {dt!r}")
         measured = request.measured
-        if not np.all(np.isfinite(measured)):
+        if not np.isfinite(measured).all():
             raise ValueError(f"measured wrenches must be finite, got {measured!r}")
         contacts, cones, g = request.contacts, request.cones, self.gains
-        started, defaulted = self._align(
-            contacts.feet, cones, measured, float(request.gravity_wrench[2])
-        )
-        xi, integral = self._xi, self._integral
+        gravity = request.gravity_wrench
+        started, defaulted = self._align(contacts.feet, cones, measured, float(gravity[2]))
+        xi, integral, grad = self._xi, self._integral, self._gradient
 
-        momentum_d, rate_d, jerk_d = request.reference.momentum(request.state.mass)
+        state = request.state
+        momentum_d, rate_d, jerk_d = request.reference.momentum(state.mass)
         a_map = contacts.momentum_map
-        error = request.state.momentum - momentum_d
-        error_rate = a_map @ measured - request.gravity_wrench - rate_d
+        error = state.momentum - momentum_d
+        error_rate = a_map @ measured - gravity - rate_d
         kp_integral = g.kp * integral
         zeta = error_rate + g.kd * error + kp_integral
         rhs = (
@@ -316,31 +401,36 @@ class JerkBackend(Backend):
             - kp_integral
             - contacts.momentum_map_dot @ measured
         )
-        grad = Phi(xi, cones, self.tangential)
         a_phi = a_map @ grad
         build_time = time.perf_counter() - start
 
-        u, s, vt = np.linalg.svd(a_phi)
-        xi_dot = vt[:6].T @ (s / (s * s + self.damping) * (u.T @ rhs))
+        xi_dot, null_basis = _damped_least_squares(a_phi, rhs, self._root_damping)
         if len(cones) > 1:
-            null_basis = vt[6:].T
             theta_phi = request.torques.gain @ grad
             torque_rate = theta_phi @ xi_dot + g.k_tau * request.torques.torques(self._wrench)
-            weights = np.linalg.lstsq(theta_phi @ null_basis, -torque_rate, rcond=None)[0]
-            xi_dot += null_basis @ weights
+            # w = lstsq(Theta Phi Z, -torque_rate): the sign is moved out of the solve.
+            xi_dot -= null_basis @ _least_squares(theta_phi @ null_basis, torque_rate)
         xi_d = None
         if g.k_e > 0.0:
-            # Minimum-norm f_d = A^T (A A^T)^-1 (H_dot_d + m g e3); A has full row rank.
-            wrench_d = a_map.T @ np.linalg.solve(a_map @ a_map.T, rate_d + request.gravity_wrench)
+            # Minimum-norm f_d = A^T (A A^T)^-1 (H_dot_d + m g e3). A has full row rank and is
+            # well conditioned (lever arms of O(1) m): the normal equations lose nothing.
+            target = rate_d + gravity
+            _, weights, info = lapack.dposv(a_map @ a_map.T, target)
+            if info == 0:
+                wrench_d = a_map.T @ weights
+            else:  # not positive definite (impossible for a momentum map): the SVD A^+
+                wrench_d = np.linalg.lstsq(a_map, target, rcond=None)[0]
             xi_d = phi_inv(wrench_d, cones, self.tangential, self.margin)
             xi_dot -= g.k_e * (xi - xi_d)
-        saturated = np.abs(xi_dot) > self.xi_dot_bound
-        if saturated.any():
+        bound = self.xi_dot_bound
+        saturated = np.abs(xi_dot) > bound
+        any_saturated = bool(saturated.any())
+        if any_saturated:
             self.saturation_events += 1
-            np.clip(xi_dot, -self.xi_dot_bound, self.xi_dot_bound, out=xi_dot)
+            np.minimum(np.maximum(xi_dot, -bound, out=xi_dot), bound, out=xi_dot)
 
         self._xi = xi + dt * xi_dot
-        self._wrench = phi(self._xi, cones, self.tangential)
+        self._wrench, self._gradient = phi_and_Phi(self._xi, cones, self.tangential)
         self._integral = integral + dt * error
         self.last = JerkStep(
             feet=contacts.feet,
@@ -358,7 +448,7 @@ class JerkBackend(Backend):
         )
         return WrenchDecision(
             wrenches=self._wrench.copy(),
-            status="saturated" if saturated.any() else "solved",
+            status="saturated" if any_saturated else "solved",
             iterations=0,
             build_time=build_time,
             solve_time=time.perf_counter() - start - build_time,

@@ -18,7 +18,8 @@ where ``Z`` has orthonormal columns and ``x = 0`` is the unconstrained minimiser
 
 * One foot: ``Z = 1_6`` and, before centring, ``f = x``, ``L = [A; sqrt(eps) 1_6]``,
   ``l = [-b; 0]`` (``eps = 1e-7`` as in the paper, dimensionless).
-* Two feet: ``A^T = [Q_1 Q_2] [R; 0]`` (complete QR, :func:`minimum_norm_split`),
+* Two feet: ``A^T = [Q_1 Q_2] [R; 0]`` (complete QR,
+  :func:`wbc.linalg.minimum_norm_split`),
   ``f_p = Q_1 R^-T b = A^+ b`` and ``Z = Q_2``, an orthonormal basis of the null space of
   ``A`` (6 nc x (6 nc - 6)). ``f_p + Z x`` spans exactly
   the set ``A^+ b + N_A f_0`` (``N_A = Z Z^T``), but with ``6 nc - 6`` coordinates instead of
@@ -60,6 +61,7 @@ import scipy.linalg
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.backends.fallback import FailurePolicy
 from wbc.contacts import RectangularContact
+from wbc.linalg import minimum_norm_split
 from wbc.torques import TorqueMap
 
 __all__ = [
@@ -69,7 +71,6 @@ __all__ = [
     "WrenchProblem",
     "basis_pattern",
     "build_wrench_problem",
-    "minimum_norm_split",
     "restrict",
     "stationarity",
     "with_warnings",
@@ -136,46 +137,10 @@ def _finite_request(request: WrenchRequest) -> bool:
     )
 
 
-_geqrf = scipy.linalg.lapack.dgeqrf
-_orgqr = scipy.linalg.lapack.dorgqr
-_trtrs = scipy.linalg.lapack.dtrtrs
 _posv = scipy.linalg.lapack.dposv
-
-#: Relative size of the smallest diagonal entry of ``R`` below which ``A`` counts as rank
-#: deficient (about 100 ulp).
-_RANK_TOL = 1e-14
 
 _IDENTITY = np.eye(6)
 _IDENTITY.setflags(write=False)
-
-
-def minimum_norm_split(matrix: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``A^+ b`` and an orthonormal basis of ``ker A`` for a wide matrix of full row rank.
-
-    From the complete QR factorisation ``A^T = [Q_1 Q_2] [R; 0]``: ``A^+ b = Q_1 R^-T b``
-    and ``ker A = range Q_2``.
-
-    Args:
-        matrix: ``A``, shape (m, k) with m < k and rank m.
-        rhs: ``b``, shape (m,).
-
-    Returns:
-        ``(A^+ b, Q_2)``, shapes (k,) and (k, k - m).
-
-    Raises:
-        ValueError: ``A`` is rank deficient (a diagonal entry of ``R`` is below
-            :data:`_RANK_TOL` times the largest) or not finite.
-    """
-    rows, size = matrix.shape
-    packed, reflectors, _, _ = _geqrf(matrix.T)
-    square = np.zeros((size, size))
-    square[:, :rows] = packed
-    q, _, _ = _orgqr(square, reflectors)
-    pivots = np.abs(packed.diagonal())
-    if not pivots.min() > _RANK_TOL * pivots.max():
-        raise ValueError(f"the {rows} x {size} matrix does not have full row rank")
-    coefficients, _ = _trtrs(packed[:rows], rhs, lower=0, trans=1)  # R^T y = b
-    return q[:, :rows] @ coefficients, q[:, rows:]
 
 
 def build_wrench_problem(
