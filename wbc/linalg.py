@@ -6,6 +6,7 @@ not arithmetic, sets the cost: these helpers call LAPACK through ``scipy.linalg.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -56,7 +57,16 @@ def row_space_qr(matrix: np.ndarray) -> RowSpaceQR:
     square = np.zeros((size, size))
     square[:, :rows] = packed
     q, _, _ = _orgqr(square, reflectors)
-    return RowSpaceQR(np.triu(packed[:rows]), q[:, :rows], q[:, rows:])
+    return RowSpaceQR(packed[:rows] * _upper_mask(rows), q[:, :rows], q[:, rows:])
+
+
+@functools.lru_cache(maxsize=16)
+def _upper_mask(size: int) -> np.ndarray:
+    """Ones on and above the diagonal, zeros below, shape (size, size) (``np.triu`` costs
+    ~10 us on a 6 x 6 matrix, a product with this mask ~1 us)."""
+    mask = np.triu(np.ones((size, size)))
+    mask.setflags(write=False)
+    return mask
 
 
 def minimum_norm_split(matrix: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

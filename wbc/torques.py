@@ -135,8 +135,9 @@ def torque_map(
     Raises:
         ValueError: ``M`` is not positive definite (not finite, or not a valid model).
     """
-    order = _base_then_joints(joint_v_index)
-    mass_matrix = state.mass_matrix[_block_index(order)]
+    order, block = _base_then_joints(joint_v_index)
+    nv = order.size
+    mass_matrix = state.mass_matrix.take(block).reshape(nv, nv)
     factor, info = _potrf(mass_matrix, lower=1, clean=1)  # upper triangle zeroed
     if info == 0:
         factor_inv, info = _trtri(factor, lower=1)
@@ -144,9 +145,9 @@ def torque_map(
     if info != 0 or not math.isfinite(float(factor_inv.trace())):
         raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
     k = contacts.size
-    rhs = np.empty((mass_matrix.shape[0], k + 1))
-    rhs[:, :k] = contacts.jacobian[:, order].T
-    rhs[:, k] = state.bias[order]
+    rhs = np.empty((nv, k + 1))
+    rhs[:, :k] = contacts.jacobian.take(order, axis=1).T
+    rhs[:, k] = state.bias.take(order)
     w = factor_inv @ rhs  # (nv, k + 1)
     w_joints = w[6:]
     lam = w_joints[:, :k].T @ factor_inv[6:, 6:]  # (k, n)
@@ -175,30 +176,20 @@ def torque_map(
 _potrf = scipy.linalg.lapack.dpotrf
 _trtri = scipy.linalg.lapack.dtrtri
 
-_BLOCK_INDEX_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-_ORDER_CACHE: dict[bytes, np.ndarray] = {}
+_ORDER_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _base_then_joints(joint_v_index: np.ndarray) -> np.ndarray:
-    """Velocity indices of the base (0..5) then of the joints in config order, cached."""
+def _base_then_joints(joint_v_index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity indices of the base (0..5) then of the joints in config order, and the flat
+    indices of ``M`` reordered that way (``M.take(block)``), cached by the joint map."""
     key = np.asarray(joint_v_index).tobytes()
-    order = _ORDER_CACHE.get(key)
-    if order is None:
+    cached = _ORDER_CACHE.get(key)
+    if cached is None:
         if len(_ORDER_CACHE) > 64:
             _ORDER_CACHE.clear()
-        order = _ORDER_CACHE[key] = np.concatenate([np.arange(6), joint_v_index])
-    return order
-
-
-def _block_index(index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``np.ix_(index, index)``, cached by the index values (the joint map rarely changes)."""
-    index = np.asarray(index)
-    key = index.dtype.str.encode() + index.tobytes()
-    cached = _BLOCK_INDEX_CACHE.get(key)
-    if cached is None:
-        if len(_BLOCK_INDEX_CACHE) > 64:
-            _BLOCK_INDEX_CACHE.clear()
-        cached = _BLOCK_INDEX_CACHE[key] = np.ix_(index, index)
+        order = np.concatenate([np.arange(6), joint_v_index])
+        block = (order[:, None] * order.size + order[None, :]).ravel()
+        cached = _ORDER_CACHE[key] = (order, block)
     return cached
 
 

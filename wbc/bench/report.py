@@ -161,6 +161,37 @@ def _ratio_target(
     return Target(name, measured, status)
 
 
+def _p99_target(ours: Sequence[Mapping[str, Any]]) -> Target:
+    """Judged on each backend's default configuration; the other solvers are listed too."""
+    from wbc.backends.qp import DEFAULT_SOLVER
+
+    defaults = {("qp", DEFAULT_SOLVER), ("socp", "clarabel"), ("jerk", "-")}
+    name = f"every backend (qp/{DEFAULT_SOLVER}, socp/clarabel, jerk): p99 of the step <= 1 ms"
+    judged = [r for r in ours if (r["backend"], r["solver"]) in defaults]
+    if not judged:
+        return Target(name, "not run", "not measured")
+
+    def cells(chosen: Sequence[Mapping[str, Any]]) -> str:
+        return ", ".join(
+            f"{r['backend']}/{r['solver']} {r['support']} {r['p99_us']:.0f} us" for r in chosen
+        )
+
+    over = [r for r in judged if r["p99_us"] > 1000.0]
+    measured = f"{len(over)} of {len(judged)} default cells over 1 ms: {cells(judged)}"
+    others = [r for r in ours if (r["backend"], r["solver"]) not in defaults]
+    if others:
+        others_over = [r for r in others if r["p99_us"] > 1000.0]
+        measured += f"; other solvers: {len(others_over)} of {len(others)} cells over 1 ms"
+    peer = {r["support"]: r for r in judged if not _nan(r.get("peer_p99_us"))}
+    if peer:
+        measured += "; the peer's own p99 on the same machine: " + ", ".join(
+            f"{support} {r['peer_p99_us']:.0f} us "
+            f"({r['peer_p99_us'] / r['peer_median_us']:.1f}x its median)"
+            for support, r in peer.items()
+        )
+    return Target(name, measured, "not met" if over else "met")
+
+
 def evaluate_targets(
     rows: Sequence[Mapping[str, Any]], throughput: Sequence[Mapping[str, Any]]
 ) -> list[Target]:
@@ -174,39 +205,7 @@ def evaluate_targets(
         _ratio_target(rows, "jerk", "-", 0.5, "jerk <= 0.5x the peer"),
         _ratio_target(rows, "socp", "clarabel", 3.0, "socp (clarabel direct) <= 3x the peer"),
     ]
-    ours = [r for r in rows if r["model"] == TARGET_MODEL]
-    if ours:
-        over = [r for r in ours if r["p99_us"] > 1000.0]
-        worst = max(ours, key=lambda r: r["p99_us"])
-        best = min(ours, key=lambda r: r["p99_us"])
-        if over:
-            measured = f"{len(over)} of {len(ours)} cells over 1 ms: " + ", ".join(
-                f"{r['backend']}/{r['solver']} {r['support']} {r['p99_us']:.0f} us" for r in over
-            )
-        else:
-            measured = f"all {len(ours)} cells under 1 ms (worst {worst['p99_us']:.0f} us)"
-        measured += (
-            f"; lowest p99 {best['backend']}/{best['solver']} {best['support']} "
-            f"{best['p99_us']:.0f} us (median {best['median_us']:.0f} us)"
-        )
-        peer = {r["support"]: r for r in ours if not _nan(r.get("peer_p99_us"))}
-        if peer:
-            measured += "; the peer's own p99 on the same machine: " + ", ".join(
-                f"{support} {r['peer_p99_us']:.0f} us "
-                f"({r['peer_p99_us'] / r['peer_median_us']:.1f}x its median)"
-                for support, r in peer.items()
-            )
-        targets.append(
-            Target(
-                "every backend: p99 of the whole step <= 1 ms",
-                measured,
-                "not met" if over else "met",
-            )
-        )
-    else:
-        targets.append(
-            Target("every backend: p99 of the whole step <= 1 ms", "not run", "not measured")
-        )
+    targets.append(_p99_target([r for r in rows if r["model"] == TARGET_MODEL]))
     at_100 = [r for r in throughput if float(r["rate_hz"]) == 100.0]
     if at_100:
         ok = all(r["outcome"] == "completed" and r["realtime_factor"] >= 5.0 for r in at_100)

@@ -109,7 +109,9 @@ class RobotModel:
         }
         self.mass = float(pin.computeTotalMass(self.model))
         self._zero_v = np.zeros(self.nv)
-        self._lower = np.tril_indices(self.nv, -1)
+        # Flat index of M[min(i, j), max(i, j)]: the full M from pinocchio's upper triangle.
+        rows, cols = np.indices((self.nv, self.nv))
+        self._symmetric_index = (np.minimum(rows, cols) * self.nv + np.maximum(rows, cols)).ravel()
 
     def configuration(
         self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, s: np.ndarray
@@ -162,8 +164,8 @@ class RobotModel:
         # centroidal momentum (data.hg, via ccrba) and, since it runs the forward kinematics
         # with zero joint acceleration, the drift accelerations J_dot v of every joint.
         pin.computeAllTerms(model, data, q, v)
-        mass_matrix = data.M.copy()  # pinocchio fills the upper triangle only
-        mass_matrix[self._lower] = mass_matrix.T[self._lower]
+        # pinocchio fills the upper triangle only
+        mass_matrix = data.M.take(self._symmetric_index).reshape(self.nv, self.nv)
         bias = data.nle.copy()
         momentum = data.hg.vector.copy()  # (linear, angular about the CoM), world axes
         com = data.com[0].copy()
@@ -192,8 +194,8 @@ class RobotModel:
         return RobotState(
             q=q.copy(),
             v=v.copy(),
-            s=q[self.q_index],
-            s_dot=v[self.v_index],
+            s=q.take(self.q_index),
+            s_dot=v.take(self.v_index),
             mass_matrix=mass_matrix,
             bias=bias,
             mass=self.mass,
