@@ -289,6 +289,8 @@ class RectangularContact:
             ``bool`` for one wrench, boolean array of shape ``(N,)`` for a batch.
         """
         arr = _as_wrench(w)
+        if arr.ndim == 1:
+            return self.worst_margin(arr) >= -tol * max(1.0, abs(float(arr[2])))
         worst = self.margins(arr).worst()
         scale = np.maximum(1.0, np.abs(arr[..., 2]))
         inside = np.asarray(worst) >= -tol * scale
@@ -319,10 +321,12 @@ class RectangularContact:
             Dimensionless float, or array of shape ``(N,)``; NaN where ``f_z <= 0``.
         """
         arr = _as_wrench(w)
+        if arr.ndim == 1:
+            fx, fy, fz = arr[:3].tolist()
+            return math.hypot(fx, fy) / (self.mu * fz) if fz > 0.0 else math.nan
         fz = arr[..., 2]
         den = np.where(fz > 0.0, self.mu * fz, np.nan)
-        out = np.hypot(arr[..., 0], arr[..., 1]) / den
-        return float(out) if arr.ndim == 1 else out
+        return np.hypot(arr[..., 0], arr[..., 1]) / den
 
     # ------------------------------------------------------------------ constraint forms
     def _extra_rows(self) -> tuple[np.ndarray, np.ndarray]:

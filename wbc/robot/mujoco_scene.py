@@ -230,10 +230,15 @@ def sole_wrenches(scene: MujocoScene, data: mujoco.MjData) -> dict[str, np.ndarr
     for foot, acc in sums.items():
         sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, scene.sole_sites[foot])
         rotation_t = data.site_xmat[sid].reshape(3, 3).T
-        force = np.array(acc[:3])
+        fx, fy, fz = acc[:3]
+        ox, oy, oz = data.site_xpos[sid].tolist()
         # Moment about the sole origin: sum (pos - origin) x f + torques.
-        moment = np.array(acc[3:]) - np.cross(data.site_xpos[sid], force)
+        moment = (
+            acc[3] - (oy * fz - oz * fy),
+            acc[4] - (oz * fx - ox * fz),
+            acc[5] - (ox * fy - oy * fx),
+        )
         total = totals[foot]
-        total[:3] = rotation_t @ force
+        total[:3] = rotation_t @ acc[:3]
         total[3:] = rotation_t @ moment
     return totals

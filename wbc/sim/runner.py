@@ -293,17 +293,19 @@ def _log_row(t, phase, state, true_wrenches, measured, output, contacts, rmodel)
             row[f"{foot}_cmd_{c}"] = np.nan if commanded is None else commanded[i]
             row[f"{foot}_meas_{c}"] = measured[foot][i]
             row[f"{foot}_true_{c}"] = true_wrenches[foot][i]
-        wrench = measured[foot]
-        loaded = wrench[2] > 1.0
-        row[f"{foot}_cop_x"] = -wrench[4] / wrench[2] if loaded else np.nan
-        row[f"{foot}_cop_y"] = wrench[3] / wrench[2] if loaded else np.nan
-        row[f"{foot}_meas_in_K"] = (
-            bool(contacts[foot].contains(wrench)) if foot in phase.active else True
+        wrench, contact = measured[foot], contacts[foot]
+        fz = float(wrench[2])
+        loaded = fz > 1.0
+        cop_x = -float(wrench[4]) / fz if loaded else np.nan
+        cop_y = float(wrench[3]) / fz if loaded else np.nan
+        row[f"{foot}_cop_x"] = cop_x
+        row[f"{foot}_cop_y"] = cop_y
+        row[f"{foot}_meas_in_K"] = bool(contact.contains(wrench)) if foot in phase.active else True
+        row[f"{foot}_friction_use"] = float(contact.friction_use(wrench)) if loaded else np.nan
+        (x_min, x_max), (y_min, y_max) = contact.x, contact.y
+        row[f"{foot}_cop_margin"] = (  # distance to the nearest sole edge, m (< 0 outside)
+            min(cop_x - x_min, x_max - cop_x, cop_y - y_min, y_max - cop_y) if loaded else np.nan
         )
-        row[f"{foot}_friction_use"] = (
-            float(contacts[foot].friction_use(wrench)) if loaded else np.nan
-        )
-        row[f"{foot}_cop_margin"] = _cop_margin(contacts[foot], wrench) if loaded else np.nan
     momentum_ref, _, _ = phase.references.momentum(state.mass)
     for i, c in enumerate(("lx", "ly", "lz", "ax", "ay", "az")):
         row[f"H_{c}"] = state.momentum[i]
@@ -328,11 +330,3 @@ def _log_row(t, phase, state, true_wrenches, measured, output, contacts, rmodel)
         total_time=diag.total_time,
     )
     return row
-
-
-def _cop_margin(contact: RectangularContact, wrench: np.ndarray) -> float:
-    """Distance of the CoP to the nearest edge of the sole rectangle, m (negative outside)."""
-    cop_x, cop_y = contact.cop(wrench)
-    return float(
-        min(cop_x - contact.x[0], contact.x[1] - cop_x, cop_y - contact.y[0], contact.y[1] - cop_y)
-    )
