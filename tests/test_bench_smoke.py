@@ -49,3 +49,10 @@ def test_per_step_benchmark_writes_the_csv_schema(tmp_path: Path) -> None:
         for column in ("median_us", "p99_us", "max_us", "dynamics_median_us", "solve_median_us"):
             assert float(row[column]) > 0.0
         assert row["peer_median_us"] == "" and row["ratio_to_peer"] == ""  # no peer: empty
+
+
+def test_instruction_workload_runs_every_backend() -> None:
+    from wbc.bench.instructions import main
+
+    for backend in ("qp", "socp", "jerk"):
+        assert main(["--backend", backend, "--support", "one_foot", "--steps", "1"]) == 0
