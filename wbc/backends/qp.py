@@ -5,7 +5,7 @@ friction disc of each contact replaced by the ``n_facets``-gon *inscribed* in it
 (:meth:`wbc.contacts.RectangularContact.linearized`: conservative, every admissible wrench is
 in the exact K), plus the normal, CoP and torsion rows: ``n_facets + 7`` rows per foot (19 for
 the reference implementation's 12 facets). With ``(H, g)`` of
-:meth:`~wbc.backends.wrench_problem.WrenchProblem.quadratic` the QP handed to qpsolvers is::
+:meth:`~wbc.backends.wrench_problem.WrenchProblem.quadratic` the QP handed to the solver is::
 
     minimise 0.5 x^T H x + g^T x   subject to   (C Z) x <= d - C f_u     (6 variables, 1-2 feet)
 
@@ -17,9 +17,9 @@ quadprog it also accepts a semidefinite Hessian (``eps = nullspace_reg = 0`` at 
 configuration).
 
 DAQP is called directly (``daqp.solve``, with its constant arrays built once per contact set),
-not through qpsolvers, whose problem conversion cost ~40 us per call, eight times the solve
-(``make bench``). Same solver, same settings, same answer; ``direct=False`` routes it through
-qpsolvers like every other solver.
+not through qpsolvers, whose problem conversion and checks cost ~25 us more per step
+(``make bench``: ``qp/daqp`` vs ``qp/daqp-qpsolvers``). Same solver, same settings, same
+answer; ``direct=False`` routes it through qpsolvers like every other solver.
 """
 
 from __future__ import annotations
