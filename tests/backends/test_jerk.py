@@ -201,21 +201,27 @@ def test_lyapunov_decreases_and_errors_converge(scene, feet, seed, tangential) -
 
 
 # --------------------------------------------------------------------------- the law itself
-def law_terms(backend: JerkBackend, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray]:
-    """``(A Phi, r)`` of eq. 21 at the first step (``I = 0``, ``xi = phi^-1(f_m)``)."""
+def law_rhs(backend: JerkBackend, request: WrenchRequest, integral: np.ndarray) -> np.ndarray:
+    """``r`` of eq. 21 from the request and the momentum-error integral ``I``."""
     g = backend.gains
     h_d, h_dot_d, h_ddot_d = request.reference.momentum(request.state.mass)
     cs = request.contacts
     error = request.state.momentum - h_d
     error_rate = cs.momentum_map @ request.measured - request.gravity_wrench - h_dot_d
-    rhs = (
+    return (
         h_ddot_d
         - (g.kd + 1.0) * error_rate
         - (g.kd + 1.0 / g.ko + g.kp) * error
+        - g.kp * integral
         - cs.momentum_map_dot @ request.measured
     )
+
+
+def law_terms(backend: JerkBackend, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray]:
+    """``(A Phi, r)`` of eq. 21 at the first step (``I = 0``, ``xi = phi^-1(f_m)``)."""
     xi = phi_inv(request.measured, request.cones, margin=backend.margin)
-    return cs.momentum_map @ Phi(xi, request.cones), rhs
+    rhs = law_rhs(backend, request, np.zeros(6))
+    return request.contacts.momentum_map @ Phi(xi, request.cones), rhs
 
 
 def perturbed_request(
@@ -288,17 +294,8 @@ def paper_rate(backend: JerkBackend, request: WrenchRequest) -> np.ndarray:
     """Eq. 21 + Appendix II at the backend's last step (its ``xi`` and ``I``), recomputed with
     the SVD formula of the damped ``(A Phi)^+``, the paper's projector and pseudo-inverses."""
     g, last = backend.gains, backend.last
-    h_d, h_dot_d, h_ddot_d = request.reference.momentum(request.state.mass)
     cs = request.contacts
-    error = request.state.momentum - h_d
-    error_rate = cs.momentum_map @ request.measured - request.gravity_wrench - h_dot_d
-    rhs = (
-        h_ddot_d
-        - (g.kd + 1.0) * error_rate
-        - (g.kd + 1.0 / g.ko + g.kp) * error
-        - g.kp * last.integral
-        - cs.momentum_map_dot @ request.measured
-    )
+    rhs = law_rhs(backend, request, last.integral)
     grad = Phi(last.xi, request.cones)
     a_phi = cs.momentum_map @ grad
     u, s, vt = np.linalg.svd(a_phi)
