@@ -12,9 +12,10 @@ SOCP), and its reported failures (fallbacks) are counted.
 
 Run::
 
-    .venv/bin/python bench/bench_wrench_backends.py [--steps 500] [--states 100]
+    .venv/bin/python -m wbc.bench.wrench_backends [--steps 500] [--states 100] [--out reports/bench]
 
-Writes ``reports/bench/wrench_backends.csv`` and prints a table. The machine is noisy: compare
+Writes ``wrench_backends.csv`` and ``wrench_qp_solvers.csv`` into ``--out`` and prints the
+tables. The machine is noisy: compare
 ratios between rows of one run, not absolute times between runs.
 """
 
@@ -25,7 +26,6 @@ import wbc  # noqa: F401  (first: sets OPENBLAS_NUM_THREADS=1 before numpy is lo
 
 # isort: on
 import argparse
-import csv
 import time
 import warnings
 from dataclasses import dataclass
@@ -39,14 +39,13 @@ from wbc.backends import Backend, Controller, WrenchDecision, WrenchRequest
 from wbc.backends.qp import ACCURATE_SETTINGS, QPBackend
 from wbc.backends.socp import SOCPBackend
 from wbc.backends.wrench_problem import restrict
+from wbc.bench.files import write_csv
 from wbc.contacts import RectangularContact, stack_linearized
 from wbc.robot import Robot, RobotState, load_robot, standing_configuration
 from wbc.tasks import References
 
 QP_SOLVERS = ["daqp", "quadprog", "proxqp", "osqp", "clarabel", "highs", "scs"]
 BLOCK = 50
-REPORT = Path(__file__).resolve().parents[1] / "reports" / "bench" / "wrench_backends.csv"
-DUEL_REPORT = REPORT.with_name("wrench_qp_solvers.csv")
 
 
 class TimedBackend(Backend):
@@ -281,7 +280,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=500, help="timed steps per row")
     parser.add_argument("--states", type=int, default=100, help="states per motion period")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("reports/bench"), help="output folder")
     args = parser.parse_args()
+    report = args.out / "wrench_backends.csv"
+    duel_report = args.out / "wrench_qp_solvers.csv"
 
     robot = load_robot("iCubGazeboV2_5")
     states, references = scenario(robot, args.states, args.seed)
@@ -335,11 +337,7 @@ def main() -> None:
                 }
             )
 
-    REPORT.parent.mkdir(parents=True, exist_ok=True)
-    with REPORT.open("w", newline="") as stream:
-        writer = csv.DictWriter(stream, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(report, rows, list(rows[0]))
 
     header = (
         f"{'backend':7} {'solver':10} {'feet':>4} {'mu':>6} {'choose med':>10} {'p99':>8} "
@@ -368,10 +366,7 @@ def main() -> None:
     solvers = [s for s in QP_SOLVERS if s in qpsolvers.available_solvers]
     stress = recorded + [pushed(r, factor) for factor in (2.0, 4.0) for r in recorded]
     duel = head_to_head(stress, solvers)
-    with DUEL_REPORT.open("w", newline="") as stream:
-        writer = csv.DictWriter(stream, fieldnames=list(duel[0]))
-        writer.writeheader()
-        writer.writerows(duel)
+    write_csv(duel_report, duel, list(duel[0]))
     print(
         f"\nQP solvers head to head on {len(stress)} requests (the recorded ones, and the same "
         "with 2x and 4x the horizontal demand):"
@@ -389,7 +384,7 @@ def main() -> None:
             f"{row['failures']:>8} {row['mismatch_vs_quadprog']:>8} "
             f"{row['max_rel_dev_vs_quadprog']:>15} {row['silent_errors']:>6}"
         )
-    print(f"\nwrote {REPORT} and {DUEL_REPORT}")
+    print(f"\nwrote {report} and {duel_report}")
 
 
 if __name__ == "__main__":
