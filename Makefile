@@ -28,9 +28,11 @@ lint: $(STAMP)
 	$(BIN)/ruff check wbc tests
 
 SCENARIOS := $(sort $(wildcard scenarios/*.yaml))
+# Runs at once (make compare JOBS=2): the same results; per-step times then share the cores.
+JOBS ?= 1
 
 compare: $(STAMP)
-	$(BIN)/wbc compare $(SCENARIOS) --out reports/compare
+	$(BIN)/wbc compare $(SCENARIOS) --out reports/compare --jobs $(JOBS)
 
 PEER_VENV := .venv-placo
 

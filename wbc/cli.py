@@ -43,6 +43,14 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument(
         "--no-sensitivity", action="store_true", help="skip the per-backend CoP sensitivity"
     )
+    for command in (run, compare):
+        command.add_argument(
+            "--jobs",
+            type=_positive_int,
+            default=1,
+            help="runs executed at once in worker processes (default 1; per-step times are "
+            "then measured with other runs on the other cores)",
+        )
 
     report = sub.add_parser("report", help="(re)write DIR/index.html from a comparison directory")
     report.add_argument("directory", type=Path)
@@ -52,6 +60,17 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("backends", help="list backends and installed QP solvers")
     return parser
+
+
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.backend,
                 progress=not args.no_progress,
                 sensitivity=args.command == "compare" and not args.no_sensitivity,
+                jobs=args.jobs,
             )
             print(f"report: {out / 'index.html'}")
         elif args.command == "report":

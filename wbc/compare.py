@@ -13,20 +13,27 @@ A comparison directory holds::
 
 The directory is written to a temporary sibling and moved into place at the end, so a
 failed or interrupted comparison never leaves a half-written report behind.
+
+Runs are independent and deterministic: with ``jobs > 1`` they run in that many worker
+processes and give the same logs (timing columns aside: the per-step times are then measured
+with other runs on the other cores, and ``runs.csv`` says how many ran at once).
 """
 
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import shutil
+import sys
 import tempfile
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import pandas as pd
 
 from wbc.metrics import metrics_by_phase, run_metrics
-from wbc.scenario import Scenario, load_scenario
+from wbc.scenario import BackendRun, Scenario, load_scenario
 from wbc.sim.runner import RunResult, run_backend
 
 logger = logging.getLogger("wbc.compare")
@@ -46,6 +53,7 @@ def run_comparison(
     backends: Sequence[str] | None = None,
     progress: bool = True,
     sensitivity: bool = True,
+    jobs: int = 1,
 ) -> Path:
     """Validate every scenario, run every (selected) backend on each, write ``out_dir``.
 
@@ -56,13 +64,18 @@ def run_comparison(
         progress: Print progress on stderr.
         sensitivity: Also compute the iCub CoP sensitivity of every backend's force
             distribution along a lateral lean (:mod:`wbc.sensitivity.icub`, about 20 s).
+        jobs: Runs executed at once, in worker processes (1: one after the other, in this
+            process).
 
     Returns:
         ``out_dir`` as a Path.
 
     Raises:
         ScenarioError: A scenario is invalid (nothing is run, nothing is written).
+        ValueError: ``jobs`` is not a positive integer, or two scenarios share a name.
     """
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
     scenarios: list[Scenario] = [load_scenario(p) for p in scenario_paths]
     if backends:
         scenarios = [s.with_backends(list(backends)) for s in scenarios]
@@ -78,9 +91,9 @@ def run_comparison(
         metric_rows, phase_tables, run_rows = [], [], []
         for scenario in scenarios:
             shutil.copy(scenario.source, staging / "scenarios" / f"{scenario.name}.yaml")
-            for run in scenario.backends:
-                result = run_backend(scenario, run, progress=progress)
-                _record(staging, scenario, result, metric_rows, phase_tables, run_rows)
+        tasks = [(scenario, run) for scenario in scenarios for run in scenario.backends]
+        for (scenario, _), result in zip(tasks, _run_all(tasks, jobs, progress), strict=True):
+            _record(staging, scenario, result, metric_rows, phase_tables, run_rows, jobs)
         pd.DataFrame(metric_rows).to_csv(staging / "metrics.csv", index=False)
         pd.concat(phase_tables, ignore_index=True).to_csv(
             staging / "metrics_by_phase.csv", index=False
@@ -104,7 +117,33 @@ def run_comparison(
     return out_dir
 
 
-def _record(staging, scenario, result: RunResult, metric_rows, phase_tables, run_rows) -> None:
+def _run_all(
+    tasks: Sequence[tuple[Scenario, BackendRun]], jobs: int, progress: bool
+) -> list[RunResult]:
+    """Every run's result, in the order of ``tasks``."""
+    if jobs == 1 or len(tasks) == 1:
+        return [run_backend(scenario, run, progress=progress) for scenario, run in tasks]
+    # spawn, not fork: each worker starts clean (no copied solver or MuJoCo state).
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=context) as pool:
+        futures = {
+            pool.submit(run_backend, scenario, run): k for k, (scenario, run) in enumerate(tasks)
+        }
+        results: list[RunResult | None] = [None] * len(tasks)
+        for future in as_completed(futures):
+            result = results[futures[future]] = future.result()
+            if progress:  # one line per finished run (workers would interleave their meters)
+                print(
+                    f"  {result.scenario}/{result.label}: {result.outcome} "
+                    f"({result.simulated_time:.2f} s simulated in {result.wall_time:.1f} s)",
+                    file=sys.stderr,
+                )
+    return [r for r in results if r is not None]
+
+
+def _record(
+    staging, scenario, result: RunResult, metric_rows, phase_tables, run_rows, jobs: int
+) -> None:
     from wbc.robot.config import load_robot_config
 
     feet = tuple(load_robot_config(scenario.robot).feet)
@@ -134,6 +173,7 @@ def _record(staging, scenario, result: RunResult, metric_rows, phase_tables, run
             if result.wall_time
             else 0.0,
             "control_rate_hz": scenario.control_rate,
+            "parallel_runs": jobs,
         }
     )
     logger.info(

@@ -111,3 +111,28 @@ def test_report_shows_the_backend_sensitivity(comparison: Path, tmp_path: Path) 
     html = write_compare_report(copy).read_text()
     assert "CoP sensitivity per backend" in html
     assert html.count("<img") == 6
+
+
+def test_parallel_runs_give_the_same_results(comparison: Path, tmp_path: Path) -> None:
+    """``--jobs 2``: the same logs (timing columns aside), in the same order."""
+    out = tmp_path / "parallel"
+    scenario = tiny_switching(tmp_path)
+    arguments = ["compare", str(scenario), "--out", str(out), "--no-progress", "--jobs", "2"]
+    assert main([*arguments, "--no-sensitivity"]) == 0
+    timing = {"build_time", "solve_time", "torque_time", "total_time"}
+    for log in sorted((comparison / "logs").glob("*.csv")):
+        serial, parallel = pd.read_csv(log), pd.read_csv(out / "logs" / log.name)
+        columns = [c for c in serial.columns if c not in timing]
+        pd.testing.assert_frame_equal(serial[columns], parallel[columns])
+    runs = pd.read_csv(out / "runs.csv")
+    assert list(runs["backend"]) == list(pd.read_csv(comparison / "runs.csv")["backend"])
+    assert set(runs["parallel_runs"]) == {2}
+
+
+def test_jobs_must_be_positive(tmp_path: Path, capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(
+            ["compare", str(tiny_switching(tmp_path)), "--out", str(tmp_path / "o"), "--jobs", "0"]
+        )
+    assert "must be >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
