@@ -169,7 +169,7 @@ def test_margin_matches_reference_clamp():
     ids=["one_contact", "three_contacts"],
 )
 def test_phi_and_Phi_is_phi_and_Phi(tangential, contacts):
-    """The fused evaluation gives phi's and Phi's numbers, for one xi and for a batch."""
+    """The fused evaluation gives phi's and Phi's numbers; one xi and a batch agree."""
     rng = np.random.default_rng(18)
     nc = len(contacts)
     xi = rand_xi(rng, 50, 4.0, nc=nc)
@@ -180,6 +180,13 @@ def test_phi_and_Phi_is_phi_and_Phi(tangential, contacts):
         f, gradient = phi_and_Phi(x, contacts, tangential)
         np.testing.assert_array_equal(f, phi(x, contacts, tangential))
         np.testing.assert_array_equal(gradient, Phi(x, contacts, tangential))
+    # One xi takes the float-arithmetic path, a batch the numpy one: same formulas, same
+    # numbers to round-off, also at r = 0 and on both sides of the radial series' switch.
+    f_batch, gradient_batch = phi_and_Phi(xi, contacts, tangential)
+    for k, x in enumerate(xi):
+        f, gradient = phi_and_Phi(x, contacts, tangential)
+        np.testing.assert_allclose(f, f_batch[k], rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(gradient, gradient_batch[k], rtol=1e-13, atol=1e-12)
 
 
 # --------------------------------------------------------------------------- gradient
@@ -292,8 +299,18 @@ def test_multi_contact_is_block_diagonal(tangential):
     assert phi(batch, contacts, tangential).shape == (7, 18)
     assert Phi(batch, contacts, tangential).shape == (7, 18, 18)
     assert phi_inv(phi(batch, contacts, tangential), contacts, tangential).shape == (7, 18)
-    np.testing.assert_array_equal(
-        Phi(batch, contacts, tangential)[3], Phi(batch[3], contacts, tangential)
+    # One xi is evaluated in float arithmetic, a batch with numpy: the same to round-off.
+    np.testing.assert_allclose(
+        Phi(batch, contacts, tangential)[3],
+        Phi(batch[3], contacts, tangential),
+        rtol=1e-14,
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(
+        phi(batch, contacts, tangential)[3],
+        phi(batch[3], contacts, tangential),
+        rtol=1e-14,
+        atol=1e-12,
     )
     with pytest.raises(ValueError, match="18"):
         phi(np.zeros(12), contacts, tangential)

@@ -34,7 +34,10 @@ finite for every finite input.
 
 Several contacts: pass a sequence of contacts; ``xi`` and ``f`` are then stacked per contact,
 shape ``(6 nc,)``, and ``Phi`` is block diagonal ``(6 nc, 6 nc)``. All functions also accept
-leading batch axes: ``xi`` of shape ``(..., 6 nc)``.
+leading batch axes: ``xi`` of shape ``(..., 6 nc)``. The formulas are written once
+(:func:`_contact_terms`); a single ``xi`` runs them contact by contact on Python floats (a
+control step evaluates 6-12 numbers, where numpy's per-call cost would dominate), a batch on
+numpy arrays. The two agree to round-off (tested).
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
@@ -89,19 +92,36 @@ _HUGE = 1e100
 
 
 class _Params(NamedTuple):
-    """Per-contact constants, each of shape ``(nc,)``."""
+    """Per-contact constants: each of shape ``(nc,)`` here, and floats in :attr:`per_contact`.
 
-    mu: np.ndarray
-    mu_z: np.ndarray
-    fz_min: np.ndarray
-    dx: np.ndarray
-    dx0: np.ndarray
-    dy: np.ndarray
-    dy0: np.ndarray
-    xmin: np.ndarray
-    xmax: np.ndarray
-    ymin: np.ndarray
-    ymax: np.ndarray
+    Attributes:
+        per_contact: The same constants contact by contact, as floats (``_Params`` whose
+            ``per_contact`` is empty).
+        gradient_index: Flat indices, in the ``(6 nc, 6 nc)`` gradient, of the entries of
+            :data:`_GRADIENT_PATTERN`, contact after contact.
+    """
+
+    mu: Any
+    mu_z: Any
+    fz_min: Any
+    dx: Any
+    dx0: Any
+    dy: Any
+    dy0: Any
+    xmin: Any
+    xmax: Any
+    ymin: Any
+    ymax: Any
+    per_contact: tuple[_Params, ...] = ()
+    gradient_index: np.ndarray | None = None
+
+
+#: ``(row, column)`` of the entries of a contact's 6x6 gradient block that can be non-zero,
+#: in the order :func:`_contact_terms` returns them.
+_GRADIENT_PATTERN: tuple[tuple[int, int], ...] = (
+    (0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2), (2, 2),
+    (3, 2), (3, 3), (4, 2), (4, 4), (5, 2), (5, 5),
+)  # fmt: skip
 
 
 @functools.lru_cache(maxsize=128)
@@ -114,25 +134,64 @@ def _params(contacts: tuple[RectangularContact, ...]) -> _Params:
                 f"contact {k}: RectangularContact.mu_z must be > 0 for the parametrisation "
                 f"(phi would not be one-to-one), got {c.mu_z}"
             )
-    cols = [
-        [c.mu for c in contacts],
-        [c.mu_z for c in contacts],
-        [c.fz_min for c in contacts],
-        [c.delta_x for c in contacts],
-        [c.delta_x0 for c in contacts],
-        [c.delta_y for c in contacts],
-        [c.delta_y0 for c in contacts],
-        [c.x[0] for c in contacts],
-        [c.x[1] for c in contacts],
-        [c.y[0] for c in contacts],
-        [c.y[1] for c in contacts],
-    ]
+    per_contact = tuple(
+        _Params(
+            float(c.mu),
+            float(c.mu_z),
+            float(c.fz_min),
+            float(c.delta_x),
+            float(c.delta_x0),
+            float(c.delta_y),
+            float(c.delta_y0),
+            float(c.x[0]),
+            float(c.x[1]),
+            float(c.y[0]),
+            float(c.y[1]),
+        )
+        for c in contacts
+    )
     arrays = []
-    for col in cols:
-        a = np.array(col, dtype=float)
+    for values in zip(*(q[:11] for q in per_contact), strict=True):
+        a = np.array(values, dtype=float)
         a.setflags(write=False)
         arrays.append(a)
-    return _Params(*arrays)
+    n = 6 * len(contacts)
+    index = np.array(
+        [(6 * k + i) * n + 6 * k + j for k in range(len(contacts)) for i, j in _GRADIENT_PATTERN]
+    )
+    index.setflags(write=False)
+    return _Params(*arrays, per_contact=per_contact, gradient_index=index)
+
+
+class _ArrayMath:
+    """The functions :func:`_contact_terms` uses, on numpy arrays (any shape, broadcast)."""
+
+    tanh = staticmethod(np.tanh)
+    exp = staticmethod(np.exp)
+    sqrt = staticmethod(np.sqrt)
+    hypot = staticmethod(np.hypot)
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+    where = staticmethod(np.where)
+    any = staticmethod(np.any)
+    all = staticmethod(np.all)
+
+
+class _FloatMath:
+    """The same functions on Python floats: one contact of one ``xi`` costs no numpy call."""
+
+    tanh = staticmethod(math.tanh)
+    exp = staticmethod(math.exp)
+    sqrt = staticmethod(math.sqrt)
+    hypot = staticmethod(math.hypot)
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+    any = staticmethod(bool)
+    all = staticmethod(bool)
+
+    @staticmethod
+    def where(condition: bool, if_true: float, if_false: float) -> float:
+        return if_true if condition else if_false
 
 
 def _setup(
@@ -163,32 +222,30 @@ def _clamp(x: np.ndarray, lim: float) -> np.ndarray:
     return np.minimum(np.maximum(x, -lim), lim)
 
 
-def _sech2(x: np.ndarray) -> np.ndarray:
+def _sech2(x: Any, m: Any = _ArrayMath) -> Any:
     """``sech^2(x) = 1 - tanh^2(x)`` without cancellation or overflow for large ``|x|``."""
-    e = np.exp(-2.0 * np.abs(x))
+    e = m.exp(-2.0 * abs(x))
     return 4.0 * e / (1.0 + e) ** 2
 
 
-def _radial_g(r: np.ndarray) -> np.ndarray:
+def _radial_g(r: Any, m: Any = _ArrayMath) -> Any:
     """``tanh(r) / r`` (-> 1 at 0). No cancellation: only ``r = 0`` itself needs a guard."""
-    rs = np.maximum(r, _TINY)
-    return np.tanh(rs) / rs
+    rs = m.maximum(r, _TINY)
+    return m.tanh(rs) / rs
 
 
-def _radial_h(r: np.ndarray) -> np.ndarray:
+def _radial_h(r: Any, m: Any = _ArrayMath) -> Any:
     """``g'(r) / r = (r sech^2 r - tanh r) / r^3`` with ``g = tanh(r)/r``; series near 0."""
     r2 = r * r
     series = -2.0 / 3.0 + r2 * (
         8.0 / 15.0 + r2 * (-34.0 / 105.0 + r2 * (496.0 / 2835.0 - r2 * 2764.0 / 31185.0))
     )
-    rs = np.maximum(r, _SMALL_R)
-    direct = (rs * _sech2(rs) - np.tanh(rs)) / (rs * rs * rs)
-    return np.where(r < _SMALL_R, series, direct)
+    rs = m.maximum(r, _SMALL_R)
+    direct = (rs * _sech2(rs, m) - m.tanh(rs)) / (rs * rs * rs)
+    return m.where(r < _SMALL_R, series, direct)
 
 
-def _radial_block(
-    x1: np.ndarray, x2: np.ndarray, r: np.ndarray, g: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _radial_block(x1: Any, x2: Any, r: Any, g: Any, m: Any = _ArrayMath) -> tuple[Any, Any, Any]:
     """Entries ``(J11, J12, J22)`` of ``d T / d (xi_1, xi_2)`` for the radial map.
 
     ``J = g (I - n n^T) + sech^2(r) n n^T`` with ``n = u / r`` (eigenvalues ``g = tanh(r)/r``
@@ -196,91 +253,134 @@ def _radial_block(
     when ``sech^2 r << g``) and as ``g I + h u u^T`` with the series of ``h`` below.
     """
     small = r < _SMALL_R
-    if not np.any(small):
-        s = _sech2(r)
+    if not m.any(small):
+        s = _sech2(r, m)
         n1, n2 = x1 / r, x2 / r
         return g * n2 * n2 + s * n1 * n1, (s - g) * n1 * n2, g * n1 * n1 + s * n2 * n2
-    h = _radial_h(r)
+    h = _radial_h(r, m)
     near = g + h * x1 * x1, h * x1 * x2, g + h * x2 * x2
-    if np.all(small):
+    if m.all(small):
         return near
-    rs = np.maximum(r, _SMALL_R)
+    rs = np.maximum(r, _SMALL_R)  # arrays with small and large r: only _ArrayMath gets here
     s = _sech2(rs)
     n1, n2 = x1 / rs, x2 / rs
     far = g * n2 * n2 + s * n1 * n1, (s - g) * n1 * n2, g * n1 * n1 + s * n2 * n2
     return tuple(np.where(small, a, b) for a, b in zip(near, far, strict=True))  # type: ignore
 
 
+def _contact_terms(
+    x: Sequence[Any], c: _Params, tangential: str, gradient: bool, m: Any
+) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """``phi`` and the non-zeros of ``Phi`` for one contact (floats, ``m = _FloatMath``) or
+    for arrays of contacts (``m = _ArrayMath``, ``x[i]`` of shape ``(..., nc)``).
+
+    Args:
+        x: ``(xi_1, ..., xi_6)``.
+        c: The contacts' constants (floats or arrays of shape ``(nc,)``).
+        tangential: Tangential map, one of :data:`TANGENTIAL_MAPS`.
+        gradient: Also compute the gradient.
+        m: :class:`_FloatMath` or :class:`_ArrayMath`.
+
+    Returns:
+        ``(f, b)``: the six wrench components and the 13 entries of :data:`_GRADIENT_PATTERN`
+        (empty unless ``gradient``).
+    """
+    x1, x2, x3, x4, x5, x6 = x
+    e3 = m.exp(x3)
+    F = e3 + c.fz_min
+    muF = c.mu * F
+    t4, t5, t6 = m.tanh(x4), m.tanh(x5), m.tanh(x6)
+    # CoP clipped so that float round-off of delta*t + delta0 never leaves [min, max].
+    cop_y = m.minimum(m.maximum(c.dy * t4 + c.dy0, c.ymin), c.ymax)
+    cop_x = m.minimum(m.maximum(c.dx * t5 + c.dx0, c.xmin), c.xmax)
+    if tangential == "paper":
+        a, b = m.tanh(x1), m.tanh(x2)
+        P = 1.0 + a * a  # 1 + tanh^2(xi_1)
+        Q = 1.0 + b * b  # 1 + tanh^2(xi_2)
+        rP, rQ = 1.0 / m.sqrt(P), 1.0 / m.sqrt(Q)
+        fx, fy = muF * a * rQ, muF * b * rP
+    else:
+        r = m.hypot(x1, x2)
+        g = _radial_g(r, m)
+        fx, fy = muF * g * x1, muF * g * x2
+    f = (fx, fy, F, cop_y * F, -cop_x * F, c.mu_z * t6 * F)
+    if not gradient:
+        return f, ()
+    s1, s2 = _sech2(x1, m), _sech2(x2, m)
+    if tangential == "paper":
+        # F_ij = d phi_i / d xi_j. NB: the Appendix prints F_12 and F_21 with their
+        # expressions swapped; the product F_12 F_21 (hence the determinant) is unaffected.
+        tangential_rows = (
+            muF * s1 * rQ,
+            -muF * a * b * s2 * rQ / Q,
+            c.mu * e3 * a * rQ,
+            -muF * a * b * s1 * rP / P,
+            muF * s2 * rP,
+            c.mu * e3 * b * rP,
+        )
+    else:
+        j11, j12, j22 = _radial_block(x1, x2, r, g, m)
+        tangential_rows = (
+            muF * j11,
+            muF * j12,
+            c.mu * e3 * g * x1,
+            muF * j12,
+            muF * j22,
+            c.mu * e3 * g * x2,
+        )
+    return f, (
+        *tangential_rows,
+        e3,
+        cop_y * e3,
+        c.dy * _sech2(x4, m) * F,
+        -cop_x * e3,
+        -c.dx * _sech2(x5, m) * F,
+        c.mu_z * t6 * e3,
+        c.mu_z * _sech2(x6, m) * F,
+    )
+
+
 def _evaluate(
     x: np.ndarray, p: _Params, tangential: str, gradient: bool
 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """``phi`` and, when ``gradient``, its 6x6 gradient blocks, from one set of tanh/exp.
+    """``phi`` and, when ``gradient``, its gradient, from one evaluation of tanh and exp.
 
     Args:
         x: Free parameters, shape ``(..., nc, 6)``.
         p: The contacts' constants.
         tangential: Tangential map, one of :data:`TANGENTIAL_MAPS`.
-        gradient: Also compute the blocks.
+        gradient: Also compute the gradient.
 
     Returns:
-        ``(f, B)``: wrenches, shape ``(..., nc, 6)``, and the blocks ``B[..., k, i, j] =
-        d f_i / d xi_j`` of contact ``k``, shape ``(..., nc, 6, 6)`` (None unless
-        ``gradient``).
+        ``(f, Phi)``: wrenches, shape ``(..., 6 nc)``, and the block-diagonal gradient,
+        shape ``(..., 6 nc, 6 nc)`` (None unless ``gradient``). A single ``xi`` (``x`` of
+        shape ``(nc, 6)``) is evaluated contact by contact in float arithmetic, where numpy's
+        per-call cost would dominate; a batch with numpy. Both run :func:`_contact_terms`.
     """
-    t = np.tanh(x)
-    e3 = np.exp(x[..., 2])
-    F = e3 + p.fz_min
-    muF = p.mu * F
-    # CoP clipped so that float round-off of delta*t + delta0 never leaves [min, max].
-    cop_y = np.minimum(np.maximum(p.dy * t[..., 3] + p.dy0, p.ymin), p.ymax)
-    cop_x = np.minimum(np.maximum(p.dx * t[..., 4] + p.dx0, p.xmin), p.xmax)
-    f = np.empty_like(x)
-    B = np.zeros((*x.shape, 6)) if gradient else None
-    if tangential == "paper":
-        a, b = t[..., 0], t[..., 1]
-        P = 1.0 + a * a  # 1 + tanh^2(xi_1)
-        Q = 1.0 + b * b  # 1 + tanh^2(xi_2)
-        rP, rQ = 1.0 / np.sqrt(P), 1.0 / np.sqrt(Q)
-        f[..., 0] = muF * a * rQ
-        f[..., 1] = muF * b * rP
-    else:
-        x1, x2 = x[..., 0], x[..., 1]
-        r = np.hypot(x1, x2)
-        g = _radial_g(r)
-        f[..., 0] = muF * g * x1
-        f[..., 1] = muF * g * x2
-    f[..., 2] = F
-    f[..., 3] = cop_y * F
-    f[..., 4] = -cop_x * F
-    f[..., 5] = p.mu_z * t[..., 5] * F
-    if B is None:
-        return f, None
-    s = _sech2(x)
-    if tangential == "paper":
-        # F_ij = d phi_i / d xi_j. NB: the Appendix prints F_12 and F_21 with their
-        # expressions swapped; the product F_12 F_21 (hence the determinant) is unaffected.
-        B[..., 0, 0] = muF * s[..., 0] * rQ
-        B[..., 0, 1] = -muF * a * b * s[..., 1] * rQ / Q
-        B[..., 0, 2] = p.mu * e3 * a * rQ
-        B[..., 1, 0] = -muF * a * b * s[..., 0] * rP / P
-        B[..., 1, 1] = muF * s[..., 1] * rP
-        B[..., 1, 2] = p.mu * e3 * b * rP
-    else:
-        j11, j12, j22 = _radial_block(x1, x2, r, g)
-        B[..., 0, 0] = muF * j11
-        B[..., 0, 1] = muF * j12
-        B[..., 1, 0] = B[..., 0, 1]
-        B[..., 1, 1] = muF * j22
-        B[..., 0, 2] = p.mu * e3 * g * x1
-        B[..., 1, 2] = p.mu * e3 * g * x2
-    B[..., 2, 2] = e3
-    B[..., 3, 2] = cop_y * e3
-    B[..., 3, 3] = p.dy * s[..., 3] * F
-    B[..., 4, 2] = -cop_x * e3
-    B[..., 4, 4] = -p.dx * s[..., 4] * F
-    B[..., 5, 2] = p.mu_z * t[..., 5] * e3
-    B[..., 5, 5] = p.mu_z * s[..., 5] * F
-    return f, B
+    nc = x.shape[-2]
+    if x.ndim == 2:
+        values = x.ravel().tolist()
+        f: list[float] = []
+        entries: list[float] = []
+        for k, constants in enumerate(p.per_contact):
+            block = values[6 * k : 6 * k + 6]
+            fk, bk = _contact_terms(block, constants, tangential, gradient, _FloatMath)
+            f += fk
+            entries += bk
+        if not gradient:
+            return np.array(f), None
+        out = np.zeros((6 * nc, 6 * nc))
+        out.put(p.gradient_index, entries)
+        return np.array(f), out
+    columns = [x[..., i] for i in range(6)]
+    fk, bk = _contact_terms(columns, p, tangential, gradient, _ArrayMath)
+    f_batch = np.stack(fk, axis=-1).reshape((*x.shape[:-2], 6 * nc))
+    if not gradient:
+        return f_batch, None
+    B = np.zeros((*x.shape, 6))
+    for (i, j), value in zip(_GRADIENT_PATTERN, bk, strict=True):
+        B[..., i, j] = value
+    return f_batch, _block_diagonal(B)
 
 
 def _block_diagonal(B: np.ndarray) -> np.ndarray:
@@ -316,7 +416,7 @@ def phi(
         InvalidContactError: If a contact has ``mu_z == 0`` (phi would not be one-to-one).
     """
     x, p, _ = _setup(xi, contact, tangential, "xi")
-    return _evaluate(x, p, tangential, False)[0].reshape(np.shape(xi))
+    return _evaluate(x, p, tangential, False)[0]
 
 
 def Phi(
@@ -338,8 +438,7 @@ def Phi(
         Gradient, shape ``(..., 6 nc, 6 nc)``, N (rows 1-3) and N m (rows 4-6) per unit of xi.
     """
     x, p, _ = _setup(xi, contact, tangential, "xi")
-    _, B = _evaluate(x, p, tangential, True)
-    return _block_diagonal(B)
+    return cast(np.ndarray, _evaluate(x, p, tangential, True)[1])
 
 
 def phi_and_Phi(
@@ -352,8 +451,8 @@ def phi_and_Phi(
     Same arguments, shapes and errors as :func:`phi` and :func:`Phi`; the same numbers.
     """
     x, p, _ = _setup(xi, contact, tangential, "xi")
-    f, B = _evaluate(x, p, tangential, True)
-    return f.reshape(np.shape(xi)), _block_diagonal(B)
+    f, gradient = _evaluate(x, p, tangential, True)
+    return f, cast(np.ndarray, gradient)
 
 
 def det_Phi_closed_form(
