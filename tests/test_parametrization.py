@@ -189,6 +189,25 @@ def test_phi_and_Phi_is_phi_and_Phi(tangential, contacts):
         np.testing.assert_allclose(gradient, gradient_batch[k], rtol=1e-13, atol=1e-12)
 
 
+@MAPS
+def test_phi_inv_of_one_f_is_the_batched_one(tangential):
+    """One f is inverted in float arithmetic, a batch with numpy: the same to round-off, inside
+    the image of phi and where it saturates (outside R or the disc, f_z <= 0, f = 0)."""
+    rng = np.random.default_rng(19)
+    contacts = (FOOT, ICUB)
+    xi = rand_xi(rng, 40, 3.0, nc=2)
+    f = phi(xi, contacts, tangential)
+    f[10:20] *= rng.choice([1.0, 1.5, -1.0], f[10:20].shape)
+    f[20:25, 0] = 1e4  # far outside the friction cone
+    f[25:30, 8] = -5.0  # the second contact's f_z below fz_min
+    f[30] = 0.0
+    batch = phi_inv(f, contacts, tangential)
+    for k, w in enumerate(f):
+        np.testing.assert_allclose(
+            phi_inv(w, contacts, tangential), batch[k], rtol=1e-12, atol=1e-12
+        )
+
+
 # --------------------------------------------------------------------------- gradient
 @MAPS
 @pytest.mark.parametrize("contact", [FOOT, ICUB])

@@ -35,9 +35,9 @@ finite for every finite input.
 Several contacts: pass a sequence of contacts; ``xi`` and ``f`` are then stacked per contact,
 shape ``(6 nc,)``, and ``Phi`` is block diagonal ``(6 nc, 6 nc)``. All functions also accept
 leading batch axes: ``xi`` of shape ``(..., 6 nc)``. The formulas are written once
-(:func:`_contact_terms`); a single ``xi`` runs them contact by contact on Python floats (a
-control step evaluates 6-12 numbers, where numpy's per-call cost would dominate), a batch on
-numpy arrays. The two agree to round-off (tested).
+(:func:`_contact_terms`, :func:`_inverse_terms`); a single ``xi`` or ``f`` runs them contact
+by contact on Python floats (a control step evaluates 6-12 numbers, where numpy's per-call
+cost would dominate), a batch on numpy arrays. The two agree to round-off (tested).
 """
 
 from __future__ import annotations
@@ -167,7 +167,9 @@ class _ArrayMath:
     """The functions :func:`_contact_terms` uses, on numpy arrays (any shape, broadcast)."""
 
     tanh = staticmethod(np.tanh)
+    atanh = staticmethod(np.arctanh)
     exp = staticmethod(np.exp)
+    log = staticmethod(np.log)
     sqrt = staticmethod(np.sqrt)
     hypot = staticmethod(np.hypot)
     minimum = staticmethod(np.minimum)
@@ -181,7 +183,9 @@ class _FloatMath:
     """The same functions on Python floats: one contact of one ``xi`` costs no numpy call."""
 
     tanh = staticmethod(math.tanh)
+    atanh = staticmethod(math.atanh)
     exp = staticmethod(math.exp)
+    log = staticmethod(math.log)
     sqrt = staticmethod(math.sqrt)
     hypot = staticmethod(math.hypot)
     minimum = staticmethod(min)
@@ -217,9 +221,9 @@ def _setup(
     return arr.reshape((*arr.shape[:-1], nc, 6)), p, nc
 
 
-def _clamp(x: np.ndarray, lim: float) -> np.ndarray:
+def _clamp(x: Any, lim: float, m: Any = _ArrayMath) -> Any:
     """``x`` clamped to ``[-lim, lim]`` (cheaper than ``np.clip`` on tiny arrays)."""
-    return np.minimum(np.maximum(x, -lim), lim)
+    return m.minimum(m.maximum(x, -lim), lim)
 
 
 def _sech2(x: Any, m: Any = _ArrayMath) -> Any:
@@ -542,46 +546,64 @@ def phi_inv(
         raise ValueError(f"margin must be in (0, 1), got {margin}")
     if not (fz_floor > 0.0 and math.isfinite(fz_floor)):
         raise ValueError(f"fz_floor must be a finite positive force in N, got {fz_floor}")
-    w, p, _ = _setup(f, contact, tangential, "f")
+    w, p, nc = _setup(f, contact, tangential, "f")
     if not np.all(np.isfinite(w)):
         raise ValueError("f must be finite (got inf or NaN)")
     lim = 1.0 - margin
-    F = np.maximum(w[..., 2], p.fz_min + fz_floor)
-    xi = np.empty_like(w)
-    xi[..., 2] = np.log(F - p.fz_min)
-    muF = p.mu * F
+    if w.ndim == 2:  # one f: contact by contact in float arithmetic (see _evaluate)
+        values = w.ravel().tolist()
+        xi: list[float] = []
+        for k, constants in enumerate(p.per_contact):
+            block = values[6 * k : 6 * k + 6]
+            xi += _inverse_terms(block, constants, tangential, lim, fz_floor, _FloatMath)
+        return np.array(xi)
+    columns = [w[..., i] for i in range(6)]
+    terms = _inverse_terms(columns, p, tangential, lim, fz_floor, _ArrayMath)
+    return np.stack(terms, axis=-1).reshape((*w.shape[:-2], 6 * nc))
+
+
+def _inverse_terms(
+    w: Sequence[Any], c: _Params, tangential: str, lim: float, fz_floor: float, m: Any
+) -> tuple[Any, ...]:
+    """The six components of ``phi^-1`` (see :func:`phi_inv`) for one contact (floats) or
+    arrays of contacts, as :func:`_contact_terms` does for ``phi``."""
+    w1, w2, w3, w4, w5, w6 = w
+    F = m.maximum(w3, c.fz_min + fz_floor)
+    muF = c.mu * F
     # Tangential force in units of mu F; clamped so that absurd inputs cannot give inf / NaN.
-    u = _clamp(w[..., 0] / muF, _HUGE)
-    v = _clamp(w[..., 1] / muF, _HUGE)
-    rho = np.hypot(u, v)
+    u = _clamp(w1 / muF, _HUGE, m)
+    v = _clamp(w2 / muF, _HUGE, m)
     if tangential == "paper":
         u2, v2 = u * u, v * v
         uv2 = u2 * v2
-        if np.max(np.maximum(u2, v2) + 2.0 * uv2) > 1.0:  # some (u, v) outside R: saturate
-            sc = 1.0 / np.maximum(rho, 1.0)  # outside the disc: onto the unit circle first
+        if m.any(m.maximum(u2, v2) + 2.0 * uv2 > 1.0):  # (u, v) outside R: saturate
+            # A no-op for the (u, v) of a batch that are inside R.
+            sc = 1.0 / m.maximum(m.hypot(u, v), 1.0)  # outside the disc: onto the circle first
             u2, v2 = u2 * sc * sc, v2 * sc * sc
             # Largest k^2 <= 1 with (k u, k v) in the closure of R: positive roots of
             # 2 u^2 v^2 K^2 + u^2 K - 1 = 0 (and u <-> v), written without cancellation.
             uv8 = 8.0 * u2 * v2
-            k1 = 2.0 / np.maximum(u2 + np.sqrt(u2 * u2 + uv8), _TINY)
-            k2 = 2.0 / np.maximum(v2 + np.sqrt(v2 * v2 + uv8), _TINY)
-            k = sc * np.sqrt(np.minimum(1.0, np.minimum(k1, k2)))
+            k1 = 2.0 / m.maximum(u2 + m.sqrt(u2 * u2 + uv8), _TINY)
+            k2 = 2.0 / m.maximum(v2 + m.sqrt(v2 * v2 + uv8), _TINY)
+            k = sc * m.sqrt(m.minimum(1.0, m.minimum(k1, k2)))
             u, v = u * k, v * k
             u2, v2 = u * u, v * v
             uv2 = u2 * v2
         den = 1.0 - uv2  # >= 3/4 on R
-        ta = _clamp(u * np.sqrt((1.0 + v2) / den), lim)
-        tb = _clamp(v * np.sqrt((1.0 + u2) / den), lim)
-        xi[..., 0] = np.arctanh(ta)
-        xi[..., 1] = np.arctanh(tb)
+        xi1 = m.atanh(_clamp(u * m.sqrt((1.0 + v2) / den), lim, m))
+        xi2 = m.atanh(_clamp(v * m.sqrt((1.0 + u2) / den), lim, m))
     else:
-        q = np.arctanh(np.minimum(rho, lim)) / np.maximum(rho, _TINY)
-        xi[..., 0] = q * u
-        xi[..., 1] = q * v
-    xi[..., 3] = np.arctanh(_clamp((w[..., 3] / F - p.dy0) / p.dy, lim))
-    xi[..., 4] = np.arctanh(_clamp((-w[..., 4] / F - p.dx0) / p.dx, lim))
-    xi[..., 5] = np.arctanh(_clamp(w[..., 5] / (p.mu_z * F), lim))
-    return xi.reshape(np.shape(f))
+        rho = m.hypot(u, v)
+        q = m.atanh(m.minimum(rho, lim)) / m.maximum(rho, _TINY)
+        xi1, xi2 = q * u, q * v
+    return (
+        xi1,
+        xi2,
+        m.log(F - c.fz_min),
+        m.atanh(_clamp((w4 / F - c.dy0) / c.dy, lim, m)),
+        m.atanh(_clamp((-w5 / F - c.dx0) / c.dx, lim, m)),
+        m.atanh(_clamp(w6 / (c.mu_z * F), lim, m)),
+    )
 
 
 def reachable_friction_fraction(
