@@ -70,12 +70,12 @@ def _upper_mask(size: int) -> np.ndarray:
 
 
 def minimum_norm_split(matrix: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``A^+ b`` and an orthonormal basis of ``ker A`` for a wide matrix of full row rank.
+    """``A^+ b`` and an orthonormal basis of ``ker A`` for a matrix of full row rank.
 
     From :func:`row_space_qr`: ``A^+ b = Q_1 R^-T b`` and ``ker A = range Q_2``.
 
     Args:
-        matrix: ``A``, shape (m, k) with m < k and rank m.
+        matrix: ``A``, shape (m, k) with m <= k and rank m (m = k: ``A^-1 b``, empty basis).
         rhs: ``b``, shape (m,).
 
     Returns:

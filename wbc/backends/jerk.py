@@ -37,7 +37,7 @@ from scipy.linalg import lapack
 
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.contacts import RectangularContact
-from wbc.linalg import row_space_qr
+from wbc.linalg import minimum_norm_split, row_space_qr
 from wbc.parametrization import TANGENTIAL_MAPS, phi_and_Phi, phi_inv
 
 __all__ = ["JerkBackend", "JerkGains", "JerkStep"]
@@ -167,13 +167,10 @@ def _damped_least_squares(
         _, solution, info = lapack.dgels(
             np.concatenate((reduced, root_damping)), np.concatenate((rhs, _ZERO6))
         )
+    basis = _NO_BASIS if qr is None else qr.null_basis
     if info != 0:  # lambda = 0 and M exactly rank deficient
-        return np.linalg.lstsq(matrix, rhs, rcond=None)[0], (
-            _NO_BASIS if qr is None else qr.null_basis
-        )
-    if qr is None:
-        return solution[:6], _NO_BASIS
-    return qr.row_basis @ solution[:6], qr.null_basis
+        return np.linalg.lstsq(matrix, rhs, rcond=None)[0], basis
+    return (solution[:6] if qr is None else qr.row_basis @ solution[:6]), basis
 
 
 def _least_squares(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -412,14 +409,8 @@ class JerkBackend(Backend):
             xi_dot -= null_basis @ _least_squares(theta_phi @ null_basis, torque_rate)
         xi_d = None
         if g.k_e > 0.0:
-            # Minimum-norm f_d = A^T (A A^T)^-1 (H_dot_d + m g e3). A has full row rank and is
-            # well conditioned (lever arms of O(1) m): the normal equations lose nothing.
-            target = rate_d + gravity
-            _, weights, info = lapack.dposv(a_map @ a_map.T, target)
-            if info == 0:
-                wrench_d = a_map.T @ weights
-            else:  # not positive definite (impossible for a momentum map): the SVD A^+
-                wrench_d = np.linalg.lstsq(a_map, target, rcond=None)[0]
+            # Minimum-norm f_d = A^+ (H_dot_d + m g e3), as in the QP and SOCP problems.
+            wrench_d, _ = minimum_norm_split(a_map, rate_d + gravity)
             xi_d = phi_inv(wrench_d, cones, self.tangential, self.margin)
             xi_dot -= g.k_e * (xi - xi_d)
         bound = self.xi_dot_bound

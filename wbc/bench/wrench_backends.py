@@ -275,6 +275,20 @@ def head_to_head(
     return rows
 
 
+def _print_table(rows: list[dict[str, object]], columns: list[tuple[str, str, int]]) -> None:
+    """Print ``rows`` as a text table; columns are ``(key, header, width)``, a negative width
+    right-aligns."""
+
+    def cell(value: object, width: int) -> str:
+        return f"{value!s:>{-width}}" if width < 0 else f"{value!s:{width}}"
+
+    header = " ".join(cell(title, width) for _, title, width in columns)
+    print(header)
+    print("-" * len(header))
+    for row in rows:
+        print(" ".join(cell(row[key], width) for key, _, width in columns))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=500, help="timed steps per row")
@@ -339,22 +353,25 @@ def main() -> None:
 
     write_csv(report, rows, list(rows[0]))
 
-    header = (
-        f"{'backend':7} {'solver':10} {'feet':>4} {'mu':>6} {'choose med':>10} {'p99':>8} "
-        f"{'solve med':>9} {'iters':>5} {'step med':>9} {'p99':>8} {'fric':>4} {'fallb':>5} "
-        f"{'mism':>4} {'dev vs ref':>10}"
+    _print_table(
+        rows,
+        [
+            ("backend", "backend", 7),
+            ("solver", "solver", 10),
+            ("feet", "feet", -4),
+            ("mu", "mu", -6),
+            ("choose_median_us", "choose med", -10),
+            ("choose_p99_us", "p99", -8),
+            ("solve_median_us", "solve med", -9),
+            ("iterations_mean", "iters", -5),
+            ("step_median_us", "step med", -9),
+            ("step_p99_us", "p99", -8),
+            ("friction_active", "fric", -4),
+            ("fallbacks", "fallb", -5),
+            ("fallback_mismatch_vs_ref", "mism", -4),
+            ("max_rel_dev_vs_ref", "dev vs ref", -10),
+        ],
     )
-    print(header)
-    print("-" * len(header))
-    for row in rows:
-        print(
-            f"{row['backend']:7} {row['solver']:10} {row['feet']:>4} {row['mu']:>6} "
-            f"{row['choose_median_us']:>10} {row['choose_p99_us']:>8} "
-            f"{row['solve_median_us']:>9} {row['iterations_mean']:>5} "
-            f"{row['step_median_us']:>9} {row['step_p99_us']:>8} "
-            f"{row['friction_active']:>4} {row['fallbacks']:>5} "
-            f"{row['fallback_mismatch_vs_ref']:>4} {row['max_rel_dev_vs_ref']:>10}"
-        )
     print(
         f"\ntimes in us (median, p99); {args.steps} steps per row, {args.states} states per "
         "period. iters: mean solver iterations (0: not reported); fric: steps with an active "
@@ -371,19 +388,20 @@ def main() -> None:
         f"\nQP solvers head to head on {len(stress)} requests (the recorded ones, and the same "
         "with 2x and 4x the horizontal demand):"
     )
-    header = (
-        f"{'solver':9} {'choose med':>10} {'p99':>8} {'solve med':>9} {'raw solver':>10} "
-        f"{'failures':>8} {'mismatch':>8} {'dev vs quadprog':>15} {'silent':>6}"
+    _print_table(
+        duel,
+        [
+            ("solver", "solver", 9),
+            ("choose_median_us", "choose med", -10),
+            ("choose_p99_us", "p99", -8),
+            ("solve_median_us", "solve med", -9),
+            ("raw_solver_median_us", "raw solver", -10),
+            ("failures", "failures", -8),
+            ("mismatch_vs_quadprog", "mismatch", -8),
+            ("max_rel_dev_vs_quadprog", "dev vs quadprog", -15),
+            ("silent_errors", "silent", -6),
+        ],
     )
-    print(header)
-    print("-" * len(header))
-    for row in duel:
-        print(
-            f"{row['solver']:9} {row['choose_median_us']:>10} {row['choose_p99_us']:>8} "
-            f"{row['solve_median_us']:>9} {row['raw_solver_median_us']:>10} "
-            f"{row['failures']:>8} {row['mismatch_vs_quadprog']:>8} "
-            f"{row['max_rel_dev_vs_quadprog']:>15} {row['silent_errors']:>6}"
-        )
     print(f"\nwrote {report} and {duel_report}")
 
 
