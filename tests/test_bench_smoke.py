@@ -7,9 +7,13 @@ benchmark's business, not the test suite's).
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
+import pytest
+
 from wbc.bench.files import write_csv
+from wbc.bench.report import evaluate_targets
 from wbc.bench.steps import COLUMNS, BackendSpec, StepSettings, measure_steps
 
 REQUIRED = {
@@ -17,6 +21,7 @@ REQUIRED = {
     "solver",
     "support",
     "model",
+    "first_step_median_us",
     "median_us",
     "p99_us",
     "max_us",
@@ -45,10 +50,75 @@ def test_per_step_benchmark_writes_the_csv_schema(tmp_path: Path) -> None:
     assert sorted(r["support"] for r in read) == ["one_foot", "two_feet"]
     for row in read:
         assert (row["model"], row["backend"], row["solver"]) == ("iCubGazeboV2_5", "qp", "daqp")
-        assert int(row["samples"]) == 6
-        for column in ("median_us", "p99_us", "max_us", "dynamics_median_us", "solve_median_us"):
+        # 2 rounds of blocks of 3 steps, the first of each block kept apart
+        assert int(row["samples"]) == 4
+        for column in (
+            "first_step_median_us",
+            "median_us",
+            "p99_us",
+            "max_us",
+            "dynamics_median_us",
+            "solve_median_us",
+        ):
             assert float(row[column]) > 0.0
         assert row["peer_median_us"] == "" and row["ratio_to_peer"] == ""  # no peer: empty
+
+
+def test_block_warmup_must_leave_timed_steps() -> None:
+    with pytest.raises(ValueError, match="block_warmup"):
+        StepSettings(block=3, block_warmup=3)
+    with pytest.raises(ValueError, match="block_warmup"):
+        StepSettings(block_warmup=-1)
+
+
+def _cell(backend: str, solver: str, support: str, p99: float) -> dict:
+    return {
+        "model": "iCubGazeboV2_5",
+        "backend": backend,
+        "solver": solver,
+        "support": support,
+        "p99_us": p99,
+        "first_step_median_us": 3 * p99,
+        "ratio_to_peer": math.nan,
+    }
+
+
+def _loop(label: str, backend: str, solver: str, rate: float, p99: float) -> dict:
+    return {
+        "label": label,
+        "backend": backend,
+        "solver": solver,
+        "rate_hz": rate,
+        "step_p99_us": p99,
+        "outcome": "completed",
+        "realtime_factor": 10.0,
+        "realtime_factor_min": 9.0,
+        "realtime_factor_max": 11.0,
+    }
+
+
+def _p99_status(bench_p99: float, loop_p99: float | None) -> str:
+    defaults = [("qp", "daqp"), ("socp", "clarabel"), ("jerk", "-")]
+    rows = [
+        _cell(b, s, support, 500.0) for b, s in defaults for support in ("two_feet", "one_foot")
+    ]
+    rows[0]["p99_us"] = bench_p99
+    rows.append(_cell("qp", "osqp", "two_feet", 5000.0))  # not a default: listed, not judged
+    loops = []
+    if loop_p99 is not None:
+        loops = [_loop(b, b, s, rate, 600.0) for b, s in defaults for rate in (100.0, 1000.0)]
+        loops[-1]["step_p99_us"] = loop_p99  # jerk at 1 kHz
+        loops[-2]["step_p99_us"] = 5000.0  # jerk at 100 Hz: not judged
+    (target,) = [t for t in evaluate_targets(rows, loops) if "p99" in t.name]
+    return target.status
+
+
+def test_p99_target_needs_the_bench_and_the_closed_loop_at_1_khz() -> None:
+    assert _p99_status(900.0, 900.0) == "met"
+    assert _p99_status(1100.0, 900.0) == "not met"
+    assert _p99_status(900.0, 1100.0) == "not met"
+    assert _p99_status(900.0, None) == "not measured"
+    assert _p99_status(1100.0, None) == "not met"
 
 
 def test_instruction_workload_runs_every_backend() -> None:

@@ -62,7 +62,7 @@ def test_same_scenario_same_log(tmp_path: Path) -> None:
     run = next(r for r in scenario.backends if r.label == "jerk")
     first, second = run_backend(scenario, run).log, run_backend(scenario, run).log
     numeric = first.select_dtypes("number").columns.drop(
-        ["build_time", "solve_time", "torque_time", "total_time"]
+        ["dynamics_time", "build_time", "solve_time", "torque_time", "total_time"]
     )
     np.testing.assert_array_equal(first[numeric].to_numpy(), second[numeric].to_numpy())
 

@@ -119,7 +119,7 @@ def test_parallel_runs_give_the_same_results(comparison: Path, tmp_path: Path) -
     scenario = tiny_switching(tmp_path)
     arguments = ["compare", str(scenario), "--out", str(out), "--no-progress", "--jobs", "2"]
     assert main([*arguments, "--no-sensitivity"]) == 0
-    timing = {"build_time", "solve_time", "torque_time", "total_time"}
+    timing = {"dynamics_time", "build_time", "solve_time", "torque_time", "total_time"}
     for log in sorted((comparison / "logs").glob("*.csv")):
         serial, parallel = pd.read_csv(log), pd.read_csv(out / "logs" / log.name)
         columns = [c for c in serial.columns if c not in timing]

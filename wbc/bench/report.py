@@ -161,15 +161,27 @@ def _ratio_target(
     return Target(name, measured, status)
 
 
-def _p99_target(ours: Sequence[Mapping[str, Any]]) -> Target:
-    """Judged on each backend's default configuration; the other solvers are listed too."""
+def _p99_target(
+    ours: Sequence[Mapping[str, Any]], throughput: Sequence[Mapping[str, Any]]
+) -> Target:
+    """Judged on each backend's default configuration, in the per-step bench (steps after
+    each block's cold first ones) and in the closed loop at 1 kHz (every control step); the
+    other solvers and the cold steps are listed too."""
     from wbc.backends.qp import DEFAULT_SOLVER
 
     defaults = {("qp", DEFAULT_SOLVER), ("socp", "clarabel"), ("jerk", "-")}
-    name = f"every backend (qp/{DEFAULT_SOLVER}, socp/clarabel, jerk): p99 of the step <= 1 ms"
+    name = (
+        f"every backend (qp/{DEFAULT_SOLVER}, socp/clarabel, jerk): p99 of the step <= 1 ms, "
+        "in the per-step bench and in contact_switching at 1 kHz"
+    )
     judged = [r for r in ours if (r["backend"], r["solver"]) in defaults]
     if not judged:
         return Target(name, "not run", "not measured")
+    closed_loop = [
+        r
+        for r in throughput
+        if float(r["rate_hz"]) == 1000.0 and (r["backend"], r["solver"]) in defaults
+    ]
 
     def cells(chosen: Sequence[Mapping[str, Any]]) -> str:
         return ", ".join(
@@ -178,6 +190,18 @@ def _p99_target(ours: Sequence[Mapping[str, Any]]) -> Target:
 
     over = [r for r in judged if r["p99_us"] > 1000.0]
     measured = f"{len(over)} of {len(judged)} default cells over 1 ms: {cells(judged)}"
+    measured += "; their cold first step of a block (median): " + ", ".join(
+        f"{r['backend']}/{r['solver']} {r['support']} {r['first_step_median_us']:.0f} us"
+        for r in judged
+    )
+    loop_over = [r for r in closed_loop if r["step_p99_us"] > 1000.0]
+    if closed_loop:
+        measured += (
+            f"; closed loop at 1 kHz, {len(loop_over)} of {len(closed_loop)} runs over 1 ms: "
+            + ", ".join(f"{r['label']} {r['step_p99_us']:.0f} us" for r in closed_loop)
+        )
+    else:
+        measured += "; closed loop at 1 kHz not run"
     others = [r for r in ours if (r["backend"], r["solver"]) not in defaults]
     if others:
         others_over = [r for r in others if r["p99_us"] > 1000.0]
@@ -189,7 +213,9 @@ def _p99_target(ours: Sequence[Mapping[str, Any]]) -> Target:
             f"({r['peer_p99_us'] / r['peer_median_us']:.1f}x its median)"
             for support, r in peer.items()
         )
-    return Target(name, measured, "not met" if over else "met")
+    if over or loop_over:
+        return Target(name, measured, "not met")
+    return Target(name, measured, "met" if closed_loop else "not measured")
 
 
 def evaluate_targets(
@@ -205,7 +231,7 @@ def evaluate_targets(
         _ratio_target(rows, "jerk", "-", 0.5, "jerk <= 0.5x the peer"),
         _ratio_target(rows, "socp", "clarabel", 3.0, "socp (clarabel direct) <= 3x the peer"),
     ]
-    targets.append(_p99_target([r for r in rows if r["model"] == TARGET_MODEL]))
+    targets.append(_p99_target([r for r in rows if r["model"] == TARGET_MODEL], throughput))
     at_100 = [r for r in throughput if float(r["rate_hz"]) == 100.0]
     if at_100:
         ok = all(r["outcome"] == "completed" and r["realtime_factor"] >= 5.0 for r in at_100)
@@ -245,6 +271,7 @@ def _step_table(rows: Sequence[Mapping[str, Any]], model: str) -> str:
         "median",
         "p99",
         "max",
+        "cold first step",
         "dynamics",
         "build",
         "solve",
@@ -265,6 +292,7 @@ def _step_table(rows: Sequence[Mapping[str, Any]], model: str) -> str:
             r["median_us"],
             r["p99_us"],
             r["max_us"],
+            r["first_step_median_us"],
             r["dynamics_median_us"],
             r["build_median_us"],
             r["solve_median_us"],
@@ -299,6 +327,7 @@ def _peer_table(rows: Sequence[Mapping[str, Any]]) -> str:
             r["peer_median_us"],
             r["peer_p99_us"],
             r["peer_max_us"],
+            r["peer_first_step_median_us"],
             r["peer_solve_median_us"],
             r["peer_solve_p99_us"],
             r["peer_solve_max_us"],
@@ -314,6 +343,7 @@ def _peer_table(rows: Sequence[Mapping[str, Any]]) -> str:
             "step median",
             "step p99",
             "step max",
+            "cold first step",
             "solve() median",
             "solve() p99",
             "solve() max",
@@ -378,7 +408,7 @@ def _throughput_table(rows: Sequence[Mapping[str, Any]]) -> str:
             f"{r['realtime_factor_max']:.2f}, {r['repeats']} runs)",
             r["control_steps"],
             r["fallbacks"],
-            f"{100 * r['controller_share']:.0f} %",
+            f"{100 * r['step_share']:.0f} %",
             r["step_median_us"],
             r["step_p99_us"],
             r["phases"],
@@ -396,8 +426,8 @@ def _throughput_table(rows: Sequence[Mapping[str, Any]]) -> str:
             "x real time: median (range, runs)",
             "control steps",
             "fallbacks",
-            "controller share of wall",
-            "Controller.step median (us)",
+            "control step share of wall",
+            "control step median (us)",
             "p99 (us)",
             "phases reached",
         ],
@@ -454,6 +484,13 @@ def render_readme(
         "  Every round runs one block of every cell and one block of the peer per support, in",
         "  an order rotated each round (the parent waits while the peer runs: they never share",
         "  a core). Garbage collection stays enabled (a `gc.collect()` before each block).",
+        f"- The first {s['block_warmup']} step(s) of every block, wbc's and the peer's, are kept "
+        "apart (`first_step_median_us`,",
+        "  `peer_first_step_median_us` in `bench.csv`): they follow the `gc.collect()` and the",
+        "  other cells' blocks, so they run on cold caches and cost several times the median",
+        "  (one such step per block of 100 alone set the p99). Median, p99 and max are over the",
+        f"  other {s['rounds'] * (s['block'] - s['block_warmup'])} steps. The closed-loop p99"
+        " below has no such split.",
         "- wbc's whole step = `RobotModel.snapshot` (the pinocchio terms: *dynamics*) +",
         "  `Controller.step`, timed with `time.perf_counter`. Inside the controller, from its",
         "  diagnostics: *build* and *solve* (the backend's problem build and solver call; for",
@@ -518,7 +555,9 @@ def render_readme(
             "fall ends the run: its factor is over the time simulated until then. Each run is",
             f"repeated {t.get('repeats', 1)} times, interleaved with the other backends; the",
             "factor is the median of the repeats (their range in brackets); the per-step columns",
-            "come from the first repeat.",
+            "come from the first repeat. A *control step* is `RobotModel.snapshot` +",
+            "`Controller.step`, the same as in the per-step tables; between two of them the",
+            "loop runs MuJoCo and the rest, as a controller on a robot would.",
             "",
             _throughput_table(throughput),
             "",

@@ -14,6 +14,12 @@ Cells run in blocks of ``block`` steps, round-robin: each round runs one block o
 of every model and one block of the peer per model and support, in an order rotated every
 round, so that slow phases of a noisy machine hit every cell (and the peer) alike. Warm-up
 steps run first and are discarded.
+
+The first ``block_warmup`` steps of every block (wbc's and the peer's) run on cold caches:
+they follow a ``gc.collect()`` and the blocks of the other cells. Measured on this machine,
+the first step of a block costs 3-4x the median, and at one step in a hundred it alone set
+the p99 of the whole cell. These steps are kept apart: their median is the ``first_step``
+column, and every other statistic is over the steps after them.
 """
 
 from __future__ import annotations
@@ -59,6 +65,7 @@ COLUMNS = (
     "backend",
     "solver",
     "samples",
+    "first_step_median_us",
     "median_us",
     "p99_us",
     "max_us",
@@ -72,6 +79,7 @@ COLUMNS = (
     "backend_median_us",
     "backend_p99_us",
     "fallbacks",
+    "peer_first_step_median_us",
     "peer_median_us",
     "peer_p99_us",
     "peer_max_us",
@@ -136,8 +144,11 @@ class StepSettings:
 
     Attributes:
         warmup: Discarded steps per cell (and per peer case) before timing.
-        repetitions: Timed steps per cell (rounded up to whole blocks).
+        repetitions: Steps per cell in the timed rounds (rounded up to whole blocks), the
+            cold first steps of the blocks included.
         block: Steps per block.
+        block_warmup: First steps of every block kept apart as cold-cache steps (>= 0,
+            < ``block``); the statistics are over the others.
         n_states: Distinct states per case (cycled).
         velocity_std: Joint-velocity standard deviation of the states, rad/s.
         seed: Seed of the states.
@@ -148,11 +159,18 @@ class StepSettings:
     warmup: int = 200
     repetitions: int = 2000
     block: int = 100
+    block_warmup: int = 1
     n_states: int = 64
     velocity_std: float = 0.05
     seed: int = 0
     dt: float = 0.01
     supports: tuple[str, ...] = tuple(SUPPORTS)
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.block_warmup < self.block:
+            raise ValueError(
+                f"block_warmup must be in [0, block = {self.block}), got {self.block_warmup}"
+            )
 
     @property
     def rounds(self) -> int:
@@ -169,6 +187,7 @@ class _Samples:
     build: list[float] = field(default_factory=list)
     solve: list[float] = field(default_factory=list)
     torque: list[float] = field(default_factory=list)
+    first_step: list[float] = field(default_factory=list)
     fallbacks: int = 0
     statuses: Counter[str] = field(default_factory=Counter)
 
@@ -181,14 +200,14 @@ class _Cell:
     samples: _Samples = field(default_factory=_Samples)
     cursor: int = 0
 
-    def run(self, robot: Robot, n: int, dt: float, keep: bool) -> None:
-        """Run ``n`` steps; record them when ``keep``."""
+    def run(self, robot: Robot, n: int, cold: int, dt: float, keep: bool) -> None:
+        """Run ``n`` steps; record them when ``keep`` (the first ``cold`` as cold steps)."""
         case, controller, samples = self.case, self.controller, self.samples
         snapshot, step = robot.model.snapshot, controller.step
         measured, reference, active = case.measured, case.reference, case.active
         clock = time.perf_counter
         gc.collect()
-        for _ in range(n):
+        for j in range(n):
             i = self.cursor % case.n_states
             q, v = case.qs[i], case.vs[i]
             time_s = self.cursor * dt
@@ -198,7 +217,9 @@ class _Cell:
             t1 = clock()
             output = step(state, measured, reference, active, dt, time_s)
             t2 = clock()
-            if keep:
+            if keep and j < cold:
+                samples.first_step.append(t2 - t0)
+            elif keep:
                 d = output.diagnostics
                 samples.dynamics.append(t1 - t0)
                 samples.controller.append(t2 - t1)
@@ -245,6 +266,7 @@ def _row(model_name: str, robot: Robot, cell: _Cell) -> dict[str, Any]:
         "backend": cell.spec.backend,
         "solver": cell.spec.solver,
         "samples": len(total),
+        "first_step_median_us": _us(s.first_step, "median"),
         "median_us": _us(total, "median"),
         "p99_us": _us(total, "p99"),
         "max_us": _us(total, "max"),
@@ -263,6 +285,7 @@ def _row(model_name: str, robot: Robot, cell: _Cell) -> dict[str, Any]:
 
 
 def _add_peer(row: dict[str, Any], peer: dict[str, Any] | None) -> None:
+    """The peer's columns (NaN without a peer) and the ratios."""
     nan = float("nan")
     if not peer or not peer["solve"]:
         for column in COLUMNS:
@@ -272,6 +295,7 @@ def _add_peer(row: dict[str, Any], peer: dict[str, Any] | None) -> None:
     solve = np.asarray(peer["solve"])
     whole = solve + np.asarray(peer["kinematics"])
     row.update(
+        peer_first_step_median_us=_us(peer["first_step"], "median"),
         peer_median_us=_us(whole, "median"),
         peer_p99_us=_us(whole, "p99"),
         peer_max_us=_us(whole, "max"),
@@ -368,7 +392,12 @@ class _ModelRun:
             mu = ContactParameters().mu
             for support, case in self.cases.items():
                 setup = peer.setup(model_name, robot, case, settings.dt, mu)
-                self.peer_samples[support] = {"solve": [], "kinematics": [], "failures": 0}
+                self.peer_samples[support] = {
+                    "solve": [],
+                    "kinematics": [],
+                    "first_step": [],
+                    "failures": 0,
+                }
                 check = setup.check
                 log.write(
                     f"[bench] peer {setup.key}: first solve success={check['success']}, "
@@ -379,16 +408,22 @@ class _ModelRun:
         assert self.peer is not None
         reply = self.peer.run(self.model_name, support, n)
         if keep:
-            store = self.peer_samples[support]
-            store["solve"].extend(reply["solve"])
-            store["kinematics"].extend(reply["kinematics"])
+            store, cold = self.peer_samples[support], self.settings.block_warmup
+            solve, kinematics = reply["solve"], reply["kinematics"]
+            store["first_step"].extend(
+                s + k for s, k in zip(solve[:cold], kinematics[:cold], strict=True)
+            )
+            store["solve"].extend(solve[cold:])
+            store["kinematics"].extend(kinematics[cold:])
             store["failures"] += n - reply["successes"]
 
     def jobs(self, n: int) -> list[Callable[[bool], None]]:
         """One callable per cell and per peer case, each running a block of ``n`` steps
         (recorded when called with True)."""
+        cold = self.settings.block_warmup
         jobs: list[Callable[[bool], None]] = [
-            functools.partial(cell.run, self.robot, n, self.settings.dt) for cell in self.cells
+            functools.partial(cell.run, self.robot, n, cold, self.settings.dt)
+            for cell in self.cells
         ]
         if self.peer is not None:
             jobs += [functools.partial(self._run_peer, support, n) for support in self.cases]

@@ -42,7 +42,7 @@ THROUGHPUT_COLUMNS = (
     "realtime_factor_max",
     "control_steps",
     "fallbacks",
-    "controller_share",
+    "step_share",
     "step_median_us",
     "step_p99_us",
     "step_max_us",
@@ -121,7 +121,8 @@ def _throughput_row(
     walls = np.array([r.wall_time for r in results])
     factors = np.array([r.simulated_time / max(r.wall_time, 1e-12) for r in results])
     steps = first.log
-    total = steps["total_time"].to_numpy() if len(steps) else np.zeros(0)
+    # a control step = the dynamics snapshot + Controller.step
+    total = (steps["dynamics_time"] + steps["total_time"]).to_numpy() if len(steps) else np.zeros(0)
     wall = float(np.median(walls))
     outcomes = sorted({r.outcome for r in results})
     return {
@@ -141,7 +142,7 @@ def _throughput_row(
         "realtime_factor_max": float(factors.max()),
         "control_steps": len(steps),
         "fallbacks": int(steps["fallback"].sum()) if len(steps) else 0,
-        "controller_share": float(total.sum() / first.wall_time) if first.wall_time > 0 else nan,
+        "step_share": float(total.sum() / first.wall_time) if first.wall_time > 0 else nan,
         "step_median_us": float(np.median(total) * 1e6) if total.size else nan,
         "step_p99_us": float(np.percentile(total, 99) * 1e6) if total.size else nan,
         "step_max_us": float(total.max() * 1e6) if total.size else nan,

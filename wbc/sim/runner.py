@@ -231,7 +231,9 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 outcome, fall_time = "diverged", t
                 break
             q, v = bridge.to_pinocchio(data.qpos, data.qvel)
+            snapshot_start = time.perf_counter()
             state = rmodel.snapshot(q, v)
+            dynamics_time = time.perf_counter() - snapshot_start
             true_wrenches = sole_wrenches(robot.scene, data)
             measured = measurement.measure(true_wrenches)
             phase = machine.update(t, state, measured)
@@ -248,6 +250,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 events.append(f"first fallback at {t:.3f} s: {diag.fallback_reason}")
             rows.append(
                 _log_row(t, phase, state, true_wrenches, measured, output, contacts, rmodel)
+                | {"dynamics_time": dynamics_time}
             )
             meter.update(t)
             base_tilt = np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0))
