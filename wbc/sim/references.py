@@ -57,14 +57,17 @@ class MinimumJerk:
             else np.asarray(start_acceleration)
         )
         d, T = self.goal - self.start, self.duration
-        self._coefficients = (
-            self.start,
-            v0,
-            a0 / 2.0,
-            (20.0 * d - 12.0 * v0 * T - 3.0 * a0 * T**2) / (2.0 * T**3),
-            (-30.0 * d + 16.0 * v0 * T + 3.0 * a0 * T**2) / (2.0 * T**4),
-            (12.0 * d - 6.0 * v0 * T - a0 * T**2) / (2.0 * T**5),
-        )
+        # rows: the coefficients of tau^0 .. tau^5, flattened values along the columns
+        self._coefficients = np.stack(
+            [
+                self.start,
+                v0,
+                a0 / 2.0,
+                (20.0 * d - 12.0 * v0 * T - 3.0 * a0 * T**2) / (2.0 * T**3),
+                (-30.0 * d + 16.0 * v0 * T + 3.0 * a0 * T**2) / (2.0 * T**4),
+                (12.0 * d - 6.0 * v0 * T - a0 * T**2) / (2.0 * T**5),
+            ]
+        ).reshape(6, -1)
 
     @classmethod
     def hold(cls, value: np.ndarray) -> MinimumJerk:
@@ -87,12 +90,18 @@ class MinimumJerk:
             zero = np.zeros_like(self.start)
             return Sample(self.start.copy(), zero, zero, zero)
         tau = t - self.t0
-        c0, c1, c2, c3, c4, c5 = self._coefficients
-        position = c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))))
-        velocity = c1 + tau * (2 * c2 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
-        acceleration = 2 * c2 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
-        jerk = 6 * c3 + tau * (24 * c4 + tau * 60 * c5)
-        return Sample(position, velocity, acceleration, jerk)
+        t2, t3 = tau * tau, tau * tau * tau
+        # d^k/dtau^k of [1, tau, ..., tau^5] for k = 0..3, so that one product gives all four
+        powers = np.array(
+            [
+                [1.0, tau, t2, t3, t2 * t2, t2 * t3],
+                [0.0, 1.0, 2.0 * tau, 3.0 * t2, 4.0 * t3, 5.0 * t2 * t2],
+                [0.0, 0.0, 2.0, 6.0 * tau, 12.0 * t2, 20.0 * t3],
+                [0.0, 0.0, 0.0, 6.0, 24.0 * tau, 60.0 * t2],
+            ]
+        )
+        values = (powers @ self._coefficients).reshape((4, *self.start.shape))
+        return Sample(values[0], values[1], values[2], values[3])
 
     def done(self, t: float) -> bool:
         """Whether the transition is over at ``t``."""

@@ -8,6 +8,7 @@ a fall, a NaN, a backend error) are logged and counted, never hidden.
 
 from __future__ import annotations
 
+import functools
 import logging
 import sys
 import time
@@ -283,6 +284,26 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     )
 
 
+@functools.cache
+def _foot_columns(foot: str) -> tuple[tuple[str, str, str], ...]:
+    """``({foot}_cmd_c, {foot}_meas_c, {foot}_true_c)`` per wrench component."""
+    return tuple(
+        (f"{foot}_cmd_{c}", f"{foot}_meas_{c}", f"{foot}_true_{c}") for c in WRENCH_COMPONENTS
+    )
+
+
+_MOMENTUM_COLUMNS = tuple(
+    (f"H_{c}", f"H_ref_{c}", f"H_err_{c}") for c in ("lx", "ly", "lz", "ax", "ay", "az")
+)
+_COM_COLUMNS = tuple((f"com_{c}", f"com_ref_{c}") for c in "xyz")
+_NO_WRENCH = (np.nan,) * 6
+
+
+@functools.cache
+def _torque_columns(joints: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(f"tau_{joint}" for joint in joints)
+
+
 def _log_row(t, phase, state, true_wrenches, measured, output, contacts, rmodel) -> dict[str, Any]:
     diag = output.diagnostics
     row: dict[str, Any] = {
@@ -292,11 +313,16 @@ def _log_row(t, phase, state, true_wrenches, measured, output, contacts, rmodel)
     }
     for foot in rmodel.foot_names:
         commanded = output.wrenches.get(foot)
-        for i, c in enumerate(WRENCH_COMPONENTS):
-            row[f"{foot}_cmd_{c}"] = np.nan if commanded is None else commanded[i]
-            row[f"{foot}_meas_{c}"] = measured[foot][i]
-            row[f"{foot}_true_{c}"] = true_wrenches[foot][i]
         wrench, contact = measured[foot], contacts[foot]
+        values = zip(
+            _foot_columns(foot),
+            _NO_WRENCH if commanded is None else commanded.tolist(),
+            wrench.tolist(),
+            true_wrenches[foot].tolist(),
+            strict=True,
+        )
+        for (cmd_column, meas_column, true_column), cmd, meas, true in values:
+            row[cmd_column], row[meas_column], row[true_column] = cmd, meas, true
         fz = float(wrench[2])
         loaded = fz > 1.0
         cop_x = -float(wrench[4]) / fz if loaded else np.nan
@@ -310,17 +336,15 @@ def _log_row(t, phase, state, true_wrenches, measured, output, contacts, rmodel)
             min(cop_x - x_min, x_max - cop_x, cop_y - y_min, y_max - cop_y) if loaded else np.nan
         )
     momentum_ref, _, _ = phase.references.momentum(state.mass)
-    for i, c in enumerate(("lx", "ly", "lz", "ax", "ay", "az")):
-        row[f"H_{c}"] = state.momentum[i]
-        row[f"H_ref_{c}"] = momentum_ref[i]
-        row[f"H_err_{c}"] = state.momentum[i] - momentum_ref[i]
-    for i, c in enumerate("xyz"):
-        row[f"com_{c}"] = state.com[i]
-        row[f"com_ref_{c}"] = phase.references.com[i]
+    momentum = zip(_MOMENTUM_COLUMNS, state.momentum.tolist(), momentum_ref.tolist(), strict=True)
+    for (column, ref_column, err_column), value, ref in momentum:
+        row[column], row[ref_column], row[err_column] = value, ref, value - ref
+    com = zip(_COM_COLUMNS, state.com.tolist(), phase.references.com.tolist(), strict=True)
+    for (column, ref_column), value, ref in com:
+        row[column], row[ref_column] = value, ref
     row["posture_error_norm"] = float(np.linalg.norm(state.s - phase.references.posture))
     row["base_z"] = state.q[2]
-    for joint, value in zip(rmodel.joint_names, output.tau, strict=True):
-        row[f"tau_{joint}"] = value
+    row.update(zip(_torque_columns(rmodel.joint_names), output.tau.tolist(), strict=True))
     row.update(
         status=diag.status,
         fallback=diag.fallback,

@@ -61,7 +61,7 @@ class StateMachine(abc.ABC):
         self.orientation_gain = float(self.settings.get("orientation_gain", 0.0))
         self.centroidal_inertia = robot.centroidal_inertia(initial.q)
 
-    def angular_momentum_reference(self, state: RobotState) -> np.ndarray:
+    def angular_momentum_reference(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
         """``L_d = -k_R I_c log(R_base R_base,0^T)``: steer the base back to its initial attitude.
 
         Zero with ``orientation_gain = 0`` (the paper). Momentum-based control regulates the
@@ -69,24 +69,22 @@ class StateMachine(abc.ABC):
         zero net angular momentum, and the postural task of eq. 23 cannot act on those
         directions (they lie in the range of ``Lambda^T``). This reference closes that loop
         for every backend alike.
+
+        Returns:
+            ``L_d`` and its time derivative (small-error approximation
+            ``d/dt log(R R_0^T) ~ omega_base``, world axes), kg m^2/s and N m, shape (3,) each.
         """
         rotation = base_rotation(state.q)
         error = pin.log3(rotation @ self.initial_base_rotation.T)
-        return -self.orientation_gain * (self.centroidal_inertia @ error)
-
-    def angular_momentum_rate_reference(self, state: RobotState) -> np.ndarray:
-        """Time derivative of :meth:`angular_momentum_reference` (small-error approximation
-        ``d/dt log(R R_0^T) ~ omega_base``)."""
-        omega_world = base_rotation(state.q) @ state.v[3:6]
-        return -self.orientation_gain * (self.centroidal_inertia @ omega_world)
+        omega_world = rotation @ state.v[3:6]
+        gain = -self.orientation_gain * self.centroidal_inertia
+        return gain @ error, gain @ omega_world
 
     def _with_orientation(self, references: References, state: RobotState) -> References:
         if self.orientation_gain == 0.0:
             return references
-        return references._replace(
-            angular_momentum=self.angular_momentum_reference(state),
-            angular_momentum_rate=self.angular_momentum_rate_reference(state),
-        )
+        momentum, rate = self.angular_momentum_reference(state)
+        return references._replace(angular_momentum=momentum, angular_momentum_rate=rate)
 
     @staticmethod
     @abc.abstractmethod
