@@ -14,7 +14,7 @@ import pytest
 
 from wbc.bench.files import write_csv
 from wbc.bench.report import evaluate_targets
-from wbc.bench.steps import COLUMNS, BackendSpec, StepSettings, measure_steps
+from wbc.bench.steps import COLUMNS, BackendSpec, StepSettings, measure_steps, profile_cell
 
 REQUIRED = {
     "backend",
@@ -62,6 +62,11 @@ def test_per_step_benchmark_writes_the_csv_schema(tmp_path: Path) -> None:
         ):
             assert float(row[column]) > 0.0
         assert row["peer_median_us"] == "" and row["ratio_to_peer"] == ""  # no peer: empty
+
+
+def test_profile_of_one_cell_names_the_step() -> None:
+    text = profile_cell("iCubGazeboV2_5", BackendSpec("jerk", "-"), "one_foot", steps=3, top=5)
+    assert "jerk one_foot: 3 steps" in text and "snapshot" in text
 
 
 def test_block_warmup_must_leave_timed_steps() -> None:

@@ -16,7 +16,8 @@ failed or interrupted comparison never leaves a half-written report behind.
 
 Runs are independent and deterministic: with ``jobs > 1`` they run in that many worker
 processes and give the same logs (timing columns aside: the per-step times are then measured
-with other runs on the other cores, and ``runs.csv`` says how many ran at once).
+with other runs on the other cores, and ``runs.csv`` says how many ran at once). The CoP
+sensitivity, the longest single piece of work, is then one more job of the same pool.
 """
 
 from __future__ import annotations
@@ -92,17 +93,17 @@ def run_comparison(
         for scenario in scenarios:
             shutil.copy(scenario.source, staging / "scenarios" / f"{scenario.name}.yaml")
         tasks = [(scenario, run) for scenario in scenarios for run in scenario.backends]
-        for (scenario, _), result in zip(tasks, _run_all(tasks, jobs, progress), strict=True):
+        results, table = _run_all(tasks, jobs, progress, sensitivity)
+        for (scenario, _), result in zip(tasks, results, strict=True):
             _record(staging, scenario, result, metric_rows, phase_tables, run_rows, jobs)
         pd.DataFrame(metric_rows).to_csv(staging / "metrics.csv", index=False)
         pd.concat(phase_tables, ignore_index=True).to_csv(
             staging / "metrics_by_phase.csv", index=False
         )
         pd.DataFrame(run_rows).to_csv(staging / "runs.csv", index=False)
-        if sensitivity:
-            from wbc.sensitivity.icub import icub_backend_sensitivity, write_compare_table
+        if table is not None:
+            from wbc.sensitivity.icub import write_compare_table
 
-            table = icub_backend_sensitivity()
             table.to_csv(staging / SENSITIVITY_TABLE, index=False)
             write_compare_table(staging, table)
         from wbc.report.compare import write_compare_report
@@ -118,14 +119,21 @@ def run_comparison(
 
 
 def _run_all(
-    tasks: Sequence[tuple[Scenario, BackendRun]], jobs: int, progress: bool
-) -> list[RunResult]:
-    """Every run's result, in the order of ``tasks``."""
-    if jobs == 1 or len(tasks) == 1:
-        return [run_backend(scenario, run, progress=progress) for scenario, run in tasks]
+    tasks: Sequence[tuple[Scenario, BackendRun]], jobs: int, progress: bool, sensitivity: bool
+) -> tuple[list[RunResult], pd.DataFrame | None]:
+    """Every run's result, in the order of ``tasks``, and the CoP sensitivity table (None
+    when not asked for)."""
+    from wbc.sensitivity.icub import icub_backend_sensitivity
+
+    if jobs == 1 or len(tasks) + sensitivity == 1:
+        results = [run_backend(scenario, run, progress=progress) for scenario, run in tasks]
+        return results, icub_backend_sensitivity() if sensitivity else None
     # spawn, not fork: each worker starts clean (no copied solver or MuJoCo state).
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=context) as pool:
+    workers = min(jobs, len(tasks) + sensitivity)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        # submitted first: the longest job, so that the runs fill the other workers around it
+        table = pool.submit(icub_backend_sensitivity) if sensitivity else None
         futures = {
             pool.submit(run_backend, scenario, run): k for k, (scenario, run) in enumerate(tasks)
         }
@@ -138,7 +146,7 @@ def _run_all(
                     f"({result.simulated_time:.2f} s simulated in {result.wall_time:.1f} s)",
                     file=sys.stderr,
                 )
-    return [r for r in results if r is not None]
+        return [r for r in results if r is not None], table.result() if table else None
 
 
 def _record(

@@ -200,7 +200,7 @@ class _Cell:
     samples: _Samples = field(default_factory=_Samples)
     cursor: int = 0
 
-    def run(self, robot: Robot, n: int, cold: int, dt: float, keep: bool) -> None:
+    def run(self, robot: Robot, n: int, dt: float, keep: bool, cold: int = 0) -> None:
         """Run ``n`` steps; record them when ``keep`` (the first ``cold`` as cold steps)."""
         case, controller, samples = self.case, self.controller, self.samples
         snapshot, step = robot.model.snapshot, controller.step
@@ -422,7 +422,7 @@ class _ModelRun:
         (recorded when called with True)."""
         cold = self.settings.block_warmup
         jobs: list[Callable[[bool], None]] = [
-            functools.partial(cell.run, self.robot, n, cold, self.settings.dt)
+            functools.partial(cell.run, self.robot, n, self.settings.dt, cold=cold)
             for cell in self.cells
         ]
         if self.peer is not None:
