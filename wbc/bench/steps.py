@@ -17,8 +17,8 @@ steps run first and are discarded.
 
 The first ``block_warmup`` steps of every block (wbc's and the peer's) run on cold caches:
 they follow a ``gc.collect()`` and the blocks of the other cells. Measured on this machine,
-the first step of a block costs 3-4x the median, and at one step in a hundred it alone set
-the p99 of the whole cell. These steps are kept apart: their median is the ``first_step``
+the first step of a block costs about 4x the median, and at one step in a hundred it alone
+set the p99 of the whole cell. These steps are kept apart: their median is the ``first_step``
 column, and every other statistic is over the steps after them.
 """
 
