@@ -547,7 +547,7 @@ def phi_inv(
     if not (fz_floor > 0.0 and math.isfinite(fz_floor)):
         raise ValueError(f"fz_floor must be a finite positive force in N, got {fz_floor}")
     w, p, nc = _setup(f, contact, tangential, "f")
-    if not np.all(np.isfinite(w)):
+    if not np.isfinite(w).all():
         raise ValueError("f must be finite (got inf or NaN)")
     lim = 1.0 - margin
     if w.ndim == 2:  # one f: contact by contact in float arithmetic (see _evaluate)

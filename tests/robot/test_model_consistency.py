@@ -93,6 +93,21 @@ def test_bridge_round_trip(icub: Robot) -> None:
         np.testing.assert_allclose(icub.bridge.velocity_map(q) @ v, qvel, atol=1e-12)
 
 
+def test_quaternion_matrix_agrees_with_mujoco_and_pinocchio() -> None:
+    from wbc.robot.bridge import quat_wxyz_to_matrix
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        quat = rng.standard_normal(4) * rng.uniform(0.5, 2.0)  # not normalised
+        expected = np.empty(9)
+        mujoco.mju_quat2Mat(expected, quat / np.linalg.norm(quat))
+        rotation = quat_wxyz_to_matrix(quat)
+        np.testing.assert_allclose(rotation, expected.reshape(3, 3), atol=1e-15)
+        w, x, y, z = quat
+        pin_rotation = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+        np.testing.assert_allclose(rotation, pin_rotation, atol=1e-15)
+
+
 def test_reduced_model_has_the_configured_joints(icub: Robot) -> None:
     assert icub.model.n == 23
     assert icub.model.nv == 29

@@ -228,7 +228,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     for step in range(n_steps):
         t = step * scenario.simulation.timestep
         if step % scenario.substeps == 0:
-            if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+            if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
                 outcome, fall_time = "diverged", t
                 break
             q, v = bridge.to_pinocchio(data.qpos, data.qvel)
