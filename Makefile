@@ -4,13 +4,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: help setup test lint compare bench sensitivity clean
+.PHONY: help setup test lint compare bench instructions sensitivity clean
 
 help:
 	@echo "make compare      run every backend on the shipped scenarios -> reports/compare/"
 	@echo "make test         run the test suite"
 	@echo "make sensitivity  CoP sensitivity analysis -> reports/sensitivity/"
 	@echo "make bench        per-step cost of every backend -> reports/bench/"
+	@echo "make instructions instructions per step (callgrind; needs valgrind) -> reports/bench/"
 	@echo "make lint         ruff"
 
 $(STAMP): pyproject.toml
@@ -38,6 +39,9 @@ PEER_VENV := .venv-placo
 
 bench: $(STAMP)
 	$(BIN)/python -m wbc.bench --out reports/bench --peer-venv $(PEER_VENV)
+
+instructions: $(STAMP)
+	$(BIN)/python -m wbc.bench.callgrind --out reports/bench --peer-venv $(PEER_VENV)
 
 sensitivity: $(STAMP)
 	$(BIN)/wbc sensitivity --out reports/sensitivity

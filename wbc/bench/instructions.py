@@ -2,15 +2,17 @@
 
 ``python -m wbc.bench.instructions --backend qp --support two_feet --steps N`` builds the
 23-joint iCub and one bench case (:mod:`wbc.bench.cases`), runs 50 warm-up steps, then ``N``
-timed-bench-like steps (``RobotModel.snapshot`` + ``Controller.step``, cycling through the
-case's 64 states). Under ``valgrind --tool=callgrind`` the difference of the instruction
-totals of ``--steps N`` and ``--steps 0``, divided by ``N``, is the cost of one step in
-instructions: unlike wall time, it does not depend on what else the machine is doing.
+bench-like steps (``RobotModel.snapshot`` + ``Controller.step``, cycling through the case's 64
+states). It calls ``os.sched_yield()`` right before and right after the ``N`` steps: under
+``valgrind --tool=callgrind --dump-before=sched_yield`` the second dump holds exactly those
+steps (:mod:`wbc.bench.callgrind` runs it so). Unlike wall time, an instruction count does
+not depend on what else the machine is doing.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from wbc.backends import Controller, make_backend
@@ -22,15 +24,23 @@ WARMUP_STEPS = 50
 
 
 def run(model_name: str, backend: str, support: str, steps: int) -> None:
-    """Build the case and run ``WARMUP_STEPS + steps`` control steps."""
+    """Build the case, run ``WARMUP_STEPS`` steps, then ``steps`` steps between two marks."""
     robot = load_robot(model_name)
     cones = foot_cones(robot)
     case = make_case(robot.model, support, cones)
     controller = Controller(robot.model, make_backend(backend), cones)
-    for i in range(WARMUP_STEPS + steps):
-        k = i % case.n_states
-        state = robot.model.snapshot(case.qs[k], case.vs[k])
-        controller.step(state, case.measured, case.reference, case.active, 0.01, 0.01 * i)
+    snapshot, step = robot.model.snapshot, controller.step
+
+    def steps_from(first: int, count: int) -> None:
+        for i in range(first, first + count):
+            k = i % case.n_states
+            state = snapshot(case.qs[k], case.vs[k])
+            step(state, case.measured, case.reference, case.active, 0.01, 0.01 * i)
+
+    steps_from(0, WARMUP_STEPS)
+    os.sched_yield()
+    steps_from(WARMUP_STEPS, steps)
+    os.sched_yield()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,6 +19,7 @@ import json
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -135,15 +136,16 @@ class PlacoPeer:
     Args:
         python: The peer environment's interpreter.
         workdir: Where the URDF and state files are written.
+        prefix: A command the interpreter runs under (e.g. valgrind's), none by default.
     """
 
-    def __init__(self, python: Path, workdir: Path) -> None:
+    def __init__(self, python: Path, workdir: Path, prefix: Sequence[str] = ()) -> None:
         self.workdir = workdir
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.stderr_path = self.workdir / "peer.stderr"
         with self.stderr_path.open("w") as stderr:
             self.process = subprocess.Popen(
-                [str(python), str(_SCRIPT)],
+                [*prefix, str(python), str(_SCRIPT)],
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 stderr=stderr,
@@ -227,9 +229,14 @@ class PlacoPeer:
         self.setups[key] = setup
         return setup
 
-    def run(self, model_name: str, support: str, n: int) -> dict[str, Any]:
-        """Time ``n`` peer steps of one case (see :meth:`PeerCase.run` in the peer script)."""
-        return self._ask({"cmd": "run", "key": f"{model_name}/{support}", "n": n})
+    def run(self, model_name: str, support: str, n: int, times: bool = True) -> dict[str, Any]:
+        """Time ``n`` peer steps of one case (see :meth:`PeerCase.run` in the peer script);
+        without ``times``, the reply has the number of successful solves only."""
+        return self._ask({"cmd": "run", "key": f"{model_name}/{support}", "n": n, "times": times})
+
+    def mark(self) -> None:
+        """Have the peer call ``os.sched_yield()`` (a cut of an instruction count)."""
+        self._ask({"cmd": "mark"})
 
     def close(self) -> None:
         """Ask the peer to quit and wait for it (killing it if it does not)."""

@@ -10,7 +10,9 @@ nothing from wbc and runs under ``.venv-placo/bin/python`` as a subprocess of
   and a sanity check of the first solve);
 * ``{"cmd": "run", "key": ..., "n": N}``: time N steps, cycling through the states (reply:
   per-step times of ``update_kinematics()`` and ``solve()``, in seconds, and the number of
-  successful solves);
+  successful solves; with ``"times": false``, the number of successful solves only);
+* ``{"cmd": "mark"}``: call ``os.sched_yield()``, where an instruction count under
+  ``valgrind --tool=callgrind --dump-before=sched_yield`` cuts (:mod:`wbc.bench.callgrind`);
 * ``{"cmd": "quit"}``.
 
 The problem is PlaCo's whole-body inverse dynamics QP over joint accelerations, contact
@@ -22,6 +24,7 @@ regularisation.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from typing import Any
@@ -136,7 +139,13 @@ def main() -> int:
                     "check": case.check(),
                 }
             elif command["cmd"] == "run":
-                reply = {"ok": True, **cases[command["key"]].run(int(command["n"]))}
+                result = cases[command["key"]].run(int(command["n"]))
+                if not command.get("times", True):
+                    result = {"successes": result["successes"]}
+                reply = {"ok": True, **result}
+            elif command["cmd"] == "mark":
+                os.sched_yield()
+                reply = {"ok": True}
             elif command["cmd"] == "quit":
                 break
             else:

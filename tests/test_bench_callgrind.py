@@ -1,0 +1,66 @@
+"""The instruction-count harness: the workload's marks and the parsing of callgrind dumps.
+
+valgrind itself is not run here (one counted run takes ~40 s); ``make instructions`` does.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from wbc.bench import callgrind, instructions
+from wbc.bench.callgrind import Cell, InstructionCountError, count_instructions, window_total
+
+
+def _dump(folder: Path, name: str, total: int | None) -> Path:
+    path = folder / name
+    body = "events: Ir\n" + ("" if total is None else f"summary: {total}\ntotals: {total}\n")
+    path.write_text(body)
+    return path
+
+
+def test_window_is_the_second_numbered_dump(tmp_path: Path) -> None:
+    dumps = [
+        _dump(tmp_path, "qp.123.2", 5_000),
+        _dump(tmp_path, "qp.123.1", 9_999_999),  # start-up, before the first mark
+    ]
+    assert window_total(dumps) == 5_000
+
+
+@pytest.mark.parametrize("count", [1, 3])
+def test_window_needs_exactly_two_marks(tmp_path: Path, count: int) -> None:
+    dumps = [_dump(tmp_path, f"qp.7.{k + 1}", 10) for k in range(count)]
+    with pytest.raises(InstructionCountError, match="expected 2 callgrind dumps"):
+        window_total(dumps)
+
+
+def test_window_without_a_total_is_an_error(tmp_path: Path) -> None:
+    dumps = [_dump(tmp_path, "qp.7.1", 10), _dump(tmp_path, "qp.7.2", None)]
+    with pytest.raises(InstructionCountError, match="no 'totals:' line"):
+        window_total(dumps)
+
+
+def test_missing_valgrind_is_reported_before_any_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(callgrind.shutil, "which", lambda name: None)
+    ran: list[object] = []
+    monkeypatch.setattr(callgrind.subprocess, "run", lambda *a, **k: ran.append(a))
+    with pytest.raises(InstructionCountError, match="apt-get install valgrind"):
+        count_instructions([Cell("iCubGazeboV2_5", "two_feet", "qp")], 10, None)
+    assert ran == []
+
+
+def test_workload_marks_exactly_the_counted_steps(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two marks, with the warm-up before the first and exactly ``steps`` steps between."""
+    events: list[str] = []
+    monkeypatch.setattr(instructions.os, "sched_yield", lambda: events.append("mark"))
+    original = instructions.Controller.step
+
+    def counted_step(self, *args, **kwargs):
+        events.append("step")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(instructions.Controller, "step", counted_step)
+    instructions.run("iCubGazeboV2_5", "jerk", "one_foot", steps=3)
+    warmup = ["step"] * instructions.WARMUP_STEPS
+    assert events == [*warmup, "mark", "step", "step", "step", "mark"]
