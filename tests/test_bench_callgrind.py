@@ -64,3 +64,23 @@ def test_workload_marks_exactly_the_counted_steps(monkeypatch: pytest.MonkeyPatc
     instructions.run("iCubGazeboV2_5", "jerk", "one_foot", steps=3)
     warmup = ["step"] * instructions.WARMUP_STEPS
     assert events == [*warmup, "mark", "step", "step", "step", "mark"]
+
+
+def test_markdown_lists_every_cell_and_marks_a_missing_peer() -> None:
+    nan = float("nan")
+    rows = [
+        {
+            "model": "iCubGazeboV2_5",
+            "support": support,
+            "backend": "qp",
+            "instructions_per_step": per_step,
+            "peer_instructions_per_step": peer,
+            "instruction_ratio_to_peer": per_step / peer,
+        }
+        for support, per_step, peer in (("two_feet", 1.5e6, 1.0e6), ("one_foot", 1.2e6, nan))
+    ]
+    counts = callgrind.InstructionCounts(rows, "valgrind-3.19.0", {})
+    text = callgrind.render_markdown(counts, "python -m wbc.bench.callgrind", "t0", "t1", 300)
+    assert "| iCubGazeboV2_5 | two_feet | qp | 1500000 | 1000000 | 1.50 |" in text
+    assert "| iCubGazeboV2_5 | one_foot | qp | 1200000 | n/a | n/a |" in text
+    assert "Peer environment: not run" in text and "valgrind-3.19.0" in text

@@ -19,6 +19,7 @@ spread over all the steps).
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import shutil
 import subprocess
@@ -28,11 +29,12 @@ from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, NamedTuple
 
 from wbc.bench.cases import SUPPORTS, make_case
-from wbc.bench.files import write_csv
+from wbc.bench.files import atomic_write_text, write_csv
 from wbc.bench.peer import PeerError, PlacoPeer, ensure_peer_venv
+from wbc.bench.report import machine_info, markdown_table, now_utc, package_versions
 from wbc.bench.steps import foot_cones
 from wbc.robot import load_robot
 from wbc.scenario import ContactParameters
@@ -41,7 +43,9 @@ __all__ = [
     "INSTRUCTION_COLUMNS",
     "Cell",
     "InstructionCountError",
+    "InstructionCounts",
     "count_instructions",
+    "render_markdown",
     "window_total",
 ]
 
@@ -75,6 +79,20 @@ class Cell:
     model: str
     support: str
     backend: str
+
+
+class InstructionCounts(NamedTuple):
+    """What :func:`count_instructions` measured.
+
+    Attributes:
+        rows: One row per wbc cell (see :data:`INSTRUCTION_COLUMNS`).
+        valgrind: ``valgrind --version``.
+        peer_versions: The peer environment's versions (empty without the peer).
+    """
+
+    rows: list[dict[str, Any]]
+    valgrind: str
+    peer_versions: dict[str, str]
 
 
 def valgrind_command(out_pattern: Path) -> list[str]:
@@ -140,13 +158,15 @@ def _count_wbc(cell: Cell, steps: int, folder: Path) -> int:
     return window_total(_numbered_dumps(folder, stem))
 
 
-def _count_peer(cell: Cell, steps: int, warmup: int, python: Path, folder: Path) -> int:
+def _count_peer(
+    cell: Cell, steps: int, warmup: int, python: Path, folder: Path, versions: dict[str, str]
+) -> int:
     stem = f"peer_{cell.model}_{cell.support}"
     robot = load_robot(cell.model)
     case = make_case(robot.model, cell.support, foot_cones(robot))
     peer = PlacoPeer(python, folder / stem, prefix=valgrind_command(folder / f"{stem}.%p"))
     with peer:
-        peer.setup(cell.model, robot, case, 0.01, ContactParameters().mu)
+        versions.update(peer.setup(cell.model, robot, case, 0.01, ContactParameters().mu).versions)
         peer.run(cell.model, cell.support, warmup, times=False)
         peer.mark()
         reply = peer.run(cell.model, cell.support, steps, times=False)
@@ -163,7 +183,7 @@ def count_instructions(
     jobs: int = 2,
     warmup: int = 50,
     log: IO[str] | None = None,
-) -> list[dict[str, Any]]:
+) -> InstructionCounts:
     """Count every cell (and the peer per model and support when ``peer_python`` is given).
 
     Args:
@@ -175,7 +195,7 @@ def count_instructions(
         log: Progress stream (stderr by default).
 
     Returns:
-        One row per cell (see :data:`INSTRUCTION_COLUMNS`).
+        The rows (one per wbc cell), valgrind's version and the peer's versions.
 
     Raises:
         InstructionCountError: valgrind is not installed, or a run failed.
@@ -193,13 +213,14 @@ def count_instructions(
     ).stdout.strip()
     log = log or sys.stderr
     peer_cells = sorted({Cell(c.model, c.support, "peer") for c in cells}, key=str)
+    peer_versions: dict[str, str] = {}
     with tempfile.TemporaryDirectory(prefix="wbc-callgrind-") as tmp:
         folder = Path(tmp)
 
         def count(cell: Cell) -> int:
             if cell.backend == "peer":
                 assert peer_python is not None
-                total = _count_peer(cell, steps, warmup, peer_python, folder)
+                total = _count_peer(cell, steps, warmup, peer_python, folder, peer_versions)
             else:
                 total = _count_wbc(cell, steps, folder)
             log.write(f"[callgrind] {cell.model} {cell.support} {cell.backend}: {total} instr\n")
@@ -226,16 +247,54 @@ def count_instructions(
                 "valgrind": version,
             }
         )
-    return rows
+    return InstructionCounts(rows, version, peer_versions)
 
 
-def _print_table(rows: Sequence[dict[str, Any]], out: IO[str]) -> None:
-    out.write("model support backend: instructions/step (peer), ratio\n")
-    for r in rows:
-        out.write(
-            f"{r['model']} {r['support']} {r['backend']}: {r['instructions_per_step']:.0f} "
-            f"({r['peer_instructions_per_step']:.0f}), {r['instruction_ratio_to_peer']:.2f}\n"
-        )
+def render_markdown(
+    counts: InstructionCounts, command: str, started: str, finished: str, steps: int
+) -> str:
+    """``instructions.md``: how it was counted, versions, then the table."""
+    machine = machine_info()
+    body = [
+        [
+            r["model"],
+            r["support"],
+            r["backend"],
+            f"{r['instructions_per_step']:.0f}",
+            "n/a"
+            if math.isnan(r["peer_instructions_per_step"])
+            else f"{r['peer_instructions_per_step']:.0f}",
+            "n/a"
+            if math.isnan(r["instruction_ratio_to_peer"])
+            else f"{r['instruction_ratio_to_peer']:.2f}",
+        ]
+        for r in counts.rows
+    ]
+    peer = ", ".join(f"{k} {v}" for k, v in counts.peer_versions.items()) or "not run"
+    lines = [
+        "# wbc: instructions per control step (callgrind)",
+        "",
+        "Generated by `python -m wbc.bench.callgrind` (`make instructions`); do not edit. How it",
+        "counts: the module docstring and `docs/bench.md`.",
+        "",
+        f"- Command: `{command}`",
+        f"- Date (UTC): {started} to {finished}",
+        f"- Machine: {machine['cpu']}, {machine['cores']} cores, {machine['os']}",
+        f"- Tool: {counts.valgrind}, `--tool=callgrind --dump-before=sched_yield`; "
+        + ", ".join(f"{k}={v}" for k, v in _ENVIRONMENT.items()),
+        "- Versions: " + ", ".join(f"{k} {v}" for k, v in package_versions().items()),
+        f"- Peer environment: {peer}",
+        f"- Per cell: the bench's states and references, {steps} counted steps (snapshot +",
+        "  `Controller.step` for wbc, `update_kinematics()` + `solve()` for the peer) after",
+        "  50 warm-up steps. Instructions are not time: compare versions of wbc with them, and",
+        "  read the time ratios in `README.md` (`make bench`) for the speed targets.",
+        "",
+        markdown_table(
+            ["model", "support", "backend", "instructions/step", "peer", "ratio to peer"], body
+        ),
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -257,17 +316,20 @@ def main(argv: list[str] | None = None) -> int:
     unknown = sorted(set(args.backends) - set(backend_names()))
     if unknown:
         parser.error(f"unknown backends {unknown}; known: {', '.join(backend_names())}")
+    started = f"{now_utc():%Y-%m-%d %H:%M:%S}"
     try:
         python = None if args.no_peer else ensure_peer_venv(args.peer_venv, sys.stderr)
         cells = [Cell(args.model, s, b) for s in args.supports for b in args.backends]
-        rows = count_instructions(cells, args.steps, python, jobs=args.jobs)
+        counts = count_instructions(cells, args.steps, python, jobs=args.jobs)
     except (InstructionCountError, PeerError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    path = args.out / "instructions.csv"
-    write_csv(path, rows, INSTRUCTION_COLUMNS)
-    _print_table(rows, sys.stdout)
-    print(f"wrote {path}")
+    command = " ".join(["python -m wbc.bench.callgrind", *(argv or sys.argv[1:])])
+    text = render_markdown(counts, command, started, f"{now_utc():%H:%M:%S}", args.steps)
+    write_csv(args.out / "instructions.csv", counts.rows, INSTRUCTION_COLUMNS)
+    atomic_write_text(args.out / "instructions.md", text)
+    print(text)
+    print(f"wrote {args.out / 'instructions.csv'} and {args.out / 'instructions.md'}")
     return 0
 
 
