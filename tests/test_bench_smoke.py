@@ -10,6 +10,7 @@ import csv
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from wbc.bench.files import write_csv
@@ -131,3 +132,30 @@ def test_instruction_workload_runs_every_backend() -> None:
 
     for backend in ("qp", "socp", "jerk"):
         assert main(["--backend", backend, "--support", "one_foot", "--steps", "1"]) == 0
+
+
+def test_floor_applies_the_measured_wrenches_through_the_shared_path() -> None:
+    """The floor's step is the shared path: its f* is the (in-K) measurement, its torques
+    those of the eq. 23 map at that f*."""
+    from wbc.backends import Controller
+    from wbc.bench.cases import make_case
+    from wbc.bench.floor import SharedPathFloor
+    from wbc.bench.steps import foot_cones
+    from wbc.robot import load_robot
+    from wbc.torques import contact_set, torque_map
+
+    robot = load_robot("iCubGazeboV2_5")
+    cones = foot_cones(robot)
+    for support in ("two_feet", "one_foot"):
+        case = make_case(robot.model, support, cones, n_states=2)
+        controller = Controller(robot.model, SharedPathFloor(), cones)
+        state = robot.model.snapshot(case.qs[1], case.vs[1])
+        output = controller.step(state, case.measured, case.reference, case.active, 0.01)
+        for foot in case.active:
+            np.testing.assert_array_equal(output.wrenches[foot], case.measured[foot])
+        assert output.diagnostics.k_violation == 0.0
+        contacts = contact_set(state, case.active)
+        expected = torque_map(
+            state, contacts, robot.model.v_index, controller.posture_gains, case.reference
+        ).torques(np.concatenate([case.measured[f] for f in case.active]))
+        np.testing.assert_allclose(output.tau, expected, rtol=1e-12, atol=1e-9)

@@ -33,6 +33,7 @@ from typing import IO, Any, NamedTuple
 
 from wbc.bench.cases import SUPPORTS, make_case
 from wbc.bench.files import atomic_write_text, write_csv
+from wbc.bench.floor import FLOOR
 from wbc.bench.peer import PeerError, PlacoPeer, ensure_peer_venv
 from wbc.bench.report import machine_info, markdown_table, now_utc, package_versions
 from wbc.bench.steps import foot_cones
@@ -61,8 +62,8 @@ INSTRUCTION_COLUMNS = (
     "valgrind",
 )
 
-#: Backends counted by default: each backend's default configuration.
-DEFAULT_BACKENDS = ("qp", "socp", "jerk")
+#: Counted by default: each backend's default configuration, and the shared-path floor.
+DEFAULT_BACKENDS = ("qp", "socp", "jerk", FLOOR)
 
 _TOTALS = re.compile(r"^totals:\s+(\d+)", re.MULTILINE)
 _ENVIRONMENT = {"PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
@@ -187,7 +188,8 @@ def count_instructions(
     """Count every cell (and the peer per model and support when ``peer_python`` is given).
 
     Args:
-        cells: wbc cells (``backend`` a registered backend name: its default configuration).
+        cells: wbc cells (``backend`` a registered backend name, for its default
+            configuration, or :data:`~wbc.bench.floor.FLOOR`).
         steps: Counted steps per cell (>= 1), after ``warmup`` steps.
         peer_python: The peer environment's interpreter, or None for wbc alone.
         jobs: Counted runs at once (callgrind runs one thread per process).
@@ -313,9 +315,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from wbc.backends import backend_names
 
-    unknown = sorted(set(args.backends) - set(backend_names()))
+    known = [*backend_names(), FLOOR]
+    unknown = sorted(set(args.backends) - set(known))
     if unknown:
-        parser.error(f"unknown backends {unknown}; known: {', '.join(backend_names())}")
+        parser.error(f"unknown backends {unknown}; known: {', '.join(known)}")
     started = f"{now_utc():%Y-%m-%d %H:%M:%S}"
     try:
         python = None if args.no_peer else ensure_peer_venv(args.peer_venv, sys.stderr)

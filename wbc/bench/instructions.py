@@ -15,9 +15,9 @@ import argparse
 import os
 import sys
 
-from wbc.backends import Controller, make_backend
+from wbc.backends import Controller
 from wbc.bench.cases import SUPPORTS, make_case
-from wbc.bench.steps import foot_cones
+from wbc.bench.steps import NO_SOLVER, BackendSpec, foot_cones, make_cell_backend
 from wbc.robot import load_robot
 
 WARMUP_STEPS = 50
@@ -28,7 +28,7 @@ def run(model_name: str, backend: str, support: str, steps: int) -> None:
     robot = load_robot(model_name)
     cones = foot_cones(robot)
     case = make_case(robot.model, support, cones)
-    controller = Controller(robot.model, make_backend(backend), cones)
+    controller = Controller(robot.model, make_cell_backend(BackendSpec(backend, NO_SOLVER)), cones)
     snapshot, step = robot.model.snapshot, controller.step
 
     def steps_from(first: int, count: int) -> None:
@@ -47,7 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(prog="python -m wbc.bench.instructions", description=__doc__)
     parser.add_argument("--model", default="iCubGazeboV2_5")
-    parser.add_argument("--backend", default="qp", help="a registered backend name")
+    parser.add_argument(
+        "--backend", default="qp", help="a registered backend name, or floor (wbc.bench.floor)"
+    )
     parser.add_argument("--support", default="two_feet", choices=sorted(SUPPORTS))
     parser.add_argument("--steps", type=int, default=500, help="steps after the warm-up")
     args = parser.parse_args(argv)

@@ -157,6 +157,17 @@ def _ratio_target(
         ", ".join(f"{s} {x:.2f}x" for s, x in ratios)
         + f" (backend alone vs peer solve(): {backend_ratios})"
     )
+    from wbc.bench.floor import FLOOR
+
+    floor = [
+        r
+        for r in rows
+        if r["model"] == TARGET_MODEL and r["backend"] == FLOOR and not _nan(r.get("ratio_to_peer"))
+    ]
+    if floor:
+        measured += "; the shared path alone (floor): " + ", ".join(
+            f"{r['support']} {r['ratio_to_peer']:.2f}x" for r in floor
+        )
     status = "met" if all(x <= limit for _, x in ratios) else "not met"
     return Target(name, measured, status)
 

@@ -36,8 +36,9 @@ from typing import IO, Any
 
 import numpy as np
 
-from wbc.backends import Controller, make_backend
+from wbc.backends import Backend, Controller, make_backend
 from wbc.bench.cases import SUPPORTS, BenchCase, make_case
+from wbc.bench.floor import FLOOR, SharedPathFloor
 from wbc.bench.peer import PlacoPeer
 from wbc.contacts import RectangularContact
 from wbc.exceptions import BackendNotFoundError
@@ -120,7 +121,7 @@ class BackendSpec:
 def default_specs() -> list[BackendSpec]:
     """qp with every installed qpsolvers solver (the default one first; a solver that the
     backend calls directly also through qpsolvers, as ``SOLVER-qpsolvers``), socp (clarabel
-    direct and through cvxpy), jerk."""
+    direct and through cvxpy), jerk, and the shared-path floor (:mod:`wbc.bench.floor`)."""
     import qpsolvers
 
     from wbc.backends.qp import DEFAULT_SOLVER, DIRECT_SOLVERS
@@ -135,7 +136,15 @@ def default_specs() -> list[BackendSpec]:
             )
     specs += [BackendSpec("socp", s, {"solver": s}) for s in ("clarabel", "cvxpy")]
     specs.append(BackendSpec("jerk", NO_SOLVER))
+    specs.append(BackendSpec(FLOOR, NO_SOLVER))
     return specs
+
+
+def make_cell_backend(spec: BackendSpec) -> Backend:
+    """The backend of a spec: a registered one, or the bench's :data:`~wbc.bench.floor.FLOOR`."""
+    if spec.backend == FLOOR:
+        return SharedPathFloor()
+    return make_backend(spec.backend, **spec.options)
 
 
 @dataclass(frozen=True)
@@ -382,7 +391,7 @@ class _ModelRun:
         for spec in specs:
             for support, case in self.cases.items():
                 try:
-                    backend = make_backend(spec.backend, **spec.options)
+                    backend = make_cell_backend(spec)
                 except (BackendNotFoundError, ValueError) as exc:
                     notes.append(f"{model_name} {spec.label} {support}: not measured ({exc})")
                     continue
@@ -460,9 +469,7 @@ def profile_cell(
     robot = load_robot(model_name)
     cones = foot_cones(robot)
     case = make_case(robot.model, support, cones)
-    cell = _Cell(
-        spec, case, Controller(robot.model, make_backend(spec.backend, **spec.options), cones)
-    )
+    cell = _Cell(spec, case, Controller(robot.model, make_cell_backend(spec), cones))
     cell.run(robot, 100, 0.01, keep=False)
     profiler = cProfile.Profile()
     profiler.enable()
