@@ -11,7 +11,9 @@ They are not times (wbc's interpreter-bound code and PlaCo's C++ retire instruct
 different rates), so ``instruction_ratio_to_peer`` complements ``ratio_to_peer`` of
 ``bench.csv``, it does not replace it.
 
-Both sides run with ``PYTHONHASHSEED=0`` and one BLAS/OpenMP thread. The peer's window also
+Both sides run with ``PYTHONHASHSEED=0`` and one BLAS/OpenMP thread, and collect garbage
+(``gc.collect()``) right before the first mark, so that the collector's schedule inside the
+window depends on the window's work alone. The peer's window also
 holds the JSON exchange of one ``run`` and one ``mark`` command (a few thousand instructions,
 spread over all the steps).
 """
@@ -169,7 +171,7 @@ def _count_peer(
     with peer:
         versions.update(peer.setup(cell.model, robot, case, 0.01, ContactParameters().mu).versions)
         peer.run(cell.model, cell.support, warmup, times=False)
-        peer.mark()
+        peer.mark(collect=True)  # as wbc's workload: a collection just before the window
         reply = peer.run(cell.model, cell.support, steps, times=False)
         peer.mark()
     if reply["successes"] != steps:

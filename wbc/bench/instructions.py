@@ -3,7 +3,8 @@
 ``python -m wbc.bench.instructions --backend qp --support two_feet --steps N`` builds the
 23-joint iCub and one bench case (:mod:`wbc.bench.cases`), runs 50 warm-up steps, then ``N``
 bench-like steps (``RobotModel.snapshot`` + ``Controller.step``, cycling through the case's 64
-states). It calls ``os.sched_yield()`` right before and right after the ``N`` steps: under
+states). It calls ``gc.collect()`` and ``os.sched_yield()`` right before the ``N`` steps
+and ``os.sched_yield()`` right after them: under
 ``valgrind --tool=callgrind --dump-before=sched_yield`` the second dump holds exactly those
 steps (:mod:`wbc.bench.callgrind` runs it so). Unlike wall time, an instruction count does
 not depend on what else the machine is doing.
@@ -12,6 +13,7 @@ not depend on what else the machine is doing.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 
@@ -38,6 +40,8 @@ def run(model_name: str, backend: str, support: str, steps: int) -> None:
             step(state, case.measured, case.reference, case.active, 0.01, 0.01 * i)
 
     steps_from(0, WARMUP_STEPS)
+    # the collector's schedule inside the window then depends on the window's work alone
+    gc.collect()
     os.sched_yield()
     steps_from(WARMUP_STEPS, steps)
     os.sched_yield()

@@ -234,9 +234,10 @@ class PlacoPeer:
         without ``times``, the reply has the number of successful solves only."""
         return self._ask({"cmd": "run", "key": f"{model_name}/{support}", "n": n, "times": times})
 
-    def mark(self) -> None:
-        """Have the peer call ``os.sched_yield()`` (a cut of an instruction count)."""
-        self._ask({"cmd": "mark"})
+    def mark(self, collect: bool = False) -> None:
+        """Have the peer call ``os.sched_yield()`` (a cut of an instruction count), after a
+        ``gc.collect()`` when ``collect``."""
+        self._ask({"cmd": "mark", "collect": collect})
 
     def close(self) -> None:
         """Ask the peer to quit and wait for it (killing it if it does not)."""

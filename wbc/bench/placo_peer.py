@@ -11,7 +11,8 @@ nothing from wbc and runs under ``.venv-placo/bin/python`` as a subprocess of
 * ``{"cmd": "run", "key": ..., "n": N}``: time N steps, cycling through the states (reply:
   per-step times of ``update_kinematics()`` and ``solve()``, in seconds, and the number of
   successful solves; with ``"times": false``, the number of successful solves only);
-* ``{"cmd": "mark"}``: call ``os.sched_yield()``, where an instruction count under
+* ``{"cmd": "mark", "collect": bool}``: call ``gc.collect()`` (when asked) then
+  ``os.sched_yield()``, where an instruction count under
   ``valgrind --tool=callgrind --dump-before=sched_yield`` cuts (:mod:`wbc.bench.callgrind`);
 * ``{"cmd": "quit"}``.
 
@@ -23,6 +24,7 @@ regularisation.
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import sys
@@ -144,6 +146,8 @@ def main() -> int:
                     result = {"successes": result["successes"]}
                 reply = {"ok": True, **result}
             elif command["cmd"] == "mark":
+                if command.get("collect", False):
+                    gc.collect()
                 os.sched_yield()
                 reply = {"ok": True}
             elif command["cmd"] == "quit":
