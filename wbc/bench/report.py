@@ -213,7 +213,11 @@ def _p99_target(
         )
     else:
         measured += "; closed loop at 1 kHz not run"
-    others = [r for r in ours if (r["backend"], r["solver"]) not in defaults]
+    from wbc.bench.floor import FLOOR
+
+    others = [
+        r for r in ours if (r["backend"], r["solver"]) not in defaults and r["backend"] != FLOOR
+    ]
     if others:
         others_over = [r for r in others if r["p99_us"] > 1000.0]
         measured += f"; other solvers: {len(others_over)} of {len(others)} cells over 1 ms"
