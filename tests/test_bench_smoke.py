@@ -41,6 +41,8 @@ def test_per_step_benchmark_writes_the_csv_schema(tmp_path: Path) -> None:
     notes: list[str] = []
     rows = measure_steps(["iCubGazeboV2_5"], [spec], settings, peer=None, notes=notes)
     assert notes == []
+    # statuses and fallbacks count every timed step, the cold first ones of the blocks too
+    assert [sum(r["statuses"].values()) for r in rows] == [6, 6]
     path = tmp_path / "bench.csv"
     write_csv(path, rows, COLUMNS)
     with path.open() as handle:

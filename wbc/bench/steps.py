@@ -226,17 +226,19 @@ class _Cell:
             t1 = clock()
             output = step(state, measured, reference, active, dt, time_s)
             t2 = clock()
-            if keep and j < cold:
+            if not keep:
+                continue
+            d = output.diagnostics
+            samples.fallbacks += d.fallback  # every step's, the cold ones' too
+            samples.statuses[d.status] += 1
+            if j < cold:
                 samples.first_step.append(t2 - t0)
-            elif keep:
-                d = output.diagnostics
-                samples.dynamics.append(t1 - t0)
-                samples.controller.append(t2 - t1)
-                samples.build.append(d.build_time)
-                samples.solve.append(d.solve_time)
-                samples.torque.append(d.torque_time)
-                samples.fallbacks += d.fallback
-                samples.statuses[d.status] += 1
+                continue
+            samples.dynamics.append(t1 - t0)
+            samples.controller.append(t2 - t1)
+            samples.build.append(d.build_time)
+            samples.solve.append(d.solve_time)
+            samples.torque.append(d.torque_time)
 
 
 def foot_cones(
