@@ -250,8 +250,17 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
             if diag.fallback and not any(e.startswith("first fallback") for e in events):
                 events.append(f"first fallback at {t:.3f} s: {diag.fallback_reason}")
             rows.append(
-                _log_row(t, phase, state, true_wrenches, measured, output, contacts, rmodel)
-                | {"dynamics_time": dynamics_time}
+                _log_row(
+                    t,
+                    phase,
+                    state,
+                    true_wrenches,
+                    measured,
+                    output,
+                    contacts,
+                    rmodel,
+                    dynamics_time,
+                )
             )
             meter.update(t)
             base_tilt = np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0))
@@ -304,7 +313,9 @@ def _torque_columns(joints: tuple[str, ...]) -> tuple[str, ...]:
     return tuple(f"tau_{joint}" for joint in joints)
 
 
-def _log_row(t, phase, state, true_wrenches, measured, output, contacts, rmodel) -> dict[str, Any]:
+def _log_row(
+    t, phase, state, true_wrenches, measured, output, contacts, rmodel, dynamics_time
+) -> dict[str, Any]:
     diag = output.diagnostics
     row: dict[str, Any] = {
         "time": t,
@@ -355,5 +366,6 @@ def _log_row(t, phase, state, true_wrenches, measured, output, contacts, rmodel)
         solve_time=diag.solve_time,
         torque_time=diag.torque_time,
         total_time=diag.total_time,
+        dynamics_time=dynamics_time,
     )
     return row
