@@ -229,9 +229,7 @@ class Controller:
             time=time_s,
         )
         decision = self.backend.choose(request)
-        if decision.wrenches.shape != (contacts.size,) or not np.all(
-            np.isfinite(decision.wrenches)
-        ):
+        if decision.wrenches.shape != (contacts.size,) or not np.isfinite(decision.wrenches).all():
             raise BackendError(
                 f"backend {self.backend.name!r} returned wrenches {decision.wrenches!r} "
                 f"for contacts {contacts.feet}"
