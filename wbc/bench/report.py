@@ -450,6 +450,10 @@ def _throughput_table(rows: Sequence[Mapping[str, Any]]) -> str:
     )
 
 
+def _steps(count: int) -> str:
+    return "step" if count == 1 else f"{count} steps"
+
+
 def render_readme(
     info: RunInfo,
     rows: Sequence[Mapping[str, Any]],
@@ -499,13 +503,16 @@ def render_readme(
         "  Every round runs one block of every cell and one block of the peer per support, in",
         "  an order rotated each round (the parent waits while the peer runs: they never share",
         "  a core). Garbage collection stays enabled (a `gc.collect()` before each block).",
-        f"- The first {s['block_warmup']} step(s) of every block, wbc's and the peer's, are kept "
-        "apart (`first_step_median_us`,",
+        f"- The first {_steps(s['block_warmup'])} of every block, wbc's and the peer's, "
+        f"{'is' if s['block_warmup'] == 1 else 'are'} kept apart (`first_step_median_us`,",
         "  `peer_first_step_median_us` in `bench.csv`): they follow the `gc.collect()` and the",
         "  other cells' blocks, so they run on cold caches and cost several times the median",
         "  (one such step per block of 100 alone set the p99). Median, p99 and max are over the",
         f"  other {s['rounds'] * (s['block'] - s['block_warmup'])} steps. The closed-loop p99"
         " below has no such split.",
+        "- *floor* (`wbc.bench.floor`): a step whose f* is the measured wrenches, i.e. the path",
+        "  every backend shares (snapshot, contact set, momentum task, eq. 23 map, torques, the",
+        "  check against K) and no wrench choice: no backend can be faster than it.",
         "- wbc's whole step = `RobotModel.snapshot` (the pinocchio terms: *dynamics*) +",
         "  `Controller.step`, timed with `time.perf_counter`. Inside the controller, from its",
         "  diagnostics: *build* and *solve* (the backend's problem build and solver call; for",
