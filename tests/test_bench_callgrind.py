@@ -1,6 +1,7 @@
 """The instruction-count harness: the workload's marks and the parsing of callgrind dumps.
 
-valgrind itself is not run here (one counted run takes ~40 s); ``make instructions`` does.
+One test runs the real valgrind on the smallest workload (~40 s, most of it Python's start-up
+under valgrind); ``make instructions`` does the full counts.
 """
 
 from __future__ import annotations
@@ -84,3 +85,12 @@ def test_markdown_lists_every_cell_and_marks_a_missing_peer() -> None:
     assert "| iCubGazeboV2_5 | two_feet | qp | 1500000 | 1000000 | 1.50 |" in text
     assert "| iCubGazeboV2_5 | one_foot | qp | 1200000 | n/a | n/a |" in text
     assert "Peer environment: not run" in text and "valgrind-3.19.0" in text
+
+
+def test_one_real_count_under_valgrind() -> None:
+    """The whole harness with the real valgrind (``.ci/run`` installs it): two marks, one
+    window, a plausible count (the floor's step is ~1 M instructions)."""
+    (row,) = count_instructions([Cell("iCubGazeboV2_5", "one_foot", "floor")], 3, None).rows
+    assert row["steps"] == 3
+    assert 3e5 < row["instructions_per_step"] < 1e7
+    assert row["valgrind"].startswith("valgrind")
