@@ -94,3 +94,42 @@ def test_one_real_count_under_valgrind() -> None:
     assert row["steps"] == 3
     assert 3e5 < row["instructions_per_step"] < 1e7
     assert row["valgrind"].startswith("valgrind")
+
+
+def test_unknown_model_fails_before_any_run(tmp_path: Path, capsys) -> None:
+    assert callgrind.main(["--model", "nope", "--no-peer", "--out", str(tmp_path)]) == 2
+    assert "unknown robot config 'nope'" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_missing_peer_is_said_and_wbc_is_still_counted(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def no_venv(*args: object) -> Path:
+        raise callgrind.PeerError("PlaCo cannot be installed (offline)")
+
+    def fake_count(cells, steps, peer_python, jobs):
+        assert peer_python is None
+        rows = [
+            {
+                "model": c.model,
+                "support": c.support,
+                "backend": c.backend,
+                "steps": steps,
+                "instructions_per_step": 1e6,
+                "peer_instructions_per_step": float("nan"),
+                "instruction_ratio_to_peer": float("nan"),
+                "valgrind": "valgrind-3.19.0",
+            }
+            for c in cells
+        ]
+        return callgrind.InstructionCounts(rows, "valgrind-3.19.0", {})
+
+    monkeypatch.setattr(callgrind, "ensure_peer_venv", no_venv)
+    monkeypatch.setattr(callgrind, "count_instructions", fake_count)
+    arguments = ["--backends", "qp", "--supports", "two_feet", "--out", str(tmp_path)]
+    assert callgrind.main(arguments) == 0
+    text = (tmp_path / "instructions.md").read_text()
+    assert "Peer environment: not run: PlaCo cannot be installed (offline)" in text
+    assert "| iCubGazeboV2_5 | two_feet | qp | 1000000 | n/a | n/a |" in text
+    assert (tmp_path / "instructions.csv").read_text().startswith("model,support,backend")

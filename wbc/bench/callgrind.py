@@ -39,7 +39,9 @@ from wbc.bench.floor import FLOOR
 from wbc.bench.peer import PeerError, PlacoPeer, ensure_peer_venv
 from wbc.bench.report import machine_info, markdown_table, now_utc, package_versions
 from wbc.bench.steps import foot_cones
+from wbc.exceptions import ConfigError
 from wbc.robot import load_robot
+from wbc.robot.config import load_robot_config
 from wbc.scenario import ContactParameters
 
 __all__ = [
@@ -255,9 +257,15 @@ def count_instructions(
 
 
 def render_markdown(
-    counts: InstructionCounts, command: str, started: str, finished: str, steps: int
+    counts: InstructionCounts,
+    command: str,
+    started: str,
+    finished: str,
+    steps: int,
+    peer_note: str = "not run",
 ) -> str:
-    """``instructions.md``: how it was counted, versions, then the table."""
+    """``instructions.md``: how it was counted, versions, then the table (``peer_note``: what
+    to say when the peer did not run)."""
     machine = machine_info()
     body = [
         [
@@ -274,7 +282,7 @@ def render_markdown(
         ]
         for r in counts.rows
     ]
-    peer = ", ".join(f"{k} {v}" for k, v in counts.peer_versions.items()) or "not run"
+    peer = ", ".join(f"{k} {v}" for k, v in counts.peer_versions.items()) or peer_note
     lines = [
         "# wbc: instructions per control step (callgrind)",
         "",
@@ -322,15 +330,22 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown backends {unknown}; known: {', '.join(known)}")
     started = f"{now_utc():%Y-%m-%d %H:%M:%S}"
+    python, peer_note = None, "not run (--no-peer)"
     try:
-        python = None if args.no_peer else ensure_peer_venv(args.peer_venv, sys.stderr)
+        load_robot_config(args.model)  # a wrong name fails here, not after valgrind's start-up
+        if not args.no_peer:
+            try:
+                python = ensure_peer_venv(args.peer_venv, sys.stderr)
+            except PeerError as exc:  # as make bench: go on without the peer, and say so
+                peer_note = f"not run: {exc}"
+                print(f"[callgrind] no peer: {exc}", file=sys.stderr)
         cells = [Cell(args.model, s, b) for s in args.supports for b in args.backends]
         counts = count_instructions(cells, args.steps, python, jobs=args.jobs)
-    except (InstructionCountError, PeerError, ValueError) as exc:
+    except (InstructionCountError, PeerError, ConfigError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     command = " ".join(["python -m wbc.bench.callgrind", *(argv or sys.argv[1:])])
-    text = render_markdown(counts, command, started, f"{now_utc():%H:%M:%S}", args.steps)
+    text = render_markdown(counts, command, started, f"{now_utc():%H:%M:%S}", args.steps, peer_note)
     write_csv(args.out / "instructions.csv", counts.rows, INSTRUCTION_COLUMNS)
     atomic_write_text(args.out / "instructions.md", text)
     print(text)
