@@ -36,6 +36,7 @@ from typing import IO, Any, NamedTuple
 from wbc.bench.cases import SUPPORTS, make_case
 from wbc.bench.files import atomic_write_text, write_csv
 from wbc.bench.floor import FLOOR
+from wbc.bench.instructions import WARMUP_STEPS
 from wbc.bench.peer import PeerError, PlacoPeer, ensure_peer_venv
 from wbc.bench.report import machine_info, markdown_table, now_utc, package_versions
 from wbc.bench.steps import foot_cones
@@ -77,9 +78,13 @@ class InstructionCountError(RuntimeError):
     """valgrind is missing, or a counted run failed or did not mark its window."""
 
 
+#: The ``backend`` of a peer cell.
+PEER = "peer"
+
+
 @dataclass(frozen=True)
 class Cell:
-    """One count: a wbc backend (or ``"peer"``) on one model and support."""
+    """One count: a wbc backend (or :data:`PEER`) on one model and support."""
 
     model: str
     support: str
@@ -186,7 +191,7 @@ def count_instructions(
     steps: int,
     peer_python: Path | None,
     jobs: int = 2,
-    warmup: int = 50,
+    warmup: int = WARMUP_STEPS,
     log: IO[str] | None = None,
 ) -> InstructionCounts:
     """Count every cell (and the peer per model and support when ``peer_python`` is given).
@@ -197,7 +202,8 @@ def count_instructions(
         steps: Counted steps per cell (>= 1), after ``warmup`` steps.
         peer_python: The peer environment's interpreter, or None for wbc alone.
         jobs: Counted runs at once (callgrind runs one thread per process).
-        warmup: The peer's warm-up steps (wbc's are :data:`wbc.bench.instructions.WARMUP_STEPS`).
+        warmup: The peer's warm-up steps (wbc's: :data:`wbc.bench.instructions.WARMUP_STEPS`,
+            the default).
         log: Progress stream (stderr by default).
 
     Returns:
@@ -218,13 +224,13 @@ def count_instructions(
         [valgrind, "--version"], capture_output=True, text=True, check=False
     ).stdout.strip()
     log = log or sys.stderr
-    peer_cells = sorted({Cell(c.model, c.support, "peer") for c in cells}, key=str)
+    peer_cells = sorted({Cell(c.model, c.support, PEER) for c in cells}, key=str)
     peer_versions: dict[str, str] = {}
     with tempfile.TemporaryDirectory(prefix="wbc-callgrind-") as tmp:
         folder = Path(tmp)
 
         def count(cell: Cell) -> int:
-            if cell.backend == "peer":
+            if cell.backend == PEER:
                 assert peer_python is not None
                 total = _count_peer(cell, steps, warmup, peer_python, folder, peer_versions)
             else:
@@ -239,7 +245,7 @@ def count_instructions(
     rows = []
     for cell in cells:
         per_step = totals[cell] / steps
-        peer_total = totals.get(Cell(cell.model, cell.support, "peer"))
+        peer_total = totals.get(Cell(cell.model, cell.support, PEER))
         peer_per_step = float("nan") if peer_total is None else peer_total / steps
         rows.append(
             {
@@ -298,7 +304,8 @@ def render_markdown(
         f"- Peer environment: {peer}",
         f"- Per cell: the bench's states and references, {steps} counted steps (snapshot +",
         "  `Controller.step` for wbc, `update_kinematics()` + `solve()` for the peer) after",
-        "  50 warm-up steps. Instructions are not time: compare versions of wbc with them, and",
+        f"  {WARMUP_STEPS} warm-up steps. Instructions are not time: compare versions of wbc "
+        "with them, and",
         "  read the time ratios in `README.md` (`make bench`) for the speed targets.",
         "",
         markdown_table(
