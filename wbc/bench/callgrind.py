@@ -21,7 +21,6 @@ spread over all the steps).
 from __future__ import annotations
 
 import argparse
-import math
 import re
 import shutil
 import subprocess
@@ -38,7 +37,13 @@ from wbc.bench.files import atomic_write_text, write_csv
 from wbc.bench.floor import FLOOR
 from wbc.bench.instructions import WARMUP_STEPS
 from wbc.bench.peer import PeerError, PlacoPeer, ensure_peer_venv
-from wbc.bench.report import machine_info, markdown_table, now_utc, package_versions
+from wbc.bench.report import (
+    format_value,
+    machine_info,
+    markdown_table,
+    now_utc,
+    package_versions,
+)
 from wbc.bench.steps import foot_cones
 from wbc.exceptions import ConfigError
 from wbc.robot import load_robot
@@ -278,13 +283,9 @@ def render_markdown(
             r["model"],
             r["support"],
             r["backend"],
-            f"{r['instructions_per_step']:.0f}",
-            "n/a"
-            if math.isnan(r["peer_instructions_per_step"])
-            else f"{r['peer_instructions_per_step']:.0f}",
-            "n/a"
-            if math.isnan(r["instruction_ratio_to_peer"])
-            else f"{r['instruction_ratio_to_peer']:.2f}",
+            format_value(r["instructions_per_step"], 0),
+            format_value(r["peer_instructions_per_step"], 0),
+            format_value(r["instruction_ratio_to_peer"], 2),
         ]
         for r in counts.rows
     ]

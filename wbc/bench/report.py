@@ -12,10 +12,13 @@ from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
+from wbc.bench.floor import FLOOR
+
 __all__ = [
     "RunInfo",
     "Target",
     "evaluate_targets",
+    "format_value",
     "machine_info",
     "markdown_table",
     "package_versions",
@@ -131,7 +134,8 @@ def _nan(value: Any) -> bool:
     return not isinstance(value, int | float) or (isinstance(value, float) and math.isnan(value))
 
 
-def _fmt(value: Any, digits: int = 1) -> str:
+def format_value(value: Any, digits: int = 1) -> str:
+    """A table cell: floats with ``digits`` decimals, NaN as ``n/a``, anything else as text."""
     if isinstance(value, bool):
         return str(value)
     if isinstance(value, float):
@@ -157,8 +161,6 @@ def _ratio_target(
         ", ".join(f"{s} {x:.2f}x" for s, x in ratios)
         + f" (backend alone vs peer solve(): {backend_ratios})"
     )
-    from wbc.bench.floor import FLOOR
-
     floor = [
         r
         for r in rows
@@ -213,8 +215,6 @@ def _p99_target(
         )
     else:
         measured += "; closed loop at 1 kHz not run"
-    from wbc.bench.floor import FLOOR
-
     others = [
         r for r in ours if (r["backend"], r["solver"]) not in defaults and r["backend"] != FLOOR
     ]
@@ -274,7 +274,7 @@ def evaluate_targets(
 def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     """A GitHub-flavoured markdown table."""
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    lines += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows]
+    lines += ["| " + " | ".join(format_value(c) for c in row) + " |" for row in rows]
     return "\n".join(lines)
 
 
@@ -315,13 +315,9 @@ def _step_table(rows: Sequence[Mapping[str, Any]], model: str) -> str:
             r["other_median_us"],
             r.get("peer_median_us", float("nan")),
             r.get("peer_solve_median_us", float("nan")),
-            f"{r['ratio_to_peer']:.2f}" if not _nan(r.get("ratio_to_peer")) else "n/a",
-            f"{r['controller_ratio_to_peer']:.2f}"
-            if not _nan(r.get("controller_ratio_to_peer"))
-            else "n/a",
-            f"{r['backend_ratio_to_peer']:.2f}"
-            if not _nan(r.get("backend_ratio_to_peer"))
-            else "n/a",
+            format_value(r.get("ratio_to_peer", float("nan")), 2),
+            format_value(r.get("controller_ratio_to_peer", float("nan")), 2),
+            format_value(r.get("backend_ratio_to_peer", float("nan")), 2),
             r["fallbacks"],
         ]
         for r in rows
@@ -384,8 +380,8 @@ def _scaling_table(scaling: Sequence[Mapping[str, Any]]) -> str:
             s["large_controller_us"],
             s["small_peer_us"],
             s["large_peer_us"],
-            f"{s['small_ratio_to_peer']:.2f}" if not _nan(s["small_ratio_to_peer"]) else "n/a",
-            f"{s['large_ratio_to_peer']:.2f}" if not _nan(s["large_ratio_to_peer"]) else "n/a",
+            format_value(s["small_ratio_to_peer"], 2),
+            format_value(s["large_ratio_to_peer"], 2),
         ]
         for s in scaling
     ]
