@@ -14,7 +14,8 @@ help:
 	@echo "make instructions instructions per step (callgrind; needs valgrind) -> reports/bench/"
 	@echo "make lint         ruff"
 
-$(STAMP): pyproject.toml
+# setup.py and the C source too: the editable install compiles wbc._kernels in place.
+$(STAMP): pyproject.toml setup.py wbc/_kernels.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[dev]"

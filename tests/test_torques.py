@@ -69,3 +69,82 @@ def test_non_finite_state_is_an_error_not_nan_torques(icub: Robot) -> None:
     reference = References.hold(state.com, state.s)
     with pytest.raises(ValueError, match="positive definite"):
         torque_map(broken, contact_set(broken, ("left",)), model.v_index, PostureGains(), reference)
+
+
+def test_rank_deficient_lambda_gets_the_svd_pseudo_inverse(icub: Robot) -> None:
+    """The same foot stacked twice: ``Lambda`` has rank 6 of 12, the Cholesky certificate
+    fails, and the map must still be eq. 23 with the SVD ``Lambda^+``."""
+    model = icub.model
+    rng = np.random.default_rng(5)
+    q = model.home_configuration()
+    q[model.q_index] += 0.1 * rng.standard_normal(model.n)
+    state = model.snapshot(q, rng.standard_normal(model.nv))
+    single = contact_set(state, ("left",))
+    doubled = single._replace(
+        feet=("left", "left again"),
+        jacobian=np.vstack([single.jacobian, single.jacobian]),
+        jdot_v=np.concatenate([single.jdot_v, single.jdot_v]),
+    )
+    reference = References.hold(state.com, state.s + 0.1 * rng.standard_normal(model.n))
+    gains = PostureGains(kp=20.0, kd=3.0)
+
+    result = torque_map(state, doubled, model.v_index, gains, reference)
+    tau, lambda_pinv, nullspace = literal_eq23(state, doubled, model.v_index, gains, reference)
+
+    assert np.linalg.matrix_rank(result.lambda_matrix) == 6
+    np.testing.assert_allclose(result.lambda_pinv, lambda_pinv, atol=1e-9)
+    np.testing.assert_allclose(result.nullspace, nullspace, atol=1e-9)
+    f = rng.normal(0.0, 100.0, doubled.size)
+    expected = tau(f)
+    np.testing.assert_allclose(
+        result.torques(f), expected, atol=1e-9 * max(1.0, np.abs(expected).max())
+    )
+
+
+def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
+    """The compiled map checks every array before reading it: dtype, size, contiguity."""
+    from wbc import _kernels
+    from wbc.torques import _base_then_joints
+
+    model = icub.model
+    state = model.snapshot(model.home_configuration(), np.zeros(model.nv))
+    contacts = contact_set(state, ("left",))
+    n, k = model.n, contacts.size
+    good = [
+        state.mass_matrix,
+        _base_then_joints(model.v_index),
+        contacts.jacobian,
+        state.bias,
+        contacts.jdot_v,
+        state.s,
+        state.s,
+        state.s_dot,
+        state.s_dot,
+        np.ones(1),
+        np.ones(n),
+        np.empty((k, n)),
+        np.empty((n, k)),
+        np.empty(n),
+        None,
+    ]
+    assert _kernels.torque_map(*good) == 0
+    cases = {
+        1: (good[1].astype(np.int32), "order must be an array of int64"),
+        2: (contacts.jacobian.astype(np.float32), "jacobian must be an array of float64"),
+        3: (state.bias[:-1], "bias has 28 elements, expected 29"),
+        5: (np.ones(2 * n)[::2], "s must be a C-contiguous array"),
+        10: (np.ones(3), "kp and kd must have 1 or n elements"),
+        13: (np.empty(n - 1), "offset has 22 elements, expected 23"),
+        14: (np.empty((n, k + 1)), "lambda_pinv has 161 elements, expected 138"),
+    }
+    for index, (value, message) in cases.items():
+        arguments = list(good)
+        arguments[index] = value
+        with pytest.raises(ValueError, match=message):
+            _kernels.torque_map(*arguments)
+    readonly = np.empty(n)
+    readonly.setflags(write=False)
+    arguments = list(good)
+    arguments[13] = readonly
+    with pytest.raises(ValueError, match="offset must be a C-contiguous writable array"):
+        _kernels.torque_map(*arguments)

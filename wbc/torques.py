@@ -15,13 +15,12 @@ quantities are in the config's joint order.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
 
+from wbc import _kernels
 from wbc.robot.model import RobotState
 from wbc.tasks import PostureGains, References
 
@@ -89,14 +88,25 @@ class TorqueMap(NamedTuple):
     Attributes:
         gain: ``d tau / d f``, shape (n, 6 nc), m (for forces) or 1 (for moments).
         offset: Torques at ``f = 0``, N m, shape (n,).
-        lambda_pinv: ``Lambda^+``, shape (n, 6 nc).
-        nullspace: ``N_Lambda``, shape (n, n).
+        lambda_matrix: ``Lambda = J M^-1 B``, shape (6 nc, n).
     """
 
     gain: np.ndarray
     offset: np.ndarray
-    lambda_pinv: np.ndarray
-    nullspace: np.ndarray
+    lambda_matrix: np.ndarray
+
+    @property
+    def lambda_pinv(self) -> np.ndarray:
+        """``Lambda^+``, shape (n, 6 nc), the one the map was built with (formed on demand:
+        the map itself never needs it)."""
+        return right_pseudo_inverse(self.lambda_matrix)
+
+    @property
+    def nullspace(self) -> np.ndarray:
+        """``N_Lambda = 1 - Lambda^+ Lambda``, shape (n, n) (formed on demand)."""
+        nullspace = -(self.lambda_pinv @ self.lambda_matrix)
+        nullspace.flat[:: nullspace.shape[0] + 1] += 1.0
+        return nullspace
 
     def torques(self, wrenches: np.ndarray) -> np.ndarray:
         """Joint torques realising the stacked wrenches, N m, shape (n,)."""
@@ -120,7 +130,14 @@ def torque_map(
       (``W_Js``: the joint rows of ``W_J``);
     * ``M_bar_s = L_s L_s^T`` (the Schur complement of ``M_B``);
     * ``tau_0 = L_s W_s [-f; 1] + u_0``, because ``M_sB M_B^-1 = L_sB L_B^-1`` and
-      ``[J_s^T, h_s] - L_sB W_B = L_s W_s`` (forward substitution).
+      ``[J_s^T, h_s] - L_sB W_B = L_s W_s`` (forward substitution);
+    * ``Lambda^+ X + N_Lambda Y = Y + Lambda^+ (X - Lambda Y)``, so ``N_Lambda`` is never
+      formed, and with ``X = W_J^T W``, ``Y = L_s W_s``: ``X - Lambda Y = W_BJ^T W_B`` (the
+      joint rows cancel).
+
+    ``Lambda^+`` is :func:`right_pseudo_inverse`'s. The arithmetic runs in the compiled
+    ``wbc._kernels.torque_map``: the matrices are tiny, so numpy's per-call overhead, not
+    arithmetic, dominated it.
 
     Args:
         state: Dynamics snapshot.
@@ -130,90 +147,73 @@ def torque_map(
         reference: Posture reference (``posture``, ``posture_velocity``).
 
     Returns:
-        The affine map and its pieces ``Lambda^+`` and ``N_Lambda``.
+        The affine map and ``Lambda``.
 
     Raises:
         ValueError: ``M`` is not positive definite (not finite, or not a valid model).
     """
-    order, block = _base_then_joints(joint_v_index)
-    nv = order.size
-    mass_matrix = state.mass_matrix.take(block).reshape(nv, nv)
-    factor, info = _potrf(mass_matrix, lower=1, clean=1)  # upper triangle zeroed
-    if info == 0:
-        factor_inv, info = _trtri(factor, lower=1)
-    # LAPACK does not fail on NaN; a NaN or inf anywhere in M reaches the factor's diagonal.
-    if info != 0 or not math.isfinite(float(factor_inv.trace())):
-        raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
-    k = contacts.size
-    rhs = np.empty((nv, k + 1))
-    rhs[:, :k] = contacts.jacobian.take(order, axis=1).T
-    rhs[:, k] = state.bias.take(order)
-    w = factor_inv @ rhs  # (nv, k + 1)
-    w_joints = w[6:]
-    lam = w_joints[:, :k].T @ factor_inv[6:, 6:]  # (k, n)
-    lambda_pinv = _right_pseudo_inverse(lam)
-    nullspace = -(lambda_pinv @ lam)
-    nullspace.flat[:: lam.shape[1] + 1] += 1.0  # I - Lambda^+ Lambda
-
-    chol_joints = factor[6:, 6:]  # L_s
-    errors = np.empty((lam.shape[1], 2))
-    errors[:, 0] = state.s - reference.posture
-    errors[:, 1] = state.s_dot - reference.posture_velocity
-    projected = nullspace @ (chol_joints @ (chol_joints.T @ errors))  # N M_bar_s [e, e_dot]
-    tau0 = chol_joints @ w_joints  # [-d tau_0 / d f, tau_0 at f = 0 without u_0]
-    tau0[:, k] -= (
-        np.asarray(posture_gains.kp) * projected[:, 0]
-        + np.asarray(posture_gains.kd) * projected[:, 1]
-    )  # + u_0
-    task = w[:, :k].T @ w  # J M^-1 [J^T, h]
-    task[:, k] -= contacts.jdot_v
-    terms = lambda_pinv @ task + nullspace @ tau0  # [-gain, offset]
-    return TorqueMap(
-        gain=-terms[:, :k], offset=terms[:, k], lambda_pinv=lambda_pinv, nullspace=nullspace
+    order = _base_then_joints(joint_v_index)
+    n, k = order.size - 6, contacts.size
+    lambda_matrix = np.empty((k, n))
+    gain = np.empty((n, k))
+    offset = np.empty(n)
+    arguments = (
+        state.mass_matrix,
+        order,
+        contacts.jacobian,
+        state.bias,
+        contacts.jdot_v,
+        state.s,
+        reference.posture,
+        state.s_dot,
+        reference.posture_velocity,
+        _gain_vector(posture_gains.kp),
+        _gain_vector(posture_gains.kd),
+        lambda_matrix,
+        gain,
+        offset,
     )
+    status = _kernels.torque_map(*arguments, None)
+    if status == _kernels.NOT_CERTIFIED:
+        status = _kernels.torque_map(*arguments, right_pseudo_inverse(lambda_matrix))
+    if status == _kernels.NOT_POSITIVE_DEFINITE:
+        raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
+    return TorqueMap(gain, offset, lambda_matrix)
 
 
-_potrf = scipy.linalg.lapack.dpotrf
-_trtri = scipy.linalg.lapack.dtrtri
-
-_ORDER_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+_ORDER_CACHE: dict[bytes, np.ndarray] = {}
 
 
-def _base_then_joints(joint_v_index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Velocity indices of the base (0..5) then of the joints in config order, and the flat
-    indices of ``M`` reordered that way (``M.take(block)``), cached by the joint map."""
+def _base_then_joints(joint_v_index: np.ndarray) -> np.ndarray:
+    """Velocity indices of the base (0..5) then of the joints in config order, int64, cached
+    by the joint map."""
     key = np.asarray(joint_v_index).tobytes()
-    cached = _ORDER_CACHE.get(key)
-    if cached is None:
+    order = _ORDER_CACHE.get(key)
+    if order is None:
         if len(_ORDER_CACHE) > 64:
             _ORDER_CACHE.clear()
-        order = np.concatenate([np.arange(6), joint_v_index])
-        block = (order[:, None] * order.size + order[None, :]).ravel()
-        cached = _ORDER_CACHE[key] = (order, block)
-    return cached
+        order = np.concatenate([np.arange(6), joint_v_index]).astype(np.int64)
+        order.setflags(write=False)
+        _ORDER_CACHE[key] = order
+    return order
 
 
-def _right_pseudo_inverse(matrix: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
-    """Moore-Penrose pseudo-inverse of a wide matrix.
+def _gain_vector(gain: float | np.ndarray) -> np.ndarray:
+    """A posture gain as a float64 array of 1 (scalar) or n (per joint) elements."""
+    return np.ascontiguousarray(gain, dtype=float).reshape(-1)
 
-    ``A^T (A A^T)^-1`` when ``A`` has full row rank (the usual case: ``Lambda`` is rank
-    deficient only at kinematic singularities), which is several times cheaper than an SVD;
-    the SVD-based ``np.linalg.pinv`` otherwise. Both give the same matrix.
 
-    Full row rank means ``lambda_min(A A^T) > rcond lambda_max(A A^T)``. A Cholesky factor
-    ``L`` of the Gram matrix certifies it cheaply with the bounds
-    ``lambda_min >= 1 / ||L^-1||_F^2`` and ``lambda_max <= trace``; only when that
-    certificate fails are the eigenvalues computed.
+def right_pseudo_inverse(matrix: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
+    """Moore-Penrose pseudo-inverse of a wide matrix, as the eq. 23 map uses it.
+
+    ``A^T (A A^T)^-1`` when ``A`` has full row rank, ``lambda_min(A A^T) > rcond
+    lambda_max(A A^T)`` (the usual case: ``Lambda`` is rank deficient only at kinematic
+    singularities); the SVD-based ``np.linalg.pinv`` otherwise. Both give the same matrix.
+    The compiled map certifies full row rank cheaply with a Cholesky factor ``L`` of the Gram
+    matrix (``lambda_min >= 1 / ||L^-1||_F^2``, ``lambda_max <= trace``) and calls this
+    function only when that certificate fails; here the eigenvalues of ``A A^T`` decide.
     """
     gram = matrix @ matrix.T
-    factor, info = _potrf(gram, lower=1)
-    if info == 0:
-        factor_inv, info = _trtri(factor, lower=1)
-        if info == 0:
-            flat = factor_inv.ravel()
-            inv_norm = float(flat @ flat)
-            if inv_norm * rcond * float(gram.trace()) < 1.0:
-                return (factor_inv.T @ (factor_inv @ matrix)).T
     eigenvalues = np.linalg.eigvalsh(gram)
     if eigenvalues[0] > rcond * eigenvalues[-1]:
         return np.linalg.solve(gram, matrix).T

@@ -1,0 +1,594 @@
+/* Compiled kernels of the control step shared by every backend (see wbc/torques.py and
+ * wbc/robot/model.py, which own the maths and document it).
+ *
+ * The matrices of one step are tiny (nv ~ 30, 6 nc <= 24), so numpy's and LAPACK's per-call
+ * overhead, not arithmetic, dominated these computations; here they are plain loops over
+ * row-major float64 buffers passed through the buffer protocol (no numpy C API). Outputs are
+ * written into arrays the caller allocated. Every function checks the shape of each buffer and
+ * raises ValueError on a mismatch.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Return codes of torque_map. */
+#define TORQUE_MAP_OK 0
+#define TORQUE_MAP_NOT_POSITIVE_DEFINITE 1
+#define TORQUE_MAP_NOT_CERTIFIED 2
+
+/* A contiguous buffer of doubles (or of int64 indices) with its element count. */
+typedef struct {
+    Py_buffer view;
+    Py_ssize_t size;
+    int held;
+} Buffer;
+
+static int get_buffer(PyObject *obj, Buffer *buf, const char *name, char format,
+                      Py_ssize_t size, int writable) {
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, &buf->view, flags) != 0) {
+        PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous%s array", name,
+                     writable ? " writable" : "");
+        return -1;
+    }
+    buf->held = 1;
+    const char *fmt = buf->view.format;
+    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
+        fmt++;
+    }
+    int format_ok = format == 'd' ? (fmt[0] == 'd' && fmt[1] == '\0')
+                                  : ((fmt[0] == 'q' || fmt[0] == 'l') && fmt[1] == '\0' &&
+                                     buf->view.itemsize == 8);
+    if (!format_ok) {
+        PyErr_Format(PyExc_ValueError, "%s must be an array of %s", name,
+                     format == 'd' ? "float64" : "int64");
+        return -1;
+    }
+    buf->size = buf->view.len / buf->view.itemsize;
+    if (size >= 0 && buf->size != size) {
+        PyErr_Format(PyExc_ValueError, "%s has %zd elements, expected %zd", name, buf->size,
+                     size);
+        return -1;
+    }
+    return 0;
+}
+
+static void release(Buffer *buffers, int count) {
+    for (int i = 0; i < count; i++) {
+        if (buffers[i].held) {
+            PyBuffer_Release(&buffers[i].view);
+            buffers[i].held = 0;
+        }
+    }
+}
+
+#define DATA(buffer) ((double *)(buffer).view.buf)
+
+/* In-place Cholesky factor L (lower) of the symmetric row-major (size x size) matrix a, both
+ * triangles of which must be filled: on return the lower triangle holds L and the upper one
+ * L^T. Right-looking on the upper triangle, so that every update is a contiguous row operation
+ * without a loop-carried dependency. Returns 0, or -1 when a pivot is not positive (this
+ * includes NaN). */
+static int cholesky(double *a, Py_ssize_t size) {
+    for (Py_ssize_t j = 0; j < size; j++) {
+        double *row_j = a + j * size;
+        if (!(row_j[j] > 0.0)) {
+            return -1;
+        }
+        const double pivot = sqrt(row_j[j]), inv = 1.0 / pivot;
+        row_j[j] = pivot;
+        for (Py_ssize_t q = j + 1; q < size; q++) {
+            row_j[q] *= inv;
+        }
+        for (Py_ssize_t i = j + 1; i < size; i++) {
+            double *row_i = a + i * size;
+            const double factor = row_j[i];
+            for (Py_ssize_t q = i; q < size; q++) {
+                row_i[q] -= factor * row_j[q];
+            }
+        }
+    }
+    for (Py_ssize_t i = 1; i < size; i++) {
+        for (Py_ssize_t j = 0; j < i; j++) {
+            a[i * size + j] = a[j * size + i];
+        }
+    }
+    return 0;
+}
+
+/* y += alpha x over n entries (rows of one matrix never overlap, hence restrict). Not
+ * inlined: inlined into the short loops of its callers, gcc lost the restrict and left them
+ * scalar (about 25 % more instructions per torque map). */
+static __attribute__((noinline)) void axpy(Py_ssize_t n, double alpha, const double *restrict x,
+                        double *restrict y) {
+    for (Py_ssize_t i = 0; i < n; i++) {
+        y[i] += alpha * x[i];
+    }
+}
+
+/* The inputs, outputs and scratch of one eq. 23 map (see torque_map below). All matrices
+ * are row-major; "reordered" means base first, then the joints in config order. */
+typedef struct {
+    Py_ssize_t nv, n, k;
+    const long long *order;
+    const double *mass, *jac, *bias, *jdv, *s, *posture, *s_dot, *posture_v, *kp, *kd;
+    Py_ssize_t kp_step, kd_step;
+    const double *given_pinv; /* Lambda^+ (n, k), or NULL: Lambda^T G^-1 */
+    double *lam, *gain, *offset;
+    /* scratch */
+    double *L;     /* (nv, nv): Cholesky factor of M reordered (lower) and its transpose */
+    double *WB;    /* (6, c): L_B^-1 [J_B^T, h_B] */
+    double *P;     /* (n, c): [J_s^T, h_s] - L_sB W_B = L_s W_s, then tau_0 */
+    double *lamT;  /* (n, k): W_Js = L_s^-1 P_J, then Lambda^T = L_s^-T W_Js */
+    double *G;     /* (k, k): Lambda Lambda^T, then its Cholesky factor L_G */
+    double *inv;   /* (k, k): L_G^-1 */
+    double *D;     /* (k, c): W_BJ^T W_B - [0, J_dot v] - [0, Lambda u_0] */
+    double *Y;     /* (k, c): scratch of apply_pinv */
+    double *z;     /* (n, 2): L_s L_s^T [e, e_dot], then N of it */
+    double *t;     /* (n, 2): L_s^T [e, e_dot] */
+    double *lz;    /* (k, 2): Lambda z */
+} Eq23;
+
+/* out (n, m) = Lambda^+ X for X (k, m): the given Lambda^+, or Lambda^T L_G^-T L_G^-1 X.
+ * Y (k, m) is scratch. */
+static void apply_pinv(const Eq23 *e, const double *X, Py_ssize_t m, double *Y, double *out,
+                       double scale) {
+    const Py_ssize_t n = e->n, k = e->k;
+    const double *coefficients = X; /* what out = (n x k) @ coefficients uses */
+    const double *left = e->given_pinv;
+    if (left == NULL) {
+        /* Y = L_G^-T (L_G^-1 X), L_G^-1 lower triangular; out = Lambda^T Y. */
+        double *half = Y + k * m;
+        memset(half, 0, sizeof(double) * k * m);
+        for (Py_ssize_t a = 0; a < k; a++) {
+            const double *inv_a = e->inv + a * k;
+            for (Py_ssize_t p = 0; p <= a; p++) {
+                axpy(m, inv_a[p], X + p * m, half + a * m);
+            }
+        }
+        memset(Y, 0, sizeof(double) * k * m);
+        for (Py_ssize_t p = 0; p < k; p++) {
+            const double *inv_p = e->inv + p * k;
+            for (Py_ssize_t a = 0; a <= p; a++) {
+                axpy(m, inv_p[a], half + p * m, Y + a * m);
+            }
+        }
+        coefficients = Y;
+        left = e->lamT;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double *left_i = left + i * k;
+        double *out_i = out + i * m;
+        for (Py_ssize_t a = 0; a < k; a++) {
+            axpy(m, scale * left_i[a], coefficients + a * m, out_i);
+        }
+    }
+}
+
+static int eq23(const Eq23 *e) {
+    const Py_ssize_t nv = e->nv, n = e->n, k = e->k, c = k + 1; /* c: columns of [J^T, h] */
+    const long long *order = e->order;
+    double *L = e->L, *WB = e->WB, *P = e->P, *lamT = e->lamT, *G = e->G, *inv = e->inv;
+    double *D = e->D, *z = e->z, *t = e->t, *lz = e->lz;
+
+    for (Py_ssize_t i = 0; i < nv; i++) {
+        const double *mass_row = e->mass + order[i] * nv;
+        for (Py_ssize_t j = i; j < nv; j++) {
+            L[i * nv + j] = mass_row[order[j]];
+        }
+    }
+    if (cholesky(L, nv) != 0) {
+        return TORQUE_MAP_NOT_POSITIVE_DEFINITE;
+    }
+    /* [J^T, h] reordered: base rows into WB, joint rows into P. */
+    for (Py_ssize_t i = 0; i < nv; i++) {
+        double *row = i < 6 ? WB + i * c : P + (i - 6) * c;
+        const Py_ssize_t col = order[i];
+        for (Py_ssize_t a = 0; a < k; a++) {
+            row[a] = e->jac[a * nv + col];
+        }
+        row[k] = e->bias[col];
+    }
+    /* W_B = L_B^-1 [J_B^T, h_B]; P = [J_s^T, h_s] - L_sB W_B. */
+    for (Py_ssize_t i = 0; i < 6; i++) {
+        const double *l_i = L + i * nv;
+        for (Py_ssize_t p = 0; p < i; p++) {
+            axpy(c, -l_i[p], WB + p * c, WB + i * c);
+        }
+        const double scale = 1.0 / l_i[i];
+        for (Py_ssize_t a = 0; a < c; a++) {
+            WB[i * c + a] *= scale;
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double *l_i = L + (6 + i) * nv;
+        for (Py_ssize_t p = 0; p < 6; p++) {
+            axpy(c, -l_i[p], WB + p * c, P + i * c);
+        }
+    }
+    /* W_Js = L_s^-1 P_J (forward), then Lambda^T = L_s^-T W_Js (backward), in lamT. */
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double *x_i = lamT + i * k;
+        const double *l_i = L + (6 + i) * nv + 6;
+        memcpy(x_i, P + i * c, sizeof(double) * k);
+        for (Py_ssize_t p = 0; p < i; p++) {
+            axpy(k, -l_i[p], lamT + p * k, x_i);
+        }
+        const double scale = 1.0 / l_i[i];
+        for (Py_ssize_t a = 0; a < k; a++) {
+            x_i[a] *= scale;
+        }
+    }
+    for (Py_ssize_t i = n - 1; i >= 0; i--) {
+        double *x_i = lamT + i * k;
+        const double *u_i = L + (6 + i) * nv + 6; /* row i of L_s^T */
+        for (Py_ssize_t p = i + 1; p < n; p++) {
+            axpy(k, -u_i[p], lamT + p * k, x_i);
+        }
+        const double scale = 1.0 / u_i[i];
+        for (Py_ssize_t a = 0; a < k; a++) {
+            x_i[a] *= scale;
+        }
+    }
+    for (Py_ssize_t a = 0; a < k; a++) {
+        for (Py_ssize_t i = 0; i < n; i++) {
+            e->lam[a * n + i] = lamT[i * k + a];
+        }
+    }
+    if (e->given_pinv == NULL) {
+        /* G = Lambda Lambda^T (lower half, then mirrored), L_G, L_G^-1 and the certificate. */
+        memset(G, 0, sizeof(double) * k * k);
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const double *x_i = lamT + i * k;
+            for (Py_ssize_t a = 0; a < k; a++) {
+                axpy(a + 1, x_i[a], x_i, G + a * k);
+            }
+        }
+        double trace = 0.0;
+        for (Py_ssize_t a = 0; a < k; a++) {
+            trace += G[a * k + a];
+            for (Py_ssize_t b = 0; b < a; b++) {
+                G[b * k + a] = G[a * k + b];
+            }
+        }
+        if (cholesky(G, k) != 0) {
+            return TORQUE_MAP_NOT_CERTIFIED;
+        }
+        memset(inv, 0, sizeof(double) * k * k);
+        for (Py_ssize_t j = 0; j < k; j++) {
+            inv[j * k + j] = 1.0 / G[j * k + j];
+            for (Py_ssize_t i = j + 1; i < k; i++) {
+                double value = 0.0;
+                for (Py_ssize_t p = j; p < i; p++) {
+                    value -= G[i * k + p] * inv[p * k + j];
+                }
+                inv[i * k + j] = value / G[i * k + i];
+            }
+        }
+        double frobenius = 0.0;
+        for (Py_ssize_t i = 0; i < k * k; i++) {
+            frobenius += inv[i] * inv[i];
+        }
+        if (!(frobenius * 1e-10 * trace < 1.0)) {
+            return TORQUE_MAP_NOT_CERTIFIED;
+        }
+    }
+    /* z = L_s L_s^T [e, e_dot]; N z = z - Lambda^+ (Lambda z); u_0 into P's last column,
+     * which makes P = tau_0. */
+    for (Py_ssize_t j = 0; j < n; j++) {
+        const double *u_j = L + (6 + j) * nv + 6;
+        double te = 0.0, ted = 0.0;
+        for (Py_ssize_t i = j; i < n; i++) {
+            te += u_j[i] * (e->s[i] - e->posture[i]);
+            ted += u_j[i] * (e->s_dot[i] - e->posture_v[i]);
+        }
+        t[2 * j] = te;
+        t[2 * j + 1] = ted;
+    }
+    memset(z, 0, sizeof(double) * 2 * n);
+    for (Py_ssize_t j = 0; j < n; j++) {
+        const double *u_j = L + (6 + j) * nv + 6;
+        for (Py_ssize_t i = j; i < n; i++) {
+            z[2 * i] += u_j[i] * t[2 * j];
+            z[2 * i + 1] += u_j[i] * t[2 * j + 1];
+        }
+    }
+    memset(lz, 0, sizeof(double) * 2 * k);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double *x_i = lamT + i * k;
+        for (Py_ssize_t a = 0; a < k; a++) {
+            lz[2 * a] += x_i[a] * z[2 * i];
+            lz[2 * a + 1] += x_i[a] * z[2 * i + 1];
+        }
+    }
+    apply_pinv(e, lz, 2, e->Y, z, -1.0);
+    double *u0 = t; /* t is free again */
+    for (Py_ssize_t i = 0; i < n; i++) {
+        u0[i] = -(e->kp[i * e->kp_step] * z[2 * i] + e->kd[i * e->kd_step] * z[2 * i + 1]);
+        P[i * c + k] += u0[i];
+    }
+    /* D = task - Lambda tau_0 = W_BJ^T W_B - [0, J_dot v] - [0, Lambda u_0]: the joint rows of
+     * task = W_J^T W and Lambda tau_0 (without u_0) are both W_Js^T W_s. */
+    memset(D, 0, sizeof(double) * k * c);
+    for (Py_ssize_t i = 0; i < 6; i++) {
+        const double *w_i = WB + i * c;
+        for (Py_ssize_t a = 0; a < k; a++) {
+            axpy(c, w_i[a], w_i, D + a * c);
+        }
+    }
+    for (Py_ssize_t a = 0; a < k; a++) {
+        double lu = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            lu += lamT[i * k + a] * u0[i];
+        }
+        D[a * c + k] -= e->jdv[a] + lu;
+    }
+    /* [-gain, offset] = tau_0 + Lambda^+ D. */
+    apply_pinv(e, D, c, e->Y, P, 1.0);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        for (Py_ssize_t a = 0; a < k; a++) {
+            e->gain[i * k + a] = -P[i * c + a];
+        }
+        e->offset[i] = P[i * c + k];
+    }
+    return TORQUE_MAP_OK;
+}
+
+/* torque_map(mass_matrix, order, jacobian, bias, jdot_v, s, posture, s_dot, posture_velocity,
+ *            kp, kd, lam, gain, offset, lambda_pinv) -> status
+ *
+ * The eq. 23 map tau = gain f + offset of wbc.torques.torque_map (whose docstring derives
+ * every term from the Cholesky factor L of M reordered base first, joints in config order):
+ *   W = L^-1 [J^T, h];  L_s W_s = [J_s^T, h_s] - L_sB W_B;  Lambda^T = L_s^-T L_s^-1 (L_s W_Js);
+ *   tau_0 = L_s W_s [-f; 1] + u_0,  u_0 = -Kp N z_e - Kd N z_edot,  z = L_s L_s^T e;
+ *   [-gain, offset] = tau_0 + Lambda^+ (W_J^T W - [0, J_dot v] - Lambda tau_0)
+ *                   = tau_0 + Lambda^+ (W_BJ^T W_B - [0, J_dot v + Lambda u_0]),
+ * with N x = x - Lambda^+ Lambda x never formed.
+ *
+ * Shapes (n joints, nv = n + 6, k = 6 nc): mass_matrix (nv, nv) full symmetric, pinocchio
+ * order; order (nv,) int64; jacobian (k, nv); bias (nv,); jdot_v (k,); s, posture, s_dot,
+ * posture_velocity (n,); kp, kd (n,) or (1,); lam (k, n), gain (n, k), offset (n,) outputs;
+ * lambda_pinv: None (Lambda^+ = Lambda^T (Lambda Lambda^T)^-1, certified below) or a given
+ * (n, k) Lambda^+.
+ *
+ * Returns 0; 1 when M is not positive definite or not finite (outputs undefined); 2 when the
+ * Cholesky certificate of Lambda's full row rank fails (only lam written: the caller computes
+ * Lambda^+ and calls again with it). The certificate is
+ * ||L_G^-1||_F^2 * 1e-10 * trace(G) < 1 for G = Lambda Lambda^T = L_G L_G^T, which implies
+ * lambda_min(G) > 1e-10 lambda_max(G).
+ */
+static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *args) {
+    enum { M_, ORDER, JAC, BIAS, JDV, S, POSTURE, SDOT, POSTURE_V, KP, KD, LAM, GAIN, OFFSET,
+           PINV, COUNT };
+    PyObject *objs[COUNT];
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOO", &objs[0], &objs[1], &objs[2], &objs[3],
+                          &objs[4], &objs[5], &objs[6], &objs[7], &objs[8], &objs[9],
+                          &objs[10], &objs[11], &objs[12], &objs[13], &objs[14])) {
+        return NULL;
+    }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    double *scratch = NULL;
+    PyObject *result = NULL;
+
+    if (get_buffer(objs[ORDER], &b[ORDER], "order", 'q', -1, 0) != 0) goto done;
+    const Py_ssize_t nv = b[ORDER].size, n = nv - 6;
+    if (n < 1) {
+        PyErr_SetString(PyExc_ValueError, "order must have more than 6 entries");
+        goto done;
+    }
+    if (get_buffer(objs[M_], &b[M_], "mass_matrix", 'd', nv * nv, 0) != 0) goto done;
+    if (get_buffer(objs[JAC], &b[JAC], "jacobian", 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t k = b[JAC].size / nv;
+    if (k < 1 || k * nv != b[JAC].size) {
+        PyErr_SetString(PyExc_ValueError, "jacobian must have shape (k, nv), k >= 1");
+        goto done;
+    }
+    if (get_buffer(objs[BIAS], &b[BIAS], "bias", 'd', nv, 0) != 0 ||
+        get_buffer(objs[JDV], &b[JDV], "jdot_v", 'd', k, 0) != 0 ||
+        get_buffer(objs[S], &b[S], "s", 'd', n, 0) != 0 ||
+        get_buffer(objs[POSTURE], &b[POSTURE], "posture", 'd', n, 0) != 0 ||
+        get_buffer(objs[SDOT], &b[SDOT], "s_dot", 'd', n, 0) != 0 ||
+        get_buffer(objs[POSTURE_V], &b[POSTURE_V], "posture_velocity", 'd', n, 0) != 0 ||
+        get_buffer(objs[KP], &b[KP], "kp", 'd', -1, 0) != 0 ||
+        get_buffer(objs[KD], &b[KD], "kd", 'd', -1, 0) != 0 ||
+        get_buffer(objs[LAM], &b[LAM], "lam", 'd', k * n, 1) != 0 ||
+        get_buffer(objs[GAIN], &b[GAIN], "gain", 'd', n * k, 1) != 0 ||
+        get_buffer(objs[OFFSET], &b[OFFSET], "offset", 'd', n, 1) != 0 ||
+        (objs[PINV] != Py_None &&
+         get_buffer(objs[PINV], &b[PINV], "lambda_pinv", 'd', n * k, 0) != 0)) {
+        goto done;
+    }
+    if ((b[KP].size != 1 && b[KP].size != n) || (b[KD].size != 1 && b[KD].size != n)) {
+        PyErr_SetString(PyExc_ValueError, "kp and kd must have 1 or n elements");
+        goto done;
+    }
+    const long long *order = (const long long *)b[ORDER].view.buf;
+    for (Py_ssize_t i = 0; i < nv; i++) {
+        if (order[i] < 0 || order[i] >= nv) {
+            PyErr_SetString(PyExc_ValueError, "order has an index out of range");
+            goto done;
+        }
+    }
+    const Py_ssize_t c = k + 1;
+    scratch = malloc(sizeof(double) * (nv * nv + 6 * c + n * c + n * k + 2 * k * k + 3 * k * c +
+                                       4 * n + 2 * k));
+    if (scratch == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Eq23 e = {
+        .nv = nv, .n = n, .k = k, .order = order,
+        .mass = DATA(b[M_]), .jac = DATA(b[JAC]), .bias = DATA(b[BIAS]), .jdv = DATA(b[JDV]),
+        .s = DATA(b[S]), .posture = DATA(b[POSTURE]), .s_dot = DATA(b[SDOT]),
+        .posture_v = DATA(b[POSTURE_V]), .kp = DATA(b[KP]), .kd = DATA(b[KD]),
+        .kp_step = b[KP].size == 1 ? 0 : 1, .kd_step = b[KD].size == 1 ? 0 : 1,
+        .given_pinv = b[PINV].held ? DATA(b[PINV]) : NULL,
+        .lam = DATA(b[LAM]), .gain = DATA(b[GAIN]), .offset = DATA(b[OFFSET]),
+    };
+    e.L = scratch;
+    e.WB = e.L + nv * nv;
+    e.P = e.WB + 6 * c;
+    e.lamT = e.P + n * c;
+    e.G = e.lamT + n * k;
+    e.inv = e.G + k * k;
+    e.D = e.inv + k * k;
+    e.Y = e.D + k * c;   /* (2k, c): apply_pinv's two halves */
+    e.z = e.Y + 2 * k * c;
+    e.t = e.z + 2 * n;
+    e.lz = e.t + 2 * n;
+    result = PyLong_FromLong(eq23(&e));
+done:
+    free(scratch);
+    release(b, COUNT);
+    return result;
+}
+
+/* Copy a (3, 3) float64 array of any strides (pinocchio's rotations are column-major) into
+ * row-major out. */
+static int read_rotation(PyObject *obj, double out[9]) {
+    Py_buffer view;
+    if (PyObject_GetBuffer(obj, &view, PyBUF_RECORDS_RO) != 0) {
+        PyErr_SetString(PyExc_ValueError, "rotation must be a (3, 3) float64 array");
+        return -1;
+    }
+    const char *fmt = view.format;
+    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
+        fmt++;
+    }
+    int ok = view.ndim == 2 && view.shape[0] == 3 && view.shape[1] == 3 && fmt[0] == 'd' &&
+             fmt[1] == '\0';
+    if (ok) {
+        const char *base = (const char *)view.buf;
+        for (int i = 0; i < 3; i++) {
+            for (int j = 0; j < 3; j++) {
+                out[3 * i + j] = *(const double *)(base + i * view.strides[0] + j * view.strides[1]);
+            }
+        }
+    }
+    PyBuffer_Release(&view);
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "rotation must be a (3, 3) float64 array");
+        return -1;
+    }
+    return 0;
+}
+
+/* out = a S(x), all (3, 3) row-major; S(x) y = x cross y. */
+static void times_skew(const double a[9], const double x[3], double out[9]) {
+    for (int i = 0; i < 3; i++) {
+        const double *row = a + 3 * i;
+        out[3 * i + 0] = row[1] * x[2] - row[2] * x[1];
+        out[3 * i + 1] = row[2] * x[0] - row[0] * x[2];
+        out[3 * i + 2] = row[0] * x[1] - row[1] * x[0];
+    }
+}
+
+/* out = S(x) a. */
+static void skew_times(const double x[3], const double a[9], double out[9]) {
+    for (int j = 0; j < 3; j++) {
+        const double a0 = a[j], a1 = a[3 + j], a2 = a[6 + j];
+        out[j] = x[1] * a2 - x[2] * a1;
+        out[3 + j] = x[2] * a0 - x[0] * a2;
+        out[6 + j] = x[0] * a1 - x[1] * a0;
+    }
+}
+
+/* foot_momentum_maps(rotation, position, com, twist, com_velocity, a_k, a_k_dot)
+ *
+ * A_k of eq. 16 for a sole wrench and its time derivative (wbc.robot.model.RobotModel.snapshot):
+ *   A_k = [[R, 0], [S(d) R, R]],  d = p - c (the dual action of the sole pose seen from a
+ *   world-aligned frame at the CoM);
+ *   A_k_dot = A_k [[S(w), 0], [S(u), S(w)]] = [[R S(w), 0], [S(d) R S(w) + R S(u), R S(w)]],
+ *   with the sole twist (v, w) in sole axes and u = v - R^T c_dot.
+ *
+ * Shapes: rotation (3, 3) any strides; position, com, com_velocity (3,); twist (6,);
+ * a_k, a_k_dot (6, 6) outputs.
+ */
+static PyObject *foot_momentum_maps(PyObject *Py_UNUSED(module), PyObject *args) {
+    PyObject *objs[7];
+    if (!PyArg_ParseTuple(args, "OOOOOOO", &objs[0], &objs[1], &objs[2], &objs[3], &objs[4],
+                          &objs[5], &objs[6])) {
+        return NULL;
+    }
+    double R[9];
+    if (read_rotation(objs[0], R) != 0) {
+        return NULL;
+    }
+    Buffer b[6];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    if (get_buffer(objs[1], &b[0], "position", 'd', 3, 0) != 0 ||
+        get_buffer(objs[2], &b[1], "com", 'd', 3, 0) != 0 ||
+        get_buffer(objs[3], &b[2], "twist", 'd', 6, 0) != 0 ||
+        get_buffer(objs[4], &b[3], "com_velocity", 'd', 3, 0) != 0 ||
+        get_buffer(objs[5], &b[4], "a_k", 'd', 36, 1) != 0 ||
+        get_buffer(objs[6], &b[5], "a_k_dot", 'd', 36, 1) != 0) {
+        goto done;
+    }
+    const double *p = DATA(b[0]), *com = DATA(b[1]), *twist = DATA(b[2]);
+    const double *com_v = DATA(b[3]);
+    double *a_k = DATA(b[4]), *a_k_dot = DATA(b[5]);
+    const double d[3] = {p[0] - com[0], p[1] - com[1], p[2] - com[2]};
+    double u[3];
+    for (int i = 0; i < 3; i++) {
+        u[i] = twist[i] - (R[i] * com_v[0] + R[3 + i] * com_v[1] + R[6 + i] * com_v[2]);
+    }
+    double dR[9], RSw[9], dRSw[9], RSu[9];
+    skew_times(d, R, dR);
+    times_skew(R, twist + 3, RSw);
+    skew_times(d, RSw, dRSw);
+    times_skew(R, u, RSu);
+    for (int i = 0; i < 3; i++) {
+        double *top = a_k + 6 * i, *bottom = a_k + 6 * (i + 3);
+        double *top_dot = a_k_dot + 6 * i, *bottom_dot = a_k_dot + 6 * (i + 3);
+        for (int j = 0; j < 3; j++) {
+            top[j] = R[3 * i + j];
+            top[3 + j] = 0.0;
+            bottom[j] = dR[3 * i + j];
+            bottom[3 + j] = R[3 * i + j];
+            top_dot[j] = RSw[3 * i + j];
+            top_dot[3 + j] = 0.0;
+            bottom_dot[j] = dRSw[3 * i + j] + RSu[3 * i + j];
+            bottom_dot[3 + j] = RSw[3 * i + j];
+        }
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    release(b, 6);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"torque_map", torque_map, METH_VARARGS,
+     "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
+    {"foot_momentum_maps", foot_momentum_maps, METH_VARARGS,
+     "A_k of eq. 16 and its rate into caller-allocated arrays (see RobotModel.snapshot)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef kernels_module = {
+    PyModuleDef_HEAD_INIT,
+    .m_name = "wbc._kernels",
+    .m_doc = "Compiled kernels of the shared control step (internal: use wbc.torques and "
+             "wbc.robot).",
+    .m_size = -1,
+    .m_methods = methods,
+};
+
+PyMODINIT_FUNC PyInit__kernels(void) {
+    PyObject *m = PyModule_Create(&kernels_module);
+    if (m == NULL) {
+        return NULL;
+    }
+    if (PyModule_AddIntConstant(m, "NOT_POSITIVE_DEFINITE", TORQUE_MAP_NOT_POSITIVE_DEFINITE) ||
+        PyModule_AddIntConstant(m, "NOT_CERTIFIED", TORQUE_MAP_NOT_CERTIFIED)) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
