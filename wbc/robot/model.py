@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from wbc import _kernels
 from wbc.robot.description import RobotDescription
 
 GRAVITY = 9.81
@@ -175,21 +176,22 @@ class RobotModel:
         for name in self.foot_names if feet is None else feet:
             fid = self.foot_frame_ids[name]
             placement = pin.updateFramePlacement(model, data, fid)
-            rotation = placement.rotation
-            twist = pin.getFrameVelocity(model, data, fid, local)
+            rotation, position = placement.rotation, placement.translation
+            twist = pin.getFrameVelocity(model, data, fid, local).vector
             # A_k is the dual action of the sole pose relative to a world-aligned frame at the
             # CoM; its rate is A_k times the force cross product of the sole's velocity
-            # relative to that frame (in sole axes): (v - R^T c_dot, omega).
-            a_k = pin.SE3(rotation, placement.translation - com).toDualActionMatrix()
-            relative = pin.Motion(twist.linear - rotation.T @ com_velocity, twist.angular)
+            # relative to that frame (in sole axes): (v - R^T c_dot, omega). Compiled: the
+            # 6 x 6 blocks cost more in numpy calls than in arithmetic.
+            a_k, a_k_dot = np.empty((6, 6)), np.empty((6, 6))
+            _kernels.foot_momentum_maps(rotation, position, com, twist, com_velocity, a_k, a_k_dot)
             foot_states[name] = FootState(
                 rotation,
-                placement.translation,
+                position,
                 pin.getFrameJacobian(model, data, fid, local),
                 pin.getFrameAcceleration(model, data, fid, local).vector,
-                twist.vector,
+                twist,
                 a_k,
-                a_k @ relative.dualAction,
+                a_k_dot,
             )
         return RobotState(
             q=q.copy(),
