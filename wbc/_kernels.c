@@ -563,9 +563,291 @@ done:
     return result;
 }
 
+/* Return codes of wrench_problem. */
+#define PROBLEM_OK 0
+#define PROBLEM_RANK_DEFICIENT 1
+#define PROBLEM_SINGULAR 2
+
+/* wrench_problem(momentum_map, target, gain, torque_offset, eps, nullspace_reg, constraints,
+ *                bound, offset, basis, cost_matrix, cost_vector, hessian, gradient, rows,
+ *                row_bound) -> status
+ *
+ * The centred least-squares problem of wbc.backends.wrench_problem (whose module docstring
+ * derives it) and the data a solver needs, in one call:
+ *   one foot (k = 6):  Z = 1, f_p = 0, L = [A; sqrt(eps) 1], l = [-b; 0];
+ *   more feet:         A^T = Q [R; 0] (Householder, LAPACK's dgeqrf conventions), Z = Q_2,
+ *                      f_p = Q_1 R^-T b, L = [Theta Z; sqrt(reg) 1], l = [Theta f_p + theta; 0];
+ *   centring:          x_u = -(L^T L)^-1 L^T l (Cholesky), f_u = f_p + Z x_u, l <- l + L x_u;
+ *   solver data:       H = L^T L, g = L^T l (~0), rows = C Z, row_bound = d - C f_u.
+ *
+ * Shapes (k = 6 nc, nx = 6 for one foot, k - 6 otherwise, n joints, m constraint rows):
+ * momentum_map (6, k); target (6,); gain (n, k); torque_offset (n,); constraints (m, k);
+ * bound (m,); outputs offset (k,), basis (k, nx), cost_matrix (r, nx) and cost_vector (r,)
+ * with r = 12 for one foot and n + nx otherwise, hessian (nx, nx), gradient (nx,),
+ * rows (m, nx), row_bound (m,).
+ *
+ * Returns 0; 1 when A does not have full row rank (min |R_jj| <= 1e-14 max |R_jj|, or not
+ * finite; nothing usable written); 2 when L^T L is not positive definite (a zero regulariser
+ * at a singular configuration): then only offset = f_p, basis, cost_matrix and the uncentred
+ * cost_vector are written and the caller centres with a minimum-norm least-squares solve.
+ */
+static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *args) {
+    enum { A_, TARGET, GAIN, TOFFSET, CMAT, BOUND, OFFSET, BASIS, LMAT, LVEC, HESS, GRAD, ROWS,
+           RBOUND, COUNT };
+    PyObject *objs[COUNT];
+    double eps, reg;
+    if (!PyArg_ParseTuple(args, "OOOOddOOOOOOOOOO", &objs[A_], &objs[TARGET], &objs[GAIN],
+                          &objs[TOFFSET], &eps, &reg, &objs[CMAT], &objs[BOUND], &objs[OFFSET],
+                          &objs[BASIS], &objs[LMAT], &objs[LVEC], &objs[HESS], &objs[GRAD],
+                          &objs[ROWS], &objs[RBOUND])) {
+        return NULL;
+    }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    double *scratch = NULL;
+    PyObject *result = NULL;
+    if (get_buffer(objs[A_], &b[A_], "momentum_map", 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t k = b[A_].size / 6;
+    if (k < 6 || k % 6 != 0 || 6 * k != b[A_].size) {
+        PyErr_SetString(PyExc_ValueError, "momentum_map must have shape (6, 6 nc), nc >= 1");
+        goto done;
+    }
+    const int one_foot = k == 6;
+    const Py_ssize_t nx = one_foot ? 6 : k - 6;
+    if (get_buffer(objs[TOFFSET], &b[TOFFSET], "torque_offset", 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t n = b[TOFFSET].size;
+    if (get_buffer(objs[CMAT], &b[CMAT], "constraints", 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t m = b[CMAT].size / k;
+    if (m * k != b[CMAT].size) {
+        PyErr_SetString(PyExc_ValueError, "constraints must have shape (m, 6 nc)");
+        goto done;
+    }
+    const Py_ssize_t r = one_foot ? 12 : n + nx;
+    if (get_buffer(objs[TARGET], &b[TARGET], "target", 'd', 6, 0) != 0 ||
+        get_buffer(objs[GAIN], &b[GAIN], "gain", 'd', n * k, 0) != 0 ||
+        get_buffer(objs[BOUND], &b[BOUND], "bound", 'd', m, 0) != 0 ||
+        get_buffer(objs[OFFSET], &b[OFFSET], "offset", 'd', k, 1) != 0 ||
+        get_buffer(objs[BASIS], &b[BASIS], "basis", 'd', k * nx, 1) != 0 ||
+        get_buffer(objs[LMAT], &b[LMAT], "cost_matrix", 'd', r * nx, 1) != 0 ||
+        get_buffer(objs[LVEC], &b[LVEC], "cost_vector", 'd', r, 1) != 0 ||
+        get_buffer(objs[HESS], &b[HESS], "hessian", 'd', nx * nx, 1) != 0 ||
+        get_buffer(objs[GRAD], &b[GRAD], "gradient", 'd', nx, 1) != 0 ||
+        get_buffer(objs[ROWS], &b[ROWS], "rows", 'd', m * nx, 1) != 0 ||
+        get_buffer(objs[RBOUND], &b[RBOUND], "row_bound", 'd', m, 1) != 0) {
+        goto done;
+    }
+    if (!(eps >= 0.0) || !(reg >= 0.0)) {
+        PyErr_SetString(PyExc_ValueError, "eps and nullspace_reg must be >= 0");
+        goto done;
+    }
+    const double *A = DATA(b[A_]), *target = DATA(b[TARGET]), *gain = DATA(b[GAIN]);
+    const double *theta = DATA(b[TOFFSET]), *C = DATA(b[CMAT]), *d = DATA(b[BOUND]);
+    double *offset = DATA(b[OFFSET]), *Z = DATA(b[BASIS]), *L = DATA(b[LMAT]);
+    double *l = DATA(b[LVEC]), *H = DATA(b[HESS]), *g = DATA(b[GRAD]);
+    double *rows = DATA(b[ROWS]), *row_bound = DATA(b[RBOUND]);
+    /* scratch: V (6, k) Householder vectors (row j = v_j over entries j..k-1), Q (k, k),
+     * y (6), chol (nx, nx), x (nx) */
+    scratch = malloc(sizeof(double) * (6 * k + k * k + 6 + nx * nx + nx));
+    if (scratch == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double *V = scratch, *Q = V + 6 * k, *y = Q + k * k, *chol = y + 6, *x = chol + nx * nx;
+    int status = PROBLEM_OK;
+    const double weight = sqrt(one_foot ? eps : reg);
+
+    memset(L, 0, sizeof(double) * r * nx);
+    memset(l, 0, sizeof(double) * r);
+    memset(Z, 0, sizeof(double) * k * nx);
+    if (one_foot) {
+        for (Py_ssize_t i = 0; i < 6; i++) {
+            Z[i * 6 + i] = 1.0;
+            offset[i] = 0.0;
+            memcpy(L + i * 6, A + i * 6, sizeof(double) * 6);
+            l[i] = -target[i];
+        }
+    } else {
+        /* Householder QR of A^T: column j of A^T is row j of A, copied into V. */
+        double R[36] = {0.0}, tau[6];
+        memcpy(V, A, sizeof(double) * 6 * k);
+        for (Py_ssize_t j = 0; j < 6; j++) {
+            double *v = V + j * k;
+            double norm2 = 0.0;
+            for (Py_ssize_t i = j + 1; i < k; i++) {
+                norm2 += v[i] * v[i];
+            }
+            const double alpha = v[j];
+            if (norm2 == 0.0) {
+                tau[j] = 0.0;
+                R[j * 6 + j] = alpha;
+                v[j] = 1.0;
+            } else {
+                const double norm = sqrt(alpha * alpha + norm2);
+                const double beta = alpha >= 0.0 ? -norm : norm;
+                tau[j] = (beta - alpha) / beta;
+                const double scale = 1.0 / (alpha - beta);
+                for (Py_ssize_t i = j + 1; i < k; i++) {
+                    v[i] *= scale;
+                }
+                v[j] = 1.0;
+                R[j * 6 + j] = beta;
+            }
+            for (Py_ssize_t col = j + 1; col < 6; col++) {
+                double *w = V + col * k;
+                double dot = 0.0;
+                for (Py_ssize_t i = j; i < k; i++) {
+                    dot += v[i] * w[i];
+                }
+                dot *= tau[j];
+                for (Py_ssize_t i = j; i < k; i++) {
+                    w[i] -= dot * v[i];
+                }
+                R[j * 6 + col] = w[j];
+            }
+        }
+        double largest = 0.0, smallest = INFINITY;
+        for (Py_ssize_t j = 0; j < 6; j++) {
+            const double pivot = fabs(R[j * 6 + j]);
+            if (isnan(pivot)) {
+                smallest = NAN;
+                break;
+            }
+            largest = pivot > largest ? pivot : largest;
+            smallest = pivot < smallest ? pivot : smallest;
+        }
+        if (!(smallest > 1e-14 * largest)) {
+            status = PROBLEM_RANK_DEFICIENT;
+            goto finish;
+        }
+        /* Q = H_0 ... H_5 applied to the identity, last reflector first. */
+        memset(Q, 0, sizeof(double) * k * k);
+        for (Py_ssize_t i = 0; i < k; i++) {
+            Q[i * k + i] = 1.0;
+        }
+        for (Py_ssize_t j = 5; j >= 0; j--) {
+            const double *v = V + j * k;
+            for (Py_ssize_t col = j; col < k; col++) {
+                double dot = 0.0;
+                for (Py_ssize_t i = j; i < k; i++) {
+                    dot += v[i] * Q[i * k + col];
+                }
+                dot *= tau[j];
+                for (Py_ssize_t i = j; i < k; i++) {
+                    Q[i * k + col] -= dot * v[i];
+                }
+            }
+        }
+        /* y = R^-T b; f_p = Q_1 y; Z = Q_2. */
+        for (Py_ssize_t j = 0; j < 6; j++) {
+            double value = target[j];
+            for (Py_ssize_t p = 0; p < j; p++) {
+                value -= R[p * 6 + j] * y[p];
+            }
+            y[j] = value / R[j * 6 + j];
+        }
+        for (Py_ssize_t i = 0; i < k; i++) {
+            double value = 0.0;
+            for (Py_ssize_t j = 0; j < 6; j++) {
+                value += Q[i * k + j] * y[j];
+            }
+            offset[i] = value;
+            memcpy(Z + i * nx, Q + i * k + 6, sizeof(double) * nx);
+        }
+        /* L = [Theta Z; weight 1], l = [Theta f_p + theta; 0]. */
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const double *gain_i = gain + i * k;
+            double *L_i = L + i * nx;
+            double value = theta[i];
+            for (Py_ssize_t a = 0; a < k; a++) {
+                axpy(nx, gain_i[a], Z + a * nx, L_i);
+                value += gain_i[a] * offset[a];
+            }
+            l[i] = value;
+        }
+    }
+    const Py_ssize_t data_rows = r - nx;
+    for (Py_ssize_t i = 0; i < nx; i++) {
+        L[(data_rows + i) * nx + i] = weight;
+    }
+    /* H = L^T L (lower, mirrored), g = L^T l. */
+    memset(H, 0, sizeof(double) * nx * nx);
+    memset(g, 0, sizeof(double) * nx);
+    for (Py_ssize_t i = 0; i < r; i++) {
+        const double *L_i = L + i * nx;
+        for (Py_ssize_t a = 0; a < nx; a++) {
+            axpy(a + 1, L_i[a], L_i, H + a * nx);
+        }
+        axpy(nx, l[i], L_i, g);
+    }
+    for (Py_ssize_t a = 0; a < nx; a++) {
+        for (Py_ssize_t c2 = 0; c2 < a; c2++) {
+            H[c2 * nx + a] = H[a * nx + c2];
+        }
+    }
+    memcpy(chol, H, sizeof(double) * nx * nx);
+    if (cholesky(chol, nx) != 0) {
+        status = PROBLEM_SINGULAR;
+        goto finish;
+    }
+    /* x_u = -(L_H L_H^T)^-1 g. */
+    for (Py_ssize_t i = 0; i < nx; i++) {
+        double value = -g[i];
+        for (Py_ssize_t p = 0; p < i; p++) {
+            value -= chol[i * nx + p] * x[p];
+        }
+        x[i] = value / chol[i * nx + i];
+    }
+    for (Py_ssize_t i = nx - 1; i >= 0; i--) {
+        double value = x[i];
+        for (Py_ssize_t p = i + 1; p < nx; p++) {
+            value -= chol[p * nx + i] * x[p];
+        }
+        x[i] = value / chol[i * nx + i];
+    }
+    /* Centre: f_u = f_p + Z x_u, l <- l + L x_u, then g = L^T l. */
+    for (Py_ssize_t i = 0; i < k; i++) {
+        const double *Z_i = Z + i * nx;
+        for (Py_ssize_t a = 0; a < nx; a++) {
+            offset[i] += Z_i[a] * x[a];
+        }
+    }
+    memset(g, 0, sizeof(double) * nx);
+    for (Py_ssize_t i = 0; i < r; i++) {
+        const double *L_i = L + i * nx;
+        double value = l[i];
+        for (Py_ssize_t a = 0; a < nx; a++) {
+            value += L_i[a] * x[a];
+        }
+        l[i] = value;
+        axpy(nx, value, L_i, g);
+    }
+    /* rows = C Z, row_bound = d - C f_u. */
+    memset(rows, 0, sizeof(double) * m * nx);
+    for (Py_ssize_t i = 0; i < m; i++) {
+        const double *C_i = C + i * k;
+        double *rows_i = rows + i * nx;
+        double value = d[i];
+        for (Py_ssize_t a = 0; a < k; a++) {
+            if (C_i[a] != 0.0) {
+                axpy(nx, C_i[a], Z + a * nx, rows_i);
+                value -= C_i[a] * offset[a];
+            }
+        }
+        row_bound[i] = value;
+    }
+finish:
+    result = PyLong_FromLong(status);
+done:
+    free(scratch);
+    release(b, COUNT);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"torque_map", torque_map, METH_VARARGS,
      "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
+    {"wrench_problem", wrench_problem, METH_VARARGS,
+     "The centred wrench problem and its solver data (see wbc.backends.wrench_problem)."},
     {"foot_momentum_maps", foot_momentum_maps, METH_VARARGS,
      "A_k of eq. 16 and its rate into caller-allocated arrays (see RobotModel.snapshot)."},
     {NULL, NULL, 0, NULL},
@@ -586,7 +868,9 @@ PyMODINIT_FUNC PyInit__kernels(void) {
         return NULL;
     }
     if (PyModule_AddIntConstant(m, "NOT_POSITIVE_DEFINITE", TORQUE_MAP_NOT_POSITIVE_DEFINITE) ||
-        PyModule_AddIntConstant(m, "NOT_CERTIFIED", TORQUE_MAP_NOT_CERTIFIED)) {
+        PyModule_AddIntConstant(m, "NOT_CERTIFIED", TORQUE_MAP_NOT_CERTIFIED) ||
+        PyModule_AddIntConstant(m, "RANK_DEFICIENT", PROBLEM_RANK_DEFICIENT) ||
+        PyModule_AddIntConstant(m, "SINGULAR", PROBLEM_SINGULAR)) {
         Py_DECREF(m);
         return NULL;
     }

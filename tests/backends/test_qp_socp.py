@@ -18,8 +18,13 @@ from wbc.backends import Controller, WrenchRequest, make_backend
 from wbc.backends.fallback import FALLBACK_POLICIES
 from wbc.backends.qp import DEFAULT_SOLVER, QPBackend
 from wbc.backends.socp import SOCPBackend
-from wbc.backends.wrench_problem import WrenchBackend, build_wrench_problem
-from wbc.contacts import RectangularContact, stack_linearized
+from wbc.backends.wrench_problem import (
+    WrenchBackend,
+    build_solver_problem,
+    build_wrench_problem,
+    restrict,
+)
+from wbc.contacts import RectangularContact, stack_exact, stack_linearized
 from wbc.exceptions import BackendNotFoundError
 from wbc.linalg import minimum_norm_split
 from wbc.robot import Robot, standing_configuration
@@ -178,6 +183,79 @@ def test_shared_problem_is_the_papers(icub: Robot, cones, feet) -> None:
         null_part = basis @ basis.T @ f
         expected = np.sum(request.torques.torques(f) ** 2) + reg * null_part @ null_part
     assert problem.cost(x) == pytest.approx(expected, rel=1e-10)
+
+
+def reference_problem(momentum_map, target, torques, eps, reg):
+    """The centred problem of the module docstring, in numpy (independent of the kernel)."""
+    if momentum_map.shape[1] == 6:
+        particular, basis, weight = np.zeros(6), np.eye(6), eps
+        reduced, residual = momentum_map, -target
+    else:
+        particular, basis = minimum_norm_split(momentum_map, target)
+        reduced, residual = torques.gain @ basis, torques.gain @ particular + torques.offset
+        weight = reg
+    nx = basis.shape[1]
+    cost_matrix = np.vstack([reduced, math.sqrt(weight) * np.eye(nx)])
+    cost_vector = np.concatenate([residual, np.zeros(nx)])
+    x_u = np.linalg.lstsq(cost_matrix, -cost_vector, rcond=None)[0]
+    return particular + basis @ x_u, basis, cost_matrix, cost_vector + cost_matrix @ x_u
+
+
+@pytest.mark.parametrize("feet", [TWO, ONE], ids=["two_feet", "one_foot"])
+@pytest.mark.parametrize("rows", ["polygons", "exact"])
+def test_solver_problem_matches_the_numpy_formulas(icub: Robot, cones, feet, rows) -> None:
+    """The compiled build: the same problem, ``(H, g)`` and constraint rows as numpy gives."""
+    rng = np.random.default_rng(11)
+    request = make_request(icub, feet, cones, rng)
+    if rows == "polygons":
+        constraints = stack_linearized(request.cones, N_FACETS)
+        matrix, bound = constraints.C, constraints.b
+    else:
+        exact = stack_exact(request.cones)
+        matrix, bound = np.vstack([exact.G, exact.A_soc]), np.concatenate([exact.h, exact.b_soc])
+    args = (request.contacts.momentum_map, target_of(request), request.torques, 1e-7, 1e-9)
+    problem, data = build_solver_problem(*args, np.ascontiguousarray(matrix), bound)
+    offset, basis, _, cost_vector = reference_problem(*args)
+    np.testing.assert_allclose(problem.offset, offset, rtol=1e-9, atol=1e-9)
+    # Z is unique up to an orthogonal change of coordinates: compare the projector Z Z^T.
+    np.testing.assert_allclose(problem.basis @ problem.basis.T, basis @ basis.T, atol=1e-12)
+    assert problem.cost(np.zeros(basis.shape[1])) == pytest.approx(
+        float(cost_vector @ cost_vector), rel=1e-9
+    )
+    hessian, gradient = problem.quadratic()
+    np.testing.assert_allclose(data.hessian, hessian, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(data.gradient, gradient, atol=1e-9 * np.abs(hessian).max())
+    expected_rows, expected_bound = restrict(matrix, bound, problem)
+    np.testing.assert_allclose(data.rows, expected_rows, atol=1e-12)
+    np.testing.assert_allclose(data.bound, expected_bound, rtol=1e-12, atol=1e-9)
+
+
+def test_solver_problem_with_singular_normal_equations_is_minimum_norm(icub, cones) -> None:
+    """``Theta = 0`` and no regulariser: ``L = 0``, the normal equations are singular and the
+    centring falls to the minimum-norm least-squares solve (``x_u = 0``, ``f_u = A^+ b``)."""
+    rng = np.random.default_rng(12)
+    request = make_request(icub, TWO, cones, rng)
+    torques = request.torques._replace(gain=np.zeros_like(request.torques.gain))
+    constraints = stack_linearized(request.cones, N_FACETS)
+    problem, data = build_solver_problem(
+        request.contacts.momentum_map, target_of(request), torques, 0.0, 0.0, *constraints
+    )
+    np.testing.assert_allclose(
+        problem.offset, np.linalg.pinv(request.contacts.momentum_map) @ target_of(request)
+    )
+    np.testing.assert_array_equal(data.hessian, 0.0)
+    np.testing.assert_allclose(data.bound, constraints.b - constraints.C @ problem.offset)
+
+
+def test_solver_problem_rejects_a_rank_deficient_momentum_map(icub, cones) -> None:
+    request = make_request(icub, TWO, cones, np.random.default_rng(13))
+    broken = request.contacts.momentum_map.copy()
+    broken[5] = broken[4]
+    with pytest.raises(ValueError, match="does not have full row rank"):
+        build_wrench_problem(broken, target_of(request), request.torques, 1e-7, 1e-9)
+    broken[5] = np.nan
+    with pytest.raises(ValueError, match="does not have full row rank"):
+        build_wrench_problem(broken, target_of(request), request.torques, 1e-7, 1e-9)
 
 
 # ---------------------------------------------------------------------------- membership

@@ -37,6 +37,7 @@ import scipy.sparse as sp
 
 from wbc.backends.wrench_problem import (
     ConeSolution,
+    SolverData,
     WrenchBackend,
     WrenchProblem,
     restrict,
@@ -90,7 +91,7 @@ class _Structure:
     """The linearised K of one contact set and the constant arrays of a direct DAQP call."""
 
     def __init__(self, constraints: LinearConstraints) -> None:
-        self.constraints = constraints
+        self.constraints = LinearConstraints(np.ascontiguousarray(constraints.C), constraints.b)
         rows = constraints.b.size
         self.lower = np.full(rows, _DAQP_NO_BOUND)
         self.sense = np.zeros(rows, dtype=ctypes.c_int)  # 0: an inequality row
@@ -175,8 +176,9 @@ class QPBackend(WrenchBackend[_Structure]):
         """Solve a one-variable QP so that bad ``solver_options`` fail here, not at step 1."""
         probe = WrenchProblem(np.zeros(1), np.eye(1), np.eye(1), np.ones(1))
         structure = _Structure(LinearConstraints(C=np.ones((1, 1)), b=np.zeros(1)))
+        data = SolverData(*probe.quadratic(), *restrict(*structure.constraints, probe))
         try:
-            self._call(structure, probe, None)
+            self._call(data, structure, None)
         except Exception as exc:  # any error here comes from the user's solver options
             raise ValueError(
                 f"solver {self.solver!r} rejected the options {self.settings}: {exc}"
@@ -189,21 +191,27 @@ class QPBackend(WrenchBackend[_Structure]):
         constraints = structure.constraints
         return max(0.0, float((constraints.C @ wrenches - constraints.b).max()))
 
+    def _constraints(self, structure: _Structure) -> tuple[np.ndarray, np.ndarray]:
+        return structure.constraints.C, structure.constraints.b
+
     def _solve(
-        self, structure: _Structure, problem: WrenchProblem, warm: np.ndarray | None
+        self,
+        structure: _Structure,
+        problem: WrenchProblem,
+        data: SolverData,
+        warm: np.ndarray | None,
     ) -> ConeSolution:
         try:
-            return self._call(structure, problem, warm)
+            return self._call(data, structure, warm)
         except _SOLVER_ERRORS as exc:
             return ConeSolution(None, f"{self.solver} error: {exc}", False, 0, np.nan, 0.0)
 
     def _call(
-        self, structure: _Structure, problem: WrenchProblem, warm: np.ndarray | None
+        self, data: SolverData, structure: _Structure, warm: np.ndarray | None
     ) -> ConeSolution:
         """One solver call; solver exceptions propagate."""
         start = time.perf_counter()
-        hessian, gradient = problem.quadratic()
-        rows, bound = restrict(structure.constraints.C, structure.constraints.b, problem)
+        hessian, gradient, rows, bound = data
         if self.direct:
             return self._call_daqp(structure, hessian, gradient, rows, bound, warm, start)
         if self._dense:

@@ -36,10 +36,10 @@ import scipy.sparse as sp
 from wbc.backends.base import BackendError
 from wbc.backends.wrench_problem import (
     ConeSolution,
+    SolverData,
     WrenchBackend,
     WrenchProblem,
     basis_pattern,
-    restrict,
     stationarity,
     with_warnings,
 )
@@ -127,7 +127,7 @@ class SOCPBackend(WrenchBackend[_Structure]):
         exact = stack_exact(cones)
         return _Structure(
             exact=exact,
-            matrix=np.vstack([exact.G, exact.A_soc]),
+            matrix=np.ascontiguousarray(np.vstack([exact.G, exact.A_soc])),
             bound=np.concatenate([exact.h, exact.b_soc]),
         )
 
@@ -138,18 +138,24 @@ class SOCPBackend(WrenchBackend[_Structure]):
         cone = float((np.hypot(slack[:, 1], slack[:, 2]) - slack[:, 0]).max())
         return max(0.0, linear, cone)
 
+    def _constraints(self, structure: _Structure) -> tuple[np.ndarray, np.ndarray]:
+        return structure.matrix, structure.bound
+
     def _solve(
-        self, structure: _Structure, problem: WrenchProblem, warm: np.ndarray | None
+        self,
+        structure: _Structure,
+        problem: WrenchProblem,
+        data: SolverData,
+        warm: np.ndarray | None,
     ) -> ConeSolution:
         if self.solver == "clarabel":
-            return self._solve_clarabel(structure, problem)
+            return self._solve_clarabel(structure, data)
         return self._solve_cvxpy(structure, problem)
 
     # ------------------------------------------------------------------ Clarabel, direct
-    def _solve_clarabel(self, structure: _Structure, problem: WrenchProblem) -> ConeSolution:
+    def _solve_clarabel(self, structure: _Structure, data: SolverData) -> ConeSolution:
         start = time.perf_counter()
-        hessian, gradient = problem.quadratic()
-        rows, bound = restrict(structure.matrix, structure.bound, problem)
+        hessian, gradient, rows, bound = data
         if structure.solver is None:
             structure.solver = _ClarabelProblem(structure, hessian, rows, self._settings)
         handle: _ClarabelProblem = structure.solver

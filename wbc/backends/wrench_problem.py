@@ -56,20 +56,21 @@ import warnings
 from typing import Generic, NamedTuple, TypeVar
 
 import numpy as np
-import scipy.linalg
 
+from wbc import _kernels
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.backends.fallback import FailurePolicy
 from wbc.contacts import RectangularContact
-from wbc.linalg import minimum_norm_split
 from wbc.torques import TorqueMap
 
 __all__ = [
     "ConeSolution",
+    "SolverData",
     "StructureKey",
     "WrenchBackend",
     "WrenchProblem",
     "basis_pattern",
+    "build_solver_problem",
     "build_wrench_problem",
     "restrict",
     "stationarity",
@@ -137,10 +138,20 @@ def _finite_request(request: WrenchRequest) -> bool:
     )
 
 
-_posv = scipy.linalg.lapack.dposv
+class SolverData(NamedTuple):
+    """What a solver gets for one :class:`WrenchProblem` and one constraint set ``M f <= r``.
 
-_IDENTITY = np.eye(6)
-_IDENTITY.setflags(write=False)
+    Attributes:
+        hessian: ``H = L^T L``, shape (nx, nx) (:meth:`WrenchProblem.quadratic`).
+        gradient: ``g = L^T l``, zero up to round-off, shape (nx,).
+        rows: ``M Z``, shape (m, nx) (:func:`restrict`).
+        bound: ``r - M f_u``, shape (m,).
+    """
+
+    hessian: np.ndarray
+    gradient: np.ndarray
+    rows: np.ndarray
+    bound: np.ndarray
 
 
 def build_wrench_problem(
@@ -161,37 +172,72 @@ def build_wrench_problem(
 
     Returns:
         The centred problem.
+
+    Raises:
+        ValueError: ``A`` does not have full row rank (not finite).
     """
-    if momentum_map.shape[1] == 6:
-        offset, basis, regularization = np.zeros(6), _IDENTITY, eps
-        reduced, residual = momentum_map, -target
-    else:
-        offset, basis = minimum_norm_split(momentum_map, target)
-        reduced = torques.gain @ basis
-        residual = torques.gain @ offset + torques.offset
-        regularization = nullspace_reg
-    rows, nx = reduced.shape
-    cost_matrix = np.zeros((rows + nx, nx))
-    cost_matrix[:rows] = reduced
-    cost_matrix[rows:].flat[:: nx + 1] = math.sqrt(regularization)
-    cost_vector = np.zeros(rows + nx)
-    cost_vector[:rows] = residual
-    x_u = _least_squares(cost_matrix, cost_vector)
-    return WrenchProblem(
-        offset=offset + basis @ x_u,
-        basis=basis,
-        cost_matrix=cost_matrix,
-        cost_vector=cost_vector + cost_matrix @ x_u,
+    no_rows = np.empty((0, momentum_map.shape[1]))
+    return build_solver_problem(
+        momentum_map, target, torques, eps, nullspace_reg, no_rows, np.empty(0)
+    )[0]
+
+
+def build_solver_problem(
+    momentum_map: np.ndarray,
+    target: np.ndarray,
+    torques: TorqueMap,
+    eps: float,
+    nullspace_reg: float,
+    matrix: np.ndarray,
+    bound: np.ndarray,
+) -> tuple[WrenchProblem, SolverData]:
+    """:func:`build_wrench_problem` and the solver's data for the constraints ``M f <= r``.
+
+    One call of the compiled ``wbc._kernels.wrench_problem``: the QR of ``A^T``, ``L``, ``l``,
+    the centring (Cholesky normal equations; ``L`` has full column rank whenever a regulariser
+    is > 0), ``(H, g)`` and :func:`restrict`'s rows, the same numbers as those functions give
+    (to round-off). When the normal equations are singular (both regularisers 0 at a singular
+    configuration), the centring is a minimum-norm ``lstsq`` instead.
+
+    Args:
+        momentum_map, target, torques, eps, nullspace_reg: As :func:`build_wrench_problem`.
+        matrix: ``M``, C-contiguous, shape (m, 6 nc).
+        bound: ``r``, shape (m,).
+
+    Raises:
+        ValueError: ``A`` does not have full row rank (not finite).
+    """
+    size = momentum_map.shape[1]
+    nx = 6 if size == 6 else size - 6
+    cost_rows = 12 if size == 6 else torques.offset.size + nx
+    problem = WrenchProblem(
+        np.empty(size), np.empty((size, nx)), np.empty((cost_rows, nx)), np.empty(cost_rows)
     )
-
-
-def _least_squares(matrix: np.ndarray, vector: np.ndarray) -> np.ndarray:
-    """``argmin ||M x + v||``: normal equations (M has full column rank whenever a regulariser
-    is > 0), minimum-norm ``lstsq`` when they are not positive definite."""
-    _, x, info = _posv(matrix.T @ matrix, matrix.T @ vector)
-    if info == 0:
-        return -x
-    return np.linalg.lstsq(matrix, -vector, rcond=None)[0]
+    data = SolverData(
+        np.empty((nx, nx)), np.empty(nx), np.empty((bound.size, nx)), np.empty(bound.size)
+    )
+    status = _kernels.wrench_problem(
+        momentum_map,
+        target,
+        torques.gain,
+        torques.offset,
+        eps,
+        nullspace_reg,
+        matrix,
+        bound,
+        *problem,
+        *data,
+    )
+    if status == _kernels.RANK_DEFICIENT:
+        raise ValueError(f"the 6 x {size} momentum map does not have full row rank")
+    if status == _kernels.SINGULAR:
+        x_u = np.linalg.lstsq(problem.cost_matrix, -problem.cost_vector, rcond=None)[0]
+        problem = problem._replace(
+            offset=problem.offset + problem.basis @ x_u,
+            cost_vector=problem.cost_vector + problem.cost_matrix @ x_u,
+        )
+        data = SolverData(*problem.quadratic(), *restrict(matrix, bound, problem))
+    return problem, data
 
 
 def basis_pattern(n_contacts: int) -> np.ndarray:
@@ -284,7 +330,8 @@ class WrenchBackend(Backend, Generic[StructureT]):
     """A backend solving :class:`WrenchProblem` with one treatment of the cone K.
 
     Subclasses implement :meth:`_structure` (whatever depends only on the active contacts,
-    built once per :data:`StructureKey`), :meth:`_solve` and :meth:`_violation`, and set
+    built once per :data:`StructureKey`), :meth:`_constraints`, :meth:`_solve` and
+    :meth:`_violation`, and set
     :attr:`uses_warm_start` when :meth:`_solve` uses its ``warm`` argument.
 
     The answer of the solver is used only when its status says solved, ``x`` is finite, the
@@ -374,12 +421,21 @@ class WrenchBackend(Backend, Generic[StructureT]):
             return WrenchDecision(
                 wrenches, "invalid request", 0, time.perf_counter() - start, 0.0, reason
             )
-        problem = self.problem(request)
+        matrix, bound = self._constraints(structure)
+        problem, data = build_solver_problem(
+            request.contacts.momentum_map,
+            request.momentum.rate + request.gravity_wrench,
+            request.torques,
+            self.eps,
+            self.nullspace_reg,
+            matrix,
+            bound,
+        )
         last = self.failure_policy.last_valid(slot) if self.uses_warm_start else None
         warm = None if last is None else problem.coordinates(last)
         build_time = time.perf_counter() - start
         solve_start = time.perf_counter()
-        solution = self._solve(structure, problem, warm)
+        solution = self._solve(structure, problem, data, warm)
         solve_time = time.perf_counter() - solve_start - solution.setup_time
         wrenches, reason = self._check(structure, problem, solution)
         if wrenches is None or reason:
@@ -425,10 +481,20 @@ class WrenchBackend(Backend, Generic[StructureT]):
         """Everything that depends only on the active contacts (built once per structure)."""
 
     @abc.abstractmethod
+    def _constraints(self, structure: StructureT) -> tuple[np.ndarray, np.ndarray]:
+        """The rows ``(M, r)`` of the backend's constraints ``M f <= r`` (or cone slacks
+        ``r - M f``) on the stacked wrenches, ``M`` C-contiguous (m, 6 nc)."""
+
+    @abc.abstractmethod
     def _solve(
-        self, structure: StructureT, problem: WrenchProblem, warm: np.ndarray | None
+        self,
+        structure: StructureT,
+        problem: WrenchProblem,
+        data: SolverData,
+        warm: np.ndarray | None,
     ) -> ConeSolution:
-        """Run the solver on ``problem`` (``warm``: previous valid ``x``, may be ignored).
+        """Run the solver on ``problem`` (``data``: its ``(H, g)`` and constraint rows in
+        ``x``; ``warm``: previous valid ``x``, may be ignored).
 
         Must not raise on a solver failure: report it in :class:`ConeSolution` instead.
         """
