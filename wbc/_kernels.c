@@ -567,6 +567,17 @@ done:
 #define PROBLEM_OK 0
 #define PROBLEM_RANK_DEFICIENT 1
 #define PROBLEM_SINGULAR 2
+#define PROBLEM_NOT_FINITE 3
+
+/* Whether all n values are finite: a sum is finite exactly when no term is NaN or infinite
+ * (or the sum overflows, which only junk data does). */
+static int all_finite(const double *x, Py_ssize_t n) {
+    double sum = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        sum += x[i];
+    }
+    return isfinite(sum);
+}
 
 /* wrench_problem(momentum_map, target, gain, torque_offset, eps, nullspace_reg, constraints,
  *                bound, offset, basis, cost_matrix, cost_vector, hessian, gradient, rows,
@@ -586,10 +597,11 @@ done:
  * with r = 12 for one foot and n + nx otherwise, hessian (nx, nx), gradient (nx,),
  * rows (m, nx), row_bound (m,).
  *
- * Returns 0; 1 when A does not have full row rank (min |R_jj| <= 1e-14 max |R_jj|, or not
- * finite; nothing usable written); 2 when L^T L is not positive definite (a zero regulariser
- * at a singular configuration): then only offset = f_p, basis, cost_matrix and the uncentred
- * cost_vector are written and the caller centres with a minimum-norm least-squares solve.
+ * Returns 0; 1 when A does not have full row rank (min |R_jj| <= 1e-14 max |R_jj|; nothing
+ * usable written); 2 when L^T L is not positive definite (a zero regulariser at a singular
+ * configuration): then only offset = f_p, basis, cost_matrix and the uncentred cost_vector are
+ * written and the caller centres with a minimum-norm least-squares solve; 3 when A, b, Theta
+ * or theta is not finite (checked first, nothing written).
  */
 static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *args) {
     enum { A_, TARGET, GAIN, TOFFSET, CMAT, BOUND, OFFSET, BASIS, LMAT, LVEC, HESS, GRAD, ROWS,
@@ -654,6 +666,11 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *args) {
     }
     double *V = scratch, *Q = V + 6 * k, *y = Q + k * k, *chol = y + 6, *x = chol + nx * nx;
     int status = PROBLEM_OK;
+    if (!all_finite(A, 6 * k) || !all_finite(target, 6) || !all_finite(gain, n * k) ||
+        !all_finite(theta, n)) {
+        status = PROBLEM_NOT_FINITE;
+        goto finish;
+    }
     const double weight = sqrt(one_foot ? eps : reg);
 
     memset(L, 0, sizeof(double) * r * nx);
@@ -843,11 +860,75 @@ done:
     return result;
 }
 
+/* stationarity(hessian, gradient, rows, x, duals) -> float
+ *
+ * Relative KKT stationarity residual of min 0.5 x^T H x + g^T x s.t. b - rows x in K
+ * (wbc.backends.wrench_problem.stationarity):
+ *   ||H x + g + rows^T z||_inf / max(1, ||H x||_inf, ||rows^T z||_inf).
+ * Shapes: hessian (nx, nx), gradient (nx,), rows (m, nx), x (nx,), duals (m,). NaN anywhere
+ * gives NaN.
+ */
+static PyObject *stationarity(PyObject *Py_UNUSED(module), PyObject *args) {
+    enum { H_, G_, ROWS_, X_, Z_, COUNT };
+    PyObject *objs[COUNT];
+    if (!PyArg_ParseTuple(args, "OOOOO", &objs[H_], &objs[G_], &objs[ROWS_], &objs[X_],
+                          &objs[Z_])) {
+        return NULL;
+    }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    double *work = NULL;
+    if (get_buffer(objs[X_], &b[X_], "x", 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t nx = b[X_].size;
+    if (get_buffer(objs[Z_], &b[Z_], "duals", 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t m = b[Z_].size;
+    if (get_buffer(objs[H_], &b[H_], "hessian", 'd', nx * nx, 0) != 0 ||
+        get_buffer(objs[G_], &b[G_], "gradient", 'd', nx, 0) != 0 ||
+        get_buffer(objs[ROWS_], &b[ROWS_], "rows", 'd', m * nx, 0) != 0) {
+        goto done;
+    }
+    const double *H = DATA(b[H_]), *g = DATA(b[G_]), *rows = DATA(b[ROWS_]);
+    const double *x = DATA(b[X_]), *z = DATA(b[Z_]);
+    work = calloc(2 * (size_t)nx + 1, sizeof(double));
+    if (work == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double *curvature = work, *reaction = work + nx;
+    for (Py_ssize_t i = 0; i < nx; i++) {
+        double value = 0.0;
+        for (Py_ssize_t j = 0; j < nx; j++) {
+            value += H[i * nx + j] * x[j];
+        }
+        curvature[i] = value;
+    }
+    for (Py_ssize_t r = 0; r < m; r++) {
+        axpy(nx, z[r], rows + r * nx, reaction);
+    }
+    double scale = 1.0, residual = 0.0;
+    int nan_seen = 0;
+    for (Py_ssize_t i = 0; i < nx; i++) {
+        const double total = fabs(curvature[i] + g[i] + reaction[i]);
+        nan_seen |= isnan(total);
+        residual = total > residual ? total : residual;
+        scale = fabs(curvature[i]) > scale ? fabs(curvature[i]) : scale;
+        scale = fabs(reaction[i]) > scale ? fabs(reaction[i]) : scale;
+    }
+    result = PyFloat_FromDouble(nan_seen ? NAN : residual / scale);
+done:
+    free(work);
+    release(b, COUNT);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"torque_map", torque_map, METH_VARARGS,
      "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
     {"wrench_problem", wrench_problem, METH_VARARGS,
      "The centred wrench problem and its solver data (see wbc.backends.wrench_problem)."},
+    {"stationarity", stationarity, METH_VARARGS,
+     "Relative KKT stationarity residual (see wbc.backends.wrench_problem.stationarity)."},
     {"foot_momentum_maps", foot_momentum_maps, METH_VARARGS,
      "A_k of eq. 16 and its rate into caller-allocated arrays (see RobotModel.snapshot)."},
     {NULL, NULL, 0, NULL},
@@ -870,7 +951,8 @@ PyMODINIT_FUNC PyInit__kernels(void) {
     if (PyModule_AddIntConstant(m, "NOT_POSITIVE_DEFINITE", TORQUE_MAP_NOT_POSITIVE_DEFINITE) ||
         PyModule_AddIntConstant(m, "NOT_CERTIFIED", TORQUE_MAP_NOT_CERTIFIED) ||
         PyModule_AddIntConstant(m, "RANK_DEFICIENT", PROBLEM_RANK_DEFICIENT) ||
-        PyModule_AddIntConstant(m, "SINGULAR", PROBLEM_SINGULAR)) {
+        PyModule_AddIntConstant(m, "SINGULAR", PROBLEM_SINGULAR) ||
+        PyModule_AddIntConstant(m, "NOT_FINITE", PROBLEM_NOT_FINITE)) {
         Py_DECREF(m);
         return NULL;
     }

@@ -19,6 +19,7 @@ from wbc.backends.fallback import FALLBACK_POLICIES
 from wbc.backends.qp import DEFAULT_SOLVER, QPBackend
 from wbc.backends.socp import SOCPBackend
 from wbc.backends.wrench_problem import (
+    NonFiniteProblemError,
     WrenchBackend,
     build_solver_problem,
     build_wrench_problem,
@@ -254,7 +255,7 @@ def test_solver_problem_rejects_a_rank_deficient_momentum_map(icub, cones) -> No
     with pytest.raises(ValueError, match="does not have full row rank"):
         build_wrench_problem(broken, target_of(request), request.torques, 1e-7, 1e-9)
     broken[5] = np.nan
-    with pytest.raises(ValueError, match="does not have full row rank"):
+    with pytest.raises(NonFiniteProblemError, match="not finite"):
         build_wrench_problem(broken, target_of(request), request.torques, 1e-7, 1e-9)
 
 
@@ -686,3 +687,22 @@ def test_controller_step_runs_on_icub(icub: Robot, cones, backend_name, active) 
             np.concatenate(list(output.wrenches.values()))
         )
         assert diagnostics.solve_time > 0.0 and diagnostics.build_time > 0.0
+
+
+def test_stationarity_is_the_relative_kkt_residual() -> None:
+    """The compiled residual against its formula, and NaN in, NaN out."""
+    from wbc.backends.wrench_problem import stationarity
+
+    rng = np.random.default_rng(14)
+    root = rng.standard_normal((6, 6))
+    hessian, gradient = root @ root.T, rng.standard_normal(6)
+    rows, x, duals = rng.standard_normal((19, 6)), rng.standard_normal(6), rng.random(19)
+    curvature, reaction = hessian @ x, rows.T @ duals
+    expected = np.abs(curvature + gradient + reaction).max() / max(
+        1.0, np.abs(curvature).max(), np.abs(reaction).max()
+    )
+    assert stationarity(hessian, gradient, rows, x, duals) == pytest.approx(expected, rel=1e-12)
+    # At a KKT point (g = -H x - rows^T z) the residual vanishes.
+    assert stationarity(hessian, -curvature - reaction, rows, x, duals) < 1e-14
+    duals[3] = np.nan
+    assert math.isnan(stationarity(hessian, gradient, rows, x, duals))

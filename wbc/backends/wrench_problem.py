@@ -65,6 +65,7 @@ from wbc.torques import TorqueMap
 
 __all__ = [
     "ConeSolution",
+    "NonFiniteProblemError",
     "SolverData",
     "StructureKey",
     "WrenchBackend",
@@ -124,18 +125,8 @@ class WrenchProblem(NamedTuple):
         return L.T @ L, L.T @ self.cost_vector
 
 
-def _finite_request(request: WrenchRequest) -> bool:
-    """Whether every array the problem is built from is finite.
-
-    A sum is finite exactly when no term is NaN or infinite (or overflows, which only
-    junk data does): one reduction per array instead of an element-wise test.
-    """
-    return math.isfinite(
-        float(request.momentum.rate.sum())
-        + float(request.contacts.momentum_map.sum())
-        + float(request.torques.gain.sum())
-        + float(request.torques.offset.sum())
-    )
+class NonFiniteProblemError(ValueError):
+    """The data of a wrench problem (``A``, ``b``, ``Theta``, ``theta``) is not finite."""
 
 
 class SolverData(NamedTuple):
@@ -174,7 +165,8 @@ def build_wrench_problem(
         The centred problem.
 
     Raises:
-        ValueError: ``A`` does not have full row rank (not finite).
+        NonFiniteProblemError: The data is not finite.
+        ValueError: ``A`` does not have full row rank.
     """
     no_rows = np.empty((0, momentum_map.shape[1]))
     return build_solver_problem(
@@ -205,7 +197,8 @@ def build_solver_problem(
         bound: ``r``, shape (m,).
 
     Raises:
-        ValueError: ``A`` does not have full row rank (not finite).
+        NonFiniteProblemError: The data is not finite.
+        ValueError: ``A`` does not have full row rank.
     """
     size = momentum_map.shape[1]
     nx = 6 if size == 6 else size - 6
@@ -228,6 +221,8 @@ def build_solver_problem(
         *problem,
         *data,
     )
+    if status == _kernels.NOT_FINITE:
+        raise NonFiniteProblemError("the wrench problem's data (A, b, Theta, theta) is not finite")
     if status == _kernels.RANK_DEFICIENT:
         raise ValueError(f"the 6 x {size} momentum map does not have full row rank")
     if status == _kernels.SINGULAR:
@@ -287,10 +282,9 @@ def stationarity(
     Returns:
         ``||H x + g + rows^T z||_inf / max(1, ||H x||_inf, ||rows^T z||_inf)``.
     """
-    curvature = hessian @ x
-    reaction = rows.T @ duals
-    scale = max(1.0, float(np.abs(curvature).max()), float(np.abs(reaction).max()))
-    return float(np.abs(curvature + gradient + reaction).max()) / scale
+    return _kernels.stationarity(
+        hessian, gradient, rows, np.ascontiguousarray(x, float), np.ascontiguousarray(duals, float)
+    )
 
 
 def with_warnings(status: str, caught: list[warnings.WarningMessage]) -> str:
@@ -414,23 +408,22 @@ class WrenchBackend(Backend, Generic[StructureT]):
             entry = self._structures[key] = (len(self._structures), self._structure(key[1]))
         slot, structure = entry
         weight = float(request.gravity_wrench[2])
-        if not _finite_request(request):
+        try:
+            problem, data = build_solver_problem(
+                request.contacts.momentum_map,
+                request.momentum.rate + request.gravity_wrench,
+                request.torques,
+                self.eps,
+                self.nullspace_reg,
+                *self._constraints(structure),
+            )
+        except NonFiniteProblemError:
             wrenches, reason = self.failure_policy.recover(
                 slot, None, request.contacts.size, weight, "non-finite request data"
             )
             return WrenchDecision(
                 wrenches, "invalid request", 0, time.perf_counter() - start, 0.0, reason
             )
-        matrix, bound = self._constraints(structure)
-        problem, data = build_solver_problem(
-            request.contacts.momentum_map,
-            request.momentum.rate + request.gravity_wrench,
-            request.torques,
-            self.eps,
-            self.nullspace_reg,
-            matrix,
-            bound,
-        )
         last = self.failure_policy.last_valid(slot) if self.uses_warm_start else None
         warm = None if last is None else problem.coordinates(last)
         build_time = time.perf_counter() - start
