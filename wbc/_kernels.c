@@ -922,11 +922,65 @@ done:
     return result;
 }
 
+/* momentum_rate(momentum, com, com_velocity, com_ref, com_velocity_ref, com_acceleration_ref,
+ *               angular_ref, angular_rate_ref, kp_com, kd_com, kp_angular, ki_angular,
+ *               integral, mass, dt, rate, error)
+ *
+ * One step of wbc.tasks.MomentumTask (whose docstring gives the law):
+ *   error = H - (m x_dot_d, L_d);  integral += error_ang dt;
+ *   rate_lin = m (x_ddot_d - Kp (x - x_d) - Kd (x_dot - x_dot_d));
+ *   rate_ang = L_dot_d - Kp_ang error_ang - Ki_ang integral.
+ * Shapes: momentum, rate, error (6,); everything else (3,); integral is updated in place.
+ */
+static PyObject *momentum_rate(PyObject *Py_UNUSED(module), PyObject *args) {
+    enum { H_, X_, XD_, XR_, XDR_, XDDR_, LR_, LDR_, KP_, KD_, KPA_, KIA_, INT_, RATE_, ERR_,
+           COUNT };
+    static const char *names[COUNT] = {
+        "momentum", "com", "com_velocity", "com_ref", "com_velocity_ref",
+        "com_acceleration_ref", "angular_ref", "angular_rate_ref", "kp_com", "kd_com",
+        "kp_angular", "ki_angular", "integral", "rate", "error"};
+    PyObject *objs[COUNT];
+    double mass, dt;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOddOO", &objs[H_], &objs[X_], &objs[XD_],
+                          &objs[XR_], &objs[XDR_], &objs[XDDR_], &objs[LR_], &objs[LDR_],
+                          &objs[KP_], &objs[KD_], &objs[KPA_], &objs[KIA_], &objs[INT_], &mass,
+                          &dt, &objs[RATE_], &objs[ERR_])) {
+        return NULL;
+    }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    for (int i = 0; i < COUNT; i++) {
+        const int six = i == H_ || i == RATE_ || i == ERR_;
+        const int writable = i == INT_ || i == RATE_ || i == ERR_;
+        if (get_buffer(objs[i], &b[i], names[i], 'd', six ? 6 : 3, writable) != 0) goto done;
+    }
+    const double *H = DATA(b[H_]), *x = DATA(b[X_]), *xd = DATA(b[XD_]), *xr = DATA(b[XR_]);
+    const double *xdr = DATA(b[XDR_]), *xddr = DATA(b[XDDR_]), *lr = DATA(b[LR_]);
+    const double *ldr = DATA(b[LDR_]), *kp = DATA(b[KP_]), *kd = DATA(b[KD_]);
+    const double *kpa = DATA(b[KPA_]), *kia = DATA(b[KIA_]);
+    double *integral = DATA(b[INT_]), *rate = DATA(b[RATE_]), *error = DATA(b[ERR_]);
+    for (int i = 0; i < 3; i++) {
+        error[i] = H[i] - mass * xdr[i];
+        error[3 + i] = H[3 + i] - lr[i];
+        integral[i] += error[3 + i] * dt;
+        rate[i] = mass * (xddr[i] - kp[i] * (x[i] - xr[i]) - kd[i] * (xd[i] - xdr[i]));
+        rate[3 + i] = ldr[i] - kpa[i] * error[3 + i] - kia[i] * integral[i];
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    release(b, COUNT);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"torque_map", torque_map, METH_VARARGS,
      "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
     {"wrench_problem", wrench_problem, METH_VARARGS,
      "The centred wrench problem and its solver data (see wbc.backends.wrench_problem)."},
+    {"momentum_rate", momentum_rate, METH_VARARGS,
+     "One step of the momentum task (see wbc.tasks.MomentumTask)."},
     {"stationarity", stationarity, METH_VARARGS,
      "Relative KKT stationarity residual (see wbc.backends.wrench_problem.stationarity)."},
     {"foot_momentum_maps", foot_momentum_maps, METH_VARARGS,

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from wbc import _kernels
 from wbc.robot.model import RobotState
 
 
@@ -60,6 +61,11 @@ class References(NamedTuple):
             np.concatenate([mass * self.com_acceleration, self.angular_momentum_rate]),
             np.concatenate([mass * self.com_jerk, zeros]),
         )
+
+
+def _float_vector(value: np.ndarray) -> np.ndarray:
+    """A reference as the compiled kernels read it: contiguous float64 (no copy when it is)."""
+    return np.ascontiguousarray(value, dtype=float)
 
 
 def _diag3(value: float | tuple[float, float, float]) -> np.ndarray:
@@ -131,22 +137,32 @@ class MomentumTask:
         return self._angular_integral.copy()
 
     def update(self, state: RobotState, reference: References, dt: float) -> MomentumCommand:
-        """Compute ``H_dot*`` and advance the integral by ``dt`` seconds."""
+        """Compute ``H_dot*`` and advance the integral by ``dt`` seconds.
+
+        The arithmetic (on 3-vectors: numpy's per-call overhead dominated it) runs in the
+        compiled ``wbc._kernels.momentum_rate``.
+        """
         g = self.gains
-        error = state.momentum.copy()  # H - H_d, H_d = (m x_dot_d, L_d)
-        error[:3] -= state.mass * reference.com_velocity
-        error[3:] -= reference.angular_momentum
-        self._angular_integral += error[3:] * dt
-        rate = np.empty(6)
-        rate[:3] = state.mass * (
-            reference.com_acceleration
-            - g.kp_com * (state.com - reference.com)
-            - g.kd_com * (state.com_velocity - reference.com_velocity)
-        )
-        rate[3:] = (
-            reference.angular_momentum_rate
-            - g.kp_angular * error[3:]
-            - g.ki_angular * self._angular_integral
+        rate, error = np.empty(6), np.empty(6)
+        vector = _float_vector
+        _kernels.momentum_rate(
+            state.momentum,
+            state.com,
+            state.com_velocity,
+            vector(reference.com),
+            vector(reference.com_velocity),
+            vector(reference.com_acceleration),
+            vector(reference.angular_momentum),
+            vector(reference.angular_momentum_rate),
+            g.kp_com,
+            g.kd_com,
+            g.kp_angular,
+            g.ki_angular,
+            self._angular_integral,
+            state.mass,
+            dt,
+            rate,
+            error,
         )
         return MomentumCommand(rate=rate, error=error)
 

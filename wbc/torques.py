@@ -67,18 +67,11 @@ def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
         raise ValueError("at least one contact must be active")
     if len(set(feet)) != len(feet):
         raise ValueError(f"a foot is listed twice in the active contacts {feet}")
-    size = 6 * len(feet)
-    jacobian = np.empty((size, state.v.size))
-    jdot_v = np.empty(size)
-    momentum_map = np.empty((6, size))
-    momentum_map_dot = np.empty((6, size))
-    for i, foot in enumerate(feet):
-        block = slice(6 * i, 6 * i + 6)
-        kinematics = state.feet[foot]
-        jacobian[block] = kinematics.jacobian
-        jdot_v[block] = kinematics.jdot_v
-        momentum_map[:, block] = kinematics.wrench_to_momentum
-        momentum_map_dot[:, block] = kinematics.wrench_to_momentum_dot
+    kinematics = [state.feet[foot] for foot in feet]
+    jacobian = np.concatenate([k.jacobian for k in kinematics])
+    jdot_v = np.concatenate([k.jdot_v for k in kinematics])
+    momentum_map = np.concatenate([k.wrench_to_momentum for k in kinematics], axis=1)
+    momentum_map_dot = np.concatenate([k.wrench_to_momentum_dot for k in kinematics], axis=1)
     return ContactSet(feet, jacobian, jdot_v, momentum_map, momentum_map_dot)
 
 
@@ -164,9 +157,9 @@ def torque_map(
         state.bias,
         contacts.jdot_v,
         state.s,
-        reference.posture,
+        np.ascontiguousarray(reference.posture, dtype=float),
         state.s_dot,
-        reference.posture_velocity,
+        np.ascontiguousarray(reference.posture_velocity, dtype=float),
         _gain_vector(posture_gains.kp),
         _gain_vector(posture_gains.kd),
         lambda_matrix,

@@ -1,0 +1,64 @@
+"""The momentum task against its law, written out in numpy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wbc.robot import Robot
+from wbc.tasks import MomentumGains, MomentumTask, References
+
+
+def test_momentum_task_is_the_pd_and_pi_law(icub: Robot) -> None:
+    model = icub.model
+    rng = np.random.default_rng(3)
+    state = model.snapshot(model.home_configuration(), rng.standard_normal(model.nv))
+    gains = MomentumGains(
+        kp_com=rng.uniform(1, 60, 3),
+        kd_com=rng.uniform(0.1, 5, 3),
+        kp_angular=rng.uniform(0.5, 2, 3),
+        ki_angular=rng.uniform(0.1, 1, 3),
+    )
+    # Rows of a matrix and a strided column: any float64 layout must read as in numpy.
+    trajectory = rng.standard_normal((5, 3))
+    reference = References(
+        com=state.com + 0.01 * trajectory[0],
+        com_velocity=trajectory[1],
+        com_acceleration=np.asfortranarray(rng.standard_normal((3, 2)))[:, 0],
+        com_jerk=np.zeros(3),
+        posture=state.s,
+        posture_velocity=np.zeros(model.n),
+        angular_momentum=trajectory[3],
+        angular_momentum_rate=trajectory[4],
+    )
+    task = MomentumTask(gains)
+    dt, integral = 0.01, np.zeros(3)
+    for _ in range(3):
+        command = task.update(state, reference, dt)
+        error = state.momentum - np.concatenate(
+            [state.mass * reference.com_velocity, reference.angular_momentum]
+        )
+        integral += error[3:] * dt
+        linear = state.mass * (
+            reference.com_acceleration
+            - gains.kp_com * (state.com - reference.com)
+            - gains.kd_com * (state.com_velocity - reference.com_velocity)
+        )
+        angular = (
+            reference.angular_momentum_rate
+            - gains.kp_angular * error[3:]
+            - gains.ki_angular * integral
+        )
+        np.testing.assert_allclose(command.error, error, rtol=1e-14, atol=1e-12)
+        np.testing.assert_allclose(command.rate, np.concatenate([linear, angular]), rtol=1e-13)
+        np.testing.assert_allclose(task.angular_integral, integral, rtol=1e-14)
+    task.reset()
+    np.testing.assert_array_equal(task.angular_integral, 0.0)
+
+
+def test_momentum_task_rejects_a_reference_of_the_wrong_size(icub: Robot) -> None:
+    model = icub.model
+    state = model.snapshot(model.home_configuration(), np.zeros(model.nv))
+    reference = References.hold(state.com, state.s)._replace(com_velocity=np.zeros(2))
+    with pytest.raises(ValueError, match="com_velocity_ref has 2 elements, expected 3"):
+        MomentumTask().update(state, reference, 0.01)
