@@ -34,6 +34,20 @@ def literal_eq23(state, contacts, v_index, gains: PostureGains, reference: Refer
     return tau, Lambda_pinv, N
 
 
+def assert_is_literal_eq23(result, state, contacts, v_index, gains, reference, rng) -> None:
+    """``Lambda^+``, ``N_Lambda`` and the torques of three random wrenches as the literal
+    transcription gives them."""
+    tau, lambda_pinv, nullspace = literal_eq23(state, contacts, v_index, gains, reference)
+    np.testing.assert_allclose(result.lambda_pinv, lambda_pinv, atol=1e-9)
+    np.testing.assert_allclose(result.nullspace, nullspace, atol=1e-9)
+    for _ in range(3):
+        f = rng.normal(0.0, 100.0, contacts.size)
+        expected = tau(f)
+        np.testing.assert_allclose(
+            result.torques(f), expected, atol=1e-9 * max(1.0, np.abs(expected).max())
+        )
+
+
 @pytest.mark.parametrize("feet", [("left", "right"), ("left",), ("right",)])
 @pytest.mark.parametrize("seed", range(3))
 def test_torque_map_is_eq23(icub: Robot, feet, seed: int) -> None:
@@ -50,16 +64,7 @@ def test_torque_map_is_eq23(icub: Robot, feet, seed: int) -> None:
     contacts = contact_set(state, feet)
 
     result = torque_map(state, contacts, model.v_index, gains, reference)
-    tau, lambda_pinv, nullspace = literal_eq23(state, contacts, model.v_index, gains, reference)
-
-    np.testing.assert_allclose(result.lambda_pinv, lambda_pinv, atol=1e-9)
-    np.testing.assert_allclose(result.nullspace, nullspace, atol=1e-9)
-    for _ in range(3):
-        f = rng.normal(0.0, 100.0, contacts.size)
-        expected = tau(f)
-        np.testing.assert_allclose(
-            result.torques(f), expected, atol=1e-9 * max(1.0, np.abs(expected).max())
-        )
+    assert_is_literal_eq23(result, state, contacts, model.v_index, gains, reference, rng)
 
 
 def test_non_finite_state_is_an_error_not_nan_torques(icub: Robot) -> None:
@@ -89,16 +94,8 @@ def test_rank_deficient_lambda_gets_the_svd_pseudo_inverse(icub: Robot) -> None:
     gains = PostureGains(kp=20.0, kd=3.0)
 
     result = torque_map(state, doubled, model.v_index, gains, reference)
-    tau, lambda_pinv, nullspace = literal_eq23(state, doubled, model.v_index, gains, reference)
-
     assert np.linalg.matrix_rank(result.lambda_matrix) == 6
-    np.testing.assert_allclose(result.lambda_pinv, lambda_pinv, atol=1e-9)
-    np.testing.assert_allclose(result.nullspace, nullspace, atol=1e-9)
-    f = rng.normal(0.0, 100.0, doubled.size)
-    expected = tau(f)
-    np.testing.assert_allclose(
-        result.torques(f), expected, atol=1e-9 * max(1.0, np.abs(expected).max())
-    )
+    assert_is_literal_eq23(result, state, doubled, model.v_index, gains, reference, rng)
 
 
 def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
