@@ -145,3 +145,35 @@ def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
     arguments[13] = readonly
     with pytest.raises(ValueError, match="offset must be a C-contiguous writable array"):
         _kernels.torque_map(*arguments)
+
+
+def test_torque_map_with_a_third_contact_is_eq23(icub: Robot) -> None:
+    """Any number of contacts (k = 6 nc): both feet and the left hand, against the literal
+    formulas."""
+    import pinocchio as pin
+
+    model = icub.model
+    rng = np.random.default_rng(6)
+    q = model.home_configuration()
+    q[model.q_index] += 0.1 * rng.standard_normal(model.n)
+    v = rng.standard_normal(model.nv)
+    state = model.snapshot(q, v)
+    feet = contact_set(state, ("left", "right"))
+    hand = model.model.getFrameId("l_hand")
+    data = model.model.createData()
+    pin.computeAllTerms(model.model, data, q, v)
+    pin.updateFramePlacements(model.model, data)
+    hand_jacobian = pin.getFrameJacobian(model.model, data, hand, pin.LOCAL)
+    hand_drift = pin.getFrameAcceleration(model.model, data, hand, pin.LOCAL).vector
+    three = feet._replace(
+        feet=(*feet.feet, "l_hand"),
+        jacobian=np.vstack([feet.jacobian, hand_jacobian]),
+        jdot_v=np.concatenate([feet.jdot_v, hand_drift]),
+    )
+    reference = References.hold(state.com, state.s + 0.1 * rng.standard_normal(model.n))
+    gains = PostureGains(kp=rng.uniform(1.0, 50.0, model.n), kd=3.0)
+
+    result = torque_map(state, three, model.v_index, gains, reference)
+    assert result.gain.shape == (model.n, 18)
+    assert np.linalg.matrix_rank(result.lambda_matrix) == 18
+    assert_is_literal_eq23(result, state, three, model.v_index, gains, reference, rng)

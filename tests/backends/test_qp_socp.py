@@ -706,3 +706,24 @@ def test_stationarity_is_the_relative_kkt_residual() -> None:
     assert stationarity(hessian, -curvature - reaction, rows, x, duals) < 1e-14
     duals[3] = np.nan
     assert math.isnan(stationarity(hessian, gradient, rows, x, duals))
+
+
+def test_solver_problem_with_three_contacts(icub: Robot, cones) -> None:
+    """The kernel is written for any number of contacts (k = 6 nc): nc = 3 against numpy."""
+    rng = np.random.default_rng(15)
+    request = make_request(icub, TWO, cones, rng)
+    momentum_map = np.hstack([request.contacts.momentum_map, request.contacts.momentum_map[:, :6]])
+    torques = request.torques._replace(
+        gain=np.hstack([request.torques.gain, rng.normal(0.0, 0.1, (icub.model.n, 6))])
+    )
+    matrix, bound = rng.standard_normal((25, 18)), rng.standard_normal(25)
+    args = (momentum_map, target_of(request), torques, 1e-7, 1e-9)
+    problem, data = build_solver_problem(*args, matrix, bound)
+    offset, basis, _, cost_vector = reference_problem(*args)
+    assert problem.basis.shape == (18, 12)
+    np.testing.assert_allclose(problem.offset, offset, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(problem.basis @ problem.basis.T, basis @ basis.T, atol=1e-12)
+    assert problem.cost(np.zeros(12)) == pytest.approx(float(cost_vector @ cost_vector), rel=1e-9)
+    expected_rows, expected_bound = restrict(matrix, bound, problem)
+    np.testing.assert_allclose(data.rows, expected_rows, atol=1e-12)
+    np.testing.assert_allclose(data.bound, expected_bound, rtol=1e-12, atol=1e-9)
