@@ -177,3 +177,41 @@ def test_torque_map_with_a_third_contact_is_eq23(icub: Robot) -> None:
     assert result.gain.shape == (model.n, 18)
     assert np.linalg.matrix_rank(result.lambda_matrix) == 18
     assert_is_literal_eq23(result, state, three, model.v_index, gains, reference, rng)
+
+
+def test_ill_conditioned_lambda_between_the_certificate_and_the_eigenvalues(icub: Robot) -> None:
+    """``lambda_min / lambda_max`` of ``Lambda Lambda^T`` near 3e-10: the cheap Cholesky
+    certificate fails but the eigenvalues show full row rank, so ``Lambda^+`` comes from the
+    normal equations (an F-ordered array, which the kernel must still accept)."""
+    model = icub.model
+    rng = np.random.default_rng(7)
+    q = model.home_configuration()
+    q[model.q_index] += 0.1 * rng.standard_normal(model.n)
+    state = model.snapshot(q, rng.standard_normal(model.nv))
+    single = contact_set(state, ("left",))
+    direction = rng.standard_normal(single.jacobian.shape)
+    reference = References.hold(state.com, state.s)
+    gains = PostureGains()
+
+    def nearly_doubled(delta: float):
+        return single._replace(
+            feet=("left", "left nearby"),
+            jacobian=np.vstack([single.jacobian, single.jacobian + delta * direction]),
+            jdot_v=np.concatenate([single.jdot_v, single.jdot_v]),
+        )
+
+    def eigen_ratio(delta: float) -> float:
+        lam = torque_map(state, nearly_doubled(delta), model.v_index, gains, reference)
+        eigenvalues = np.linalg.eigvalsh(lam.lambda_matrix @ lam.lambda_matrix.T)
+        return eigenvalues[0] / eigenvalues[-1]
+
+    delta = 1e-3 * np.sqrt(3e-10 / eigen_ratio(1e-3))
+    contacts = nearly_doubled(delta)
+    assert 1.5e-10 < eigen_ratio(delta) < 6e-10
+    result = torque_map(state, contacts, model.v_index, gains, reference)
+    tau, _, _ = literal_eq23(state, contacts, model.v_index, gains, reference)
+    f = rng.normal(0.0, 100.0, contacts.size)
+    expected = tau(f)
+    np.testing.assert_allclose(
+        result.torques(f), expected, atol=1e-5 * max(1.0, np.abs(expected).max())
+    )

@@ -168,7 +168,8 @@ def torque_map(
     )
     status = _kernels.torque_map(*arguments, None)
     if status == _kernels.NOT_CERTIFIED:
-        status = _kernels.torque_map(*arguments, right_pseudo_inverse(lambda_matrix))
+        pseudo_inverse = np.ascontiguousarray(right_pseudo_inverse(lambda_matrix))
+        status = _kernels.torque_map(*arguments, pseudo_inverse)
     if status == _kernels.NOT_POSITIVE_DEFINITE:
         raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
     return TorqueMap(gain, offset, lambda_matrix)
