@@ -215,3 +215,24 @@ def test_ill_conditioned_lambda_between_the_certificate_and_the_eigenvalues(icub
     np.testing.assert_allclose(
         result.torques(f), expected, atol=1e-5 * max(1.0, np.abs(expected).max())
     )
+
+
+def test_torque_map_reads_any_array_layout(icub: Robot) -> None:
+    """Fortran-ordered and strided inputs give the same map as the snapshot's own arrays."""
+    model = icub.model
+    rng = np.random.default_rng(8)
+    state = model.snapshot(model.home_configuration(), rng.standard_normal(model.nv))
+    contacts = contact_set(state, ("left", "right"))
+    reference = References.hold(state.com, state.s + 0.05)
+    expected = torque_map(state, contacts, model.v_index, PostureGains(), reference)
+    wide = np.zeros((2, model.n))
+    wide[0] = reference.posture
+    layouts = torque_map(
+        state._replace(mass_matrix=np.asfortranarray(state.mass_matrix)),
+        contacts._replace(jacobian=np.asfortranarray(contacts.jacobian)),
+        model.v_index,
+        PostureGains(kp=[10.0] * model.n),
+        reference._replace(posture=np.asfortranarray(wide)[0]),
+    )
+    np.testing.assert_array_equal(layouts.gain, expected.gain)
+    np.testing.assert_array_equal(layouts.offset, expected.offset)

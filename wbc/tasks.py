@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from wbc import _kernels
+from wbc.linalg import as_float64
 from wbc.robot.model import RobotState
 
 
@@ -61,11 +62,6 @@ class References(NamedTuple):
             np.concatenate([mass * self.com_acceleration, self.angular_momentum_rate]),
             np.concatenate([mass * self.com_jerk, zeros]),
         )
-
-
-def _float_vector(value: np.ndarray) -> np.ndarray:
-    """A reference as the compiled kernels read it: contiguous float64 (no copy when it is)."""
-    return np.ascontiguousarray(value, dtype=float)
 
 
 def _diag3(value: float | tuple[float, float, float]) -> np.ndarray:
@@ -144,7 +140,7 @@ class MomentumTask:
         """
         g = self.gains
         rate, error = np.empty(6), np.empty(6)
-        vector = _float_vector
+        vector = as_float64
         _kernels.momentum_rate(
             state.momentum,
             state.com,

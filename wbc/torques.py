@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from wbc import _kernels
+from wbc.linalg import as_float64
 from wbc.robot.model import RobotState
 from wbc.tasks import PostureGains, References
 
@@ -151,25 +152,24 @@ def torque_map(
     gain = np.empty((n, k))
     offset = np.empty(n)
     arguments = (
-        state.mass_matrix,
+        as_float64(state.mass_matrix),
         order,
-        contacts.jacobian,
-        state.bias,
-        contacts.jdot_v,
-        state.s,
-        np.ascontiguousarray(reference.posture, dtype=float),
-        state.s_dot,
-        np.ascontiguousarray(reference.posture_velocity, dtype=float),
-        _gain_vector(posture_gains.kp),
-        _gain_vector(posture_gains.kd),
+        as_float64(contacts.jacobian),
+        as_float64(state.bias),
+        as_float64(contacts.jdot_v),
+        as_float64(state.s),
+        as_float64(reference.posture),
+        as_float64(state.s_dot),
+        as_float64(reference.posture_velocity),
+        as_float64(posture_gains.kp).reshape(-1),
+        as_float64(posture_gains.kd).reshape(-1),
         lambda_matrix,
         gain,
         offset,
     )
     status = _kernels.torque_map(*arguments, None)
     if status == _kernels.NOT_CERTIFIED:
-        pseudo_inverse = np.ascontiguousarray(right_pseudo_inverse(lambda_matrix))
-        status = _kernels.torque_map(*arguments, pseudo_inverse)
+        status = _kernels.torque_map(*arguments, as_float64(right_pseudo_inverse(lambda_matrix)))
     if status == _kernels.NOT_POSITIVE_DEFINITE:
         raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
     return TorqueMap(gain, offset, lambda_matrix)
@@ -190,11 +190,6 @@ def _base_then_joints(joint_v_index: np.ndarray) -> np.ndarray:
         order.setflags(write=False)
         _ORDER_CACHE[key] = order
     return order
-
-
-def _gain_vector(gain: float | np.ndarray) -> np.ndarray:
-    """A posture gain as a float64 array of 1 (scalar) or n (per joint) elements."""
-    return np.ascontiguousarray(gain, dtype=float).reshape(-1)
 
 
 def right_pseudo_inverse(matrix: np.ndarray, rcond: float = 1e-10) -> np.ndarray:

@@ -127,7 +127,7 @@ class SOCPBackend(WrenchBackend[_Structure]):
         exact = stack_exact(cones)
         return _Structure(
             exact=exact,
-            matrix=np.ascontiguousarray(np.vstack([exact.G, exact.A_soc])),
+            matrix=np.vstack([exact.G, exact.A_soc]),
             bound=np.concatenate([exact.h, exact.b_soc]),
         )
 

@@ -61,6 +61,7 @@ from wbc import _kernels
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.backends.fallback import FailurePolicy
 from wbc.contacts import RectangularContact
+from wbc.linalg import as_float64
 from wbc.torques import TorqueMap
 
 __all__ = [
@@ -193,7 +194,7 @@ def build_solver_problem(
 
     Args:
         momentum_map, target, torques, eps, nullspace_reg: As :func:`build_wrench_problem`.
-        matrix: ``M``, C-contiguous, shape (m, 6 nc).
+        matrix: ``M``, shape (m, 6 nc).
         bound: ``r``, shape (m,).
 
     Raises:
@@ -210,14 +211,14 @@ def build_solver_problem(
         np.empty((nx, nx)), np.empty(nx), np.empty((bound.size, nx)), np.empty(bound.size)
     )
     status = _kernels.wrench_problem(
-        momentum_map,
-        target,
-        torques.gain,
-        torques.offset,
+        as_float64(momentum_map),
+        as_float64(target),
+        as_float64(torques.gain),
+        as_float64(torques.offset),
         eps,
         nullspace_reg,
-        matrix,
-        bound,
+        as_float64(matrix),
+        as_float64(bound),
         *problem,
         *data,
     )
@@ -283,7 +284,11 @@ def stationarity(
         ``||H x + g + rows^T z||_inf / max(1, ||H x||_inf, ||rows^T z||_inf)``.
     """
     return _kernels.stationarity(
-        hessian, gradient, rows, np.ascontiguousarray(x, float), np.ascontiguousarray(duals, float)
+        as_float64(hessian),
+        as_float64(gradient),
+        as_float64(rows),
+        as_float64(x),
+        as_float64(duals),
     )
 
 
@@ -476,7 +481,8 @@ class WrenchBackend(Backend, Generic[StructureT]):
     @abc.abstractmethod
     def _constraints(self, structure: StructureT) -> tuple[np.ndarray, np.ndarray]:
         """The rows ``(M, r)`` of the backend's constraints ``M f <= r`` (or cone slacks
-        ``r - M f``) on the stacked wrenches, ``M`` C-contiguous (m, 6 nc)."""
+        ``r - M f``) on the stacked wrenches, ``M`` of shape (m, 6 nc) (C-contiguous saves
+        a copy per step)."""
 
     @abc.abstractmethod
     def _solve(
