@@ -76,14 +76,19 @@ def test_non_finite_state_is_an_error_not_nan_torques(icub: Robot) -> None:
         torque_map(broken, contact_set(broken, ("left",)), model.v_index, PostureGains(), reference)
 
 
+def perturbed_state(model, rng: np.random.Generator):
+    """Snapshot near the home posture (joints +- 0.1 rad) with a random velocity."""
+    q = model.home_configuration()
+    q[model.q_index] += 0.1 * rng.standard_normal(model.n)
+    return model.snapshot(q, rng.standard_normal(model.nv))
+
+
 def test_rank_deficient_lambda_gets_the_svd_pseudo_inverse(icub: Robot) -> None:
     """The same foot stacked twice: ``Lambda`` has rank 6 of 12, the Cholesky certificate
     fails, and the map must still be eq. 23 with the SVD ``Lambda^+``."""
     model = icub.model
     rng = np.random.default_rng(5)
-    q = model.home_configuration()
-    q[model.q_index] += 0.1 * rng.standard_normal(model.n)
-    state = model.snapshot(q, rng.standard_normal(model.nv))
+    state = perturbed_state(model, rng)
     single = contact_set(state, ("left",))
     doubled = single._replace(
         feet=("left", "left again"),
@@ -154,10 +159,8 @@ def test_torque_map_with_a_third_contact_is_eq23(icub: Robot) -> None:
 
     model = icub.model
     rng = np.random.default_rng(6)
-    q = model.home_configuration()
-    q[model.q_index] += 0.1 * rng.standard_normal(model.n)
-    v = rng.standard_normal(model.nv)
-    state = model.snapshot(q, v)
+    state = perturbed_state(model, rng)
+    q, v = state.q, state.v
     feet = contact_set(state, ("left", "right"))
     hand = model.model.getFrameId("l_hand")
     data = model.model.createData()
@@ -185,9 +188,7 @@ def test_ill_conditioned_lambda_between_the_certificate_and_the_eigenvalues(icub
     normal equations (an F-ordered array, which the kernel must still accept)."""
     model = icub.model
     rng = np.random.default_rng(7)
-    q = model.home_configuration()
-    q[model.q_index] += 0.1 * rng.standard_normal(model.n)
-    state = model.snapshot(q, rng.standard_normal(model.nv))
+    state = perturbed_state(model, rng)
     single = contact_set(state, ("left",))
     direction = rng.standard_normal(single.jacobian.shape)
     reference = References.hold(state.com, state.s)

@@ -109,6 +109,55 @@ static __attribute__((noinline)) void axpy(Py_ssize_t n, double alpha, const dou
     }
 }
 
+/* out (cols, cols) = X^T X for the row-major (rows, cols) X: the lower triangle summed row
+ * by row, then mirrored. */
+static void gram(const double *X, Py_ssize_t rows, Py_ssize_t cols, double *out) {
+    memset(out, 0, sizeof(double) * cols * cols);
+    for (Py_ssize_t i = 0; i < rows; i++) {
+        const double *x_i = X + i * cols;
+        for (Py_ssize_t a = 0; a < cols; a++) {
+            axpy(a + 1, x_i[a], x_i, out + a * cols);
+        }
+    }
+    for (Py_ssize_t a = 0; a < cols; a++) {
+        for (Py_ssize_t b = 0; b < a; b++) {
+            out[b * cols + a] = out[a * cols + b];
+        }
+    }
+}
+
+/* X <- T^-1 X for the (size, width) row-major X, T the lower (forward) or upper (backward)
+ * triangle of the (size, size) block at T with row stride ld. */
+static void forward_substitution(const double *T, Py_ssize_t ld, Py_ssize_t size, double *X,
+                                 Py_ssize_t width) {
+    for (Py_ssize_t i = 0; i < size; i++) {
+        const double *t_i = T + i * ld;
+        double *x_i = X + i * width;
+        for (Py_ssize_t p = 0; p < i; p++) {
+            axpy(width, -t_i[p], X + p * width, x_i);
+        }
+        const double scale = 1.0 / t_i[i];
+        for (Py_ssize_t a = 0; a < width; a++) {
+            x_i[a] *= scale;
+        }
+    }
+}
+
+static void back_substitution(const double *T, Py_ssize_t ld, Py_ssize_t size, double *X,
+                              Py_ssize_t width) {
+    for (Py_ssize_t i = size - 1; i >= 0; i--) {
+        const double *t_i = T + i * ld;
+        double *x_i = X + i * width;
+        for (Py_ssize_t p = i + 1; p < size; p++) {
+            axpy(width, -t_i[p], X + p * width, x_i);
+        }
+        const double scale = 1.0 / t_i[i];
+        for (Py_ssize_t a = 0; a < width; a++) {
+            x_i[a] *= scale;
+        }
+    }
+}
+
 /* The inputs, outputs and scratch of one eq. 23 map (see torque_map below). All matrices
  * are row-major; "reordered" means base first, then the joints in config order. */
 typedef struct {
@@ -193,66 +242,31 @@ static int eq23(const Eq23 *e) {
         row[k] = e->bias[col];
     }
     /* W_B = L_B^-1 [J_B^T, h_B]; P = [J_s^T, h_s] - L_sB W_B. */
-    for (Py_ssize_t i = 0; i < 6; i++) {
-        const double *l_i = L + i * nv;
-        for (Py_ssize_t p = 0; p < i; p++) {
-            axpy(c, -l_i[p], WB + p * c, WB + i * c);
-        }
-        const double scale = 1.0 / l_i[i];
-        for (Py_ssize_t a = 0; a < c; a++) {
-            WB[i * c + a] *= scale;
-        }
-    }
+    forward_substitution(L, nv, 6, WB, c);
     for (Py_ssize_t i = 0; i < n; i++) {
         const double *l_i = L + (6 + i) * nv;
         for (Py_ssize_t p = 0; p < 6; p++) {
             axpy(c, -l_i[p], WB + p * c, P + i * c);
         }
     }
-    /* W_Js = L_s^-1 P_J (forward), then Lambda^T = L_s^-T W_Js (backward), in lamT. */
+    /* W_Js = L_s^-1 P_J (forward), then Lambda^T = L_s^-T W_Js (backward: L_s^T is the upper
+     * triangle of the same block), in lamT. */
     for (Py_ssize_t i = 0; i < n; i++) {
-        double *x_i = lamT + i * k;
-        const double *l_i = L + (6 + i) * nv + 6;
-        memcpy(x_i, P + i * c, sizeof(double) * k);
-        for (Py_ssize_t p = 0; p < i; p++) {
-            axpy(k, -l_i[p], lamT + p * k, x_i);
-        }
-        const double scale = 1.0 / l_i[i];
-        for (Py_ssize_t a = 0; a < k; a++) {
-            x_i[a] *= scale;
-        }
+        memcpy(lamT + i * k, P + i * c, sizeof(double) * k);
     }
-    for (Py_ssize_t i = n - 1; i >= 0; i--) {
-        double *x_i = lamT + i * k;
-        const double *u_i = L + (6 + i) * nv + 6; /* row i of L_s^T */
-        for (Py_ssize_t p = i + 1; p < n; p++) {
-            axpy(k, -u_i[p], lamT + p * k, x_i);
-        }
-        const double scale = 1.0 / u_i[i];
-        for (Py_ssize_t a = 0; a < k; a++) {
-            x_i[a] *= scale;
-        }
-    }
+    forward_substitution(L + 6 * nv + 6, nv, n, lamT, k);
+    back_substitution(L + 6 * nv + 6, nv, n, lamT, k);
     for (Py_ssize_t a = 0; a < k; a++) {
         for (Py_ssize_t i = 0; i < n; i++) {
             e->lam[a * n + i] = lamT[i * k + a];
         }
     }
     if (e->given_pinv == NULL) {
-        /* G = Lambda Lambda^T (lower half, then mirrored), L_G, L_G^-1 and the certificate. */
-        memset(G, 0, sizeof(double) * k * k);
-        for (Py_ssize_t i = 0; i < n; i++) {
-            const double *x_i = lamT + i * k;
-            for (Py_ssize_t a = 0; a < k; a++) {
-                axpy(a + 1, x_i[a], x_i, G + a * k);
-            }
-        }
+        /* G = Lambda Lambda^T, L_G, L_G^-1 and the certificate. */
+        gram(lamT, n, k, G);
         double trace = 0.0;
         for (Py_ssize_t a = 0; a < k; a++) {
             trace += G[a * k + a];
-            for (Py_ssize_t b = 0; b < a; b++) {
-                G[b * k + a] = G[a * k + b];
-            }
         }
         if (cholesky(G, k) != 0) {
             return TORQUE_MAP_NOT_CERTIFIED;
@@ -786,41 +800,23 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *args) {
     for (Py_ssize_t i = 0; i < nx; i++) {
         L[(data_rows + i) * nx + i] = weight;
     }
-    /* H = L^T L (lower, mirrored), g = L^T l. */
-    memset(H, 0, sizeof(double) * nx * nx);
+    /* H = L^T L, g = L^T l. */
+    gram(L, r, nx, H);
     memset(g, 0, sizeof(double) * nx);
     for (Py_ssize_t i = 0; i < r; i++) {
-        const double *L_i = L + i * nx;
-        for (Py_ssize_t a = 0; a < nx; a++) {
-            axpy(a + 1, L_i[a], L_i, H + a * nx);
-        }
-        axpy(nx, l[i], L_i, g);
-    }
-    for (Py_ssize_t a = 0; a < nx; a++) {
-        for (Py_ssize_t c2 = 0; c2 < a; c2++) {
-            H[c2 * nx + a] = H[a * nx + c2];
-        }
+        axpy(nx, l[i], L + i * nx, g);
     }
     memcpy(chol, H, sizeof(double) * nx * nx);
     if (cholesky(chol, nx) != 0) {
         status = PROBLEM_SINGULAR;
         goto finish;
     }
-    /* x_u = -(L_H L_H^T)^-1 g. */
+    /* x_u = -(L_H L_H^T)^-1 g (cholesky leaves L_H^T in the upper triangle). */
     for (Py_ssize_t i = 0; i < nx; i++) {
-        double value = -g[i];
-        for (Py_ssize_t p = 0; p < i; p++) {
-            value -= chol[i * nx + p] * x[p];
-        }
-        x[i] = value / chol[i * nx + i];
+        x[i] = -g[i];
     }
-    for (Py_ssize_t i = nx - 1; i >= 0; i--) {
-        double value = x[i];
-        for (Py_ssize_t p = i + 1; p < nx; p++) {
-            value -= chol[p * nx + i] * x[p];
-        }
-        x[i] = value / chol[i * nx + i];
-    }
+    forward_substitution(chol, nx, nx, x, 1);
+    back_substitution(chol, nx, nx, x, 1);
     /* Centre: f_u = f_p + Z x_u, l <- l + L x_u, then g = L^T l. */
     for (Py_ssize_t i = 0; i < k; i++) {
         const double *Z_i = Z + i * nx;

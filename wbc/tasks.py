@@ -140,16 +140,15 @@ class MomentumTask:
         """
         g = self.gains
         rate, error = np.empty(6), np.empty(6)
-        vector = as_float64
         _kernels.momentum_rate(
             state.momentum,
             state.com,
             state.com_velocity,
-            vector(reference.com),
-            vector(reference.com_velocity),
-            vector(reference.com_acceleration),
-            vector(reference.angular_momentum),
-            vector(reference.angular_momentum_rate),
+            as_float64(reference.com),
+            as_float64(reference.com_velocity),
+            as_float64(reference.com_acceleration),
+            as_float64(reference.angular_momentum),
+            as_float64(reference.angular_momentum_rate),
             g.kp_com,
             g.kd_com,
             g.kp_angular,

@@ -46,6 +46,7 @@ from wbc.backends.wrench_problem import (
 )
 from wbc.contacts import LinearConstraints, RectangularContact, stack_linearized
 from wbc.exceptions import BackendNotFoundError
+from wbc.linalg import as_float64
 
 __all__ = ["ACCURATE_SETTINGS", "DEFAULT_SOLVER", "DIRECT_SOLVERS", "QPBackend"]
 
@@ -91,7 +92,7 @@ class _Structure:
     """The linearised K of one contact set and the constant arrays of a direct DAQP call."""
 
     def __init__(self, constraints: LinearConstraints) -> None:
-        self.constraints = LinearConstraints(np.ascontiguousarray(constraints.C), constraints.b)
+        self.constraints = LinearConstraints(as_float64(constraints.C), constraints.b)
         rows = constraints.b.size
         self.lower = np.full(rows, _DAQP_NO_BOUND)
         self.sense = np.zeros(rows, dtype=ctypes.c_int)  # 0: an inequality row

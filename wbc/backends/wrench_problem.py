@@ -394,7 +394,13 @@ class WrenchBackend(Backend, Generic[StructureT]):
 
     def problem(self, request: WrenchRequest) -> WrenchProblem:
         """The step's :class:`WrenchProblem` (what :meth:`choose` solves)."""
-        return build_wrench_problem(
+        return build_wrench_problem(*self._problem_inputs(request))
+
+    def _problem_inputs(
+        self, request: WrenchRequest
+    ) -> tuple[np.ndarray, np.ndarray, TorqueMap, float, float]:
+        """``(A, b, torques, eps, nullspace_reg)`` of the step's problem."""
+        return (
             request.contacts.momentum_map,
             request.momentum.rate + request.gravity_wrench,
             request.torques,
@@ -415,12 +421,7 @@ class WrenchBackend(Backend, Generic[StructureT]):
         weight = float(request.gravity_wrench[2])
         try:
             problem, data = build_solver_problem(
-                request.contacts.momentum_map,
-                request.momentum.rate + request.gravity_wrench,
-                request.torques,
-                self.eps,
-                self.nullspace_reg,
-                *self._constraints(structure),
+                *self._problem_inputs(request), *self._constraints(structure)
             )
         except NonFiniteProblemError:
             wrenches, reason = self.failure_policy.recover(
