@@ -13,6 +13,7 @@ from wbc.parametrization import (
     PAPER_MIN_FRACTION,
     PAPER_MIN_THETA,
     TANGENTIAL_MAPS,
+    Parametrization,
     Phi,
     det_Phi_closed_form,
     phi,
@@ -180,13 +181,53 @@ def test_phi_and_Phi_is_phi_and_Phi(tangential, contacts):
         f, gradient = phi_and_Phi(x, contacts, tangential)
         np.testing.assert_array_equal(f, phi(x, contacts, tangential))
         np.testing.assert_array_equal(gradient, Phi(x, contacts, tangential))
-    # One xi takes the float-arithmetic path, a batch the numpy one: same formulas, same
-    # numbers to round-off, also at r = 0 and on both sides of the radial series' switch.
+    # One xi takes the compiled kernel, a batch the numpy formulas: two implementations of the
+    # same operations, the same numbers to round-off, also at r = 0 and on both sides of the
+    # radial series' switch.
     f_batch, gradient_batch = phi_and_Phi(xi, contacts, tangential)
     for k, x in enumerate(xi):
         f, gradient = phi_and_Phi(x, contacts, tangential)
         np.testing.assert_allclose(f, f_batch[k], rtol=1e-13, atol=1e-12)
         np.testing.assert_allclose(gradient, gradient_batch[k], rtol=1e-13, atol=1e-12)
+
+
+@MAPS
+def test_parametrization_of_a_stack_is_phi_and_Phi(tangential):
+    """The per-step Parametrization gives phi_and_Phi's numbers and checks what it is given."""
+    contacts = (FOOT, ICUB)
+    stack = Parametrization(contacts, tangential)
+    rng = np.random.default_rng(20)
+    for x in rand_xi(rng, 5, 3.0, nc=2):
+        f, gradient = stack(x)
+        f_ref, gradient_ref = phi_and_Phi(x, contacts, tangential)
+        np.testing.assert_array_equal(f, f_ref)
+        np.testing.assert_array_equal(gradient, gradient_ref)
+    assert Parametrization(FOOT, tangential).size == 6
+    with pytest.raises(ValueError, match=r"shape \(12,\)"):
+        stack(np.zeros(6))
+    with pytest.raises(ValueError, match="paper, radial"):
+        Parametrization(contacts, "sqrt")
+    with pytest.raises(ValueError, match="at least one contact"):
+        Parametrization((), tangential)
+
+
+def test_contact_wrenches_kernel_rejects_bad_buffers():
+    """The kernel names the argument whose size, dtype or layout is wrong."""
+    from wbc import _kernels
+
+    packed = np.zeros((1, 11))
+    with pytest.raises(ValueError, match="xi must have shape"):
+        _kernels.contact_wrenches(np.zeros(5), packed, False, np.empty(5), None)
+    with pytest.raises(ValueError, match="constants has 22 elements, expected 11"):
+        _kernels.contact_wrenches(np.zeros(6), np.zeros((2, 11)), False, np.empty(6), None)
+    with pytest.raises(ValueError, match="gradient has 6 elements, expected 36"):
+        _kernels.contact_wrenches(np.zeros(6), packed, False, np.empty(6), np.empty(6))
+    with pytest.raises(ValueError, match="wrench must be a C-contiguous writable"):
+        readonly = np.empty(6)
+        readonly.setflags(write=False)
+        _kernels.contact_wrenches(np.zeros(6), packed, False, readonly, None)
+    with pytest.raises(ValueError, match="xi must be an array of float64"):
+        _kernels.contact_wrenches(np.zeros(6, dtype=np.float32), packed, False, np.empty(6), None)
 
 
 @MAPS
@@ -318,7 +359,7 @@ def test_multi_contact_is_block_diagonal(tangential):
     assert phi(batch, contacts, tangential).shape == (7, 18)
     assert Phi(batch, contacts, tangential).shape == (7, 18, 18)
     assert phi_inv(phi(batch, contacts, tangential), contacts, tangential).shape == (7, 18)
-    # One xi is evaluated in float arithmetic, a batch with numpy: the same to round-off.
+    # One xi is evaluated by the compiled kernel, a batch with numpy: the same to round-off.
     np.testing.assert_allclose(
         Phi(batch, contacts, tangential)[3],
         Phi(batch[3], contacts, tangential),

@@ -158,6 +158,86 @@ static void back_substitution(const double *T, Py_ssize_t ld, Py_ssize_t size, d
     }
 }
 
+/* Householder QR (LAPACK's dgeqrf conventions) of the (len, cols) matrix, cols <= len, whose
+ * columns are the rows of the row-major (cols, len) V: on return row j of V holds the
+ * reflector v_j (v_j[j] = 1, entries before j unused), tau its scalar factors and the upper
+ * triangle of the row-major (cols, cols) R the factor R (its lower triangle is not touched). */
+static void column_qr(double *V, Py_ssize_t cols, Py_ssize_t len, double *tau, double *R) {
+    for (Py_ssize_t j = 0; j < cols; j++) {
+        double *v = V + j * len;
+        double norm2 = 0.0;
+        for (Py_ssize_t i = j + 1; i < len; i++) {
+            norm2 += v[i] * v[i];
+        }
+        const double alpha = v[j];
+        if (norm2 == 0.0) {
+            tau[j] = 0.0;
+            R[j * cols + j] = alpha;
+        } else {
+            const double norm = sqrt(alpha * alpha + norm2);
+            const double beta = alpha >= 0.0 ? -norm : norm;
+            tau[j] = (beta - alpha) / beta;
+            const double scale = 1.0 / (alpha - beta);
+            for (Py_ssize_t i = j + 1; i < len; i++) {
+                v[i] *= scale;
+            }
+            R[j * cols + j] = beta;
+        }
+        v[j] = 1.0;
+        for (Py_ssize_t col = j + 1; col < cols; col++) {
+            double *w = V + col * len;
+            double dot = 0.0;
+            for (Py_ssize_t i = j; i < len; i++) {
+                dot += v[i] * w[i];
+            }
+            dot *= tau[j];
+            for (Py_ssize_t i = j; i < len; i++) {
+                w[i] -= dot * v[i];
+            }
+            R[j * cols + col] = w[j];
+        }
+    }
+}
+
+/* Q (len, len) = H_0 ... H_{cols-1} of column_qr, applied to the identity last reflector
+ * first. */
+static void form_q(const double *V, const double *tau, Py_ssize_t cols, Py_ssize_t len,
+                   double *Q) {
+    memset(Q, 0, sizeof(double) * len * len);
+    for (Py_ssize_t i = 0; i < len; i++) {
+        Q[i * len + i] = 1.0;
+    }
+    for (Py_ssize_t j = cols - 1; j >= 0; j--) {
+        const double *v = V + j * len;
+        for (Py_ssize_t col = j; col < len; col++) {
+            double dot = 0.0;
+            for (Py_ssize_t i = j; i < len; i++) {
+                dot += v[i] * Q[i * len + col];
+            }
+            dot *= tau[j];
+            for (Py_ssize_t i = j; i < len; i++) {
+                Q[i * len + col] -= dot * v[i];
+            }
+        }
+    }
+}
+
+/* y (len,) <- Q^T y = H_{cols-1} ... H_0 y for the reflectors of column_qr. */
+static void apply_qt(const double *V, const double *tau, Py_ssize_t cols, Py_ssize_t len,
+                     double *y) {
+    for (Py_ssize_t j = 0; j < cols; j++) {
+        const double *v = V + j * len;
+        double dot = 0.0;
+        for (Py_ssize_t i = j; i < len; i++) {
+            dot += v[i] * y[i];
+        }
+        dot *= tau[j];
+        for (Py_ssize_t i = j; i < len; i++) {
+            y[i] -= dot * v[i];
+        }
+    }
+}
+
 /* The inputs, outputs and scratch of one eq. 23 map (see torque_map below). All matrices
  * are row-major; "reordered" means base first, then the joints in config order. */
 typedef struct {
@@ -701,41 +781,7 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *args) {
         /* Householder QR of A^T: column j of A^T is row j of A, copied into V. */
         double R[36] = {0.0}, tau[6];
         memcpy(V, A, sizeof(double) * 6 * k);
-        for (Py_ssize_t j = 0; j < 6; j++) {
-            double *v = V + j * k;
-            double norm2 = 0.0;
-            for (Py_ssize_t i = j + 1; i < k; i++) {
-                norm2 += v[i] * v[i];
-            }
-            const double alpha = v[j];
-            if (norm2 == 0.0) {
-                tau[j] = 0.0;
-                R[j * 6 + j] = alpha;
-                v[j] = 1.0;
-            } else {
-                const double norm = sqrt(alpha * alpha + norm2);
-                const double beta = alpha >= 0.0 ? -norm : norm;
-                tau[j] = (beta - alpha) / beta;
-                const double scale = 1.0 / (alpha - beta);
-                for (Py_ssize_t i = j + 1; i < k; i++) {
-                    v[i] *= scale;
-                }
-                v[j] = 1.0;
-                R[j * 6 + j] = beta;
-            }
-            for (Py_ssize_t col = j + 1; col < 6; col++) {
-                double *w = V + col * k;
-                double dot = 0.0;
-                for (Py_ssize_t i = j; i < k; i++) {
-                    dot += v[i] * w[i];
-                }
-                dot *= tau[j];
-                for (Py_ssize_t i = j; i < k; i++) {
-                    w[i] -= dot * v[i];
-                }
-                R[j * 6 + col] = w[j];
-            }
-        }
+        column_qr(V, 6, k, tau, R);
         double largest = 0.0, smallest = INFINITY;
         for (Py_ssize_t j = 0; j < 6; j++) {
             const double pivot = fabs(R[j * 6 + j]);
@@ -750,24 +796,7 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *args) {
             status = PROBLEM_RANK_DEFICIENT;
             goto finish;
         }
-        /* Q = H_0 ... H_5 applied to the identity, last reflector first. */
-        memset(Q, 0, sizeof(double) * k * k);
-        for (Py_ssize_t i = 0; i < k; i++) {
-            Q[i * k + i] = 1.0;
-        }
-        for (Py_ssize_t j = 5; j >= 0; j--) {
-            const double *v = V + j * k;
-            for (Py_ssize_t col = j; col < k; col++) {
-                double dot = 0.0;
-                for (Py_ssize_t i = j; i < k; i++) {
-                    dot += v[i] * Q[i * k + col];
-                }
-                dot *= tau[j];
-                for (Py_ssize_t i = j; i < k; i++) {
-                    Q[i * k + col] -= dot * v[i];
-                }
-            }
-        }
+        form_q(V, tau, 6, k, Q);
         /* y = R^-T b; f_p = Q_1 y; Z = Q_2. */
         for (Py_ssize_t j = 0; j < 6; j++) {
             double value = target[j];
@@ -970,6 +999,388 @@ done:
     return result;
 }
 
+/* Return codes of jerk_rate. */
+#define JERK_OK 0
+#define JERK_DECLINED 1
+
+/* Columns of the per-contact constants of contact_wrenches, as wbc.parametrization packs them. */
+enum { C_MU, C_MU_Z, C_FZ_MIN, C_DX, C_DX0, C_DY, C_DY0, C_XMIN, C_XMAX, C_YMIN, C_YMAX,
+       C_COUNT };
+
+/* The constants of wbc.parametrization: below SMALL_R the radial gradient uses its series;
+ * TINY guards tanh(r) / r at r = 0. */
+#define SMALL_R 0.05
+#define TINY 1e-300
+
+/* sech^2(x) = 1 - tanh^2(x) without cancellation (wbc.parametrization._sech2). */
+static double sech2(double x) {
+    const double e = exp(-2.0 * fabs(x));
+    return 4.0 * e / ((1.0 + e) * (1.0 + e));
+}
+
+static double clamp(double x, double low, double high) {
+    return fmin(fmax(x, low), high);
+}
+
+/* phi and the 13 gradient entries of one contact (wbc.parametrization._contact_terms, whose
+ * formulas and operation order this follows so that both agree to the last bit where libm
+ * does). f (6,); block: the contact's (6, 6) block of Phi, row stride ld, or NULL. */
+static void contact_terms(const double *x, const double *c, int radial, double *f,
+                          double *block, Py_ssize_t ld) {
+    const double e3 = exp(x[2]);
+    const double F = e3 + c[C_FZ_MIN];
+    const double muF = c[C_MU] * F;
+    const double t4 = tanh(x[3]), t5 = tanh(x[4]), t6 = tanh(x[5]);
+    const double cop_y = clamp(c[C_DY] * t4 + c[C_DY0], c[C_YMIN], c[C_YMAX]);
+    const double cop_x = clamp(c[C_DX] * t5 + c[C_DX0], c[C_XMIN], c[C_XMAX]);
+    double a = 0.0, b = 0.0, rP = 0.0, rQ = 0.0, P = 0.0, Q = 0.0, r = 0.0, g = 0.0;
+    if (radial) {
+        r = hypot(x[0], x[1]);
+        const double rs = fmax(r, TINY);
+        g = tanh(rs) / rs;
+        f[0] = muF * g * x[0];
+        f[1] = muF * g * x[1];
+    } else {
+        a = tanh(x[0]);
+        b = tanh(x[1]);
+        P = 1.0 + a * a;
+        Q = 1.0 + b * b;
+        rP = 1.0 / sqrt(P);
+        rQ = 1.0 / sqrt(Q);
+        f[0] = muF * a * rQ;
+        f[1] = muF * b * rP;
+    }
+    f[2] = F;
+    f[3] = cop_y * F;
+    f[4] = -cop_x * F;
+    f[5] = c[C_MU_Z] * t6 * F;
+    if (block == NULL) {
+        return;
+    }
+    double *row0 = block, *row1 = block + ld, *row2 = block + 2 * ld, *row3 = block + 3 * ld;
+    double *row4 = block + 4 * ld, *row5 = block + 5 * ld;
+    if (radial) {
+        double j11, j12, j22;
+        if (r < SMALL_R) {
+            const double r2 = r * r;
+            const double h =
+                -2.0 / 3.0 +
+                r2 * (8.0 / 15.0 +
+                      r2 * (-34.0 / 105.0 + r2 * (496.0 / 2835.0 - r2 * 2764.0 / 31185.0)));
+            j11 = g + h * x[0] * x[0];
+            j12 = h * x[0] * x[1];
+            j22 = g + h * x[1] * x[1];
+        } else {
+            const double s = sech2(r), n1 = x[0] / r, n2 = x[1] / r;
+            j11 = g * n2 * n2 + s * n1 * n1;
+            j12 = (s - g) * n1 * n2;
+            j22 = g * n1 * n1 + s * n2 * n2;
+        }
+        row0[0] = muF * j11;
+        row0[1] = muF * j12;
+        row0[2] = c[C_MU] * e3 * g * x[0];
+        row1[0] = muF * j12;
+        row1[1] = muF * j22;
+        row1[2] = c[C_MU] * e3 * g * x[1];
+    } else {
+        const double s1 = sech2(x[0]), s2 = sech2(x[1]);
+        row0[0] = muF * s1 * rQ;
+        row0[1] = -muF * a * b * s2 * rQ / Q;
+        row0[2] = c[C_MU] * e3 * a * rQ;
+        row1[0] = -muF * a * b * s1 * rP / P;
+        row1[1] = muF * s2 * rP;
+        row1[2] = c[C_MU] * e3 * b * rP;
+    }
+    row2[2] = e3;
+    row3[2] = cop_y * e3;
+    row3[3] = c[C_DY] * sech2(x[3]) * F;
+    row4[2] = -cop_x * e3;
+    row4[4] = -c[C_DX] * sech2(x[4]) * F;
+    row5[2] = c[C_MU_Z] * t6 * e3;
+    row5[5] = c[C_MU_Z] * sech2(x[5]) * F;
+}
+
+/* contact_wrenches(xi, constants, radial, wrench, gradient)
+ *
+ * f = phi(xi) and Phi(xi) of wbc.parametrization for one stacked xi of nc contacts.
+ * Shapes: xi (6 nc,); constants (nc, 11) in the column order above; wrench (6 nc,) output;
+ * gradient: None, or the (6 nc, 6 nc) output, overwritten whole (block diagonal).
+ */
+static PyObject *contact_wrenches(PyObject *Py_UNUSED(module), PyObject *args) {
+    PyObject *xi_obj, *constants_obj, *wrench_obj, *gradient_obj;
+    int radial;
+    if (!PyArg_ParseTuple(args, "OOpOO", &xi_obj, &constants_obj, &radial, &wrench_obj,
+                          &gradient_obj)) {
+        return NULL;
+    }
+    Buffer b[4];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    if (get_buffer(xi_obj, &b[0], "xi", 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t k = b[0].size, nc = k / 6;
+    if (k == 0 || k % 6 != 0) {
+        PyErr_SetString(PyExc_ValueError, "xi must have shape (6 nc,), nc >= 1");
+        goto done;
+    }
+    const int with_gradient = gradient_obj != Py_None;
+    if (get_buffer(constants_obj, &b[1], "constants", 'd', nc * C_COUNT, 0) != 0 ||
+        get_buffer(wrench_obj, &b[2], "wrench", 'd', k, 1) != 0 ||
+        (with_gradient && get_buffer(gradient_obj, &b[3], "gradient", 'd', k * k, 1) != 0)) {
+        goto done;
+    }
+    const double *xi = DATA(b[0]), *constants = DATA(b[1]);
+    double *wrench = DATA(b[2]), *gradient = with_gradient ? DATA(b[3]) : NULL;
+    if (with_gradient) {
+        memset(gradient, 0, sizeof(double) * k * k);
+    }
+    for (Py_ssize_t j = 0; j < nc; j++) {
+        contact_terms(xi + 6 * j, constants + C_COUNT * j, radial, wrench + 6 * j,
+                      with_gradient ? gradient + 6 * j * k + 6 * j : NULL, k);
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    release(b, 4);
+    return result;
+}
+
+/* ||T||_1 ||T^-1||_1 of the upper triangular (size, size) row-major T (inf when singular):
+ * the exact 1-norm condition number, at most size times the 2-norm one. inv is scratch. */
+static double triangular_condition(const double *T, Py_ssize_t size, double *inv) {
+    memset(inv, 0, sizeof(double) * size * size);
+    for (Py_ssize_t j = size - 1; j >= 0; j--) {
+        if (!(T[j * size + j] != 0.0)) {
+            return INFINITY;
+        }
+        inv[j * size + j] = 1.0 / T[j * size + j];
+        for (Py_ssize_t i = j - 1; i >= 0; i--) {
+            double value = 0.0;
+            for (Py_ssize_t p = i + 1; p <= j; p++) {
+                value -= T[i * size + p] * inv[p * size + j];
+            }
+            inv[i * size + j] = value / T[i * size + i];
+        }
+    }
+    double norm = 0.0, inv_norm = 0.0;
+    for (Py_ssize_t j = 0; j < size; j++) {
+        double column = 0.0, inv_column = 0.0;
+        for (Py_ssize_t i = 0; i <= j; i++) {
+            column += fabs(T[i * size + j]);
+            inv_column += fabs(inv[i * size + j]);
+        }
+        norm = column > norm ? column : norm;
+        inv_norm = inv_column > inv_norm ? inv_column : inv_norm;
+    }
+    return norm * inv_norm;
+}
+
+/* Largest 1-norm condition number of Theta Phi Z for which the kernel solves the null-space
+ * least-squares problem itself: far below the ~1e14 at which LAPACK's gelsy (the reference
+ * path's rank-revealing solve) would drop a column, so both give the same, unique solution. */
+#define JERK_MAX_CONDITION 1e10
+
+/* jerk_rate(momentum_map, momentum_map_dot, measured, gravity, error, rate_d, jerk_d,
+ *           integral, kp, kd, c1, c2, gradient, root_damping, gain, torques, k_tau,
+ *           error_rate, zeta, xi_dot) -> status
+ *
+ * The linear algebra of one step of wbc.backends.jerk (whose module docstring gives the law):
+ *   H~_dot = A f_m - m g e3 - H_dot_d,  zeta = H~_dot + K_d H~ + K_p I,
+ *   r = H_ddot_d - c1 H~_dot - c2 H~ - K_p I - A_dot f_m,
+ *   xi_dot = (A Phi)^+ r                                      (damped: see below)
+ *   and with more than one contact
+ *   xi_dot -= Z lstsq(Theta Phi Z, Theta Phi xi_dot + K_tau tau*),
+ * where (A Phi)^T = [Q_1 Z] [R; 0] (Householder) and (A Phi)^+ r = Q_1 z, z the
+ * least-squares solution of [R^T; sqrt(lambda) 1] z = [r; 0] (Householder QR of the stacked
+ * matrix, as LAPACK's dgels); with one contact R^T is A Phi itself.
+ *
+ * Shapes (k = 6 nc, n joints): momentum_map, momentum_map_dot (6, k); measured (k,); gravity,
+ * error, rate_d, jerk_d, integral, kp, kd, c1, c2 (6,); gradient (k, k); gain (n, k); torques
+ * (n,): tau* of the current wrenches; outputs error_rate, zeta (6,), xi_dot (k,).
+ *
+ * Returns 0, or 1 (declined; xi_dot undefined) when the caller's reference path must decide:
+ * root_damping = 0 and A Phi singular, n < k - 6, Theta Phi Z's condition number above
+ * JERK_MAX_CONDITION (possibly rank deficient: the reference path's rank-revealing solve
+ * gives the minimum-norm solution), or a non-finite xi_dot.
+ */
+static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
+    enum { A_, AD_, FM_, GRAV_, ERR_, RD_, JD_, INT_, KP_, KD_, C1_, C2_, PHI_, GAIN_, TAU_,
+           ERATE_, ZETA_, XID_, COUNT };
+    static const char *names[COUNT] = {
+        "momentum_map", "momentum_map_dot", "measured", "gravity", "error", "rate_d",
+        "jerk_d", "integral", "kp", "kd", "c1", "c2", "gradient", "gain", "torques",
+        "error_rate", "zeta", "xi_dot"};
+    PyObject *objs[COUNT];
+    double root_damping, k_tau;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOdOOdOOO", &objs[A_], &objs[AD_], &objs[FM_],
+                          &objs[GRAV_], &objs[ERR_], &objs[RD_], &objs[JD_], &objs[INT_],
+                          &objs[KP_], &objs[KD_], &objs[C1_], &objs[C2_], &objs[PHI_],
+                          &root_damping, &objs[GAIN_], &objs[TAU_], &k_tau, &objs[ERATE_],
+                          &objs[ZETA_], &objs[XID_])) {
+        return NULL;
+    }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    double *scratch = NULL;
+    PyObject *result = NULL;
+    if (get_buffer(objs[FM_], &b[FM_], names[FM_], 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t k = b[FM_].size;
+    if (k == 0 || k % 6 != 0) {
+        PyErr_SetString(PyExc_ValueError, "measured must have shape (6 nc,), nc >= 1");
+        goto done;
+    }
+    if (get_buffer(objs[TAU_], &b[TAU_], names[TAU_], 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t n = b[TAU_].size, nz = k - 6;
+    for (int i = 0; i < COUNT; i++) {
+        if (i == FM_ || i == TAU_) continue;
+        Py_ssize_t size = 6;
+        if (i == A_ || i == AD_) size = 6 * k;
+        if (i == PHI_) size = k * k;
+        if (i == GAIN_) size = n * k;
+        if (i == XID_) size = k;
+        const int writable = i == ERATE_ || i == ZETA_ || i == XID_;
+        if (get_buffer(objs[i], &b[i], names[i], 'd', size, writable) != 0) goto done;
+    }
+    if (!(root_damping >= 0.0) || !(k_tau >= 0.0)) {
+        PyErr_SetString(PyExc_ValueError, "root_damping and k_tau must be >= 0");
+        goto done;
+    }
+    const double *A = DATA(b[A_]), *Ad = DATA(b[AD_]), *fm = DATA(b[FM_]);
+    const double *gravity = DATA(b[GRAV_]), *error = DATA(b[ERR_]), *rate_d = DATA(b[RD_]);
+    const double *jerk_d = DATA(b[JD_]), *integral = DATA(b[INT_]), *kp = DATA(b[KP_]);
+    const double *kd = DATA(b[KD_]), *c1 = DATA(b[C1_]), *c2 = DATA(b[C2_]);
+    const double *Phi = DATA(b[PHI_]), *gain = DATA(b[GAIN_]), *tau_now = DATA(b[TAU_]);
+    double *error_rate = DATA(b[ERATE_]), *zeta = DATA(b[ZETA_]), *xi_dot = DATA(b[XID_]);
+    /* scratch: V (6, k) = A Phi then its reflectors, Q (k, k), TP (n, k) = Theta Phi,
+     * U (nz, n) = (Theta Phi Z)^T then its reflectors, y (max(n, 12)), inv (nz, nz). */
+    const Py_ssize_t ylen = n > 12 ? n : 12;
+    scratch = malloc(sizeof(double) * (6 * k + k * k + n * k + nz * n + ylen + nz * nz));
+    if (scratch == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double *V = scratch, *Q = V + 6 * k, *TP = Q + k * k, *U = TP + n * k, *y = U + nz * n;
+    double *inv = y + ylen;
+    int status = JERK_OK;
+
+    double rhs[6];
+    for (Py_ssize_t i = 0; i < 6; i++) {
+        double force = 0.0, force_rate = 0.0;
+        for (Py_ssize_t a = 0; a < k; a++) {
+            force += A[i * k + a] * fm[a];
+            force_rate += Ad[i * k + a] * fm[a];
+        }
+        error_rate[i] = force - gravity[i] - rate_d[i];
+        const double kp_integral = kp[i] * integral[i];
+        zeta[i] = error_rate[i] + kd[i] * error[i] + kp_integral;
+        rhs[i] = jerk_d[i] - c1[i] * error_rate[i] - c2[i] * error[i] - kp_integral - force_rate;
+    }
+    /* V = A Phi: row i of A Phi is column i of (A Phi)^T. */
+    memset(V, 0, sizeof(double) * 6 * k);
+    for (Py_ssize_t i = 0; i < 6; i++) {
+        for (Py_ssize_t a = 0; a < k; a++) {
+            if (A[i * k + a] != 0.0) {
+                axpy(k, A[i * k + a], Phi + a * k, V + i * k);
+            }
+        }
+    }
+    /* S = R^T (or A Phi with one contact); W (6, 6 or 12) = the columns of [S; sqrt(lambda) 1]. */
+    double R[36] = {0.0}, tau[6], W[72], tau_w[6], R_w[36] = {0.0};
+    const Py_ssize_t rows = root_damping > 0.0 ? 12 : 6;
+    if (nz > 0) {
+        column_qr(V, 6, k, tau, R);
+        form_q(V, tau, 6, k, Q);
+    }
+    for (Py_ssize_t j = 0; j < 6; j++) {
+        double *w = W + j * rows;
+        for (Py_ssize_t i = 0; i < 6; i++) {
+            w[i] = nz > 0 ? R[j * 6 + i] : V[i * k + j]; /* S[i][j], S = R^T or A Phi */
+        }
+        if (rows == 12) {
+            memset(w + 6, 0, sizeof(double) * 6);
+            w[6 + j] = root_damping;
+        }
+    }
+    column_qr(W, 6, rows, tau_w, R_w);
+    memset(y, 0, sizeof(double) * rows);
+    memcpy(y, rhs, sizeof(double) * 6);
+    apply_qt(W, tau_w, 6, rows, y);
+    for (Py_ssize_t j = 0; j < 6; j++) {
+        if (R_w[j * 6 + j] == 0.0) {
+            status = JERK_DECLINED;
+            goto finish;
+        }
+    }
+    back_substitution(R_w, 6, 6, y, 1);
+    if (nz == 0) {
+        memcpy(xi_dot, y, sizeof(double) * 6);
+    } else {
+        for (Py_ssize_t i = 0; i < k; i++) {
+            double value = 0.0;
+            for (Py_ssize_t j = 0; j < 6; j++) {
+                value += Q[i * k + j] * y[j];
+            }
+            xi_dot[i] = value;
+        }
+        if (n < nz) {
+            status = JERK_DECLINED;
+            goto finish;
+        }
+        /* TP = Theta Phi; y = TP xi_dot + k_tau tau*; U = (TP Z)^T. */
+        memset(TP, 0, sizeof(double) * n * k);
+        memset(U, 0, sizeof(double) * nz * n);
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const double *gain_i = gain + i * k;
+            double *tp_i = TP + i * k;
+            for (Py_ssize_t a = 0; a < k; a++) {
+                if (gain_i[a] != 0.0) {
+                    axpy(k, gain_i[a], Phi + a * k, tp_i);
+                }
+            }
+            double value = k_tau * tau_now[i];
+            for (Py_ssize_t a = 0; a < k; a++) {
+                value += tp_i[a] * xi_dot[a];
+                const double *q_a = Q + a * k + 6; /* row a of Z */
+                for (Py_ssize_t c = 0; c < nz; c++) {
+                    U[c * n + i] += tp_i[a] * q_a[c];
+                }
+            }
+            y[i] = value;
+        }
+        double R_u[144];
+        double *R_t = nz <= 12 ? R_u : NULL;
+        if (R_t == NULL) {
+            status = JERK_DECLINED; /* more than three contacts: not worth a buffer here */
+            goto finish;
+        }
+        double tau_u[12];
+        memset(R_t, 0, sizeof(double) * nz * nz);
+        column_qr(U, nz, n, tau_u, R_t);
+        if (!(triangular_condition(R_t, nz, inv) < JERK_MAX_CONDITION)) {
+            status = JERK_DECLINED;
+            goto finish;
+        }
+        apply_qt(U, tau_u, nz, n, y);
+        back_substitution(R_t, nz, nz, y, 1);
+        for (Py_ssize_t i = 0; i < k; i++) {
+            const double *q_i = Q + i * k + 6;
+            double value = 0.0;
+            for (Py_ssize_t c = 0; c < nz; c++) {
+                value += q_i[c] * y[c];
+            }
+            xi_dot[i] -= value;
+        }
+    }
+    if (!all_finite(xi_dot, k)) {
+        status = JERK_DECLINED;
+    }
+finish:
+    result = PyLong_FromLong(status);
+done:
+    free(scratch);
+    release(b, COUNT);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"torque_map", torque_map, METH_VARARGS,
      "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
@@ -981,6 +1392,10 @@ static PyMethodDef methods[] = {
      "Relative KKT stationarity residual (see wbc.backends.wrench_problem.stationarity)."},
     {"foot_momentum_maps", foot_momentum_maps, METH_VARARGS,
      "A_k of eq. 16 and its rate into caller-allocated arrays (see RobotModel.snapshot)."},
+    {"contact_wrenches", contact_wrenches, METH_VARARGS,
+     "phi(xi) and Phi(xi) of one stacked xi (see wbc.parametrization)."},
+    {"jerk_rate", jerk_rate, METH_VARARGS,
+     "The linear algebra of one jerk-law step (see wbc.backends.jerk)."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -1002,7 +1417,8 @@ PyMODINIT_FUNC PyInit__kernels(void) {
         PyModule_AddIntConstant(m, "NOT_CERTIFIED", TORQUE_MAP_NOT_CERTIFIED) ||
         PyModule_AddIntConstant(m, "RANK_DEFICIENT", PROBLEM_RANK_DEFICIENT) ||
         PyModule_AddIntConstant(m, "SINGULAR", PROBLEM_SINGULAR) ||
-        PyModule_AddIntConstant(m, "NOT_FINITE", PROBLEM_NOT_FINITE)) {
+        PyModule_AddIntConstant(m, "NOT_FINITE", PROBLEM_NOT_FINITE) ||
+        PyModule_AddIntConstant(m, "DECLINED", JERK_DECLINED)) {
         Py_DECREF(m);
         return NULL;
     }

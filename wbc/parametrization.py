@@ -35,9 +35,12 @@ finite for every finite input.
 Several contacts: pass a sequence of contacts; ``xi`` and ``f`` are then stacked per contact,
 shape ``(6 nc,)``, and ``Phi`` is block diagonal ``(6 nc, 6 nc)``. All functions also accept
 leading batch axes: ``xi`` of shape ``(..., 6 nc)``. The formulas are written once
-(:func:`_contact_terms`, :func:`_inverse_terms`); a single ``xi`` or ``f`` runs them contact
-by contact on Python floats (a control step evaluates 6-12 numbers, where numpy's per-call
-cost would dominate), a batch on numpy arrays. The two agree to round-off (tested).
+(:func:`_contact_terms`, :func:`_inverse_terms`) on numpy arrays for batches. A single ``xi``
+(what a control step evaluates: 6-12 numbers, where numpy's per-call cost would dominate) runs
+the compiled ``wbc._kernels.contact_wrenches``, which repeats the formulas of
+:func:`_contact_terms` operation for operation (tested against it); a single ``f`` runs
+:func:`_inverse_terms` contact by contact on Python floats. :class:`Parametrization` checks a
+contact stack once, for the per-step calls of the jerk backend.
 """
 
 from __future__ import annotations
@@ -49,8 +52,10 @@ from typing import Any, NamedTuple, cast
 
 import numpy as np
 
+from wbc import _kernels
 from wbc.contacts import RectangularContact
 from wbc.exceptions import InvalidContactError
+from wbc.linalg import as_float64
 
 __all__ = [
     "DEFAULT_FZ_FLOOR",
@@ -58,6 +63,7 @@ __all__ = [
     "PAPER_MIN_FRACTION",
     "PAPER_MIN_THETA",
     "TANGENTIAL_MAPS",
+    "Parametrization",
     "Phi",
     "det_Phi_closed_form",
     "phi",
@@ -97,8 +103,8 @@ class _Params(NamedTuple):
     Attributes:
         per_contact: The same constants contact by contact, as floats (``_Params`` whose
             ``per_contact`` is empty).
-        gradient_index: Flat indices, in the ``(6 nc, 6 nc)`` gradient, of the entries of
-            :data:`_GRADIENT_PATTERN`, contact after contact.
+        packed: The eleven constants above as the rows of one ``(nc, 11)`` float64 array, the
+            layout ``wbc._kernels.contact_wrenches`` reads.
     """
 
     mu: Any
@@ -113,7 +119,7 @@ class _Params(NamedTuple):
     ymin: Any
     ymax: Any
     per_contact: tuple[_Params, ...] = ()
-    gradient_index: np.ndarray | None = None
+    packed: np.ndarray | None = None
 
 
 #: ``(row, column)`` of the entries of a contact's 6x6 gradient block that can be non-zero,
@@ -155,16 +161,14 @@ def _params(contacts: tuple[RectangularContact, ...]) -> _Params:
         a = np.array(values, dtype=float)
         a.setflags(write=False)
         arrays.append(a)
-    n = 6 * len(contacts)
-    index = np.array(
-        [(6 * k + i) * n + 6 * k + j for k in range(len(contacts)) for i, j in _GRADIENT_PATTERN]
-    )
-    index.setflags(write=False)
-    return _Params(*arrays, per_contact=per_contact, gradient_index=index)
+    packed = np.array([q[:11] for q in per_contact], dtype=float)
+    packed.setflags(write=False)
+    return _Params(*arrays, per_contact=per_contact, packed=packed)
 
 
 class _ArrayMath:
-    """The functions :func:`_contact_terms` uses, on numpy arrays (any shape, broadcast)."""
+    """The functions :func:`_contact_terms` and :func:`_inverse_terms` use, on numpy arrays
+    (any shape, broadcast)."""
 
     tanh = staticmethod(np.tanh)
     atanh = staticmethod(np.arctanh)
@@ -174,28 +178,20 @@ class _ArrayMath:
     hypot = staticmethod(np.hypot)
     minimum = staticmethod(np.minimum)
     maximum = staticmethod(np.maximum)
-    where = staticmethod(np.where)
     any = staticmethod(np.any)
-    all = staticmethod(np.all)
 
 
 class _FloatMath:
-    """The same functions on Python floats: one contact of one ``xi`` costs no numpy call."""
+    """The functions :func:`_inverse_terms` uses, on Python floats: one contact of one ``f``
+    costs no numpy call."""
 
-    tanh = staticmethod(math.tanh)
     atanh = staticmethod(math.atanh)
-    exp = staticmethod(math.exp)
     log = staticmethod(math.log)
     sqrt = staticmethod(math.sqrt)
     hypot = staticmethod(math.hypot)
     minimum = staticmethod(min)
     maximum = staticmethod(max)
     any = staticmethod(bool)
-    all = staticmethod(bool)
-
-    @staticmethod
-    def where(condition: bool, if_true: float, if_false: float) -> float:
-        return if_true if condition else if_false
 
 
 def _setup(
@@ -226,30 +222,30 @@ def _clamp(x: Any, lim: float, m: Any = _ArrayMath) -> Any:
     return m.minimum(m.maximum(x, -lim), lim)
 
 
-def _sech2(x: Any, m: Any = _ArrayMath) -> Any:
+def _sech2(x: Any) -> Any:
     """``sech^2(x) = 1 - tanh^2(x)`` without cancellation or overflow for large ``|x|``."""
-    e = m.exp(-2.0 * abs(x))
+    e = np.exp(-2.0 * abs(x))
     return 4.0 * e / (1.0 + e) ** 2
 
 
-def _radial_g(r: Any, m: Any = _ArrayMath) -> Any:
+def _radial_g(r: Any) -> Any:
     """``tanh(r) / r`` (-> 1 at 0). No cancellation: only ``r = 0`` itself needs a guard."""
-    rs = m.maximum(r, _TINY)
-    return m.tanh(rs) / rs
+    rs = np.maximum(r, _TINY)
+    return np.tanh(rs) / rs
 
 
-def _radial_h(r: Any, m: Any = _ArrayMath) -> Any:
+def _radial_h(r: Any) -> Any:
     """``g'(r) / r = (r sech^2 r - tanh r) / r^3`` with ``g = tanh(r)/r``; series near 0."""
     r2 = r * r
     series = -2.0 / 3.0 + r2 * (
         8.0 / 15.0 + r2 * (-34.0 / 105.0 + r2 * (496.0 / 2835.0 - r2 * 2764.0 / 31185.0))
     )
-    rs = m.maximum(r, _SMALL_R)
-    direct = (rs * _sech2(rs, m) - m.tanh(rs)) / (rs * rs * rs)
-    return m.where(r < _SMALL_R, series, direct)
+    rs = np.maximum(r, _SMALL_R)
+    direct = (rs * _sech2(rs) - np.tanh(rs)) / (rs * rs * rs)
+    return np.where(r < _SMALL_R, series, direct)
 
 
-def _radial_block(x1: Any, x2: Any, r: Any, g: Any, m: Any = _ArrayMath) -> tuple[Any, Any, Any]:
+def _radial_block(x1: Any, x2: Any, r: Any, g: Any) -> tuple[Any, Any, Any]:
     """Entries ``(J11, J12, J22)`` of ``d T / d (xi_1, xi_2)`` for the radial map.
 
     ``J = g (I - n n^T) + sech^2(r) n n^T`` with ``n = u / r`` (eigenvalues ``g = tanh(r)/r``
@@ -257,15 +253,15 @@ def _radial_block(x1: Any, x2: Any, r: Any, g: Any, m: Any = _ArrayMath) -> tupl
     when ``sech^2 r << g``) and as ``g I + h u u^T`` with the series of ``h`` below.
     """
     small = r < _SMALL_R
-    if not m.any(small):
-        s = _sech2(r, m)
+    if not np.any(small):
+        s = _sech2(r)
         n1, n2 = x1 / r, x2 / r
         return g * n2 * n2 + s * n1 * n1, (s - g) * n1 * n2, g * n1 * n1 + s * n2 * n2
-    h = _radial_h(r, m)
+    h = _radial_h(r)
     near = g + h * x1 * x1, h * x1 * x2, g + h * x2 * x2
-    if m.all(small):
+    if np.all(small):
         return near
-    rs = np.maximum(r, _SMALL_R)  # arrays with small and large r: only _ArrayMath gets here
+    rs = np.maximum(r, _SMALL_R)
     s = _sech2(rs)
     n1, n2 = x1 / rs, x2 / rs
     far = g * n2 * n2 + s * n1 * n1, (s - g) * n1 * n2, g * n1 * n1 + s * n2 * n2
@@ -273,22 +269,23 @@ def _radial_block(x1: Any, x2: Any, r: Any, g: Any, m: Any = _ArrayMath) -> tupl
 
 
 def _contact_terms(
-    x: Sequence[Any], c: _Params, tangential: str, gradient: bool, m: Any
+    x: Sequence[np.ndarray], c: _Params, tangential: str, gradient: bool
 ) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
-    """``phi`` and the non-zeros of ``Phi`` for one contact (floats, ``m = _FloatMath``) or
-    for arrays of contacts (``m = _ArrayMath``, ``x[i]`` of shape ``(..., nc)``).
+    """``phi`` and the non-zeros of ``Phi`` for arrays of contacts (``x[i]`` of shape
+    ``(..., nc)``). ``wbc._kernels.contact_wrenches`` computes the same for one ``xi``, in the
+    same order of operations: a change here must be made there too (the tests compare them).
 
     Args:
         x: ``(xi_1, ..., xi_6)``.
-        c: The contacts' constants (floats or arrays of shape ``(nc,)``).
+        c: The contacts' constants (arrays of shape ``(nc,)``).
         tangential: Tangential map, one of :data:`TANGENTIAL_MAPS`.
         gradient: Also compute the gradient.
-        m: :class:`_FloatMath` or :class:`_ArrayMath`.
 
     Returns:
         ``(f, b)``: the six wrench components and the 13 entries of :data:`_GRADIENT_PATTERN`
         (empty unless ``gradient``).
     """
+    m = _ArrayMath
     x1, x2, x3, x4, x5, x6 = x
     e3 = m.exp(x3)
     F = e3 + c.fz_min
@@ -305,12 +302,12 @@ def _contact_terms(
         fx, fy = muF * a * rQ, muF * b * rP
     else:
         r = m.hypot(x1, x2)
-        g = _radial_g(r, m)
+        g = _radial_g(r)
         fx, fy = muF * g * x1, muF * g * x2
     f = (fx, fy, F, cop_y * F, -cop_x * F, c.mu_z * t6 * F)
     if not gradient:
         return f, ()
-    s1, s2 = _sech2(x1, m), _sech2(x2, m)
+    s1, s2 = _sech2(x1), _sech2(x2)
     if tangential == "paper":
         # F_ij = d phi_i / d xi_j. NB: the Appendix prints F_12 and F_21 with their
         # expressions swapped; the product F_12 F_21 (hence the determinant) is unaffected.
@@ -323,7 +320,7 @@ def _contact_terms(
             c.mu * e3 * b * rP,
         )
     else:
-        j11, j12, j22 = _radial_block(x1, x2, r, g, m)
+        j11, j12, j22 = _radial_block(x1, x2, r, g)
         tangential_rows = (
             muF * j11,
             muF * j12,
@@ -336,11 +333,11 @@ def _contact_terms(
         *tangential_rows,
         e3,
         cop_y * e3,
-        c.dy * _sech2(x4, m) * F,
+        c.dy * _sech2(x4) * F,
         -cop_x * e3,
-        -c.dx * _sech2(x5, m) * F,
+        -c.dx * _sech2(x5) * F,
         c.mu_z * t6 * e3,
-        c.mu_z * _sech2(x6, m) * F,
+        c.mu_z * _sech2(x6) * F,
     )
 
 
@@ -358,26 +355,13 @@ def _evaluate(
     Returns:
         ``(f, Phi)``: wrenches, shape ``(..., 6 nc)``, and the block-diagonal gradient,
         shape ``(..., 6 nc, 6 nc)`` (None unless ``gradient``). A single ``xi`` (``x`` of
-        shape ``(nc, 6)``) is evaluated contact by contact in float arithmetic, where numpy's
-        per-call cost would dominate; a batch with numpy. Both run :func:`_contact_terms`.
+        shape ``(nc, 6)``) is evaluated by the compiled kernel, a batch with numpy.
     """
     nc = x.shape[-2]
     if x.ndim == 2:
-        values = x.ravel().tolist()
-        f: list[float] = []
-        entries: list[float] = []
-        for k, constants in enumerate(p.per_contact):
-            block = values[6 * k : 6 * k + 6]
-            fk, bk = _contact_terms(block, constants, tangential, gradient, _FloatMath)
-            f += fk
-            entries += bk
-        if not gradient:
-            return np.array(f), None
-        out = np.zeros((6 * nc, 6 * nc))
-        out.put(p.gradient_index, entries)
-        return np.array(f), out
+        return _evaluate_one(x.reshape(-1), p.packed, tangential == "radial", gradient)
     columns = [x[..., i] for i in range(6)]
-    fk, bk = _contact_terms(columns, p, tangential, gradient, _ArrayMath)
+    fk, bk = _contact_terms(columns, p, tangential, gradient)
     f_batch = np.stack(fk, axis=-1).reshape((*x.shape[:-2], 6 * nc))
     if not gradient:
         return f_batch, None
@@ -385,6 +369,57 @@ def _evaluate(
     for (i, j), value in zip(_GRADIENT_PATTERN, bk, strict=True):
         B[..., i, j] = value
     return f_batch, _block_diagonal(B)
+
+
+def _evaluate_one(
+    xi: np.ndarray, packed: np.ndarray, radial: bool, gradient: bool
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """``phi`` and ``Phi`` of one stacked ``xi`` (6 nc,) by ``wbc._kernels.contact_wrenches``."""
+    size = xi.size
+    wrench = np.empty(size)
+    out = np.empty((size, size)) if gradient else None
+    _kernels.contact_wrenches(as_float64(xi), packed, radial, wrench, out)
+    return wrench, out
+
+
+class Parametrization:
+    """``phi`` and ``Phi`` of one fixed stack of contacts, checked once.
+
+    The per-step form of :func:`phi_and_Phi` (the jerk backend evaluates it at every control
+    step): the contacts and the map are validated here, and a call only checks the shape of
+    ``xi``. The same numbers as :func:`phi_and_Phi`.
+
+    Args:
+        contacts: One contact or a sequence of ``nc`` contacts.
+        tangential: Tangential map, one of :data:`TANGENTIAL_MAPS`.
+
+    Raises:
+        ValueError: Unknown ``tangential`` name or no contact.
+        InvalidContactError: A contact has ``mu_z == 0``.
+    """
+
+    def __init__(
+        self,
+        contacts: RectangularContact | Sequence[RectangularContact],
+        tangential: str = "paper",
+    ) -> None:
+        stack = (contacts,) if isinstance(contacts, RectangularContact) else tuple(contacts)
+        _, p, nc = _setup(np.zeros(6 * len(stack)), stack, tangential, "xi")
+        self.size = 6 * nc
+        self._packed = p.packed
+        self._radial = tangential == "radial"
+
+    def __call__(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(phi(xi), Phi(xi))`` for ``xi`` of shape (6 nc,).
+
+        Raises:
+            ValueError: ``xi`` does not have 6 nc entries.
+        """
+        if np.shape(xi) != (self.size,):
+            raise ValueError(f"xi must have shape ({self.size},), got {np.shape(xi)}")
+        return cast(
+            tuple[np.ndarray, np.ndarray], _evaluate_one(xi, self._packed, self._radial, True)
+        )
 
 
 def _block_diagonal(B: np.ndarray) -> np.ndarray:

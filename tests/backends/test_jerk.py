@@ -379,6 +379,96 @@ def test_damped_rate_is_accurate_when_a_phi_is_ill_conditioned(scene) -> None:
     np.testing.assert_allclose(backend.last.xi_dot, paper_rate(backend, request), rtol=1e-10)
 
 
+# --------------------------------------------------------------------------- compiled law
+class CountingReference:
+    """Wraps ``JerkBackend.reference_rate`` to count the steps the kernel declined."""
+
+    def __init__(self, backend: JerkBackend) -> None:
+        self.calls = 0
+        self._reference = backend.reference_rate
+
+    def __call__(self, *args, **kwargs):
+        self.calls += 1
+        return self._reference(*args, **kwargs)
+
+
+@pytest.mark.parametrize("tangential", TANGENTIAL_MAPS)
+@pytest.mark.parametrize("damping", [1e-5, 0.0])
+@pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
+def test_compiled_rate_is_the_reference_rate(scene, feet, damping, tangential) -> None:
+    """The kernel (Householder in C) and the LAPACK path give the same law on random states,
+    along a run (so at integrated xi and a non-zero integral), without declining once."""
+    rng = np.random.default_rng(11)
+    backend = JerkBackend(damping=damping, tangential=tangential, k_tau=2.0)
+    counter = CountingReference(backend)
+    backend.reference_rate = counter  # type: ignore[method-assign]
+    for _ in range(6):
+        request = perturbed_request(scene, feet, rng)
+        backend.choose(request)
+        last = backend.last
+        _, h_dot_d, h_ddot_d = request.reference.momentum(request.state.mass)
+        compiled = backend.rate(request, last.error, h_dot_d, h_ddot_d)
+        reference = counter._reference(request, last.error, h_dot_d, h_ddot_d)
+        for name, a, b in zip(("error_rate", "zeta", "xi_dot"), compiled, reference, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-10, err_msg=name)
+    assert counter.calls == 0
+
+
+def test_kernel_declines_a_rank_deficient_null_space_problem(scene) -> None:
+    """``Theta Phi Z`` of rank 3: the kernel cannot certify full rank and hands the step to the
+    rank-revealing reference path (the minimum-norm solution), every time."""
+    rng = np.random.default_rng(12)
+    request = perturbed_request(scene, TWO_FEET, rng)
+    torques = request.torques
+    gain = rng.normal(0.0, 0.1, (torques.gain.shape[0], 3)) @ rng.normal(0.0, 1.0, (3, 12))
+    request = request._replace(torques=torques._replace(gain=gain))
+    backend = JerkBackend(xi_dot_bound=math.inf)
+    counter = CountingReference(backend)
+    backend.reference_rate = counter  # type: ignore[method-assign]
+    backend.choose(request)
+    backend.choose(request)
+    assert counter.calls == 2
+
+
+def test_kernel_declines_a_singular_undamped_a_phi(scene) -> None:
+    rng = np.random.default_rng(13)
+    request = perturbed_request(scene, ("left",), rng)
+    a_map = request.contacts.momentum_map.copy()
+    a_map[5] = 0.0
+    request = request._replace(contacts=request.contacts._replace(momentum_map=a_map))
+    undamped, damped = JerkBackend(damping=0.0), JerkBackend()
+    counters = []
+    for backend in (undamped, damped):
+        counters.append(CountingReference(backend))
+        backend.reference_rate = counters[-1]  # type: ignore[method-assign]
+        backend.choose(request)
+    assert [c.calls for c in counters] == [1, 0]  # the damped problem is never singular
+
+
+def test_jerk_rate_kernel_rejects_bad_buffers(scene) -> None:
+    from wbc import _kernels
+
+    k, n = 12, scene.model.n
+    six = [np.zeros(6) for _ in range(11)]
+    good = [np.zeros((6, k)), np.zeros((6, k)), np.zeros(k), *six[:9], np.eye(k), 1e-3,
+            np.zeros((n, k)), np.zeros(n), 1.0, np.empty(6), np.empty(6), np.empty(k)]  # fmt: skip
+    assert _kernels.jerk_rate(*good) in (0, _kernels.DECLINED)
+    for index, message in [
+        (0, "momentum_map has 60 elements, expected 72"),
+        (2, "measured must have shape"),
+        (12, "gradient has 60 elements, expected 144"),
+        (19, "xi_dot has 60 elements, expected 12"),
+    ]:
+        bad = list(good)
+        bad[index] = np.zeros(60) if index != 2 else np.zeros(10)
+        with pytest.raises(ValueError, match=message):
+            _kernels.jerk_rate(*bad)
+    bad = list(good)
+    bad[13] = -1.0
+    with pytest.raises(ValueError, match="root_damping and k_tau"):
+        _kernels.jerk_rate(*bad)
+
+
 # --------------------------------------------------------------------------- switching
 def run_steps(
     backend: JerkBackend,

@@ -23,6 +23,13 @@ SVD ``A Phi = U S V^T``); ``(A Phi)^+ r`` is computed as the least-squares solut
 the paper's ``N (Theta Phi N)^+ (...)`` for every orthonormal ``Z`` (``N = Z Z^T``). ``phi``
 and ``Phi`` are evaluated together, once per step, at the integrated ``xi``. See
 ``docs/jerk.md`` for every choice where the paper is silent.
+
+The arithmetic from ``H~_dot`` to ``xi_dot`` (before ``k_e`` and the saturation) runs in the
+compiled ``wbc._kernels.jerk_rate`` (the same Householder factorisations, no LAPACK call).
+It declines, and :meth:`JerkBackend.reference_rate` (scipy's LAPACK, the formulas above
+written out) decides instead, when ``lambda = 0`` and ``A Phi`` is singular or when
+``Theta Phi Z`` is too ill-conditioned (1-norm condition number above 1e10) to be certainly
+of full column rank: that solve must then be the rank-revealing minimum-norm one.
 """
 
 from __future__ import annotations
@@ -35,10 +42,11 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 from scipy.linalg import lapack
 
+from wbc import _kernels
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.contacts import RectangularContact
-from wbc.linalg import minimum_norm_split, row_space_qr
-from wbc.parametrization import TANGENTIAL_MAPS, phi_and_Phi, phi_inv
+from wbc.linalg import as_float64, minimum_norm_split, row_space_qr
+from wbc.parametrization import TANGENTIAL_MAPS, Parametrization, phi_inv
 
 __all__ = ["JerkBackend", "JerkGains", "JerkStep"]
 
@@ -288,13 +296,14 @@ class JerkBackend(Backend):
         # Constant coefficients of r = H_ddot_d - c1 H~_dot - c2 H~ - K_p I - A_dot f_m.
         self._c1 = g.kd + 1.0
         self._c2 = g.kd + 1.0 / g.ko + g.kp
-        self._root_damping = math.sqrt(self.damping) * np.eye(6) if self.damping > 0.0 else None
+        self._root_damping = math.sqrt(self.damping)
         self.reset()
 
     def reset(self) -> None:
         """Forget ``xi``, the integral and the contact history (the next step restarts)."""
         self._feet: tuple[str, ...] | None = None
         self._cones: tuple[RectangularContact, ...] = ()
+        self._parametrization: Parametrization | None = None
         self._xi = np.zeros(0)
         self._wrench = np.zeros(0)  # phi(xi)
         self._gradient = np.zeros((0, 0))  # Phi(xi)
@@ -361,7 +370,8 @@ class JerkBackend(Backend):
             if is_default:
                 defaulted.append(foot)
         self._feet, self._cones, self._xi = feet, cones, xi
-        self._wrench, self._gradient = phi_and_Phi(xi, cones, self.tangential)
+        self._parametrization = Parametrization(cones, self.tangential)
+        self._wrench, self._gradient = self._parametrization(xi)
         return tuple(started), tuple(defaulted)
 
     # ------------------------------------------------------------------ the law
@@ -382,35 +392,18 @@ class JerkBackend(Backend):
         contacts, cones, g = request.contacts, request.cones, self.gains
         gravity = request.gravity_wrench
         started, defaulted = self._align(contacts.feet, cones, measured, float(gravity[2]))
-        xi, integral, grad = self._xi, self._integral, self._gradient
+        xi, integral = self._xi, self._integral
 
         state = request.state
         momentum_d, rate_d, jerk_d = request.reference.momentum(state.mass)
-        a_map = contacts.momentum_map
         error = state.momentum - momentum_d
-        error_rate = a_map @ measured - gravity - rate_d
-        kp_integral = g.kp * integral
-        zeta = error_rate + g.kd * error + kp_integral
-        rhs = (
-            jerk_d
-            - self._c1 * error_rate
-            - self._c2 * error
-            - kp_integral
-            - contacts.momentum_map_dot @ measured
-        )
-        a_phi = a_map @ grad
         build_time = time.perf_counter() - start
 
-        xi_dot, null_basis = _damped_least_squares(a_phi, rhs, self._root_damping)
-        if len(cones) > 1:
-            theta_phi = request.torques.gain @ grad
-            torque_rate = theta_phi @ xi_dot + g.k_tau * request.torques.torques(self._wrench)
-            # w = lstsq(Theta Phi Z, -torque_rate): the sign is moved out of the solve.
-            xi_dot -= null_basis @ _least_squares(theta_phi @ null_basis, torque_rate)
+        error_rate, zeta, xi_dot = self.rate(request, error, rate_d, jerk_d)
         xi_d = None
         if g.k_e > 0.0:
             # Minimum-norm f_d = A^+ (H_dot_d + m g e3), as in the QP and SOCP problems.
-            wrench_d, _ = minimum_norm_split(a_map, rate_d + gravity)
+            wrench_d, _ = minimum_norm_split(contacts.momentum_map, rate_d + gravity)
             xi_d = phi_inv(wrench_d, cones, self.tangential, self.margin)
             xi_dot -= g.k_e * (xi - xi_d)
         bound = self.xi_dot_bound
@@ -421,7 +414,8 @@ class JerkBackend(Backend):
             np.minimum(np.maximum(xi_dot, -bound, out=xi_dot), bound, out=xi_dot)
 
         self._xi = xi + dt * xi_dot
-        self._wrench, self._gradient = phi_and_Phi(self._xi, cones, self.tangential)
+        assert self._parametrization is not None  # set by _align
+        self._wrench, self._gradient = self._parametrization(self._xi)
         self._integral = integral + dt * error
         self.last = JerkStep(
             feet=contacts.feet,
@@ -444,3 +438,72 @@ class JerkBackend(Backend):
             build_time=build_time,
             solve_time=time.perf_counter() - start - build_time,
         )
+
+    def rate(
+        self, request: WrenchRequest, error: np.ndarray, rate_d: np.ndarray, jerk_d: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(H~_dot, zeta, xi_dot)`` of the law at the current ``xi`` (before ``k_e`` and the
+        saturation): the compiled kernel, or :meth:`reference_rate` when it declines.
+
+        Args:
+            request: The step's request (contacts, measured wrenches, torque map).
+            error: ``H~ = H - H_d``, shape (6,).
+            rate_d: ``H_dot_d``, shape (6,).
+            jerk_d: ``H_ddot_d``, shape (6,).
+        """
+        contacts, torques, g = request.contacts, request.torques, self.gains
+        error_rate, zeta, xi_dot = np.empty(6), np.empty(6), np.empty(contacts.size)
+        # tau* of the current wrenches only enters with two or more contacts.
+        current = torques.torques(self._wrench) if contacts.size > 6 else torques.offset
+        status = _kernels.jerk_rate(
+            as_float64(contacts.momentum_map),
+            as_float64(contacts.momentum_map_dot),
+            as_float64(request.measured),
+            as_float64(request.gravity_wrench),
+            as_float64(error),
+            as_float64(rate_d),
+            as_float64(jerk_d),
+            self._integral,
+            g.kp,
+            g.kd,
+            self._c1,
+            self._c2,
+            self._gradient,
+            self._root_damping,
+            as_float64(torques.gain),
+            as_float64(current),
+            g.k_tau,
+            error_rate,
+            zeta,
+            xi_dot,
+        )
+        if status == _kernels.DECLINED:
+            return self.reference_rate(request, error, rate_d, jerk_d)
+        return error_rate, zeta, xi_dot
+
+    def reference_rate(
+        self, request: WrenchRequest, error: np.ndarray, rate_d: np.ndarray, jerk_d: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What :meth:`rate` computes, written out with numpy and LAPACK (``dgels``,
+        ``dgelsy``): the path for the cases the kernel declines, and its reference in the
+        tests. Same arguments and returns as :meth:`rate`."""
+        contacts, g = request.contacts, self.gains
+        measured, a_map = request.measured, contacts.momentum_map
+        error_rate = a_map @ measured - request.gravity_wrench - rate_d
+        kp_integral = g.kp * self._integral
+        zeta = error_rate + g.kd * error + kp_integral
+        rhs = (
+            jerk_d
+            - self._c1 * error_rate
+            - self._c2 * error
+            - kp_integral
+            - contacts.momentum_map_dot @ measured
+        )
+        root_damping = self._root_damping * np.eye(6) if self._root_damping > 0.0 else None
+        xi_dot, null_basis = _damped_least_squares(a_map @ self._gradient, rhs, root_damping)
+        if contacts.size > 6:
+            theta_phi = request.torques.gain @ self._gradient
+            torque_rate = theta_phi @ xi_dot + g.k_tau * request.torques.torques(self._wrench)
+            # w = lstsq(Theta Phi Z, -torque_rate): the sign is moved out of the solve.
+            xi_dot -= null_basis @ _least_squares(theta_phi @ null_basis, torque_rate)
+        return error_rate, zeta, xi_dot

@@ -3,7 +3,8 @@
 A :class:`BenchCase` is one robot model in one support (``two_feet`` or ``one_foot``): a base
 configuration, a fixed-seed set of small random joint velocities about it, references that
 hold the CoM and the posture, and measured wrenches equal to a feasible static distribution of
-the weight (so the jerk backend, which feeds back the measured wrenches, gets realistic input).
+the weight: the first step's measurement (the bench then feeds each step's ``f*`` back as the
+next one's, see :mod:`wbc.bench.steps`).
 
 * ``two_feet``: :func:`wbc.robot.model.standing_configuration`; measured wrenches
   ``A^+ m g e3`` (the minimum-norm split, inside K for the standing posture).

@@ -32,12 +32,15 @@ def run(model_name: str, backend: str, support: str, steps: int) -> None:
     case = make_case(robot.model, support, cones)
     controller = Controller(robot.model, make_cell_backend(BackendSpec(backend, NO_SOLVER)), cones)
     snapshot, step = robot.model.snapshot, controller.step
+    measured = dict(case.measured)
 
     def steps_from(first: int, count: int) -> None:
+        # measured wrenches = the previous f*, as in the timed bench (wbc.bench.steps)
         for i in range(first, first + count):
             k = i % case.n_states
             state = snapshot(case.qs[k], case.vs[k])
-            step(state, case.measured, case.reference, case.active, 0.01, 0.01 * i)
+            output = step(state, measured, case.reference, case.active, 0.01, 0.01 * i)
+            measured.update(output.wrenches)
 
     steps_from(0, WARMUP_STEPS)
     # the collector's schedule inside the window then depends on the window's work alone

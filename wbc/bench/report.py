@@ -491,8 +491,9 @@ def render_readme(
         "  and ankle rolls until the CoM is above the left sole (one_foot: left sole on the",
         "  ground, right foot a few mm above it), zero base twist, joint velocities drawn from",
         f"  N(0, {s['velocity_std']} rad/s) with seed {s['seed']}, {s['n_states']} states cycled.",
-        "  References hold the CoM and the posture; the measured wrenches are the static",
-        "  minimum-norm split `A^+ m g e3` (inside K). Control period "
+        "  References hold the CoM and the posture; the measured wrenches are the previous",
+        "  step's f* (as a rigid contact reports them), the static minimum-norm split",
+        "  `A^+ m g e3` (inside K) at the first step. Control period "
         f"{s['dt']} s; contact model mu = 1/3, mu_z = 1/75, fz_min = 10 N.",
         f"- Per cell (model x backend x solver x support): {s['warmup']} warm-up steps, then "
         f"{s['rounds']} rounds x {s['block']} steps = {s['rounds'] * s['block']} timed steps.",

@@ -208,12 +208,22 @@ class _Cell:
     controller: Controller
     samples: _Samples = field(default_factory=_Samples)
     cursor: int = 0
+    measured: dict[str, np.ndarray] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.measured = dict(self.case.measured)
 
     def run(self, robot: Robot, n: int, dt: float, keep: bool, cold: int = 0) -> None:
-        """Run ``n`` steps; record them when ``keep`` (the first ``cold`` as cold steps)."""
+        """Run ``n`` steps; record them when ``keep`` (the first ``cold`` as cold steps).
+
+        Each step's measured wrenches are the previous step's ``f*`` (the case's static split
+        at the first step), as a rigid contact would report them: held at the static split,
+        the jerk law's null-space term drifts ``xi`` into the tanh tails (with two feet ~80 %
+        of 2400 steps saturated), a regime no closed-loop run reaches.
+        """
         case, controller, samples = self.case, self.controller, self.samples
         snapshot, step = robot.model.snapshot, controller.step
-        measured, reference, active = case.measured, case.reference, case.active
+        measured, reference, active = self.measured, case.reference, case.active
         clock = time.perf_counter
         gc.collect()
         for j in range(n):
@@ -226,6 +236,7 @@ class _Cell:
             t1 = clock()
             output = step(state, measured, reference, active, dt, time_s)
             t2 = clock()
+            measured.update(output.wrenches)
             if not keep:
                 continue
             d = output.diagnostics
