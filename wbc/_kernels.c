@@ -1381,6 +1381,54 @@ done:
     return result;
 }
 
+/* symmetric_from_upper(upper, out)
+ *
+ * out = the symmetric matrix whose upper triangle (diagonal included) is upper's: pinocchio's
+ * crba fills M's upper triangle only (wbc.robot.model.RobotModel.snapshot). Shapes: upper
+ * (n, n), any strides (pinocchio's data.M is column-major); out (n, n) C-contiguous output.
+ */
+static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *args) {
+    PyObject *upper_obj, *out_obj;
+    if (!PyArg_ParseTuple(args, "OO", &upper_obj, &out_obj)) {
+        return NULL;
+    }
+    Py_buffer view;
+    if (PyObject_GetBuffer(upper_obj, &view, PyBUF_RECORDS_RO) != 0) {
+        PyErr_SetString(PyExc_ValueError, "upper must be a square float64 array");
+        return NULL;
+    }
+    const char *fmt = view.format;
+    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
+        fmt++;
+    }
+    if (view.ndim != 2 || view.shape[0] != view.shape[1] || fmt[0] != 'd' || fmt[1] != '\0') {
+        PyBuffer_Release(&view);
+        PyErr_SetString(PyExc_ValueError, "upper must be a square float64 array");
+        return NULL;
+    }
+    const Py_ssize_t n = view.shape[0];
+    Buffer out;
+    memset(&out, 0, sizeof(out));
+    if (get_buffer(out_obj, &out, "out", 'd', n * n, 1) != 0) {
+        release(&out, 1);
+        PyBuffer_Release(&view);
+        return NULL;
+    }
+    const char *base = (const char *)view.buf;
+    double *full = DATA(out);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        for (Py_ssize_t j = i; j < n; j++) {
+            const double value =
+                *(const double *)(base + i * view.strides[0] + j * view.strides[1]);
+            full[i * n + j] = value;
+            full[j * n + i] = value;
+        }
+    }
+    release(&out, 1);
+    PyBuffer_Release(&view);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"torque_map", torque_map, METH_VARARGS,
      "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
@@ -1396,6 +1444,8 @@ static PyMethodDef methods[] = {
      "phi(xi) and Phi(xi) of one stacked xi (see wbc.parametrization)."},
     {"jerk_rate", jerk_rate, METH_VARARGS,
      "The linear algebra of one jerk-law step (see wbc.backends.jerk)."},
+    {"symmetric_from_upper", symmetric_from_upper, METH_VARARGS,
+     "The full symmetric matrix of an upper triangle (see RobotModel.snapshot)."},
     {NULL, NULL, 0, NULL},
 };
 

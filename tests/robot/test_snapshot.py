@@ -70,6 +70,25 @@ def test_mass_matrix_is_the_full_symmetric_crba(icub: Robot) -> None:
     np.testing.assert_allclose(state.bias, pin.nonLinearEffects(model, data, q, v), atol=1e-10)
 
 
+def test_symmetric_from_upper_reads_any_layout_and_rejects_bad_buffers() -> None:
+    from wbc import _kernels
+
+    rng = np.random.default_rng(3)
+    upper = np.triu(rng.normal(size=(5, 5)))
+    expected = upper + np.triu(upper, 1).T
+    for layout in (upper, np.asfortranarray(upper), np.triu(rng.normal(size=(10, 10)))[::2, ::2]):
+        out = np.empty((5, 5))
+        _kernels.symmetric_from_upper(layout, out)
+        np.testing.assert_array_equal(out, np.triu(layout) + np.triu(layout, 1).T)
+    out = np.empty((5, 5))
+    _kernels.symmetric_from_upper(upper, out)
+    np.testing.assert_array_equal(out, expected)
+    with pytest.raises(ValueError, match="upper must be a square float64"):
+        _kernels.symmetric_from_upper(np.zeros((5, 4)), out)
+    with pytest.raises(ValueError, match="out has 16 elements, expected 25"):
+        _kernels.symmetric_from_upper(upper, np.empty((4, 4)))
+
+
 def test_snapshot_arrays_are_not_overwritten_by_the_next_step(icub: Robot) -> None:
     q, v = random_state(icub, 8)
     first = icub.model.snapshot(q, v)

@@ -110,9 +110,6 @@ class RobotModel:
         }
         self.mass = float(pin.computeTotalMass(self.model))
         self._zero_v = np.zeros(self.nv)
-        # Flat index of M[min(i, j), max(i, j)]: the full M from pinocchio's upper triangle.
-        rows, cols = np.indices((self.nv, self.nv))
-        self._symmetric_index = (np.minimum(rows, cols) * self.nv + np.maximum(rows, cols)).ravel()
 
     def configuration(
         self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, s: np.ndarray
@@ -165,8 +162,8 @@ class RobotModel:
         # centroidal momentum (data.hg, via ccrba) and, since it runs the forward kinematics
         # with zero joint acceleration, the drift accelerations J_dot v of every joint.
         pin.computeAllTerms(model, data, q, v)
-        # pinocchio fills the upper triangle only
-        mass_matrix = data.M.take(self._symmetric_index).reshape(self.nv, self.nv)
+        mass_matrix = np.empty((self.nv, self.nv))
+        _kernels.symmetric_from_upper(data.M, mass_matrix)  # pinocchio fills the upper one
         bias = data.nle.copy()
         momentum = data.hg.vector.copy()  # (linear, angular about the CoM), world axes
         com = data.com[0].copy()
