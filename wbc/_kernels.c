@@ -67,6 +67,16 @@ static void release(Buffer *buffers, int count) {
 
 #define DATA(buffer) ((double *)(buffer).view.buf)
 
+/* y += alpha x over n entries (rows of one matrix never overlap, hence restrict). Not
+ * inlined: inlined into the short loops of its callers, gcc lost the restrict and left them
+ * scalar (about 25 % more instructions per torque map). */
+static __attribute__((noinline)) void axpy(Py_ssize_t n, double alpha, const double *restrict x,
+                        double *restrict y) {
+    for (Py_ssize_t i = 0; i < n; i++) {
+        y[i] += alpha * x[i];
+    }
+}
+
 /* In-place Cholesky factor L (lower) of the symmetric row-major (size x size) matrix a, both
  * triangles of which must be filled: on return the lower triangle holds L and the upper one
  * L^T. Right-looking on the upper triangle, so that every update is a contiguous row operation
@@ -84,11 +94,7 @@ static int cholesky(double *a, Py_ssize_t size) {
             row_j[q] *= inv;
         }
         for (Py_ssize_t i = j + 1; i < size; i++) {
-            double *row_i = a + i * size;
-            const double factor = row_j[i];
-            for (Py_ssize_t q = i; q < size; q++) {
-                row_i[q] -= factor * row_j[q];
-            }
+            axpy(size - i, -row_j[i], row_j + i, a + i * size + i);
         }
     }
     for (Py_ssize_t i = 1; i < size; i++) {
@@ -97,16 +103,6 @@ static int cholesky(double *a, Py_ssize_t size) {
         }
     }
     return 0;
-}
-
-/* y += alpha x over n entries (rows of one matrix never overlap, hence restrict). Not
- * inlined: inlined into the short loops of its callers, gcc lost the restrict and left them
- * scalar (about 25 % more instructions per torque map). */
-static __attribute__((noinline)) void axpy(Py_ssize_t n, double alpha, const double *restrict x,
-                        double *restrict y) {
-    for (Py_ssize_t i = 0; i < n; i++) {
-        y[i] += alpha * x[i];
-    }
 }
 
 /* out (cols, cols) = X^T X for the row-major (rows, cols) X: the lower triangle summed row
@@ -1194,7 +1190,8 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
  * matrix, as LAPACK's dgels); with one contact R^T is A Phi itself.
  *
  * Shapes (k = 6 nc, n joints): momentum_map, momentum_map_dot (6, k); measured (k,); gravity,
- * error, rate_d, jerk_d, integral, kp, kd, c1, c2 (6,); gradient (k, k); gain (n, k); torques
+ * error, rate_d, jerk_d, integral, kp, kd, c1, c2 (6,); gradient (k, k), block diagonal (only
+ * its 6 x 6 diagonal blocks are read); gain (n, k); torques
  * (n,): tau* of the current wrenches; outputs error_rate, zeta (6,), xi_dot (k,).
  *
  * Returns 0, or 1 (declined; xi_dot undefined) when the caller's reference path must decide:
@@ -1274,13 +1271,13 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
         zeta[i] = error_rate[i] + kd[i] * error[i] + kp_integral;
         rhs[i] = jerk_d[i] - c1[i] * error_rate[i] - c2[i] * error[i] - kp_integral - force_rate;
     }
-    /* V = A Phi: row i of A Phi is column i of (A Phi)^T. */
+    /* V = A Phi (row i of A Phi is column i of (A Phi)^T); Phi is block diagonal, so row a
+     * of Phi is non-zero only in its contact's block of 6 columns. */
     memset(V, 0, sizeof(double) * 6 * k);
     for (Py_ssize_t i = 0; i < 6; i++) {
         for (Py_ssize_t a = 0; a < k; a++) {
-            if (A[i * k + a] != 0.0) {
-                axpy(k, A[i * k + a], Phi + a * k, V + i * k);
-            }
+            const Py_ssize_t block = a - a % 6;
+            axpy(6, A[i * k + a], Phi + a * k + block, V + i * k + block);
         }
     }
     /* S = R^T (or A Phi with one contact); W (6, 6 or 12) = the columns of [S; sqrt(lambda) 1]. */
@@ -1332,9 +1329,8 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
             const double *gain_i = gain + i * k;
             double *tp_i = TP + i * k;
             for (Py_ssize_t a = 0; a < k; a++) {
-                if (gain_i[a] != 0.0) {
-                    axpy(k, gain_i[a], Phi + a * k, tp_i);
-                }
+                const Py_ssize_t block = a - a % 6;
+                axpy(6, gain_i[a], Phi + a * k + block, tp_i + block);
             }
             double value = k_tau * tau_now[i];
             for (Py_ssize_t a = 0; a < k; a++) {
