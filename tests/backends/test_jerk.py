@@ -87,6 +87,18 @@ def make_request(
     )
 
 
+class CountingReference:
+    """Wraps ``JerkBackend.reference_rate`` to count the steps the kernel declined."""
+
+    def __init__(self, backend: JerkBackend) -> None:
+        self.calls = 0
+        self._reference = backend.reference_rate
+
+    def __call__(self, *args, **kwargs):
+        self.calls += 1
+        return self._reference(*args, **kwargs)
+
+
 @pytest.fixture(scope="module")
 def scene(icub: Robot) -> Scene:
     return Scene(icub)
@@ -339,10 +351,14 @@ def test_rank_deficient_torque_map_gets_the_minimum_norm_null_space_term(scene) 
     gain = rng.normal(0.0, 0.1, (torques.gain.shape[0], 3)) @ rng.normal(0.0, 1.0, (3, 12))
     request = request._replace(torques=torques._replace(gain=gain))
     backend = JerkBackend(xi_dot_bound=math.inf)
+    counter = CountingReference(backend)
+    backend.reference_rate = counter  # type: ignore[method-assign]
     backend.choose(request)
     np.testing.assert_allclose(
         backend.last.xi_dot, paper_rate(backend, request), rtol=1e-7, atol=1e-9
     )
+    # The compiled kernel cannot certify full rank: the rank-revealing path decided.
+    assert counter.calls == 1
 
 
 @pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
@@ -380,18 +396,6 @@ def test_damped_rate_is_accurate_when_a_phi_is_ill_conditioned(scene) -> None:
 
 
 # --------------------------------------------------------------------------- compiled law
-class CountingReference:
-    """Wraps ``JerkBackend.reference_rate`` to count the steps the kernel declined."""
-
-    def __init__(self, backend: JerkBackend) -> None:
-        self.calls = 0
-        self._reference = backend.reference_rate
-
-    def __call__(self, *args, **kwargs):
-        self.calls += 1
-        return self._reference(*args, **kwargs)
-
-
 @pytest.mark.parametrize("tangential", TANGENTIAL_MAPS)
 @pytest.mark.parametrize("damping", [1e-5, 0.0])
 @pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
@@ -412,22 +416,6 @@ def test_compiled_rate_is_the_reference_rate(scene, feet, damping, tangential) -
         for name, a, b in zip(("error_rate", "zeta", "xi_dot"), compiled, reference, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-10, err_msg=name)
     assert counter.calls == 0
-
-
-def test_kernel_declines_a_rank_deficient_null_space_problem(scene) -> None:
-    """``Theta Phi Z`` of rank 3: the kernel cannot certify full rank and hands the step to the
-    rank-revealing reference path (the minimum-norm solution), every time."""
-    rng = np.random.default_rng(12)
-    request = perturbed_request(scene, TWO_FEET, rng)
-    torques = request.torques
-    gain = rng.normal(0.0, 0.1, (torques.gain.shape[0], 3)) @ rng.normal(0.0, 1.0, (3, 12))
-    request = request._replace(torques=torques._replace(gain=gain))
-    backend = JerkBackend(xi_dot_bound=math.inf)
-    counter = CountingReference(backend)
-    backend.reference_rate = counter  # type: ignore[method-assign]
-    backend.choose(request)
-    backend.choose(request)
-    assert counter.calls == 2
 
 
 def test_kernel_declines_a_singular_undamped_a_phi(scene) -> None:
