@@ -1,5 +1,7 @@
-/* Compiled kernels of the control step shared by every backend (see wbc/torques.py and
- * wbc/robot/model.py, which own the maths and document it).
+/* Compiled kernels of the control step: the part every backend shares, the QP/SOCP problem
+ * build and the jerk law (see wbc/torques.py, wbc/robot/model.py, wbc/tasks.py,
+ * wbc/backends/wrench_problem.py, wbc/backends/jerk.py and wbc/parametrization.py, which own
+ * the maths and document it).
  *
  * The matrices of one step are tiny (nv ~ 30, 6 nc <= 24), so numpy's and LAPACK's per-call
  * overhead, not arithmetic, dominated these computations; here they are plain loops over
