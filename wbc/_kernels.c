@@ -1177,11 +1177,14 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
  * path's rank-revealing solve) would drop a column, so both give the same, unique solution. */
 #define JERK_MAX_CONDITION 1e10
 
-/* jerk_rate(momentum_map, momentum_map_dot, measured, gravity, error, rate_d, jerk_d,
- *           integral, kp, kd, c1, c2, gradient, root_damping, gain, torques, k_tau,
- *           error_rate, zeta, xi_dot) -> status
+/* jerk_rate(momentum_map, momentum_map_dot, measured, gravity, momentum, mass, com_velocity,
+ *           angular_momentum, com_acceleration, angular_momentum_rate, com_jerk, integral, kp,
+ *           kd, c1, c2, gradient, root_damping, gain, offset, wrench, k_tau, error, error_rate,
+ *           zeta, xi_dot) -> status
  *
  * The linear algebra of one step of wbc.backends.jerk (whose module docstring gives the law):
+ *   H_d = (m x_dot_d, L_d), H_dot_d = (m x_ddot_d, L_dot_d), H_ddot_d = (m x_dddot_d, 0)
+ *   (wbc.tasks.References.momentum),  H~ = H - H_d,  tau* = Theta f* + theta,
  *   H~_dot = A f_m - m g e3 - H_dot_d,  zeta = H~_dot + K_d H~ + K_p I,
  *   r = H_ddot_d - c1 H~_dot - c2 H~ - K_p I - A_dot f_m,
  *   xi_dot = (A Phi)^+ r                                      (damped: see below)
@@ -1191,10 +1194,11 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
  * least-squares solution of [R^T; sqrt(lambda) 1] z = [r; 0] (Householder QR of the stacked
  * matrix, as LAPACK's dgels); with one contact R^T is A Phi itself.
  *
- * Shapes (k = 6 nc, n joints): momentum_map, momentum_map_dot (6, k); measured (k,); gravity,
- * error, rate_d, jerk_d, integral, kp, kd, c1, c2 (6,); gradient (k, k), block diagonal (only
- * its 6 x 6 diagonal blocks are read); gain (n, k); torques
- * (n,): tau* of the current wrenches; outputs error_rate, zeta (6,), xi_dot (k,).
+ * Shapes (k = 6 nc, n joints): momentum_map, momentum_map_dot (6, k); measured, wrench (k,):
+ * f_m and the current f* = phi(xi); gravity, momentum, integral, kp, kd, c1, c2 (6,); the
+ * five references (3,); gradient (k, k), block diagonal (only its 6 x 6 diagonal blocks are
+ * read); gain (n, k), offset (n,): the eq. 23 map; outputs error, error_rate, zeta (6,),
+ * xi_dot (k,).
  *
  * Returns 0, or 1 (declined; xi_dot undefined) when the caller's reference path must decide:
  * root_damping = 0 and A Phi singular, n < k - 6, Theta Phi Z's condition number above
@@ -1202,19 +1206,21 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
  * gives the minimum-norm solution), or a non-finite xi_dot.
  */
 static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
-    enum { A_, AD_, FM_, GRAV_, ERR_, RD_, JD_, INT_, KP_, KD_, C1_, C2_, PHI_, GAIN_, TAU_,
-           ERATE_, ZETA_, XID_, COUNT };
+    enum { A_, AD_, FM_, GRAV_, H_, VD_, LD_, AD3_, LDD_, JD3_, INT_, KP_, KD_, C1_, C2_, PHI_,
+           GAIN_, OFF_, WR_, ERR_, ERATE_, ZETA_, XID_, COUNT };
     static const char *names[COUNT] = {
-        "momentum_map", "momentum_map_dot", "measured", "gravity", "error", "rate_d",
-        "jerk_d", "integral", "kp", "kd", "c1", "c2", "gradient", "gain", "torques",
-        "error_rate", "zeta", "xi_dot"};
+        "momentum_map", "momentum_map_dot", "measured", "gravity", "momentum", "com_velocity",
+        "angular_momentum", "com_acceleration", "angular_momentum_rate", "com_jerk", "integral",
+        "kp", "kd", "c1", "c2", "gradient", "gain", "offset", "wrench", "error", "error_rate",
+        "zeta", "xi_dot"};
     PyObject *objs[COUNT];
-    double root_damping, k_tau;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOdOOdOOO", &objs[A_], &objs[AD_], &objs[FM_],
-                          &objs[GRAV_], &objs[ERR_], &objs[RD_], &objs[JD_], &objs[INT_],
-                          &objs[KP_], &objs[KD_], &objs[C1_], &objs[C2_], &objs[PHI_],
-                          &root_damping, &objs[GAIN_], &objs[TAU_], &k_tau, &objs[ERATE_],
-                          &objs[ZETA_], &objs[XID_])) {
+    double mass, root_damping, k_tau;
+    if (!PyArg_ParseTuple(args, "OOOOOdOOOOOOOOOOOdOOOdOOOO", &objs[A_], &objs[AD_],
+                          &objs[FM_], &objs[GRAV_], &objs[H_], &mass, &objs[VD_], &objs[LD_],
+                          &objs[AD3_], &objs[LDD_], &objs[JD3_], &objs[INT_], &objs[KP_],
+                          &objs[KD_], &objs[C1_], &objs[C2_], &objs[PHI_], &root_damping,
+                          &objs[GAIN_], &objs[OFF_], &objs[WR_], &k_tau, &objs[ERR_],
+                          &objs[ERATE_], &objs[ZETA_], &objs[XID_])) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -1227,16 +1233,17 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "measured must have shape (6 nc,), nc >= 1");
         goto done;
     }
-    if (get_buffer(objs[TAU_], &b[TAU_], names[TAU_], 'd', -1, 0) != 0) goto done;
-    const Py_ssize_t n = b[TAU_].size, nz = k - 6;
+    if (get_buffer(objs[OFF_], &b[OFF_], names[OFF_], 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t n = b[OFF_].size, nz = k - 6;
     for (int i = 0; i < COUNT; i++) {
-        if (i == FM_ || i == TAU_) continue;
+        if (i == FM_ || i == OFF_) continue;
         Py_ssize_t size = 6;
+        if (i >= VD_ && i <= JD3_) size = 3;
         if (i == A_ || i == AD_) size = 6 * k;
         if (i == PHI_) size = k * k;
         if (i == GAIN_) size = n * k;
-        if (i == XID_) size = k;
-        const int writable = i == ERATE_ || i == ZETA_ || i == XID_;
+        if (i == WR_ || i == XID_) size = k;
+        const int writable = i >= ERR_;
         if (get_buffer(objs[i], &b[i], names[i], 'd', size, writable) != 0) goto done;
     }
     if (!(root_damping >= 0.0) || !(k_tau >= 0.0)) {
@@ -1244,11 +1251,24 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
         goto done;
     }
     const double *A = DATA(b[A_]), *Ad = DATA(b[AD_]), *fm = DATA(b[FM_]);
-    const double *gravity = DATA(b[GRAV_]), *error = DATA(b[ERR_]), *rate_d = DATA(b[RD_]);
-    const double *jerk_d = DATA(b[JD_]), *integral = DATA(b[INT_]), *kp = DATA(b[KP_]);
-    const double *kd = DATA(b[KD_]), *c1 = DATA(b[C1_]), *c2 = DATA(b[C2_]);
-    const double *Phi = DATA(b[PHI_]), *gain = DATA(b[GAIN_]), *tau_now = DATA(b[TAU_]);
-    double *error_rate = DATA(b[ERATE_]), *zeta = DATA(b[ZETA_]), *xi_dot = DATA(b[XID_]);
+    const double *gravity = DATA(b[GRAV_]), *H = DATA(b[H_]), *integral = DATA(b[INT_]);
+    const double *kp = DATA(b[KP_]), *kd = DATA(b[KD_]), *c1 = DATA(b[C1_]), *c2 = DATA(b[C2_]);
+    const double *Phi = DATA(b[PHI_]), *gain = DATA(b[GAIN_]), *offset = DATA(b[OFF_]);
+    const double *wrench = DATA(b[WR_]);
+    double *error = DATA(b[ERR_]), *error_rate = DATA(b[ERATE_]), *zeta = DATA(b[ZETA_]);
+    double *xi_dot = DATA(b[XID_]);
+    double momentum_d[6], rate_d[6], jerk_d[6];
+    for (int i = 0; i < 3; i++) {
+        momentum_d[i] = mass * DATA(b[VD_])[i];
+        momentum_d[3 + i] = DATA(b[LD_])[i];
+        rate_d[i] = mass * DATA(b[AD3_])[i];
+        rate_d[3 + i] = DATA(b[LDD_])[i];
+        jerk_d[i] = mass * DATA(b[JD3_])[i];
+        jerk_d[3 + i] = 0.0;
+    }
+    for (int i = 0; i < 6; i++) {
+        error[i] = H[i] - momentum_d[i];
+    }
     /* scratch: V (6, k) = A Phi then its reflectors, Q (k, k), TP (n, k) = Theta Phi,
      * U (nz, n) = (Theta Phi Z)^T then its reflectors, y (max(n, 12)), inv (nz, nz). */
     const Py_ssize_t ylen = n > 12 ? n : 12;
@@ -1334,7 +1354,11 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
                 const Py_ssize_t block = a - a % 6;
                 axpy(6, gain_i[a], Phi + a * k + block, tp_i + block);
             }
-            double value = k_tau * tau_now[i];
+            double torque = offset[i];
+            for (Py_ssize_t a = 0; a < k; a++) {
+                torque += gain_i[a] * wrench[a];
+            }
+            double value = k_tau * torque;
             for (Py_ssize_t a = 0; a < k; a++) {
                 value += tp_i[a] * xi_dot[a];
                 const double *q_a = Q + a * k + 6; /* row a of Z */

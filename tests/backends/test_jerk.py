@@ -409,11 +409,10 @@ def test_compiled_rate_is_the_reference_rate(scene, feet, damping, tangential) -
     for _ in range(6):
         request = perturbed_request(scene, feet, rng)
         backend.choose(request)
-        last = backend.last
-        _, h_dot_d, h_ddot_d = request.reference.momentum(request.state.mass)
-        compiled = backend.rate(request, last.error, h_dot_d, h_ddot_d)
-        reference = counter._reference(request, last.error, h_dot_d, h_ddot_d)
-        for name, a, b in zip(("error_rate", "zeta", "xi_dot"), compiled, reference, strict=True):
+        compiled = backend.rate(request)
+        reference = counter._reference(request)
+        names = ("error", "error_rate", "zeta", "xi_dot")
+        for name, a, b in zip(names, compiled, reference, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-10, err_msg=name)
     assert counter.calls == 0
 
@@ -437,22 +436,26 @@ def test_jerk_rate_kernel_rejects_bad_buffers(scene) -> None:
     from wbc import _kernels
 
     k, n = 12, scene.model.n
-    six = [np.zeros(6) for _ in range(11)]
-    good = [np.zeros((6, k)), np.zeros((6, k)), np.zeros(k), *six[:9], np.eye(k), 1e-3,
-            np.zeros((n, k)), np.zeros(n), 1.0, np.empty(6), np.empty(6), np.empty(k)]  # fmt: skip
+    three = [np.zeros(3) for _ in range(5)]
+    good = [np.zeros((6, k)), np.zeros((6, k)), np.zeros(k), np.zeros(6), np.zeros(6), 30.0,
+            *three, *(np.zeros(6) for _ in range(5)), np.eye(k), 1e-3, np.zeros((n, k)),
+            np.zeros(n), np.zeros(k), 1.0, np.empty(6), np.empty(6), np.empty(6),
+            np.empty(k)]  # fmt: skip
     assert _kernels.jerk_rate(*good) in (0, _kernels.DECLINED)
-    for index, message in [
-        (0, "momentum_map has 60 elements, expected 72"),
-        (2, "measured must have shape"),
-        (12, "gradient has 60 elements, expected 144"),
-        (19, "xi_dot has 60 elements, expected 12"),
+    for index, size, message in [
+        (0, 60, "momentum_map has 60 elements, expected 72"),
+        (2, 10, "measured must have shape"),
+        (6, 6, "com_velocity has 6 elements, expected 3"),
+        (16, 60, "gradient has 60 elements, expected 144"),
+        (20, 6, "wrench has 6 elements, expected 12"),
+        (25, 60, "xi_dot has 60 elements, expected 12"),
     ]:
         bad = list(good)
-        bad[index] = np.zeros(60) if index != 2 else np.zeros(10)
+        bad[index] = np.zeros(size)
         with pytest.raises(ValueError, match=message):
             _kernels.jerk_rate(*bad)
     bad = list(good)
-    bad[13] = -1.0
+    bad[17] = -1.0
     with pytest.raises(ValueError, match="root_damping and k_tau"):
         _kernels.jerk_rate(*bad)
 

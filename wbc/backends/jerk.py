@@ -24,7 +24,7 @@ the paper's ``N (Theta Phi N)^+ (...)`` for every orthonormal ``Z`` (``N = Z Z^T
 and ``Phi`` are evaluated together, once per step, at the integrated ``xi``. See
 ``docs/jerk.md`` for every choice where the paper is silent.
 
-The arithmetic from ``H~_dot`` to ``xi_dot`` (before ``k_e`` and the saturation) runs in the
+The arithmetic from ``H~`` to ``xi_dot`` (before ``k_e`` and the saturation) runs in the
 compiled ``wbc._kernels.jerk_rate`` (the same Householder factorisations, no LAPACK call).
 It declines, and :meth:`JerkBackend.reference_rate` (scipy's LAPACK, the formulas above
 written out) decides instead, when ``lambda = 0`` and ``A Phi`` is singular or when
@@ -394,15 +394,13 @@ class JerkBackend(Backend):
         started, defaulted = self._align(contacts.feet, cones, measured, float(gravity[2]))
         xi, integral = self._xi, self._integral
 
-        state = request.state
-        momentum_d, rate_d, jerk_d = request.reference.momentum(state.mass)
-        error = state.momentum - momentum_d
         build_time = time.perf_counter() - start
 
-        error_rate, zeta, xi_dot = self.rate(request, error, rate_d, jerk_d)
+        error, error_rate, zeta, xi_dot = self.rate(request)
         xi_d = None
         if g.k_e > 0.0:
             # Minimum-norm f_d = A^+ (H_dot_d + m g e3), as in the QP and SOCP problems.
+            _, rate_d, _ = request.reference.momentum(request.state.mass)
             wrench_d, _ = minimum_norm_split(contacts.momentum_map, rate_d + gravity)
             xi_d = phi_inv(wrench_d, cones, self.tangential, self.margin)
             xi_dot -= g.k_e * (xi - xi_d)
@@ -440,29 +438,32 @@ class JerkBackend(Backend):
         )
 
     def rate(
-        self, request: WrenchRequest, error: np.ndarray, rate_d: np.ndarray, jerk_d: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(H~_dot, zeta, xi_dot)`` of the law at the current ``xi`` (before ``k_e`` and the
-        saturation): the compiled kernel, or :meth:`reference_rate` when it declines.
+        self, request: WrenchRequest
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(H~, H~_dot, zeta, xi_dot)`` of the law at the current ``xi`` and ``I`` (before
+        ``k_e`` and the saturation): the compiled kernel, or :meth:`reference_rate` when it
+        declines.
 
         Args:
-            request: The step's request (contacts, measured wrenches, torque map).
-            error: ``H~ = H - H_d``, shape (6,).
-            rate_d: ``H_dot_d``, shape (6,).
-            jerk_d: ``H_ddot_d``, shape (6,).
+            request: The step's request (state, references, contacts, measured wrenches,
+                torque map).
         """
-        contacts, torques, g = request.contacts, request.torques, self.gains
-        error_rate, zeta, xi_dot = np.empty(6), np.empty(6), np.empty(contacts.size)
-        # tau* of the current wrenches only enters with two or more contacts.
-        current = torques.torques(self._wrench) if contacts.size > 6 else torques.offset
+        contacts, torques, g, state = request.contacts, request.torques, self.gains, request.state
+        reference = request.reference
+        error, error_rate, zeta = np.empty(6), np.empty(6), np.empty(6)
+        xi_dot = np.empty(contacts.size)
         status = _kernels.jerk_rate(
             as_float64(contacts.momentum_map),
             as_float64(contacts.momentum_map_dot),
             as_float64(request.measured),
             as_float64(request.gravity_wrench),
-            as_float64(error),
-            as_float64(rate_d),
-            as_float64(jerk_d),
+            as_float64(state.momentum),
+            float(state.mass),
+            as_float64(reference.com_velocity),
+            as_float64(reference.angular_momentum),
+            as_float64(reference.com_acceleration),
+            as_float64(reference.angular_momentum_rate),
+            as_float64(reference.com_jerk),
             self._integral,
             g.kp,
             g.kd,
@@ -471,24 +472,28 @@ class JerkBackend(Backend):
             self._gradient,
             self._root_damping,
             as_float64(torques.gain),
-            as_float64(current),
+            as_float64(torques.offset),
+            self._wrench,
             g.k_tau,
+            error,
             error_rate,
             zeta,
             xi_dot,
         )
         if status == _kernels.DECLINED:
-            return self.reference_rate(request, error, rate_d, jerk_d)
-        return error_rate, zeta, xi_dot
+            return self.reference_rate(request)
+        return error, error_rate, zeta, xi_dot
 
     def reference_rate(
-        self, request: WrenchRequest, error: np.ndarray, rate_d: np.ndarray, jerk_d: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self, request: WrenchRequest
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """What :meth:`rate` computes, written out with numpy and LAPACK (``dgels``,
         ``dgelsy``): the path for the cases the kernel declines, and its reference in the
-        tests. Same arguments and returns as :meth:`rate`."""
-        contacts, g = request.contacts, self.gains
+        tests. Same argument and returns as :meth:`rate`."""
+        contacts, g, state = request.contacts, self.gains, request.state
         measured, a_map = request.measured, contacts.momentum_map
+        momentum_d, rate_d, jerk_d = request.reference.momentum(state.mass)
+        error = state.momentum - momentum_d
         error_rate = a_map @ measured - request.gravity_wrench - rate_d
         kp_integral = g.kp * self._integral
         zeta = error_rate + g.kd * error + kp_integral
@@ -506,4 +511,4 @@ class JerkBackend(Backend):
             torque_rate = theta_phi @ xi_dot + g.k_tau * request.torques.torques(self._wrench)
             # w = lstsq(Theta Phi Z, -torque_rate): the sign is moved out of the solve.
             xi_dot -= null_basis @ _least_squares(theta_phi @ null_basis, torque_rate)
-        return error_rate, zeta, xi_dot
+        return error, error_rate, zeta, xi_dot
