@@ -237,3 +237,47 @@ def test_torque_map_reads_any_array_layout(icub: Robot) -> None:
     )
     np.testing.assert_array_equal(layouts.gain, expected.gain)
     np.testing.assert_array_equal(layouts.offset, expected.offset)
+
+
+def test_contact_set_stacks_the_feet_in_order_from_any_layout(icub: Robot) -> None:
+    """The compiled stacking is np.concatenate's, bit for bit, also for Fortran-ordered and
+    strided foot arrays; a foot array of the wrong shape is named."""
+    model = icub.model
+    rng = np.random.default_rng(9)
+    state = model.snapshot(model.home_configuration(), rng.standard_normal(model.nv))
+    for feet in [("left", "right"), ("right", "left"), ("left",)]:
+        contacts = contact_set(state, feet)
+        kinematics = [state.feet[foot] for foot in feet]
+        assert contacts.feet == feet
+        np.testing.assert_array_equal(
+            contacts.jacobian, np.concatenate([k.jacobian for k in kinematics])
+        )
+        np.testing.assert_array_equal(
+            contacts.jdot_v, np.concatenate([k.jdot_v for k in kinematics])
+        )
+        np.testing.assert_array_equal(
+            contacts.momentum_map,
+            np.concatenate([k.wrench_to_momentum for k in kinematics], axis=1),
+        )
+        np.testing.assert_array_equal(
+            contacts.momentum_map_dot,
+            np.concatenate([k.wrench_to_momentum_dot for k in kinematics], axis=1),
+        )
+    left = state.feet["left"]
+    padded = np.zeros((12, 2))
+    padded[::2, 0] = left.jdot_v
+    odd = left._replace(
+        jacobian=np.asfortranarray(left.jacobian),
+        jdot_v=padded[::2, 0],
+        wrench_to_momentum=np.ascontiguousarray(left.wrench_to_momentum.T).T,
+    )
+    odd_state = state._replace(feet={**state.feet, "left": odd})
+    strided, plain = (
+        contact_set(odd_state, ("left", "right")),
+        contact_set(state, ("left", "right")),
+    )
+    for a, b in zip(strided[1:], plain[1:], strict=True):
+        np.testing.assert_array_equal(a, b)
+    broken = state._replace(feet={**state.feet, "left": left._replace(jdot_v=np.zeros(5))})
+    with pytest.raises(ValueError, match=r"jdot_v must be a float64 array of shape \(6,\)"):
+        contact_set(broken, ("left",))

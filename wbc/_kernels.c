@@ -1451,6 +1451,101 @@ static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *arg
     Py_RETURN_NONE;
 }
 
+/* Copies the float64 array item, of shape (rows, cols) (or (cols,) when rows == 1), any
+ * strides, into the block of the row-major out (row stride width) whose top-left entry is
+ * (row0, col0). */
+static int copy_block(PyObject *item, const char *name, Py_ssize_t rows, Py_ssize_t cols,
+                      double *out, Py_ssize_t width, Py_ssize_t row0, Py_ssize_t col0) {
+    Py_buffer view;
+    if (PyObject_GetBuffer(item, &view, PyBUF_RECORDS_RO) != 0) {
+        PyErr_Format(PyExc_ValueError, "%s must be a float64 array", name);
+        return -1;
+    }
+    const char *fmt = view.format;
+    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
+        fmt++;
+    }
+    const int vector = rows == 1 && view.ndim == 1;
+    const int ok = fmt[0] == 'd' && fmt[1] == '\0' &&
+                   (vector ? view.shape[0] == cols
+                           : view.ndim == 2 && view.shape[0] == rows && view.shape[1] == cols);
+    if (!ok) {
+        PyBuffer_Release(&view);
+        if (rows == 1) {
+            PyErr_Format(PyExc_ValueError, "%s must be a float64 array of shape (%zd,)", name,
+                         cols);
+        } else {
+            PyErr_Format(PyExc_ValueError, "%s must be a float64 array of shape (%zd, %zd)",
+                         name, rows, cols);
+        }
+        return -1;
+    }
+    const Py_ssize_t row_stride = vector ? 0 : view.strides[0];
+    const Py_ssize_t col_stride = vector ? view.strides[0] : view.strides[1];
+    const char *base = (const char *)view.buf;
+    for (Py_ssize_t i = 0; i < rows; i++) {
+        double *target = out + (row0 + i) * width + col0;
+        const char *source = base + i * row_stride;
+        if (col_stride == sizeof(double)) {
+            memcpy(target, source, sizeof(double) * cols);
+        } else {
+            for (Py_ssize_t j = 0; j < cols; j++) {
+                target[j] = *(const double *)(source + j * col_stride);
+            }
+        }
+    }
+    PyBuffer_Release(&view);
+    return 0;
+}
+
+/* stack_contacts(jacobians, jdot_vs, momentum_maps, momentum_map_dots, nv, jacobian, jdot_v,
+ *                momentum_map, momentum_map_dot)
+ *
+ * The stacking of wbc.torques.contact_set: per active foot (lists in stacking order, arrays
+ * of any strides) its (6, nv) Jacobian and (6,) J_dot v one below the other, its (6, 6) A_k
+ * and A_k_dot side by side. Outputs (6 nc, nv), (6 nc,), (6, 6 nc), (6, 6 nc).
+ */
+static PyObject *stack_contacts(PyObject *Py_UNUSED(module), PyObject *args) {
+    PyObject *lists[4], *objs[4];
+    Py_ssize_t nv;
+    if (!PyArg_ParseTuple(args, "OOOOnOOOO", &lists[0], &lists[1], &lists[2], &lists[3], &nv,
+                          &objs[0], &objs[1], &objs[2], &objs[3])) {
+        return NULL;
+    }
+    static const char *names[4] = {"jacobian", "jdot_v", "wrench_to_momentum",
+                                   "wrench_to_momentum_dot"};
+    for (int i = 0; i < 4; i++) {
+        if (!PyList_Check(lists[i]) || PyList_GET_SIZE(lists[i]) != PyList_GET_SIZE(lists[0])) {
+            PyErr_SetString(PyExc_ValueError, "the four per-foot lists must have one length");
+            return NULL;
+        }
+    }
+    const Py_ssize_t nc = PyList_GET_SIZE(lists[0]);
+    Buffer b[4];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    const Py_ssize_t sizes[4] = {6 * nc * nv, 6 * nc, 36 * nc, 36 * nc};
+    for (int i = 0; i < 4; i++) {
+        if (get_buffer(objs[i], &b[i], names[i], 'd', sizes[i], 1) != 0) goto done;
+    }
+    for (Py_ssize_t k = 0; k < nc; k++) {
+        if (copy_block(PyList_GET_ITEM(lists[0], k), names[0], 6, nv, DATA(b[0]), nv, 6 * k, 0) ||
+            copy_block(PyList_GET_ITEM(lists[1], k), names[1], 1, 6, DATA(b[1]), 6 * nc, 0,
+                       6 * k) ||
+            copy_block(PyList_GET_ITEM(lists[2], k), names[2], 6, 6, DATA(b[2]), 6 * nc, 0,
+                       6 * k) ||
+            copy_block(PyList_GET_ITEM(lists[3], k), names[3], 6, 6, DATA(b[3]), 6 * nc, 0,
+                       6 * k)) {
+            goto done;
+        }
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    release(b, 4);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"torque_map", torque_map, METH_VARARGS,
      "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
@@ -1468,6 +1563,8 @@ static PyMethodDef methods[] = {
      "The linear algebra of one jerk-law step (see wbc.backends.jerk)."},
     {"symmetric_from_upper", symmetric_from_upper, METH_VARARGS,
      "The full symmetric matrix of an upper triangle (see RobotModel.snapshot)."},
+    {"stack_contacts", stack_contacts, METH_VARARGS,
+     "The stacked kinematics of the active contacts (see wbc.torques.contact_set)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -69,10 +69,21 @@ def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
     if len(set(feet)) != len(feet):
         raise ValueError(f"a foot is listed twice in the active contacts {feet}")
     kinematics = [state.feet[foot] for foot in feet]
-    jacobian = np.concatenate([k.jacobian for k in kinematics])
-    jdot_v = np.concatenate([k.jdot_v for k in kinematics])
-    momentum_map = np.concatenate([k.wrench_to_momentum for k in kinematics], axis=1)
-    momentum_map_dot = np.concatenate([k.wrench_to_momentum_dot for k in kinematics], axis=1)
+    nc, nv = len(feet), state.v.size
+    jacobian, jdot_v = np.empty((6 * nc, nv)), np.empty(6 * nc)
+    momentum_map, momentum_map_dot = np.empty((6, 6 * nc)), np.empty((6, 6 * nc))
+    # np.concatenate four times cost ~5 us (axis 1 most); one compiled copy ~1 us.
+    _kernels.stack_contacts(
+        [k.jacobian for k in kinematics],
+        [k.jdot_v for k in kinematics],
+        [k.wrench_to_momentum for k in kinematics],
+        [k.wrench_to_momentum_dot for k in kinematics],
+        nv,
+        jacobian,
+        jdot_v,
+        momentum_map,
+        momentum_map_dot,
+    )
     return ContactSet(feet, jacobian, jdot_v, momentum_map, momentum_map_dot)
 
 
