@@ -161,3 +161,29 @@ def test_floor_applies_the_measured_wrenches_through_the_shared_path() -> None:
             state, contacts, robot.model.v_index, controller.posture_gains, case.reference
         ).torques(np.concatenate([case.measured[f] for f in case.active]))
         np.testing.assert_allclose(output.tau, expected, rtol=1e-12, atol=1e-9)
+
+
+def test_bench_cells_feed_each_f_star_back_as_the_next_measurement() -> None:
+    """A cell's measured wrenches are its previous f* (the static split at the first step):
+    the jerk cell then stays out of saturation, as in a closed loop."""
+    from wbc.backends import Controller, make_backend
+    from wbc.bench.cases import make_case
+    from wbc.bench.steps import _Cell, foot_cones
+    from wbc.robot import load_robot
+
+    robot = load_robot("iCubGazeboV2_5")
+    cones = foot_cones(robot)
+    case = make_case(robot.model, "two_feet", cones, n_states=4)
+    backend = make_backend("jerk")
+    cell = _Cell(BackendSpec("jerk", "-"), case, Controller(robot.model, backend, cones))
+    for foot in case.active:
+        np.testing.assert_array_equal(cell.measured[foot], case.measured[foot])
+    cell.run(robot, 300, 0.01, keep=True)
+    last = backend.last
+    assert last is not None
+    for k, foot in enumerate(last.feet):
+        np.testing.assert_array_equal(cell.measured[foot], backend._wrench[6 * k : 6 * k + 6])
+    for foot in case.measured:  # the case's own measurement is never overwritten
+        assert case.measured[foot] is not cell.measured[foot]
+    assert cell.samples.statuses == {"solved": 300}
+    assert backend.saturation_events == 0
