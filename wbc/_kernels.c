@@ -1201,9 +1201,10 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
  * xi_dot (k,).
  *
  * Returns 0, or 1 (declined; xi_dot undefined) when the caller's reference path must decide:
- * root_damping = 0 and A Phi singular, n < k - 6, Theta Phi Z's condition number above
- * JERK_MAX_CONDITION (possibly rank deficient: the reference path's rank-revealing solve
- * gives the minimum-norm solution), or a non-finite xi_dot.
+ * root_damping = 0 and A Phi singular, n < k - 6, more than three contacts (k - 6 > 12, the
+ * size of the kernel's R buffer), Theta Phi Z's condition number above JERK_MAX_CONDITION
+ * (possibly rank deficient: the reference path's rank-revealing solve gives the
+ * minimum-norm solution), or a non-finite xi_dot.
  */
 static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
     enum { A_, AD_, FM_, GRAV_, H_, VD_, LD_, AD3_, LDD_, JD3_, INT_, KP_, KD_, C1_, C2_, PHI_,
@@ -1368,10 +1369,9 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
             }
             y[i] = value;
         }
-        double R_u[144];
-        double *R_t = nz <= 12 ? R_u : NULL;
-        if (R_t == NULL) {
-            status = JERK_DECLINED; /* more than three contacts: not worth a buffer here */
+        double R_t[144];
+        if (nz > 12) {
+            status = JERK_DECLINED; /* more than three contacts */
             goto finish;
         }
         double tau_u[12];

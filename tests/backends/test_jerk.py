@@ -432,6 +432,38 @@ def test_kernel_declines_a_singular_undamped_a_phi(scene) -> None:
     assert [c.calls for c in counters] == [1, 0]  # the damped problem is never singular
 
 
+@pytest.mark.parametrize(("nc", "declines"), [(3, 0), (4, 1)])
+def test_more_contacts_are_computed_or_declined_by_the_kernel(scene, nc, declines) -> None:
+    """Three contacts run in the kernel and match the reference path; four exceed its buffer
+    and are declined to the reference path (synthetic flat contacts around the CoM)."""
+    rng = np.random.default_rng(14)
+    n = scene.model.n
+    levers = np.column_stack([rng.uniform(-0.2, 0.2, (nc, 2)), np.full(nc, -0.5)])
+    a_map, a_map_dot = synthetic_maps(levers, rng.normal(0.0, 0.05, (nc, 3)))
+    feet = tuple(f"c{i}" for i in range(nc))
+    contacts = ContactSet(
+        feet, np.zeros((6 * nc, scene.model.nv)), np.zeros(6 * nc), a_map, a_map_dot
+    )
+    torques = TorqueMap(
+        rng.normal(0.0, 0.1, (n, 6 * nc)), rng.normal(0.0, 1.0, n), np.zeros((6 * nc, n))
+    )
+    centre = np.tile([0.0, 0.0, math.log(scene.gravity[2] / nc - CONE.fz_min), 0, 0, 0], nc)
+    cones = (CONE,) * nc
+    measured = phi(centre + rng.normal(0.0, 0.2, centre.size), cones)
+    request = make_request(
+        scene.state, contacts, cones, torques, scene.reference, scene.gravity, measured, 1e-3
+    )
+    backend = JerkBackend(xi_dot_bound=math.inf)
+    counter = CountingReference(backend)
+    backend.reference_rate = counter  # type: ignore[method-assign]
+    backend.choose(request)
+    assert counter.calls == declines
+    compiled = backend.rate(request)
+    for a, b in zip(compiled, counter._reference(request), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-10)
+    assert counter.calls == 2 * declines
+
+
 def test_jerk_rate_kernel_rejects_bad_buffers(scene) -> None:
     from wbc import _kernels
 
