@@ -69,6 +69,39 @@ static void release(Buffer *buffers, int count) {
 
 #define DATA(buffer) ((double *)(buffer).view.buf)
 
+/* A float64 array of any strides (pinocchio's matrices are column-major) seen as a
+ * (rows, cols) matrix: a 2-d array, or a 1-d one as a single row. */
+typedef struct {
+    Py_buffer view;
+    Py_ssize_t rows, cols, row_stride, col_stride;
+} Strided;
+
+/* Fills m, or returns -1 with no exception set (the caller names what it expected) when obj
+ * is not a 1-d or 2-d float64 array. Release with PyBuffer_Release(&m->view). */
+static int get_strided(PyObject *obj, Strided *m) {
+    if (PyObject_GetBuffer(obj, &m->view, PyBUF_RECORDS_RO) != 0) {
+        PyErr_Clear();
+        return -1;
+    }
+    const char *fmt = m->view.format;
+    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
+        fmt++;
+    }
+    const int ndim = m->view.ndim;
+    if (fmt[0] != 'd' || fmt[1] != '\0' || ndim < 1 || ndim > 2) {
+        PyBuffer_Release(&m->view);
+        return -1;
+    }
+    m->rows = ndim == 2 ? m->view.shape[0] : 1;
+    m->cols = m->view.shape[ndim - 1];
+    m->row_stride = ndim == 2 ? m->view.strides[0] : 0;
+    m->col_stride = m->view.strides[ndim - 1];
+    return 0;
+}
+
+#define AT(m, i, j) \
+    (*(const double *)((const char *)(m).view.buf + (i) * (m).row_stride + (j) * (m).col_stride))
+
 /* y += alpha x over n entries (rows of one matrix never overlap, hence restrict). Not
  * inlined: inlined into the short loops of its callers, gcc lost the restrict and left them
  * scalar (about 25 % more instructions per torque map). */
@@ -542,26 +575,20 @@ done:
 /* Copy a (3, 3) float64 array of any strides (pinocchio's rotations are column-major) into
  * row-major out. */
 static int read_rotation(PyObject *obj, double out[9]) {
-    Py_buffer view;
-    if (PyObject_GetBuffer(obj, &view, PyBUF_RECORDS_RO) != 0) {
+    Strided m;
+    if (get_strided(obj, &m) != 0) {
         PyErr_SetString(PyExc_ValueError, "rotation must be a (3, 3) float64 array");
         return -1;
     }
-    const char *fmt = view.format;
-    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
-        fmt++;
-    }
-    int ok = view.ndim == 2 && view.shape[0] == 3 && view.shape[1] == 3 && fmt[0] == 'd' &&
-             fmt[1] == '\0';
+    const int ok = m.view.ndim == 2 && m.rows == 3 && m.cols == 3;
     if (ok) {
-        const char *base = (const char *)view.buf;
         for (int i = 0; i < 3; i++) {
             for (int j = 0; j < 3; j++) {
-                out[3 * i + j] = *(const double *)(base + i * view.strides[0] + j * view.strides[1]);
+                out[3 * i + j] = AT(m, i, j);
             }
         }
     }
-    PyBuffer_Release(&view);
+    PyBuffer_Release(&m.view);
     if (!ok) {
         PyErr_SetString(PyExc_ValueError, "rotation must be a (3, 3) float64 array");
         return -1;
@@ -1414,40 +1441,32 @@ static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *arg
     if (!PyArg_ParseTuple(args, "OO", &upper_obj, &out_obj)) {
         return NULL;
     }
-    Py_buffer view;
-    if (PyObject_GetBuffer(upper_obj, &view, PyBUF_RECORDS_RO) != 0) {
+    Strided upper;
+    if (get_strided(upper_obj, &upper) != 0) {
         PyErr_SetString(PyExc_ValueError, "upper must be a square float64 array");
         return NULL;
     }
-    const char *fmt = view.format;
-    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
-        fmt++;
-    }
-    if (view.ndim != 2 || view.shape[0] != view.shape[1] || fmt[0] != 'd' || fmt[1] != '\0') {
-        PyBuffer_Release(&view);
+    if (upper.view.ndim != 2 || upper.rows != upper.cols) {
+        PyBuffer_Release(&upper.view);
         PyErr_SetString(PyExc_ValueError, "upper must be a square float64 array");
         return NULL;
     }
-    const Py_ssize_t n = view.shape[0];
+    const Py_ssize_t n = upper.rows;
     Buffer out;
     memset(&out, 0, sizeof(out));
     if (get_buffer(out_obj, &out, "out", 'd', n * n, 1) != 0) {
         release(&out, 1);
-        PyBuffer_Release(&view);
+        PyBuffer_Release(&upper.view);
         return NULL;
     }
-    const char *base = (const char *)view.buf;
     double *full = DATA(out);
     for (Py_ssize_t i = 0; i < n; i++) {
         for (Py_ssize_t j = i; j < n; j++) {
-            const double value =
-                *(const double *)(base + i * view.strides[0] + j * view.strides[1]);
-            full[i * n + j] = value;
-            full[j * n + i] = value;
+            full[i * n + j] = full[j * n + i] = AT(upper, i, j);
         }
     }
     release(&out, 1);
-    PyBuffer_Release(&view);
+    PyBuffer_Release(&upper.view);
     Py_RETURN_NONE;
 }
 
@@ -1456,21 +1475,12 @@ static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *arg
  * (row0, col0). */
 static int copy_block(PyObject *item, const char *name, Py_ssize_t rows, Py_ssize_t cols,
                       double *out, Py_ssize_t width, Py_ssize_t row0, Py_ssize_t col0) {
-    Py_buffer view;
-    if (PyObject_GetBuffer(item, &view, PyBUF_RECORDS_RO) != 0) {
-        PyErr_Format(PyExc_ValueError, "%s must be a float64 array", name);
-        return -1;
-    }
-    const char *fmt = view.format;
-    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
-        fmt++;
-    }
-    const int vector = rows == 1 && view.ndim == 1;
-    const int ok = fmt[0] == 'd' && fmt[1] == '\0' &&
-                   (vector ? view.shape[0] == cols
-                           : view.ndim == 2 && view.shape[0] == rows && view.shape[1] == cols);
-    if (!ok) {
-        PyBuffer_Release(&view);
+    Strided m;
+    const int found = get_strided(item, &m) == 0;
+    if (!found || m.rows != rows || m.cols != cols || (m.view.ndim == 1 && rows != 1)) {
+        if (found) {
+            PyBuffer_Release(&m.view);
+        }
         if (rows == 1) {
             PyErr_Format(PyExc_ValueError, "%s must be a float64 array of shape (%zd,)", name,
                          cols);
@@ -1480,21 +1490,17 @@ static int copy_block(PyObject *item, const char *name, Py_ssize_t rows, Py_ssiz
         }
         return -1;
     }
-    const Py_ssize_t row_stride = vector ? 0 : view.strides[0];
-    const Py_ssize_t col_stride = vector ? view.strides[0] : view.strides[1];
-    const char *base = (const char *)view.buf;
     for (Py_ssize_t i = 0; i < rows; i++) {
         double *target = out + (row0 + i) * width + col0;
-        const char *source = base + i * row_stride;
-        if (col_stride == sizeof(double)) {
-            memcpy(target, source, sizeof(double) * cols);
+        if (m.col_stride == sizeof(double)) {
+            memcpy(target, &AT(m, i, 0), sizeof(double) * cols);
         } else {
             for (Py_ssize_t j = 0; j < cols; j++) {
-                target[j] = *(const double *)(source + j * col_stride);
+                target[j] = AT(m, i, j);
             }
         }
     }
-    PyBuffer_Release(&view);
+    PyBuffer_Release(&m.view);
     return 0;
 }
 
