@@ -105,7 +105,7 @@ static int get_strided(PyObject *obj, Strided *m) {
 /* y += alpha x over n entries (rows of one matrix never overlap, hence restrict). Not
  * inlined: inlined into the short loops of its callers, gcc lost the restrict and left them
  * scalar (about 25 % more instructions per torque map). */
-static __attribute__((noinline)) void axpy(Py_ssize_t n, double alpha, const double *restrict x,
+static __attribute__((noinline, target_clones("arch=x86-64-v3", "default"))) void axpy(Py_ssize_t n, double alpha, const double *restrict x,
                         double *restrict y) {
     for (Py_ssize_t i = 0; i < n; i++) {
         y[i] += alpha * x[i];
@@ -690,12 +690,14 @@ done:
 
 /* Whether all n values are finite: a sum is finite exactly when no term is NaN or infinite
  * (or the sum overflows, which only junk data does). */
+/* Whether every x[i] is finite: x - x is 0 for a finite x and NaN otherwise, so the sum cannot
+ * overflow (a sum of the x themselves would, for finite x near DBL_MAX). */
 static int all_finite(const double *x, Py_ssize_t n) {
     double sum = 0.0;
     for (Py_ssize_t i = 0; i < n; i++) {
-        sum += x[i];
+        sum += x[i] - x[i];
     }
-    return isfinite(sum);
+    return sum == 0.0;
 }
 
 /* wrench_problem(momentum_map, target, gain, torque_offset, eps, nullspace_reg, constraints,
@@ -1552,6 +1554,73 @@ done:
     return result;
 }
 
+/* torques_and_violation(gain, offset, wrenches, constants, tau) -> float
+ *
+ * The tail of wbc.backends.base.Controller.step: tau = gain f + offset (TorqueMap.torques) and
+ * the largest violation of K by f, max over the contacts of max(0, -worst_margin(f_j)) with
+ * the margins of wbc.contacts.RectangularContact.worst_margin:
+ *   fz - fz_min, mu fz - hypot(fx, fy), -my - x_min fz, x_max fz + my, mx - y_min fz,
+ *   y_max fz - mx, mu_z fz - mz, mu_z fz + mz.
+ * Shapes (n joints, k = 6 nc): gain (n, k), offset (n,), wrenches (k,), constants (nc, 7)
+ * (wbc.contacts.stack_margin_constants), tau (n,) output. Returns NaN, with tau not written,
+ * when a wrench is not finite.
+ */
+static PyObject *torques_and_violation(PyObject *Py_UNUSED(module), PyObject *args) {
+    enum { GAIN_, OFF_, F_, CONST_, TAU_, COUNT };
+    PyObject *objs[COUNT];
+    if (!PyArg_ParseTuple(args, "OOOOO", &objs[GAIN_], &objs[OFF_], &objs[F_], &objs[CONST_],
+                          &objs[TAU_])) {
+        return NULL;
+    }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    if (get_buffer(objs[F_], &b[F_], "wrenches", 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t k = b[F_].size, nc = k / 6;
+    if (k == 0 || k % 6 != 0) {
+        PyErr_SetString(PyExc_ValueError, "wrenches must have shape (6 nc,), nc >= 1");
+        goto done;
+    }
+    if (get_buffer(objs[OFF_], &b[OFF_], "offset", 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t n = b[OFF_].size;
+    if (get_buffer(objs[GAIN_], &b[GAIN_], "gain", 'd', n * k, 0) != 0 ||
+        get_buffer(objs[CONST_], &b[CONST_], "constants", 'd', nc * 7, 0) != 0 ||
+        get_buffer(objs[TAU_], &b[TAU_], "tau", 'd', n, 1) != 0) {
+        goto done;
+    }
+    const double *gain = DATA(b[GAIN_]), *offset = DATA(b[OFF_]), *f = DATA(b[F_]);
+    const double *constants = DATA(b[CONST_]);
+    double *tau = DATA(b[TAU_]);
+    if (!all_finite(f, k)) {
+        result = PyFloat_FromDouble(NAN);
+        goto done;
+    }
+    double violation = 0.0;
+    for (Py_ssize_t j = 0; j < nc; j++) {
+        const double *w = f + 6 * j, *c = constants + 7 * j;
+        const double fz = w[2], mx = w[3], my = w[4], mz = w[5];
+        const double margins[8] = {
+            fz - c[0],       c[1] * fz - hypot(w[0], w[1]), -my - c[2] * fz, c[3] * fz + my,
+            mx - c[4] * fz,  c[5] * fz - mx,               c[6] * fz - mz,  c[6] * fz + mz,
+        };
+        for (int i = 0; i < 8; i++) {
+            violation = -margins[i] > violation ? -margins[i] : violation;
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double *g_i = gain + i * k;
+        double value = offset[i];
+        for (Py_ssize_t a = 0; a < k; a++) {
+            value += g_i[a] * f[a];
+        }
+        tau[i] = value;
+    }
+    result = PyFloat_FromDouble(violation);
+done:
+    release(b, COUNT);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"torque_map", torque_map, METH_VARARGS,
      "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
@@ -1571,6 +1640,8 @@ static PyMethodDef methods[] = {
      "The full symmetric matrix of an upper triangle (see RobotModel.snapshot)."},
     {"stack_contacts", stack_contacts, METH_VARARGS,
      "The stacked kinematics of the active contacts (see wbc.torques.contact_set)."},
+    {"torques_and_violation", torques_and_violation, METH_VARARGS,
+     "tau = gain f + offset and the largest violation of K by f (see Controller.step)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -40,6 +40,7 @@ import numpy as np
 from wbc.exceptions import InvalidContactError
 
 __all__ = [
+    "MARGIN_CONSTANTS",
     "N_LINEAR_ROWS_EXTRA",
     "ExactConstraints",
     "LinearConstraints",
@@ -47,7 +48,12 @@ __all__ = [
     "WrenchMargins",
     "stack_exact",
     "stack_linearized",
+    "stack_margin_constants",
 ]
+
+#: Columns of :func:`stack_margin_constants`: what :meth:`RectangularContact.worst_margin`
+#: reads of a contact.
+MARGIN_CONSTANTS = ("fz_min", "mu", "x_min", "x_max", "y_min", "y_max", "mu_z")
 
 #: Rows of :meth:`RectangularContact.linearized` besides the friction facets:
 #: 1 normal, 4 CoP, 2 torsion.
@@ -464,3 +470,23 @@ def stack_exact(contacts: Sequence[RectangularContact]) -> ExactConstraints:
         A_soc=_block_diag([p.A_soc for p in parts]),
         b_soc=np.concatenate([p.b_soc for p in parts]),
     )
+
+
+def stack_margin_constants(contacts: Sequence[RectangularContact]) -> np.ndarray:
+    """The constants of :meth:`RectangularContact.worst_margin` of every contact, one row each.
+
+    The compiled tail of a control step (``wbc._kernels.torques_and_violation``) evaluates the
+    margins of all active contacts from this array, with the formulas of ``worst_margin``.
+
+    Args:
+        contacts: The active contacts, in the order of the stacked wrench.
+
+    Returns:
+        Read-only float64 array of shape ``(nc, 7)``, columns :data:`MARGIN_CONSTANTS`.
+    """
+    rows = [
+        (c.fz_min, c.mu, c.x[0], c.x[1], c.y[0], c.y[1], c.mu_z) for c in _contact_tuple(contacts)
+    ]
+    constants = np.array(rows, dtype=float)
+    constants.setflags(write=False)
+    return constants

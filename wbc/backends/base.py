@@ -14,14 +14,18 @@ One control step (:meth:`Controller.step`):
 from __future__ import annotations
 
 import abc
+import math
 import time
 from collections.abc import Mapping, Sequence
+from types import MappingProxyType
 from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from wbc.contacts import RectangularContact
+from wbc import _kernels
+from wbc.contacts import RectangularContact, stack_margin_constants
 from wbc.exceptions import WbcError
+from wbc.linalg import as_float64
 from wbc.robot.model import GRAVITY, RobotModel, RobotState
 from wbc.tasks import MomentumCommand, MomentumGains, MomentumTask, PostureGains, References
 from wbc.torques import ContactSet, TorqueMap, contact_set, torque_map
@@ -87,7 +91,8 @@ class StepDiagnostics(NamedTuple):
         iterations: Solver iterations.
         build_time: Problem build time, s.
         solve_time: Solve time, s.
-        torque_time: Time of the task and eq. 23 computations, s.
+        torque_time: Time of the tasks, the eq. 23 map, the torques and the check of ``f*``
+            against K, s.
         total_time: Whole :meth:`Controller.step`, s.
         k_violation: Largest violation of the exact set K by ``f*`` over the active contacts
             (0 when every ``f*`` is in K), N or N m.
@@ -122,6 +127,10 @@ class ControlOutput(NamedTuple):
     momentum_rate: np.ndarray
     momentum_error: np.ndarray
     diagnostics: StepDiagnostics
+
+
+#: The sets K of some active feet, and their :func:`wbc.contacts.stack_margin_constants`.
+_ActiveCones = tuple[tuple[RectangularContact, ...], np.ndarray]
 
 
 class BackendError(WbcError, RuntimeError):
@@ -178,7 +187,9 @@ class Controller:
             )
         self.robot = robot
         self.backend = backend
-        self.contacts = dict(contacts)
+        self.contacts: Mapping[str, RectangularContact] = MappingProxyType(dict(contacts))
+        # per active-feet tuple: their sets K and the constants of their margins
+        self._active_cones: dict[tuple[str, ...], _ActiveCones] = {}
         self.momentum_task = MomentumTask(momentum_gains)
         self.posture_gains = posture_gains or PostureGains()
         self._gravity = np.array([0.0, 0.0, robot.mass * GRAVITY, 0.0, 0.0, 0.0])
@@ -187,6 +198,14 @@ class Controller:
         """Reset the tasks and the backend (a new run starts)."""
         self.momentum_task.reset()
         self.backend.reset()
+
+    def _cones(self, feet: tuple[str, ...]) -> _ActiveCones:
+        """The sets K of the active feet and their margin constants (built once per feet)."""
+        entry = self._active_cones.get(feet)
+        if entry is None:
+            cones = tuple(self.contacts[foot] for foot in feet)
+            entry = self._active_cones[feet] = (cones, stack_margin_constants(cones))
+        return entry
 
     def step(
         self,
@@ -212,7 +231,7 @@ class Controller:
         """
         start = time.perf_counter()
         contacts = contact_set(state, active)
-        cones = tuple(self.contacts[foot] for foot in contacts.feet)
+        cones, margin_constants = self._cones(contacts.feet)
         momentum = self.momentum_task.update(state, reference, dt)
         torques = torque_map(state, contacts, self.robot.v_index, self.posture_gains, reference)
         torque_time = time.perf_counter() - start
@@ -229,18 +248,23 @@ class Controller:
             time=time_s,
         )
         decision = self.backend.choose(request)
-        if decision.wrenches.shape != (contacts.size,) or not np.isfinite(decision.wrenches).all():
+        torque_start = time.perf_counter()
+        wrenches = as_float64(decision.wrenches)
+        tau = np.empty(torques.offset.size)
+        # tau = torques.torques(f*) and max(0, -worst_margin) over the contacts, in one call
+        k_violation = (
+            _kernels.torques_and_violation(
+                torques.gain, torques.offset, wrenches, margin_constants, tau
+            )
+            if wrenches.shape == (contacts.size,)
+            else math.nan
+        )
+        if math.isnan(k_violation):
             raise BackendError(
                 f"backend {self.backend.name!r} returned wrenches {decision.wrenches!r} "
                 f"for contacts {contacts.feet}"
             )
-        torque_start = time.perf_counter()
-        tau = torques.torques(decision.wrenches)
         torque_time += time.perf_counter() - torque_start
-        k_violation = max(
-            max(0.0, -cone.worst_margin(decision.wrenches[6 * i : 6 * i + 6]))
-            for i, cone in enumerate(cones)
-        )
         diagnostics = StepDiagnostics(
             backend=self.backend.name,
             solver=self.backend.solver,
@@ -256,7 +280,7 @@ class Controller:
         )
         return ControlOutput(
             tau=tau,
-            wrenches=contacts.split(decision.wrenches),
+            wrenches=contacts.split(wrenches),
             momentum_rate=momentum.rate,
             momentum_error=momentum.error,
             diagnostics=diagnostics,

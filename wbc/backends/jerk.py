@@ -437,9 +437,7 @@ class JerkBackend(Backend):
             solve_time=time.perf_counter() - start - build_time,
         )
 
-    def rate(
-        self, request: WrenchRequest
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def rate(self, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(H~, H~_dot, zeta, xi_dot)`` of the law at the current ``xi`` and ``I`` (before
         ``k_e`` and the saturation): the compiled kernel, or :meth:`reference_rate` when it
         declines.
