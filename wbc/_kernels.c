@@ -102,11 +102,21 @@ static int get_strided(PyObject *obj, Strided *m) {
 #define AT(m, i, j) \
     (*(const double *)((const char *)(m).view.buf + (i) * (m).row_stride + (j) * (m).col_stride))
 
+/* On x86-64 with gcc, a hot loop is also built for x86-64-v3 (AVX2: four doubles per
+ * instruction instead of two), chosen when the module loads on a CPU that has it; the build
+ * itself stays generic. The results are the same (no FMA contraction in ISO C mode). */
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define VECTOR_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define VECTOR_CLONES
+#endif
+
 /* y += alpha x over n entries (rows of one matrix never overlap, hence restrict). Not
  * inlined: inlined into the short loops of its callers, gcc lost the restrict and left them
  * scalar (about 25 % more instructions per torque map). */
-static __attribute__((noinline, target_clones("arch=x86-64-v3", "default"))) void axpy(Py_ssize_t n, double alpha, const double *restrict x,
-                        double *restrict y) {
+static __attribute__((noinline)) VECTOR_CLONES void axpy(Py_ssize_t n, double alpha,
+                                                         const double *restrict x,
+                                                         double *restrict y) {
     for (Py_ssize_t i = 0; i < n; i++) {
         y[i] += alpha * x[i];
     }
