@@ -226,8 +226,10 @@ def test_contact_wrenches_kernel_rejects_bad_buffers():
         readonly = np.empty(6)
         readonly.setflags(write=False)
         _kernels.contact_wrenches(np.zeros(6), packed, False, readonly, None)
-    with pytest.raises(ValueError, match="xi must be an array of float64"):
-        _kernels.contact_wrenches(np.zeros(6, dtype=np.float32), packed, False, np.empty(6), None)
+    with pytest.raises(ValueError, match="wrench must be an array of float64"):
+        _kernels.contact_wrenches(np.zeros(6), packed, False, np.empty(6, np.float32), None)
+    with pytest.raises(ValueError, match="xi must be a float64 array or convertible"):
+        _kernels.contact_wrenches([1.0, "x"], packed, False, np.empty(6), None)
 
 
 @MAPS

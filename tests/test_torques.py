@@ -104,7 +104,8 @@ def test_rank_deficient_lambda_gets_the_svd_pseudo_inverse(icub: Robot) -> None:
 
 
 def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
-    """The compiled map checks every array before reading it: dtype, size, contiguity."""
+    """The compiled map checks every array before reading it: size, and the dtype and
+    contiguity of what it cannot convert (outputs, indices); other inputs are converted."""
     from wbc import _kernels
     from wbc.torques import _base_then_joints
 
@@ -130,12 +131,32 @@ def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
         None,
     ]
     assert _kernels.torque_map(*good) == 0
+    expected = [np.copy(a) for a in good[11:14]]
+    converted = {
+        2: contacts.jacobian.astype(np.float32),
+        5: np.repeat(state.s, 2)[::2],
+        6: np.asfortranarray(np.stack([state.s, state.s]))[0],
+        9: 1.0,
+        10: list(np.ones(n)),
+    }
+    for index, value in converted.items():
+        arguments = list(good)
+        arguments[index] = value
+        arguments[11:14] = [np.empty_like(a) for a in expected]
+        assert _kernels.torque_map(*arguments) == 0
+        reference = list(good)
+        reference[index] = np.asarray(value, dtype=float).reshape(-1)
+        reference[11:14] = [np.empty_like(a) for a in expected]
+        assert _kernels.torque_map(*reference) == 0
+        for got, want in zip(arguments[11:14], reference[11:14], strict=True):
+            np.testing.assert_array_equal(got, want)
     cases = {
         1: (good[1].astype(np.int32), "order must be an array of int64"),
-        2: (contacts.jacobian.astype(np.float32), "jacobian must be an array of float64"),
+        2: ("abc", r"jacobian must be a float64 array or convertible to one \(could not"),
         3: (state.bias[:-1], "bias has 28 elements, expected 29"),
-        5: (np.ones(2 * n)[::2], "s must be a C-contiguous array"),
+        5: (np.ones(2 * n)[::2][:-1], "s has 22 elements, expected 23"),
         10: (np.ones(3), "kp and kd must have 1 or n elements"),
+        12: (np.empty((k, n), dtype=np.float32), "gain must be an array of float64"),
         13: (np.empty(n - 1), "offset has 22 elements, expected 23"),
         14: (np.empty((n, k + 1)), "lambda_pinv has 161 elements, expected 138"),
     }

@@ -28,13 +28,26 @@ typedef struct {
     int held;
 } Buffer;
 
+/* numpy.ascontiguousarray, looked up when the module is imported. */
+static PyObject *ascontiguousarray = NULL;
+
+/* A read-only float64 input of another layout or dtype (a view, a Fortran-ordered array, a
+ * float32 array, a list, a number) is converted with numpy.ascontiguousarray(obj, float), as
+ * wbc.linalg.as_float64 does: the Python callers need not convert what they pass. Outputs and
+ * the int64 indices are never converted. */
 static int get_buffer(PyObject *obj, Buffer *buf, const char *name, char format,
                       Py_ssize_t size, int writable) {
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    const int convertible = format == 'd' && !writable;
+    PyObject *converted = NULL;
     if (PyObject_GetBuffer(obj, &buf->view, flags) != 0) {
-        PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
+        if (!convertible) {
+            PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous%s array", name,
+                         writable ? " writable" : "");
+            return -1;
+        }
+        PyErr_Clear();
+        goto convert;
     }
     buf->held = 1;
     const char *fmt = buf->view.format;
@@ -45,10 +58,37 @@ static int get_buffer(PyObject *obj, Buffer *buf, const char *name, char format,
                                   : ((fmt[0] == 'q' || fmt[0] == 'l') && fmt[1] == '\0' &&
                                      buf->view.itemsize == 8);
     if (!format_ok) {
-        PyErr_Format(PyExc_ValueError, "%s must be an array of %s", name,
-                     format == 'd' ? "float64" : "int64");
+        if (!convertible) {
+            PyErr_Format(PyExc_ValueError, "%s must be an array of %s", name,
+                         format == 'd' ? "float64" : "int64");
+            return -1;
+        }
+        PyBuffer_Release(&buf->view);
+        buf->held = 0;
+        goto convert;
+    }
+    goto check_size;
+convert:
+    converted = PyObject_CallFunctionObjArgs(ascontiguousarray, obj, (PyObject *)&PyFloat_Type,
+                                             NULL);
+    if (converted == NULL) {
+        PyObject *type, *value, *traceback;
+        PyErr_Fetch(&type, &value, &traceback);
+        PyErr_Format(PyExc_ValueError, "%s must be a float64 array or convertible to one (%S)",
+                     name, value != NULL ? value : Py_None);
+        Py_XDECREF(type);
+        Py_XDECREF(value);
+        Py_XDECREF(traceback);
         return -1;
     }
+    /* the view holds its own reference to the converted array */
+    const int failed = PyObject_GetBuffer(converted, &buf->view, flags);
+    Py_DECREF(converted);
+    if (failed != 0) {
+        return -1;
+    }
+    buf->held = 1;
+check_size:
     buf->size = buf->view.len / buf->view.itemsize;
     if (size >= 0 && buf->size != size) {
         PyErr_Format(PyExc_ValueError, "%s has %zd elements, expected %zd", name, buf->size,
@@ -1665,6 +1705,17 @@ static struct PyModuleDef kernels_module = {
 };
 
 PyMODINIT_FUNC PyInit__kernels(void) {
+    if (ascontiguousarray == NULL) {
+        PyObject *numpy = PyImport_ImportModule("numpy");
+        if (numpy == NULL) {
+            return NULL;
+        }
+        ascontiguousarray = PyObject_GetAttrString(numpy, "ascontiguousarray");
+        Py_DECREF(numpy);
+        if (ascontiguousarray == NULL) {
+            return NULL;
+        }
+    }
     PyObject *m = PyModule_Create(&kernels_module);
     if (m == NULL) {
         return NULL;

@@ -24,10 +24,12 @@ RANK_TOL = 1e-14
 
 
 def as_float64(array: np.ndarray) -> np.ndarray:
-    """``array`` as the compiled kernels (``wbc._kernels``) read it: C-contiguous float64.
+    """``array`` as C-contiguous float64 (the layout the compiled kernels read).
 
     No copy when it already is (the usual case: ~0.2 us); any other layout or dtype is
-    converted, so callers may pass views, Fortran-ordered arrays or sequences.
+    converted, so callers may pass views, Fortran-ordered arrays or sequences. The kernels of
+    ``wbc._kernels`` convert their read-only inputs the same way themselves; this is for
+    arrays that are kept (a constraint matrix cached across steps) or checked in Python.
     """
     return np.ascontiguousarray(array, dtype=float)
 

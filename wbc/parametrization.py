@@ -55,7 +55,6 @@ import numpy as np
 from wbc import _kernels
 from wbc.contacts import RectangularContact
 from wbc.exceptions import InvalidContactError
-from wbc.linalg import as_float64
 
 __all__ = [
     "DEFAULT_FZ_FLOOR",
@@ -378,7 +377,7 @@ def _evaluate_one(
     size = xi.size
     wrench = np.empty(size)
     out = np.empty((size, size)) if gradient else None
-    _kernels.contact_wrenches(as_float64(xi), packed, radial, wrench, out)
+    _kernels.contact_wrenches(xi, packed, radial, wrench, out)
     return wrench, out
 
 

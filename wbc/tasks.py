@@ -14,7 +14,6 @@ from typing import NamedTuple
 import numpy as np
 
 from wbc import _kernels
-from wbc.linalg import as_float64
 from wbc.robot.model import RobotState
 
 
@@ -144,11 +143,11 @@ class MomentumTask:
             state.momentum,
             state.com,
             state.com_velocity,
-            as_float64(reference.com),
-            as_float64(reference.com_velocity),
-            as_float64(reference.com_acceleration),
-            as_float64(reference.angular_momentum),
-            as_float64(reference.angular_momentum_rate),
+            reference.com,
+            reference.com_velocity,
+            reference.com_acceleration,
+            reference.angular_momentum,
+            reference.angular_momentum_rate,
             g.kp_com,
             g.kd_com,
             g.kp_angular,

@@ -21,7 +21,6 @@ from typing import NamedTuple
 import numpy as np
 
 from wbc import _kernels
-from wbc.linalg import as_float64
 from wbc.robot.model import RobotState
 from wbc.tasks import PostureGains, References
 
@@ -163,24 +162,24 @@ def torque_map(
     gain = np.empty((n, k))
     offset = np.empty(n)
     arguments = (
-        as_float64(state.mass_matrix),
+        state.mass_matrix,
         order,
-        as_float64(contacts.jacobian),
-        as_float64(state.bias),
-        as_float64(contacts.jdot_v),
-        as_float64(state.s),
-        as_float64(reference.posture),
-        as_float64(state.s_dot),
-        as_float64(reference.posture_velocity),
-        as_float64(posture_gains.kp).reshape(-1),
-        as_float64(posture_gains.kd).reshape(-1),
+        contacts.jacobian,
+        state.bias,
+        contacts.jdot_v,
+        state.s,
+        reference.posture,
+        state.s_dot,
+        reference.posture_velocity,
+        posture_gains.kp,
+        posture_gains.kd,
         lambda_matrix,
         gain,
         offset,
     )
     status = _kernels.torque_map(*arguments, None)
     if status == _kernels.NOT_CERTIFIED:
-        status = _kernels.torque_map(*arguments, as_float64(right_pseudo_inverse(lambda_matrix)))
+        status = _kernels.torque_map(*arguments, right_pseudo_inverse(lambda_matrix))
     if status == _kernels.NOT_POSITIVE_DEFINITE:
         raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
     return TorqueMap(gain, offset, lambda_matrix)

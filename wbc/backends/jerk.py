@@ -45,7 +45,7 @@ from scipy.linalg import lapack
 from wbc import _kernels
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.contacts import RectangularContact
-from wbc.linalg import as_float64, minimum_norm_split, row_space_qr
+from wbc.linalg import minimum_norm_split, row_space_qr
 from wbc.parametrization import TANGENTIAL_MAPS, Parametrization, phi_inv
 
 __all__ = ["JerkBackend", "JerkGains", "JerkStep"]
@@ -451,17 +451,17 @@ class JerkBackend(Backend):
         error, error_rate, zeta = np.empty(6), np.empty(6), np.empty(6)
         xi_dot = np.empty(contacts.size)
         status = _kernels.jerk_rate(
-            as_float64(contacts.momentum_map),
-            as_float64(contacts.momentum_map_dot),
-            as_float64(request.measured),
-            as_float64(request.gravity_wrench),
-            as_float64(state.momentum),
+            contacts.momentum_map,
+            contacts.momentum_map_dot,
+            request.measured,
+            request.gravity_wrench,
+            state.momentum,
             float(state.mass),
-            as_float64(reference.com_velocity),
-            as_float64(reference.angular_momentum),
-            as_float64(reference.com_acceleration),
-            as_float64(reference.angular_momentum_rate),
-            as_float64(reference.com_jerk),
+            reference.com_velocity,
+            reference.angular_momentum,
+            reference.com_acceleration,
+            reference.angular_momentum_rate,
+            reference.com_jerk,
             self._integral,
             g.kp,
             g.kd,
@@ -469,8 +469,8 @@ class JerkBackend(Backend):
             self._c2,
             self._gradient,
             self._root_damping,
-            as_float64(torques.gain),
-            as_float64(torques.offset),
+            torques.gain,
+            torques.offset,
             self._wrench,
             g.k_tau,
             error,

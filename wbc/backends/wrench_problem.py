@@ -61,7 +61,6 @@ from wbc import _kernels
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.backends.fallback import FailurePolicy
 from wbc.contacts import RectangularContact
-from wbc.linalg import as_float64
 from wbc.torques import TorqueMap
 
 __all__ = [
@@ -211,14 +210,14 @@ def build_solver_problem(
         np.empty((nx, nx)), np.empty(nx), np.empty((bound.size, nx)), np.empty(bound.size)
     )
     status = _kernels.wrench_problem(
-        as_float64(momentum_map),
-        as_float64(target),
-        as_float64(torques.gain),
-        as_float64(torques.offset),
+        momentum_map,
+        target,
+        torques.gain,
+        torques.offset,
         eps,
         nullspace_reg,
-        as_float64(matrix),
-        as_float64(bound),
+        matrix,
+        bound,
         *problem,
         *data,
     )
@@ -284,11 +283,11 @@ def stationarity(
         ``||H x + g + rows^T z||_inf / max(1, ||H x||_inf, ||rows^T z||_inf)``.
     """
     return _kernels.stationarity(
-        as_float64(hessian),
-        as_float64(gradient),
-        as_float64(rows),
-        as_float64(x),
-        as_float64(duals),
+        hessian,
+        gradient,
+        rows,
+        x,
+        duals,
     )
 
 
