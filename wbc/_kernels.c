@@ -1671,6 +1671,93 @@ done:
     return result;
 }
 
+/* affine_wrenches(x, offset, basis, wrenches) -> float
+ *
+ * f = f_u + Z x of a solver's x (wbc.backends.wrench_problem.WrenchProblem.wrenches) into
+ * wrenches, and ||f||_inf. Shapes: x (nx,), offset (k,), basis (k, nx), wrenches (k,) output.
+ * Returns NaN, with wrenches not written, when x is not finite.
+ */
+static PyObject *affine_wrenches(PyObject *Py_UNUSED(module), PyObject *args) {
+    enum { X_, OFF_, BASIS_, F_, COUNT };
+    PyObject *objs[COUNT];
+    if (!PyArg_ParseTuple(args, "OOOO", &objs[X_], &objs[OFF_], &objs[BASIS_], &objs[F_])) {
+        return NULL;
+    }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    if (get_buffer(objs[X_], &b[X_], "x", 'd', -1, 0) != 0 ||
+        get_buffer(objs[OFF_], &b[OFF_], "offset", 'd', -1, 0) != 0) {
+        goto done;
+    }
+    const Py_ssize_t nx = b[X_].size, k = b[OFF_].size;
+    if (get_buffer(objs[BASIS_], &b[BASIS_], "basis", 'd', k * nx, 0) != 0 ||
+        get_buffer(objs[F_], &b[F_], "wrenches", 'd', k, 1) != 0) {
+        goto done;
+    }
+    const double *x = DATA(b[X_]), *offset = DATA(b[OFF_]), *basis = DATA(b[BASIS_]);
+    double *f = DATA(b[F_]);
+    if (!all_finite(x, nx)) {
+        result = PyFloat_FromDouble(NAN);
+        goto done;
+    }
+    double largest = 0.0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        const double *z_i = basis + i * nx;
+        double value = offset[i];
+        for (Py_ssize_t j = 0; j < nx; j++) {
+            value += z_i[j] * x[j];
+        }
+        f[i] = value;
+        largest = fabs(value) > largest ? fabs(value) : largest;
+    }
+    result = PyFloat_FromDouble(largest);
+done:
+    release(b, COUNT);
+    return result;
+}
+
+/* linear_violation(matrix, bound, wrenches) -> float
+ *
+ * max(0, max_r (M f - r)_r), the largest violation of the rows M f <= r
+ * (wbc.backends.qp.QPBackend's linearised K). Shapes: matrix (m, k), bound (m,), wrenches
+ * (k,). NaN in the data gives NaN.
+ */
+static PyObject *linear_violation(PyObject *Py_UNUSED(module), PyObject *args) {
+    enum { M_, R_, F_, COUNT };
+    PyObject *objs[COUNT];
+    if (!PyArg_ParseTuple(args, "OOO", &objs[M_], &objs[R_], &objs[F_])) {
+        return NULL;
+    }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    if (get_buffer(objs[R_], &b[R_], "bound", 'd', -1, 0) != 0 ||
+        get_buffer(objs[F_], &b[F_], "wrenches", 'd', -1, 0) != 0) {
+        goto done;
+    }
+    const Py_ssize_t m = b[R_].size, k = b[F_].size;
+    if (get_buffer(objs[M_], &b[M_], "matrix", 'd', m * k, 0) != 0) {
+        goto done;
+    }
+    const double *matrix = DATA(b[M_]), *bound = DATA(b[R_]), *f = DATA(b[F_]);
+    double violation = 0.0;
+    int nan_seen = 0;
+    for (Py_ssize_t r = 0; r < m; r++) {
+        const double *row = matrix + r * k;
+        double value = -bound[r];
+        for (Py_ssize_t j = 0; j < k; j++) {
+            value += row[j] * f[j];
+        }
+        nan_seen |= isnan(value);
+        violation = value > violation ? value : violation;
+    }
+    result = PyFloat_FromDouble(nan_seen ? NAN : violation);
+done:
+    release(b, COUNT);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"torque_map", torque_map, METH_VARARGS,
      "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
@@ -1690,6 +1777,10 @@ static PyMethodDef methods[] = {
      "The full symmetric matrix of an upper triangle (see RobotModel.snapshot)."},
     {"stack_contacts", stack_contacts, METH_VARARGS,
      "The stacked kinematics of the active contacts (see wbc.torques.contact_set)."},
+    {"affine_wrenches", affine_wrenches, METH_VARARGS,
+     "f = f_u + Z x of a solver's x and its largest entry (see WrenchBackend._check)."},
+    {"linear_violation", linear_violation, METH_VARARGS,
+     "The largest violation of the rows M f <= r (see QPBackend)."},
     {"torques_and_violation", torques_and_violation, METH_VARARGS,
      "tau = gain f + offset and the largest violation of K by f (see Controller.step)."},
     {NULL, NULL, 0, NULL},

@@ -727,3 +727,51 @@ def test_solver_problem_with_three_contacts(icub: Robot, cones) -> None:
     expected_rows, expected_bound = restrict(matrix, bound, problem)
     np.testing.assert_allclose(data.rows, expected_rows, atol=1e-12)
     np.testing.assert_allclose(data.bound, expected_bound, rtol=1e-12, atol=1e-9)
+
+
+def test_solution_check_kernels_are_the_numpy_formulas() -> None:
+    """f = f_u + Z x with ||f||_inf, and max(0, max(C f - d)), against numpy; a non-finite x
+    gives NaN and leaves f alone; a non-finite row gives NaN."""
+    from wbc import _kernels
+
+    rng = np.random.default_rng(15)
+    for size, nx in ((6, 6), (12, 6), (18, 12)):
+        offset, basis, x = (
+            rng.standard_normal(size),
+            rng.standard_normal((size, nx)),
+            rng.standard_normal(nx),
+        )
+        wrenches = np.empty(size)
+        largest = _kernels.affine_wrenches(x, offset, basis, wrenches)
+        np.testing.assert_allclose(wrenches, offset + basis @ x, rtol=1e-14, atol=1e-14)
+        assert largest == np.abs(wrenches).max()
+        matrix, bound = rng.standard_normal((19, size)), rng.standard_normal(19)
+        expected = max(0.0, float((matrix @ wrenches - bound).max()))
+        assert _kernels.linear_violation(matrix, bound, wrenches) == pytest.approx(
+            expected, rel=1e-13
+        )
+        assert _kernels.linear_violation(matrix, bound + 1e3, wrenches) == 0.0
+        for bad in (np.nan, np.inf):
+            x_bad, untouched = x.copy(), np.full(size, 3.0)
+            x_bad[-1] = bad
+            assert math.isnan(_kernels.affine_wrenches(x_bad, offset, basis, untouched))
+            np.testing.assert_array_equal(untouched, 3.0)
+        bound[0] = np.nan
+        assert math.isnan(_kernels.linear_violation(matrix, bound, wrenches))
+
+
+def test_non_finite_solver_x_falls_back(icub: Robot, cones) -> None:
+    """A solver that says solved with a NaN in x is not trusted: the failure policy decides."""
+    rng = np.random.default_rng(16)
+    backend = QPBackend()
+    request = make_request(icub, TWO, cones, rng)
+    solve = backend._solve
+
+    def nan_solve(*args):
+        solution = solve(*args)
+        return solution._replace(x=np.r_[solution.x[:-1], np.nan])
+
+    backend._solve = nan_solve  # type: ignore[method-assign]
+    decision = backend.choose(request)
+    assert decision.fallback.startswith("solver returned a non-finite x")
+    assert np.isfinite(decision.wrenches).all() and backend.fallback_count == 1

@@ -35,6 +35,7 @@ import numpy as np
 import qpsolvers
 import scipy.sparse as sp
 
+from wbc import _kernels
 from wbc.backends.wrench_problem import (
     ConeSolution,
     SolverData,
@@ -189,8 +190,8 @@ class QPBackend(WrenchBackend[_Structure]):
         return _Structure(stack_linearized(cones, self.n_facets))
 
     def _violation(self, structure: _Structure, wrenches: np.ndarray) -> float:
-        constraints = structure.constraints
-        return max(0.0, float((constraints.C @ wrenches - constraints.b).max()))
+        # max(0, max(C f - d)), compiled
+        return _kernels.linear_violation(*structure.constraints, wrenches)
 
     def _constraints(self, structure: _Structure) -> tuple[np.ndarray, np.ndarray]:
         return structure.constraints.C, structure.constraints.b

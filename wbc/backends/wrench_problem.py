@@ -460,11 +460,13 @@ class WrenchBackend(Backend, Generic[StructureT]):
         ("" when they can)."""
         if not solution.solved or solution.x is None:
             return None, f"solver status {solution.status!r}"
-        if not np.isfinite(solution.x).all():
+        wrenches = np.empty(problem.offset.size)
+        # f = f_u + Z x (problem.wrenches) and ||f||_inf in one call; NaN: x is not finite
+        largest = _kernels.affine_wrenches(solution.x, problem.offset, problem.basis, wrenches)
+        if math.isnan(largest):
             return None, f"solver returned a non-finite x (status {solution.status!r})"
-        wrenches = problem.wrenches(solution.x)
         violation = self._violation(structure, wrenches)
-        allowed = self.feasibility_tol * max(1.0, float(np.abs(wrenches).max()))
+        allowed = self.feasibility_tol * max(1.0, largest)
         if not violation <= allowed:
             return wrenches, f"constraint violation {violation:.3g} > {allowed:.3g} (status solved)"
         if solution.stationarity > self.optimality_tol:
