@@ -666,41 +666,15 @@ static void skew_times(const double x[3], const double a[9], double out[9]) {
     }
 }
 
-/* foot_momentum_maps(rotation, position, com, twist, com_velocity, a_k, a_k_dot)
- *
- * A_k of eq. 16 for a sole wrench and its time derivative (wbc.robot.model.RobotModel.snapshot):
+/* A_k of eq. 16 for a sole wrench and its time derivative (wbc.robot.model.FootState):
  *   A_k = [[R, 0], [S(d) R, R]],  d = p - c (the dual action of the sole pose seen from a
  *   world-aligned frame at the CoM);
  *   A_k_dot = A_k [[S(w), 0], [S(u), S(w)]] = [[R S(w), 0], [S(d) R S(w) + R S(u), R S(w)]],
- *   with the sole twist (v, w) in sole axes and u = v - R^T c_dot.
- *
- * Shapes: rotation (3, 3) any strides; position, com, com_velocity (3,); twist (6,);
- * a_k, a_k_dot (6, 6) outputs.
- */
-static PyObject *foot_momentum_maps(PyObject *Py_UNUSED(module), PyObject *args) {
-    PyObject *objs[7];
-    if (!PyArg_ParseTuple(args, "OOOOOOO", &objs[0], &objs[1], &objs[2], &objs[3], &objs[4],
-                          &objs[5], &objs[6])) {
-        return NULL;
-    }
-    double R[9];
-    if (read_rotation(objs[0], R) != 0) {
-        return NULL;
-    }
-    Buffer b[6];
-    memset(b, 0, sizeof(b));
-    PyObject *result = NULL;
-    if (get_buffer(objs[1], &b[0], "position", 'd', 3, 0) != 0 ||
-        get_buffer(objs[2], &b[1], "com", 'd', 3, 0) != 0 ||
-        get_buffer(objs[3], &b[2], "twist", 'd', 6, 0) != 0 ||
-        get_buffer(objs[4], &b[3], "com_velocity", 'd', 3, 0) != 0 ||
-        get_buffer(objs[5], &b[4], "a_k", 'd', 36, 1) != 0 ||
-        get_buffer(objs[6], &b[5], "a_k_dot", 'd', 36, 1) != 0) {
-        goto done;
-    }
-    const double *p = DATA(b[0]), *com = DATA(b[1]), *twist = DATA(b[2]);
-    const double *com_v = DATA(b[3]);
-    double *a_k = DATA(b[4]), *a_k_dot = DATA(b[5]);
+ *   with the sole twist (v, w) in sole axes and u = v - R^T c_dot. R row-major; a_k and
+ *   a_k_dot (6, 6) row-major outputs. */
+static void momentum_maps(const double R[9], const double p[3], const double com[3],
+                          const double twist[6], const double com_v[3], double *a_k,
+                          double *a_k_dot) {
     const double d[3] = {p[0] - com[0], p[1] - com[1], p[2] - com[2]};
     double u[3];
     for (int i = 0; i < 3; i++) {
@@ -725,10 +699,117 @@ static PyObject *foot_momentum_maps(PyObject *Py_UNUSED(module), PyObject *args)
             bottom_dot[3 + j] = RSw[3 * i + j];
         }
     }
+}
+
+/* out = M^-1 m for the pose M = (R, p) and the spatial motion m = (linear, angular), as
+ * pinocchio's SE3.actInv: (R^T (linear - p x angular), R^T angular). */
+static void motion_act_inv(const double R[9], const double p[3], const double m[6],
+                           double out[6]) {
+    const double *lin = m, *ang = m + 3;
+    const double shifted[3] = {lin[0] - (p[1] * ang[2] - p[2] * ang[1]),
+                               lin[1] - (p[2] * ang[0] - p[0] * ang[2]),
+                               lin[2] - (p[0] * ang[1] - p[1] * ang[0])};
+    for (int i = 0; i < 3; i++) {
+        out[i] = R[i] * shifted[0] + R[3 + i] * shifted[1] + R[6 + i] * shifted[2];
+        out[3 + i] = R[i] * ang[0] + R[3 + i] * ang[1] + R[6 + i] * ang[2];
+    }
+}
+
+/* foot_kinematics(joint_rotation, joint_translation, joint_velocity, joint_acceleration,
+ *                 joint_jacobians, placement, columns, com, com_velocity,
+ *                 rotation, position, jacobian, jdot_v, twist, a_k, a_k_dot)
+ *
+ * One sole frame's FootState from pinocchio's joint-level results of computeAllTerms
+ * (wbc.robot.model.RobotModel.snapshot), with the formulas of pinocchio's frame functions:
+ *   oMf = oMi X (X = (R_X, p_X): the frame's placement in its parent joint);
+ *   twist = X.actInv(v_i), jdot_v = X.actInv(a_i) (LOCAL: data.v, data.a are in joint axes;
+ *   a_i at zero joint acceleration is J_dot v);
+ *   jacobian[:, c] = oMf.actInv(J_world[:, c]) for the columns c of the joints that support
+ *   the frame, zero elsewhere (LOCAL; data.J is in world axes about the world origin);
+ *   a_k, a_k_dot: the maps of eq. 16 (momentum_maps).
+ * Shapes: joint_rotation (3, 3) and joint_jacobians (6, nv), any strides; joint_translation,
+ * com, com_velocity (3,); joint_velocity, joint_acceleration (6,); placement (12,) = R_X
+ * row-major then p_X; columns int64 in [0, nv); outputs rotation (3, 3), position (3,),
+ * jacobian (6, nv), jdot_v, twist (6,), a_k, a_k_dot (6, 6).
+ */
+static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *args) {
+    enum { JT_, JV_, JA_, PL_, COLS_, COM_, COMV_, ROT_, POS_, JAC_, JDV_, TW_, AK_, AKD_,
+           COUNT };
+    static const char *names[COUNT] = {
+        "joint_translation", "joint_velocity", "joint_acceleration", "placement", "columns",
+        "com", "com_velocity", "rotation", "position", "jacobian", "jdot_v", "twist", "a_k",
+        "a_k_dot"};
+    PyObject *rotation_obj, *jacobians_obj, *objs[COUNT];
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOOO", &rotation_obj, &objs[JT_], &objs[JV_],
+                          &objs[JA_], &jacobians_obj, &objs[PL_], &objs[COLS_], &objs[COM_],
+                          &objs[COMV_], &objs[ROT_], &objs[POS_], &objs[JAC_], &objs[JDV_],
+                          &objs[TW_], &objs[AK_], &objs[AKD_])) {
+        return NULL;
+    }
+    double Ri[9];
+    if (read_rotation(rotation_obj, Ri) != 0) {
+        return NULL;
+    }
+    Strided jw;
+    if (get_strided(jacobians_obj, &jw) != 0) {
+        PyErr_SetString(PyExc_ValueError, "joint_jacobians must be a (6, nv) float64 array");
+        return NULL;
+    }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    const Py_ssize_t nv = jw.cols;
+    if (jw.view.ndim != 2 || jw.rows != 6) {
+        PyErr_SetString(PyExc_ValueError, "joint_jacobians must be a (6, nv) float64 array");
+        goto done;
+    }
+    const Py_ssize_t sizes[COUNT] = {3, 6, 6, 12, -1, 3, 3, 9, 3, 6 * nv, 6, 6, 36, 36};
+    for (int i = 0; i < COUNT; i++) {
+        if (get_buffer(objs[i], &b[i], names[i], i == COLS_ ? 'q' : 'd', sizes[i],
+                       i >= ROT_) != 0) {
+            goto done;
+        }
+    }
+    const long long *columns = (const long long *)b[COLS_].view.buf;
+    const Py_ssize_t n_columns = b[COLS_].size;
+    for (Py_ssize_t c = 0; c < n_columns; c++) {
+        if (columns[c] < 0 || columns[c] >= nv) {
+            PyErr_Format(PyExc_ValueError, "columns[%zd] = %lld is not in [0, %zd)", c,
+                         columns[c], nv);
+            goto done;
+        }
+    }
+    const double *pi = DATA(b[JT_]), *placement = DATA(b[PL_]);
+    double *R = DATA(b[ROT_]), *p = DATA(b[POS_]), *jac = DATA(b[JAC_]);
+    const double *Rx = placement, *px = placement + 9;
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 3; j++) {
+            R[3 * i + j] =
+                Ri[3 * i] * Rx[j] + Ri[3 * i + 1] * Rx[3 + j] + Ri[3 * i + 2] * Rx[6 + j];
+        }
+        p[i] = Ri[3 * i] * px[0] + Ri[3 * i + 1] * px[1] + Ri[3 * i + 2] * px[2] + pi[i];
+    }
+    motion_act_inv(Rx, px, DATA(b[JV_]), DATA(b[TW_]));
+    motion_act_inv(Rx, px, DATA(b[JA_]), DATA(b[JDV_]));
+    memset(jac, 0, sizeof(double) * 6 * nv);
+    for (Py_ssize_t c = 0; c < n_columns; c++) {
+        const Py_ssize_t col = (Py_ssize_t)columns[c];
+        double column[6], out[6];
+        for (int i = 0; i < 6; i++) {
+            column[i] = AT(jw, i, col);
+        }
+        motion_act_inv(R, p, column, out);
+        for (int i = 0; i < 6; i++) {
+            jac[i * nv + col] = out[i];
+        }
+    }
+    momentum_maps(R, p, DATA(b[COM_]), DATA(b[TW_]), DATA(b[COMV_]), DATA(b[AK_]),
+                  DATA(b[AKD_]));
     Py_INCREF(Py_None);
     result = Py_None;
 done:
-    release(b, 6);
+    PyBuffer_Release(&jw.view);
+    release(b, COUNT);
     return result;
 }
 
@@ -738,8 +819,6 @@ done:
 #define PROBLEM_SINGULAR 2
 #define PROBLEM_NOT_FINITE 3
 
-/* Whether all n values are finite: a sum is finite exactly when no term is NaN or infinite
- * (or the sum overflows, which only junk data does). */
 /* Whether every x[i] is finite: x - x is 0 for a finite x and NaN otherwise, so the sum cannot
  * overflow (a sum of the x themselves would, for finite x near DBL_MAX). */
 static int all_finite(const double *x, Py_ssize_t n) {
@@ -1767,8 +1846,8 @@ static PyMethodDef methods[] = {
      "One step of the momentum task (see wbc.tasks.MomentumTask)."},
     {"stationarity", stationarity, METH_VARARGS,
      "Relative KKT stationarity residual (see wbc.backends.wrench_problem.stationarity)."},
-    {"foot_momentum_maps", foot_momentum_maps, METH_VARARGS,
-     "A_k of eq. 16 and its rate into caller-allocated arrays (see RobotModel.snapshot)."},
+    {"foot_kinematics", foot_kinematics, METH_VARARGS,
+     "A sole frame's kinematics and the maps of eq. 16 (see RobotModel.snapshot)."},
     {"contact_wrenches", contact_wrenches, METH_VARARGS,
      "phi(xi) and Phi(xi) of one stacked xi (see wbc.parametrization)."},
     {"jerk_rate", jerk_rate, METH_VARARGS,

@@ -97,3 +97,81 @@ def test_snapshot_arrays_are_not_overwritten_by_the_next_step(icub: Robot) -> No
     for name, foot in first.feet.items():
         for before, now in zip(kept[name], foot, strict=True):
             np.testing.assert_array_equal(before, now)
+
+
+@pytest.mark.parametrize("model_name", ["iCubGazeboV2_5", "iCubGazeboV2_5_full"])
+def test_foot_kinematics_are_pinocchios_frame_functions(model_name: str) -> None:
+    """The compiled sole kinematics against pinocchio's own frame functions on a separate
+    pin.Data, at random states of both iCub models, all feet and one."""
+    from wbc.robot import load_robot
+
+    robot = load_robot(model_name)
+    model = robot.model.model
+    data = model.createData()
+    for seed in range(3):
+        q, v = random_state(robot, seed)
+        for feet in (None, ("right",)):
+            state = robot.model.snapshot(q, v, feet=feet)
+            assert tuple(state.feet) == (robot.model.foot_names if feet is None else feet)
+            pin.computeAllTerms(model, data, q, v)
+            np.testing.assert_array_equal(state.momentum, data.hg.vector)
+            np.testing.assert_array_equal(state.com, data.com[0])
+            np.testing.assert_array_equal(state.com_velocity, data.vcom[0])
+            for name, foot in state.feet.items():
+                fid = robot.model.foot_frame_ids[name]
+                placement = pin.updateFramePlacement(model, data, fid)
+                np.testing.assert_allclose(foot.rotation, placement.rotation, atol=1e-14)
+                np.testing.assert_allclose(foot.position, placement.translation, atol=1e-14)
+                local = pin.LOCAL
+                expected = {
+                    "jacobian": pin.getFrameJacobian(model, data, fid, local),
+                    "twist": pin.getFrameVelocity(model, data, fid, local).vector,
+                    "jdot_v": pin.getFrameAcceleration(model, data, fid, local).vector,
+                }
+                for field, value in expected.items():
+                    np.testing.assert_allclose(
+                        getattr(foot, field), value, atol=1e-12, err_msg=f"{name} {field}"
+                    )
+
+
+def test_snapshot_arrays_are_its_own(icub: Robot) -> None:
+    """The snapshot reads pin.Data through live views but returns copies: a later snapshot
+    does not change an earlier one."""
+    first = icub.model.snapshot(*random_state(icub, 1))
+    kept = {
+        name: np.copy(getattr(first, name)) for name in ("mass_matrix", "bias", "momentum", "com")
+    }
+    kept_feet = {name: [np.copy(a) for a in foot] for name, foot in first.feet.items()}
+    icub.model.snapshot(*random_state(icub, 2))
+    for name, value in kept.items():
+        np.testing.assert_array_equal(getattr(first, name), value)
+    for name, arrays in kept_feet.items():
+        for got, want in zip(first.feet[name], arrays, strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_foot_kinematics_kernel_checks_its_arguments(icub: Robot) -> None:
+    from wbc import _kernels
+
+    model = icub.model
+    source = model._frames["left"]
+    nv = model.nv
+    outputs = [np.empty((3, 3)), np.empty(3), np.empty((6, nv)), np.empty(6), np.empty(6)]
+    outputs += [np.empty((6, 6)), np.empty((6, 6))]
+    inputs = [*source[:4], model._joint_jacobians, source.placement, source.columns]
+    inputs += [np.zeros(3), np.zeros(3)]
+    _kernels.foot_kinematics(*inputs, *outputs)
+    bad_columns = list(inputs)
+    bad_columns[6] = np.array([0, nv], dtype=np.int64)
+    with pytest.raises(ValueError, match=rf"columns\[1\] = {nv} is not in \[0, {nv}\)"):
+        _kernels.foot_kinematics(*bad_columns, *outputs)
+    bad_jacobian = list(outputs)
+    bad_jacobian[2] = np.empty((6, nv - 1))
+    with pytest.raises(
+        ValueError, match=f"jacobian has {6 * (nv - 1)} elements, expected {6 * nv}"
+    ):
+        _kernels.foot_kinematics(*inputs, *bad_jacobian)
+    wide = list(inputs)
+    wide[4] = np.zeros((5, nv))
+    with pytest.raises(ValueError, match=r"joint_jacobians must be a \(6, nv\) float64 array"):
+        _kernels.foot_kinematics(*wide, *outputs)

@@ -75,6 +75,18 @@ class RobotState(NamedTuple):
     feet: Mapping[str, FootState]
 
 
+class _FrameSource(NamedTuple):
+    """Where a sole frame's kinematics come from: live views of its parent joint's results in
+    the model's ``pin.Data`` (updated in place by every ``computeAllTerms``) and constants."""
+
+    joint_rotation: np.ndarray
+    joint_translation: np.ndarray
+    joint_velocity: np.ndarray
+    joint_acceleration: np.ndarray
+    placement: np.ndarray  # (12,): the frame's rotation in the joint (row-major), translation
+    columns: np.ndarray  # int64: velocity indices of the joints supporting the frame
+
+
 class RobotModel:
     """Pinocchio model of the reduced robot plus the index maps wbc needs.
 
@@ -110,6 +122,72 @@ class RobotModel:
         }
         self.mass = float(pin.computeTotalMass(self.model))
         self._zero_v = np.zeros(self.nv)
+        self._bind_data_views()
+
+    def _bind_data_views(self) -> None:
+        """Keep numpy views of what :meth:`snapshot` reads of ``self.data`` (eigenpy exposes
+        the Eigen members of ``pin.Data`` as views without copying; ``self.data`` is never
+        replaced, so they stay valid), and check once that they follow ``computeAllTerms``:
+        each pinocchio attribute access costs ~0.3-1 us, the views nothing.
+
+        Raises:
+            RuntimeError: A view does not follow the data (this pinocchio returns copies).
+        """
+        model, data = self.model, self.data
+        self._mass_matrix = data.M
+        self._bias = data.nle
+        self._momentum = data.hg.vector
+        self._com = data.com[0]
+        self._com_velocity = data.vcom[0]
+        self._joint_jacobians = data.J
+        self._frames: dict[str, _FrameSource] = {}
+        for name, fid in self.foot_frame_ids.items():
+            frame = model.frames[fid]
+            joint = frame.parentJoint
+            columns = [
+                v
+                for j in model.supports[joint]
+                if j > 0
+                for v in range(model.joints[j].idx_v, model.joints[j].idx_v + model.joints[j].nv)
+            ]
+            placement = np.concatenate(
+                [frame.placement.rotation.reshape(-1), frame.placement.translation]
+            )
+            self._frames[name] = _FrameSource(
+                data.oMi[joint].rotation,
+                data.oMi[joint].translation,
+                data.v[joint].vector,
+                data.a[joint].vector,
+                placement,
+                np.array(columns, dtype=np.int64),
+            )
+        rng = np.random.default_rng(0)
+        for _ in range(2):  # two different states: a view that kept the first would show
+            q = pin.randomConfiguration(model, -np.ones(self.nq), np.ones(self.nq))
+            pin.computeAllTerms(model, data, q, rng.standard_normal(self.nv))
+            fresh = [data.M, data.nle, data.hg.vector, data.com[0], data.vcom[0], data.J]
+            views = [
+                self._mass_matrix,
+                self._bias,
+                self._momentum,
+                self._com,
+                self._com_velocity,
+                self._joint_jacobians,
+            ]
+            for name, fid in self.foot_frame_ids.items():
+                joint, source = model.frames[fid].parentJoint, self._frames[name]
+                fresh += [
+                    data.oMi[joint].rotation,
+                    data.oMi[joint].translation,
+                    data.v[joint].vector,
+                    data.a[joint].vector,
+                ]
+                views += list(source[:4])
+            if not all(np.array_equal(a, b) for a, b in zip(views, fresh, strict=True)):
+                raise RuntimeError(
+                    "this pinocchio/eigenpy returns copies of pin.Data members, not views: "
+                    "RobotModel.snapshot cannot read them in place"
+                )
 
     def configuration(
         self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, s: np.ndarray
@@ -157,39 +235,52 @@ class RobotModel:
         Returns:
             The snapshot; arrays are fresh copies.
         """
-        model, data = self.model, self.data
         # computeAllTerms gives M, h, the joint Jacobians, CoM and its velocity, the
         # centroidal momentum (data.hg, via ccrba) and, since it runs the forward kinematics
-        # with zero joint acceleration, the drift accelerations J_dot v of every joint.
-        pin.computeAllTerms(model, data, q, v)
+        # with zero joint acceleration, the drift accelerations J_dot v of every joint; the
+        # views bound at construction read them in place.
+        pin.computeAllTerms(self.model, self.data, q, v)
         mass_matrix = np.empty((self.nv, self.nv))
-        _kernels.symmetric_from_upper(data.M, mass_matrix)  # pinocchio fills the upper one
-        bias = data.nle.copy()
-        momentum = data.hg.vector.copy()  # (linear, angular about the CoM), world axes
-        com = data.com[0].copy()
-        com_velocity = data.vcom[0].copy()
-        local = pin.LOCAL
-        foot_states = {}
+        _kernels.symmetric_from_upper(self._mass_matrix, mass_matrix)  # pinocchio fills the upper
+        bias = self._bias.copy()
+        momentum = self._momentum.copy()  # (linear, angular about the CoM), world axes
+        com = self._com.copy()
+        com_velocity = self._com_velocity.copy()
+        nv, jacobians, foot_states = self.nv, self._joint_jacobians, {}
         for name in self.foot_names if feet is None else feet:
-            fid = self.foot_frame_ids[name]
-            placement = pin.updateFramePlacement(model, data, fid)
-            rotation, position = placement.rotation, placement.translation
-            twist = pin.getFrameVelocity(model, data, fid, local).vector
-            # A_k is the dual action of the sole pose relative to a world-aligned frame at the
-            # CoM; its rate is A_k times the force cross product of the sole's velocity
-            # relative to that frame (in sole axes): (v - R^T c_dot, omega). Compiled: the
-            # 6 x 6 blocks cost more in numpy calls than in arithmetic.
-            a_k, a_k_dot = np.empty((6, 6)), np.empty((6, 6))
-            _kernels.foot_momentum_maps(rotation, position, com, twist, com_velocity, a_k, a_k_dot)
-            foot_states[name] = FootState(
-                rotation,
-                position,
-                pin.getFrameJacobian(model, data, fid, local),
-                pin.getFrameAcceleration(model, data, fid, local).vector,
-                twist,
-                a_k,
-                a_k_dot,
+            source = self._frames[name]
+            foot = FootState(
+                np.empty((3, 3)),
+                np.empty(3),
+                np.empty((6, nv)),
+                np.empty(6),
+                np.empty(6),
+                np.empty((6, 6)),
+                np.empty((6, 6)),
             )
+            # The frame functions of pinocchio (updateFramePlacement, getFrameVelocity,
+            # getFrameAcceleration, getFrameJacobian in LOCAL) on its joint-level results,
+            # and A_k, A_k_dot: compiled, the 6 x 6 blocks cost more in calls than in
+            # arithmetic.
+            _kernels.foot_kinematics(
+                source.joint_rotation,
+                source.joint_translation,
+                source.joint_velocity,
+                source.joint_acceleration,
+                jacobians,
+                source.placement,
+                source.columns,
+                com,
+                com_velocity,
+                foot.rotation,
+                foot.position,
+                foot.jacobian,
+                foot.jdot_v,
+                foot.twist,
+                foot.wrench_to_momentum,
+                foot.wrench_to_momentum_dot,
+            )
+            foot_states[name] = foot
         return RobotState(
             q=q.copy(),
             v=v.copy(),
