@@ -54,13 +54,14 @@ static int get_buffer(PyObject *obj, Buffer *buf, const char *name, char format,
     if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
         fmt++;
     }
-    int format_ok = format == 'd' ? (fmt[0] == 'd' && fmt[1] == '\0')
-                                  : ((fmt[0] == 'q' || fmt[0] == 'l') && fmt[1] == '\0' &&
-                                     buf->view.itemsize == 8);
+    int format_ok = format == 'd'   ? (fmt[0] == 'd' && fmt[1] == '\0')
+                    : format == '?' ? (fmt[0] == '?' && fmt[1] == '\0')
+                                    : ((fmt[0] == 'q' || fmt[0] == 'l') && fmt[1] == '\0' &&
+                                       buf->view.itemsize == 8);
     if (!format_ok) {
         if (!convertible) {
             PyErr_Format(PyExc_ValueError, "%s must be an array of %s", name,
-                         format == 'd' ? "float64" : "int64");
+                         format == 'd' ? "float64" : format == '?' ? "bool" : "int64");
             return -1;
         }
         PyBuffer_Release(&buf->view);
@@ -1837,6 +1838,59 @@ done:
     return result;
 }
 
+/* jerk_integrate(xi, xi_dot, bound, dt, integral, error, xi_next, integral_next, saturated)
+ *     -> int
+ *
+ * The end of a jerk-law step (wbc.backends.jerk.JerkBackend.choose): xi_dot is clipped in
+ * place to [-bound, bound] (saturated[i]: whether component i was), then
+ *   xi_next = xi + dt xi_dot,  integral_next = integral + dt error.
+ * Shapes: xi, xi_dot, xi_next (k,), saturated (k,) bool; integral, error, integral_next (6,).
+ * Returns the number of clipped components.
+ */
+static PyObject *jerk_integrate(PyObject *Py_UNUSED(module), PyObject *args) {
+    enum { XI_, XID_, INT_, ERR_, XIN_, INTN_, SAT_, COUNT };
+    static const char *names[COUNT] = {"xi",       "xi_dot",        "integral", "error",
+                                       "xi_next",  "integral_next", "saturated"};
+    PyObject *objs[COUNT];
+    double bound, dt;
+    if (!PyArg_ParseTuple(args, "OOddOOOOO", &objs[XI_], &objs[XID_], &bound, &dt, &objs[INT_],
+                          &objs[ERR_], &objs[XIN_], &objs[INTN_], &objs[SAT_])) {
+        return NULL;
+    }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    if (get_buffer(objs[XI_], &b[XI_], names[XI_], 'd', -1, 0) != 0) goto done;
+    const Py_ssize_t k = b[XI_].size;
+    const Py_ssize_t sizes[COUNT] = {k, k, 6, 6, k, 6, k};
+    const char formats[COUNT] = {'d', 'd', 'd', 'd', 'd', 'd', '?'};
+    const int writable[COUNT] = {0, 1, 0, 0, 1, 1, 1};
+    for (int i = XID_; i < COUNT; i++) {
+        if (get_buffer(objs[i], &b[i], names[i], formats[i], sizes[i], writable[i]) != 0) {
+            goto done;
+        }
+    }
+    const double *xi = DATA(b[XI_]), *integral = DATA(b[INT_]), *error = DATA(b[ERR_]);
+    double *xi_dot = DATA(b[XID_]), *xi_next = DATA(b[XIN_]), *integral_next = DATA(b[INTN_]);
+    unsigned char *saturated = (unsigned char *)b[SAT_].view.buf;
+    long clipped = 0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        saturated[i] = fabs(xi_dot[i]) > bound;
+        if (saturated[i]) {
+            xi_dot[i] = copysign(bound, xi_dot[i]);
+            clipped++;
+        }
+        xi_next[i] = xi[i] + dt * xi_dot[i];
+    }
+    for (int i = 0; i < 6; i++) {
+        integral_next[i] = integral[i] + dt * error[i];
+    }
+    result = PyLong_FromLong(clipped);
+done:
+    release(b, COUNT);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"torque_map", torque_map, METH_VARARGS,
      "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
@@ -1852,6 +1906,8 @@ static PyMethodDef methods[] = {
      "phi(xi) and Phi(xi) of one stacked xi (see wbc.parametrization)."},
     {"jerk_rate", jerk_rate, METH_VARARGS,
      "The linear algebra of one jerk-law step (see wbc.backends.jerk)."},
+    {"jerk_integrate", jerk_integrate, METH_VARARGS,
+     "The saturation and integration that end a jerk-law step (see wbc.backends.jerk)."},
     {"symmetric_from_upper", symmetric_from_upper, METH_VARARGS,
      "The full symmetric matrix of an upper triangle (see RobotModel.snapshot)."},
     {"stack_contacts", stack_contacts, METH_VARARGS,

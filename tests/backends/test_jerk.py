@@ -612,6 +612,8 @@ def test_saturation_is_reported(scene) -> None:
     assert np.abs(free.last.xi_dot).max() > 10.0
     clipped = np.clip(free.last.xi_dot, -10.0, 10.0)
     np.testing.assert_allclose(bounded.last.xi_dot, clipped, rtol=1e-12)
+    np.testing.assert_array_equal(bounded.last.saturated, np.abs(free.last.xi_dot) > 10.0)
+    assert not free.last.saturated.any() and free.saturation_events == 0
 
 
 # --------------------------------------------------------------------------- integration

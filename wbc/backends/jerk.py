@@ -99,10 +99,10 @@ class JerkStep(NamedTuple):
         error: ``H~ = H - H_d``, shape (6,).
         error_rate: ``H~_dot`` from the measured wrenches (eq. 16), N and N m, shape (6,).
         zeta: ``zeta = H~_dot + K_d H~ + K_p I``, shape (6,).
-        lyapunov: ``V(I, H~, zeta)`` of Appendix II.
         started: Contacts whose ``xi`` was (re)initialised this step.
         defaulted: The subset of ``started`` initialised from the default touch-down wrench
             (measured normal force too small), not from the measured wrench.
+        gains: The law's gains (for :attr:`lyapunov`).
     """
 
     feet: tuple[str, ...]
@@ -114,9 +114,14 @@ class JerkStep(NamedTuple):
     error: np.ndarray
     error_rate: np.ndarray
     zeta: np.ndarray
-    lyapunov: float
     started: tuple[str, ...]
     defaulted: tuple[str, ...]
+    gains: JerkGains
+
+    @property
+    def lyapunov(self) -> float:
+        """``V(I, H~, zeta)`` of Appendix II (computed when asked: the law does not use it)."""
+        return self.gains.lyapunov(self.integral, self.error, self.zeta)
 
 
 def _positive(name: str, value: float, allow_zero: bool = False, allow_inf: bool = False) -> float:
@@ -404,17 +409,25 @@ class JerkBackend(Backend):
             wrench_d, _ = minimum_norm_split(contacts.momentum_map, rate_d + gravity)
             xi_d = phi_inv(wrench_d, cones, self.tangential, self.margin)
             xi_dot -= g.k_e * (xi - xi_d)
-        bound = self.xi_dot_bound
-        saturated = np.abs(xi_dot) > bound
-        any_saturated = bool(saturated.any())
-        if any_saturated:
-            self.saturation_events += 1
-            np.minimum(np.maximum(xi_dot, -bound, out=xi_dot), bound, out=xi_dot)
-
-        self._xi = xi + dt * xi_dot
+        # xi_dot clipped to the bound in place, xi and I integrated (explicit Euler)
+        self._xi, self._integral = np.empty(xi.size), np.empty(6)
+        saturated = np.empty(xi.size, dtype=bool)
+        any_saturated = bool(
+            _kernels.jerk_integrate(
+                xi,
+                xi_dot,
+                self.xi_dot_bound,
+                dt,
+                integral,
+                error,
+                self._xi,
+                self._integral,
+                saturated,
+            )
+        )
+        self.saturation_events += any_saturated
         assert self._parametrization is not None  # set by _align
         self._wrench, self._gradient = self._parametrization(self._xi)
-        self._integral = integral + dt * error
         self.last = JerkStep(
             feet=contacts.feet,
             xi=xi,
@@ -425,9 +438,9 @@ class JerkBackend(Backend):
             error=error,
             error_rate=error_rate,
             zeta=zeta,
-            lyapunov=g.lyapunov(integral, error, zeta),
             started=started,
             defaulted=defaulted,
+            gains=g,
         )
         return WrenchDecision(
             wrenches=self._wrench.copy(),
