@@ -1684,19 +1684,73 @@ done:
     return result;
 }
 
+/* The largest violation of K by the stacked wrenches f (6 nc,): the max over the contacts of
+ * max(0, -m) for the margins m of wbc.contacts.RectangularContact.worst_margin,
+ *   fz - fz_min, mu fz - hypot(fx, fy), -my - x_min fz, x_max fz + my, mx - y_min fz,
+ *   y_max fz - mx, mu_z fz - mz, mu_z fz + mz,
+ * with the constants (nc, 7) of wbc.contacts.stack_margin_constants. f must be finite. */
+static double cone_violation(const double *f, const double *constants, Py_ssize_t nc) {
+    double violation = 0.0;
+    for (Py_ssize_t j = 0; j < nc; j++) {
+        const double *w = f + 6 * j, *c = constants + 7 * j;
+        const double fz = w[2], mx = w[3], my = w[4], mz = w[5];
+        const double margins[8] = {
+            fz - c[0],      c[1] * fz - hypot(w[0], w[1]), -my - c[2] * fz, c[3] * fz + my,
+            mx - c[4] * fz, c[5] * fz - mx,                c[6] * fz - mz,  c[6] * fz + mz,
+        };
+        for (int i = 0; i < 8; i++) {
+            violation = -margins[i] > violation ? -margins[i] : violation;
+        }
+    }
+    return violation;
+}
+
+/* Reads the stacked wrenches (6 nc,) and their margin constants (nc, 7) into b[0], b[1]. */
+static int get_wrenches_and_constants(PyObject *wrenches, PyObject *constants, Buffer b[2]) {
+    if (get_buffer(wrenches, &b[0], "wrenches", 'd', -1, 0) != 0) {
+        return -1;
+    }
+    const Py_ssize_t k = b[0].size;
+    if (k == 0 || k % 6 != 0) {
+        PyErr_SetString(PyExc_ValueError, "wrenches must have shape (6 nc,), nc >= 1");
+        return -1;
+    }
+    return get_buffer(constants, &b[1], "constants", 'd', k / 6 * 7, 0);
+}
+
+/* k_violation(wrenches, constants) -> float
+ *
+ * The largest violation of K by the stacked wrenches (cone_violation above; the SOCP
+ * backend's check of its exact K). Shapes: wrenches (6 nc,), constants (nc, 7). NaN when a
+ * wrench is not finite.
+ */
+static PyObject *k_violation(PyObject *Py_UNUSED(module), PyObject *args) {
+    PyObject *wrenches, *constants;
+    if (!PyArg_ParseTuple(args, "OO", &wrenches, &constants)) {
+        return NULL;
+    }
+    Buffer b[2];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    if (get_wrenches_and_constants(wrenches, constants, b) == 0) {
+        const double *f = DATA(b[0]);
+        const Py_ssize_t k = b[0].size;
+        result = PyFloat_FromDouble(all_finite(f, k) ? cone_violation(f, DATA(b[1]), k / 6)
+                                                     : NAN);
+    }
+    release(b, 2);
+    return result;
+}
+
 /* torques_and_violation(gain, offset, wrenches, constants, tau) -> float
  *
  * The tail of wbc.backends.base.Controller.step: tau = gain f + offset (TorqueMap.torques) and
- * the largest violation of K by f, max over the contacts of max(0, -worst_margin(f_j)) with
- * the margins of wbc.contacts.RectangularContact.worst_margin:
- *   fz - fz_min, mu fz - hypot(fx, fy), -my - x_min fz, x_max fz + my, mx - y_min fz,
- *   y_max fz - mx, mu_z fz - mz, mu_z fz + mz.
- * Shapes (n joints, k = 6 nc): gain (n, k), offset (n,), wrenches (k,), constants (nc, 7)
- * (wbc.contacts.stack_margin_constants), tau (n,) output. Returns NaN, with tau not written,
- * when a wrench is not finite.
+ * the largest violation of K by f (cone_violation). Shapes (n joints, k = 6 nc): gain (n, k),
+ * offset (n,), wrenches (k,), constants (nc, 7) (wbc.contacts.stack_margin_constants), tau
+ * (n,) output. Returns NaN, with tau not written, when a wrench is not finite.
  */
 static PyObject *torques_and_violation(PyObject *Py_UNUSED(module), PyObject *args) {
-    enum { GAIN_, OFF_, F_, CONST_, TAU_, COUNT };
+    enum { F_, CONST_, GAIN_, OFF_, TAU_, COUNT };
     PyObject *objs[COUNT];
     if (!PyArg_ParseTuple(args, "OOOOO", &objs[GAIN_], &objs[OFF_], &objs[F_], &objs[CONST_],
                           &objs[TAU_])) {
@@ -1705,38 +1759,22 @@ static PyObject *torques_and_violation(PyObject *Py_UNUSED(module), PyObject *ar
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
     PyObject *result = NULL;
-    if (get_buffer(objs[F_], &b[F_], "wrenches", 'd', -1, 0) != 0) goto done;
-    const Py_ssize_t k = b[F_].size, nc = k / 6;
-    if (k == 0 || k % 6 != 0) {
-        PyErr_SetString(PyExc_ValueError, "wrenches must have shape (6 nc,), nc >= 1");
+    if (get_wrenches_and_constants(objs[F_], objs[CONST_], b) != 0 ||
+        get_buffer(objs[OFF_], &b[OFF_], "offset", 'd', -1, 0) != 0) {
         goto done;
     }
-    if (get_buffer(objs[OFF_], &b[OFF_], "offset", 'd', -1, 0) != 0) goto done;
-    const Py_ssize_t n = b[OFF_].size;
+    const Py_ssize_t k = b[F_].size, n = b[OFF_].size;
     if (get_buffer(objs[GAIN_], &b[GAIN_], "gain", 'd', n * k, 0) != 0 ||
-        get_buffer(objs[CONST_], &b[CONST_], "constants", 'd', nc * 7, 0) != 0 ||
         get_buffer(objs[TAU_], &b[TAU_], "tau", 'd', n, 1) != 0) {
         goto done;
     }
     const double *gain = DATA(b[GAIN_]), *offset = DATA(b[OFF_]), *f = DATA(b[F_]);
-    const double *constants = DATA(b[CONST_]);
     double *tau = DATA(b[TAU_]);
     if (!all_finite(f, k)) {
         result = PyFloat_FromDouble(NAN);
         goto done;
     }
-    double violation = 0.0;
-    for (Py_ssize_t j = 0; j < nc; j++) {
-        const double *w = f + 6 * j, *c = constants + 7 * j;
-        const double fz = w[2], mx = w[3], my = w[4], mz = w[5];
-        const double margins[8] = {
-            fz - c[0],       c[1] * fz - hypot(w[0], w[1]), -my - c[2] * fz, c[3] * fz + my,
-            mx - c[4] * fz,  c[5] * fz - mx,               c[6] * fz - mz,  c[6] * fz + mz,
-        };
-        for (int i = 0; i < 8; i++) {
-            violation = -margins[i] > violation ? -margins[i] : violation;
-        }
-    }
+    const double violation = cone_violation(f, DATA(b[CONST_]), k / 6);
     for (Py_ssize_t i = 0; i < n; i++) {
         const double *g_i = gain + i * k;
         double value = offset[i];
@@ -1916,6 +1954,8 @@ static PyMethodDef methods[] = {
      "f = f_u + Z x of a solver's x and its largest entry (see WrenchBackend._check)."},
     {"linear_violation", linear_violation, METH_VARARGS,
      "The largest violation of the rows M f <= r (see QPBackend)."},
+    {"k_violation", k_violation, METH_VARARGS,
+     "The largest violation of K by stacked wrenches (see SOCPBackend)."},
     {"torques_and_violation", torques_and_violation, METH_VARARGS,
      "tau = gain f + offset and the largest violation of K by f (see Controller.step)."},
     {NULL, NULL, 0, NULL},

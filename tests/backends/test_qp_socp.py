@@ -775,3 +775,30 @@ def test_non_finite_solver_x_falls_back(icub: Robot, cones) -> None:
     decision = backend.choose(request)
     assert decision.fallback.startswith("solver returned a non-finite x")
     assert np.isfinite(decision.wrenches).all() and backend.fallback_count == 1
+
+
+def test_socp_violation_is_that_of_its_exact_constraints() -> None:
+    """The compiled check of the SOCP answer is the violation of ``G f <= h`` and of the
+    second-order cones of :func:`stack_exact`, also for contacts that differ."""
+    from wbc import _kernels
+    from wbc.contacts import stack_margin_constants
+
+    rng = np.random.default_rng(17)
+    cones = (RectangularContact(), RectangularContact(mu=0.2, mu_z=0.02, x=(-0.1, 0.05)))
+    exact, constants = stack_exact(cones), stack_margin_constants(cones)
+    outside = 0
+    for _ in range(300):
+        wrenches = np.tile([0.0, 0.0, 150.0, 0.0, 0.0, 0.0], 2) + rng.normal(
+            0.0, 1.0, 12
+        ) * np.tile([20.0, 20.0, 60.0, 3.0, 3.0, 0.5], 2)
+        linear = float((exact.G @ wrenches - exact.h).max())
+        slack = (exact.b_soc - exact.A_soc @ wrenches).reshape(-1, 3)
+        cone = float((np.hypot(slack[:, 1], slack[:, 2]) - slack[:, 0]).max())
+        expected = max(0.0, linear, cone)
+        assert _kernels.k_violation(wrenches, constants) == pytest.approx(expected, abs=1e-11)
+        outside += expected > 0.0
+    assert 30 < outside < 300
+    wrenches[4] = np.nan
+    assert math.isnan(_kernels.k_violation(wrenches, constants))
+    with pytest.raises(ValueError, match="constants has 7 elements, expected 14"):
+        _kernels.k_violation(wrenches, constants[:1])

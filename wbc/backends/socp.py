@@ -33,6 +33,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from wbc import _kernels
 from wbc.backends.base import BackendError
 from wbc.backends.wrench_problem import (
     ConeSolution,
@@ -43,7 +44,12 @@ from wbc.backends.wrench_problem import (
     stationarity,
     with_warnings,
 )
-from wbc.contacts import ExactConstraints, RectangularContact, stack_exact
+from wbc.contacts import (
+    ExactConstraints,
+    RectangularContact,
+    stack_exact,
+    stack_margin_constants,
+)
 from wbc.exceptions import BackendNotFoundError
 
 __all__ = ["SOCP_SOLVERS", "SOCPBackend"]
@@ -64,12 +70,15 @@ class _Structure:
         exact: The exact constraints on the stacked wrenches.
         matrix: ``M = [G; A_soc]``, shape (10 nc, 6 nc).
         bound: ``r = [h; b_soc]``, shape (10 nc,).
+        margin_constants: :func:`wbc.contacts.stack_margin_constants` of the contacts (the
+            check of ``f*`` against the same K).
         solver: ``clarabel.DefaultSolver`` or ``_CvxpyProblem`` (None before the first step).
     """
 
     exact: ExactConstraints
     matrix: np.ndarray
     bound: np.ndarray
+    margin_constants: np.ndarray
     solver: Any = field(default=None)
 
 
@@ -129,14 +138,12 @@ class SOCPBackend(WrenchBackend[_Structure]):
             exact=exact,
             matrix=np.vstack([exact.G, exact.A_soc]),
             bound=np.concatenate([exact.h, exact.b_soc]),
+            margin_constants=stack_margin_constants(cones),
         )
 
     def _violation(self, structure: _Structure, wrenches: np.ndarray) -> float:
-        exact = structure.exact
-        linear = float((exact.G @ wrenches - exact.h).max())
-        slack = (exact.b_soc - exact.A_soc @ wrenches).reshape(-1, 3)
-        cone = float((np.hypot(slack[:, 1], slack[:, 2]) - slack[:, 0]).max())
-        return max(0.0, linear, cone)
+        # K's rows G f <= h and cones (mu f_z, f_x, f_y) in SOC(3) are its margins: compiled
+        return _kernels.k_violation(wrenches, structure.margin_constants)
 
     def _constraints(self, structure: _Structure) -> tuple[np.ndarray, np.ndarray]:
         return structure.matrix, structure.bound
