@@ -1636,29 +1636,37 @@ static int copy_block(PyObject *item, const char *name, Py_ssize_t rows, Py_ssiz
     return 0;
 }
 
-/* stack_contacts(jacobians, jdot_vs, momentum_maps, momentum_map_dots, nv, jacobian, jdot_v,
- *                momentum_map, momentum_map_dot)
+/* stack_contacts(feet, fields, nv, jacobian, jdot_v, momentum_map, momentum_map_dot)
  *
- * The stacking of wbc.torques.contact_set: per active foot (lists in stacking order, arrays
- * of any strides) its (6, nv) Jacobian and (6,) J_dot v one below the other, its (6, 6) A_k
- * and A_k_dot side by side. Outputs (6 nc, nv), (6 nc,), (6, 6 nc), (6, 6 nc).
+ * The stacking of wbc.torques.contact_set: feet is the list of the active feet's FootState
+ * tuples in stacking order, fields the positions in them of (jacobian, jdot_v,
+ * wrench_to_momentum, wrench_to_momentum_dot); per foot (arrays of any strides) its (6, nv)
+ * Jacobian and (6,) J_dot v go one below the other, its (6, 6) A_k and A_k_dot side by side.
+ * Outputs (6 nc, nv), (6 nc,), (6, 6 nc), (6, 6 nc).
  */
 static PyObject *stack_contacts(PyObject *Py_UNUSED(module), PyObject *args) {
-    PyObject *lists[4], *objs[4];
-    Py_ssize_t nv;
-    if (!PyArg_ParseTuple(args, "OOOOnOOOO", &lists[0], &lists[1], &lists[2], &lists[3], &nv,
-                          &objs[0], &objs[1], &objs[2], &objs[3])) {
+    PyObject *feet, *objs[4];
+    Py_ssize_t fields[4], nv;
+    if (!PyArg_ParseTuple(args, "O(nnnn)nOOOO", &feet, &fields[0], &fields[1], &fields[2],
+                          &fields[3], &nv, &objs[0], &objs[1], &objs[2], &objs[3])) {
         return NULL;
     }
     static const char *names[4] = {"jacobian", "jdot_v", "wrench_to_momentum",
                                    "wrench_to_momentum_dot"};
-    for (int i = 0; i < 4; i++) {
-        if (!PyList_Check(lists[i]) || PyList_GET_SIZE(lists[i]) != PyList_GET_SIZE(lists[0])) {
-            PyErr_SetString(PyExc_ValueError, "the four per-foot lists must have one length");
-            return NULL;
+    if (!PyList_Check(feet)) {
+        PyErr_SetString(PyExc_ValueError, "feet must be a list of FootState");
+        return NULL;
+    }
+    const Py_ssize_t nc = PyList_GET_SIZE(feet);
+    for (Py_ssize_t k = 0; k < nc; k++) {
+        PyObject *foot = PyList_GET_ITEM(feet, k);
+        for (int i = 0; i < 4; i++) {
+            if (!PyTuple_Check(foot) || fields[i] < 0 || fields[i] >= PyTuple_GET_SIZE(foot)) {
+                PyErr_SetString(PyExc_ValueError, "feet must be a list of FootState");
+                return NULL;
+            }
         }
     }
-    const Py_ssize_t nc = PyList_GET_SIZE(lists[0]);
     Buffer b[4];
     memset(b, 0, sizeof(b));
     PyObject *result = NULL;
@@ -1667,12 +1675,14 @@ static PyObject *stack_contacts(PyObject *Py_UNUSED(module), PyObject *args) {
         if (get_buffer(objs[i], &b[i], names[i], 'd', sizes[i], 1) != 0) goto done;
     }
     for (Py_ssize_t k = 0; k < nc; k++) {
-        if (copy_block(PyList_GET_ITEM(lists[0], k), names[0], 6, nv, DATA(b[0]), nv, 6 * k, 0) ||
-            copy_block(PyList_GET_ITEM(lists[1], k), names[1], 1, 6, DATA(b[1]), 6 * nc, 0,
+        PyObject *foot = PyList_GET_ITEM(feet, k);
+        if (copy_block(PyTuple_GET_ITEM(foot, fields[0]), names[0], 6, nv, DATA(b[0]), nv,
+                       6 * k, 0) ||
+            copy_block(PyTuple_GET_ITEM(foot, fields[1]), names[1], 1, 6, DATA(b[1]), 6 * nc, 0,
                        6 * k) ||
-            copy_block(PyList_GET_ITEM(lists[2], k), names[2], 6, 6, DATA(b[2]), 6 * nc, 0,
+            copy_block(PyTuple_GET_ITEM(foot, fields[2]), names[2], 6, 6, DATA(b[2]), 6 * nc, 0,
                        6 * k) ||
-            copy_block(PyList_GET_ITEM(lists[3], k), names[3], 6, 6, DATA(b[3]), 6 * nc, 0,
+            copy_block(PyTuple_GET_ITEM(foot, fields[3]), names[3], 6, 6, DATA(b[3]), 6 * nc, 0,
                        6 * k)) {
             goto done;
         }

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from wbc import _kernels
-from wbc.robot.model import RobotState
+from wbc.robot.model import FootState, RobotState
 from wbc.tasks import PostureGains, References
 
 
@@ -52,6 +52,13 @@ class ContactSet(NamedTuple):
         return {foot: wrenches[6 * i : 6 * i + 6].copy() for i, foot in enumerate(self.feet)}
 
 
+#: Positions in :class:`~wbc.robot.model.FootState` of what :func:`contact_set` stacks.
+_STACKED_FIELDS = tuple(
+    FootState._fields.index(name)
+    for name in ("jacobian", "jdot_v", "wrench_to_momentum", "wrench_to_momentum_dot")
+)
+
+
 def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
     """Stack the kinematics of the active feet.
 
@@ -67,16 +74,13 @@ def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
         raise ValueError("at least one contact must be active")
     if len(set(feet)) != len(feet):
         raise ValueError(f"a foot is listed twice in the active contacts {feet}")
-    kinematics = [state.feet[foot] for foot in feet]
     nc, nv = len(feet), state.v.size
     jacobian, jdot_v = np.empty((6 * nc, nv)), np.empty(6 * nc)
     momentum_map, momentum_map_dot = np.empty((6, 6 * nc)), np.empty((6, 6 * nc))
     # np.concatenate four times cost ~5 us (axis 1 most); one compiled copy ~1 us.
     _kernels.stack_contacts(
-        [k.jacobian for k in kinematics],
-        [k.jdot_v for k in kinematics],
-        [k.wrench_to_momentum for k in kinematics],
-        [k.wrench_to_momentum_dot for k in kinematics],
+        [state.feet[foot] for foot in feet],
+        _STACKED_FIELDS,
         nv,
         jacobian,
         jdot_v,
