@@ -607,11 +607,26 @@ def test_clarabel_data_updates_match_a_fresh_solver(icub: Robot, slippery) -> No
     """One persistent solver per contact set, updated in place, across contact switches."""
     rng = np.random.default_rng(17)
     persistent = SOCPBackend()
-    for feet in [TWO, ONE, TWO, ONE, TWO]:
+    for feet in [TWO, ONE, ONE, TWO, ONE, TWO, TWO, ONE]:
         request = make_request(icub, feet, slippery, rng, spread=0.98)
         fresh = SOCPBackend().choose(request)
         np.testing.assert_allclose(persistent.choose(request).wrenches, fresh.wrenches, atol=1e-9)
     assert len(persistent._structures) == 2
+    handles = [entry[1].solver for entry in persistent._structures.values()]
+    assert sorted(handle.fixed_rows for handle in handles) == [False, True]
+
+
+def test_one_foot_constraint_rows_do_not_change(icub: Robot, slippery) -> None:
+    """What lets the persistent one-foot solver skip its A update: M Z is M at every step."""
+    rng = np.random.default_rng(18)
+    backend = SOCPBackend()
+    structure = backend._structure((slippery["left"],))
+    for _ in range(5):
+        request = make_request(icub, ONE, slippery, rng, spread=0.98)
+        _, data = build_solver_problem(
+            *backend._problem_inputs(request), *backend._constraints(structure)
+        )
+        np.testing.assert_array_equal(data.rows, structure.matrix)
 
 
 # ---------------------------------------------------------------------------- options

@@ -166,12 +166,15 @@ class SOCPBackend(WrenchBackend[_Structure]):
         if structure.solver is None:
             structure.solver = _ClarabelProblem(structure, hessian, rows, self._settings)
         handle: _ClarabelProblem = structure.solver
-        handle.solver.update(
-            P=hessian[handle.p_rows, handle.p_cols],
-            q=gradient,
-            A=rows[handle.a_rows, handle.a_cols],
-            b=bound,
-        )
+        if handle.fixed_rows:
+            handle.solver.update(P=hessian[handle.p_rows, handle.p_cols], q=gradient, b=bound)
+        else:
+            handle.solver.update(
+                P=hessian[handle.p_rows, handle.p_cols],
+                q=gradient,
+                A=rows[handle.a_rows, handle.a_cols],
+                b=bound,
+            )
         setup_time = time.perf_counter() - start
         result = handle.solver.solve()
         x = np.asarray(result.x)
@@ -214,7 +217,10 @@ class _ClarabelProblem:
     """A persistent Clarabel solver for one active-contact set, with its fixed pattern.
 
     ``p_rows, p_cols`` (``a_rows, a_cols``) index the dense ``H`` (``M Z``) in the order of the
-    CSC values of ``P`` (``A``), so ``H[p_rows, p_cols]`` is a full data update.
+    CSC values of ``P`` (``A``), so ``H[p_rows, p_cols]`` is a full data update. With one
+    contact ``Z = 1_6`` at every step (:mod:`~wbc.backends.wrench_problem`), so ``A = M`` is
+    fixed (``fixed_rows``) and only ``P``, ``q`` and ``b`` are updated (updating ``A`` as well
+    cost ~3 us more per step).
     """
 
     def __init__(
@@ -231,6 +237,7 @@ class _ClarabelProblem:
         self.a_rows, self.a_cols = _csc_order(pattern)
         p_matrix = _csc(hessian, self.p_rows, self.p_cols)
         a_matrix = _csc(rows, self.a_rows, self.a_cols)
+        self.fixed_rows = n_contacts == 1
         cones = [clarabel.NonnegativeConeT(structure.exact.G.shape[0])]
         cones += [clarabel.SecondOrderConeT(3)] * n_contacts
         self.solver = clarabel.DefaultSolver(
