@@ -1,5 +1,6 @@
 """Build of the one compiled module, ``wbc._kernels``; everything else is in pyproject.toml."""
 
+import numpy
 from setuptools import Extension, setup
 
 setup(
@@ -7,6 +8,7 @@ setup(
         Extension(
             "wbc._kernels",
             sources=["wbc/_kernels.c"],
+            include_dirs=[numpy.get_include()],  # numpy's C API reads the arrays
             extra_compile_args=["-O3", "-std=c11", "-Wall", "-Wextra"],
         )
     ]

@@ -138,6 +138,7 @@ def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
         6: np.asfortranarray(np.stack([state.s, state.s]))[0],
         9: 1.0,
         10: list(np.ones(n)),
+        3: state.bias.astype(">f8"),  # big-endian: read as its values, not its bytes
     }
     for index, value in converted.items():
         arguments = list(good)

@@ -5,12 +5,14 @@
  *
  * The matrices of one step are tiny (nv ~ 30, 6 nc <= 24), so numpy's and LAPACK's per-call
  * overhead, not arithmetic, dominated these computations; here they are plain loops over
- * row-major float64 buffers passed through the buffer protocol (no numpy C API). Outputs are
+ * row-major float64 arrays read through numpy's C API (no numpy call in a kernel). Outputs are
  * written into arrays the caller allocated. Every function checks the shape of each buffer and
  * raises ValueError on a mismatch.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
 
 #include <math.h>
 #include <stdlib.h>
@@ -21,76 +23,63 @@
 #define TORQUE_MAP_NOT_POSITIVE_DEFINITE 1
 #define TORQUE_MAP_NOT_CERTIFIED 2
 
-/* A contiguous buffer of doubles (or of int64 indices) with its element count. */
+/* An array argument: its data, its element count, and the converted copy the kernel owns
+ * (NULL when the kernel reads the caller's array itself). */
 typedef struct {
-    Py_buffer view;
+    void *data;
     Py_ssize_t size;
-    int held;
+    PyObject *owned;
 } Buffer;
 
-/* numpy.ascontiguousarray, looked up when the module is imported. */
-static PyObject *ascontiguousarray = NULL;
+/* The numpy type number of each format: 'd' float64, 'q' int64 indices, '?' bool. */
+static int format_type(char format) {
+    return format == 'd' ? NPY_FLOAT64 : format == '?' ? NPY_BOOL : NPY_INT64;
+}
 
-/* A read-only float64 input of another layout or dtype (a view, a Fortran-ordered array, a
- * float32 array, a list, a number) is converted with numpy.ascontiguousarray(obj, float), as
- * wbc.linalg.as_float64 does: the Python callers need not convert what they pass. Outputs and
- * the int64 indices are never converted. */
+/* Reads obj through numpy's C API (a few flag tests: the buffer protocol cost ~600
+ * instructions per array, numpy building a format string each time). A read-only float64
+ * input of another layout or dtype (a view, a Fortran-ordered array, a float32 array, a list,
+ * a number) is converted, as numpy.ascontiguousarray(obj, float) and wbc.linalg.as_float64
+ * do: the Python callers need not convert what they pass. Outputs and the int64 indices are
+ * never converted. */
 static int get_buffer(PyObject *obj, Buffer *buf, const char *name, char format,
                       Py_ssize_t size, int writable) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    const int type = format_type(format);
     const int convertible = format == 'd' && !writable;
-    PyObject *converted = NULL;
-    if (PyObject_GetBuffer(obj, &buf->view, flags) != 0) {
-        if (!convertible) {
-            PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous%s array", name,
-                         writable ? " writable" : "");
-            return -1;
-        }
-        PyErr_Clear();
-        goto convert;
-    }
-    buf->held = 1;
-    const char *fmt = buf->view.format;
-    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
-        fmt++;
-    }
-    int format_ok = format == 'd'   ? (fmt[0] == 'd' && fmt[1] == '\0')
-                    : format == '?' ? (fmt[0] == '?' && fmt[1] == '\0')
-                                    : ((fmt[0] == 'q' || fmt[0] == 'l') && fmt[1] == '\0' &&
-                                       buf->view.itemsize == 8);
-    if (!format_ok) {
-        if (!convertible) {
+    PyArrayObject *array = PyArray_Check(obj) ? (PyArrayObject *)obj : NULL;
+    const int type_ok = array != NULL && PyArray_EquivTypenums(PyArray_TYPE(array), type);
+    const int layout_ok = array != NULL && PyArray_ISNOTSWAPPED(array) &&
+                          (writable ? PyArray_ISCARRAY(array) : PyArray_ISCARRAY_RO(array));
+    if (type_ok && layout_ok) {
+        buf->data = PyArray_DATA(array);
+        buf->size = PyArray_SIZE(array);
+    } else if (!convertible) {
+        if (array != NULL && !type_ok) {
             PyErr_Format(PyExc_ValueError, "%s must be an array of %s", name,
                          format == 'd' ? "float64" : format == '?' ? "bool" : "int64");
+        } else {
+            PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous%s array", name,
+                         writable ? " writable" : "");
+        }
+        return -1;
+    } else {
+        PyObject *converted =
+            PyArray_FROMANY(obj, NPY_FLOAT64, 0, 0, NPY_ARRAY_CARRAY_RO | NPY_ARRAY_FORCECAST);
+        if (converted == NULL) {
+            PyObject *exc_type, *value, *traceback;
+            PyErr_Fetch(&exc_type, &value, &traceback);
+            PyErr_Format(PyExc_ValueError,
+                         "%s must be a float64 array or convertible to one (%S)", name,
+                         value != NULL ? value : Py_None);
+            Py_XDECREF(exc_type);
+            Py_XDECREF(value);
+            Py_XDECREF(traceback);
             return -1;
         }
-        PyBuffer_Release(&buf->view);
-        buf->held = 0;
-        goto convert;
+        buf->owned = converted;
+        buf->data = PyArray_DATA((PyArrayObject *)converted);
+        buf->size = PyArray_SIZE((PyArrayObject *)converted);
     }
-    goto check_size;
-convert:
-    converted = PyObject_CallFunctionObjArgs(ascontiguousarray, obj, (PyObject *)&PyFloat_Type,
-                                             NULL);
-    if (converted == NULL) {
-        PyObject *type, *value, *traceback;
-        PyErr_Fetch(&type, &value, &traceback);
-        PyErr_Format(PyExc_ValueError, "%s must be a float64 array or convertible to one (%S)",
-                     name, value != NULL ? value : Py_None);
-        Py_XDECREF(type);
-        Py_XDECREF(value);
-        Py_XDECREF(traceback);
-        return -1;
-    }
-    /* the view holds its own reference to the converted array */
-    const int failed = PyObject_GetBuffer(converted, &buf->view, flags);
-    Py_DECREF(converted);
-    if (failed != 0) {
-        return -1;
-    }
-    buf->held = 1;
-check_size:
-    buf->size = buf->view.len / buf->view.itemsize;
     if (size >= 0 && buf->size != size) {
         PyErr_Format(PyExc_ValueError, "%s has %zd elements, expected %zd", name, buf->size,
                      size);
@@ -101,47 +90,57 @@ check_size:
 
 static void release(Buffer *buffers, int count) {
     for (int i = 0; i < count; i++) {
-        if (buffers[i].held) {
-            PyBuffer_Release(&buffers[i].view);
-            buffers[i].held = 0;
-        }
+        Py_CLEAR(buffers[i].owned);
     }
 }
 
-#define DATA(buffer) ((double *)(buffer).view.buf)
+#define DATA(buffer) ((double *)(buffer).data)
 
 /* A float64 array of any strides (pinocchio's matrices are column-major) seen as a
  * (rows, cols) matrix: a 2-d array, or a 1-d one as a single row. */
 typedef struct {
-    Py_buffer view;
+    const char *data;
+    int ndim;
     Py_ssize_t rows, cols, row_stride, col_stride;
+    PyObject *owned;
 } Strided;
 
 /* Fills m, or returns -1 with no exception set (the caller names what it expected) when obj
- * is not a 1-d or 2-d float64 array. Release with PyBuffer_Release(&m->view). */
+ * is not a 1-d or 2-d float64 array (or convertible to one: a list, say). Release with
+ * strided_release. */
 static int get_strided(PyObject *obj, Strided *m) {
-    if (PyObject_GetBuffer(obj, &m->view, PyBUF_RECORDS_RO) != 0) {
-        PyErr_Clear();
+    m->owned = NULL;
+    PyArrayObject *array = (PyArrayObject *)obj;
+    if (!PyArray_Check(obj) || PyArray_TYPE(array) != NPY_FLOAT64 ||
+        !PyArray_ISALIGNED(array) || !PyArray_ISNOTSWAPPED(array)) {
+        m->owned = PyArray_FROMANY(obj, NPY_FLOAT64, 1, 2, NPY_ARRAY_ALIGNED);
+        if (m->owned == NULL) {
+            PyErr_Clear();
+            return -1;
+        }
+        array = (PyArrayObject *)m->owned;
+    }
+    const int ndim = PyArray_NDIM(array);
+    if (ndim < 1 || ndim > 2) {
+        Py_CLEAR(m->owned);
         return -1;
     }
-    const char *fmt = m->view.format;
-    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') {
-        fmt++;
-    }
-    const int ndim = m->view.ndim;
-    if (fmt[0] != 'd' || fmt[1] != '\0' || ndim < 1 || ndim > 2) {
-        PyBuffer_Release(&m->view);
-        return -1;
-    }
-    m->rows = ndim == 2 ? m->view.shape[0] : 1;
-    m->cols = m->view.shape[ndim - 1];
-    m->row_stride = ndim == 2 ? m->view.strides[0] : 0;
-    m->col_stride = m->view.strides[ndim - 1];
+    const npy_intp *shape = PyArray_DIMS(array), *strides = PyArray_STRIDES(array);
+    m->data = PyArray_BYTES(array);
+    m->ndim = ndim;
+    m->rows = ndim == 2 ? shape[0] : 1;
+    m->cols = shape[ndim - 1];
+    m->row_stride = ndim == 2 ? strides[0] : 0;
+    m->col_stride = strides[ndim - 1];
     return 0;
 }
 
+static void strided_release(Strided *m) {
+    Py_CLEAR(m->owned);
+}
+
 #define AT(m, i, j) \
-    (*(const double *)((const char *)(m).view.buf + (i) * (m).row_stride + (j) * (m).col_stride))
+    (*(const double *)((m).data + (i) * (m).row_stride + (j) * (m).col_stride))
 
 /* On x86-64 with gcc, a hot loop is also built for x86-64-v3 (AVX2: four doubles per
  * instruction instead of two), chosen when the module loads on a CPU that has it; the build
@@ -582,7 +581,7 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "kp and kd must have 1 or n elements");
         goto done;
     }
-    const long long *order = (const long long *)b[ORDER].view.buf;
+    const long long *order = (const long long *)b[ORDER].data;
     for (Py_ssize_t i = 0; i < nv; i++) {
         if (order[i] < 0 || order[i] >= nv) {
             PyErr_SetString(PyExc_ValueError, "order has an index out of range");
@@ -602,7 +601,7 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *args) {
         .s = DATA(b[S]), .posture = DATA(b[POSTURE]), .s_dot = DATA(b[SDOT]),
         .posture_v = DATA(b[POSTURE_V]), .kp = DATA(b[KP]), .kd = DATA(b[KD]),
         .kp_step = b[KP].size == 1 ? 0 : 1, .kd_step = b[KD].size == 1 ? 0 : 1,
-        .given_pinv = b[PINV].held ? DATA(b[PINV]) : NULL,
+        .given_pinv = b[PINV].data != NULL ? DATA(b[PINV]) : NULL,
         .lam = DATA(b[LAM]), .gain = DATA(b[GAIN]), .offset = DATA(b[OFFSET]),
     };
     e.L = scratch;
@@ -631,7 +630,7 @@ static int read_rotation(PyObject *obj, double out[9]) {
         PyErr_SetString(PyExc_ValueError, "rotation must be a (3, 3) float64 array");
         return -1;
     }
-    const int ok = m.view.ndim == 2 && m.rows == 3 && m.cols == 3;
+    const int ok = m.ndim == 2 && m.rows == 3 && m.cols == 3;
     if (ok) {
         for (int i = 0; i < 3; i++) {
             for (int j = 0; j < 3; j++) {
@@ -639,7 +638,7 @@ static int read_rotation(PyObject *obj, double out[9]) {
             }
         }
     }
-    PyBuffer_Release(&m.view);
+    strided_release(&m);
     if (!ok) {
         PyErr_SetString(PyExc_ValueError, "rotation must be a (3, 3) float64 array");
         return -1;
@@ -760,7 +759,7 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *args) {
     memset(b, 0, sizeof(b));
     PyObject *result = NULL;
     const Py_ssize_t nv = jw.cols;
-    if (jw.view.ndim != 2 || jw.rows != 6) {
+    if (jw.ndim != 2 || jw.rows != 6) {
         PyErr_SetString(PyExc_ValueError, "joint_jacobians must be a (6, nv) float64 array");
         goto done;
     }
@@ -771,7 +770,7 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *args) {
             goto done;
         }
     }
-    const long long *columns = (const long long *)b[COLS_].view.buf;
+    const long long *columns = (const long long *)b[COLS_].data;
     const Py_ssize_t n_columns = b[COLS_].size;
     for (Py_ssize_t c = 0; c < n_columns; c++) {
         if (columns[c] < 0 || columns[c] >= nv) {
@@ -809,7 +808,7 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *args) {
     Py_INCREF(Py_None);
     result = Py_None;
 done:
-    PyBuffer_Release(&jw.view);
+    strided_release(&jw);
     release(b, COUNT);
     return result;
 }
@@ -1578,8 +1577,8 @@ static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *arg
         PyErr_SetString(PyExc_ValueError, "upper must be a square float64 array");
         return NULL;
     }
-    if (upper.view.ndim != 2 || upper.rows != upper.cols) {
-        PyBuffer_Release(&upper.view);
+    if (upper.ndim != 2 || upper.rows != upper.cols) {
+        strided_release(&upper);
         PyErr_SetString(PyExc_ValueError, "upper must be a square float64 array");
         return NULL;
     }
@@ -1588,7 +1587,7 @@ static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *arg
     memset(&out, 0, sizeof(out));
     if (get_buffer(out_obj, &out, "out", 'd', n * n, 1) != 0) {
         release(&out, 1);
-        PyBuffer_Release(&upper.view);
+        strided_release(&upper);
         return NULL;
     }
     double *full = DATA(out);
@@ -1598,7 +1597,7 @@ static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *arg
         }
     }
     release(&out, 1);
-    PyBuffer_Release(&upper.view);
+    strided_release(&upper);
     Py_RETURN_NONE;
 }
 
@@ -1609,9 +1608,9 @@ static int copy_block(PyObject *item, const char *name, Py_ssize_t rows, Py_ssiz
                       double *out, Py_ssize_t width, Py_ssize_t row0, Py_ssize_t col0) {
     Strided m;
     const int found = get_strided(item, &m) == 0;
-    if (!found || m.rows != rows || m.cols != cols || (m.view.ndim == 1 && rows != 1)) {
+    if (!found || m.rows != rows || m.cols != cols || (m.ndim == 1 && rows != 1)) {
         if (found) {
-            PyBuffer_Release(&m.view);
+            strided_release(&m);
         }
         if (rows == 1) {
             PyErr_Format(PyExc_ValueError, "%s must be a float64 array of shape (%zd,)", name,
@@ -1632,7 +1631,7 @@ static int copy_block(PyObject *item, const char *name, Py_ssize_t rows, Py_ssiz
             }
         }
     }
-    PyBuffer_Release(&m.view);
+    strided_release(&m);
     return 0;
 }
 
@@ -1920,7 +1919,7 @@ static PyObject *jerk_integrate(PyObject *Py_UNUSED(module), PyObject *args) {
     }
     const double *xi = DATA(b[XI_]), *integral = DATA(b[INT_]), *error = DATA(b[ERR_]);
     double *xi_dot = DATA(b[XID_]), *xi_next = DATA(b[XIN_]), *integral_next = DATA(b[INTN_]);
-    unsigned char *saturated = (unsigned char *)b[SAT_].view.buf;
+    unsigned char *saturated = (unsigned char *)b[SAT_].data;
     long clipped = 0;
     for (Py_ssize_t i = 0; i < k; i++) {
         saturated[i] = fabs(xi_dot[i]) > bound;
@@ -1981,17 +1980,7 @@ static struct PyModuleDef kernels_module = {
 };
 
 PyMODINIT_FUNC PyInit__kernels(void) {
-    if (ascontiguousarray == NULL) {
-        PyObject *numpy = PyImport_ImportModule("numpy");
-        if (numpy == NULL) {
-            return NULL;
-        }
-        ascontiguousarray = PyObject_GetAttrString(numpy, "ascontiguousarray");
-        Py_DECREF(numpy);
-        if (ascontiguousarray == NULL) {
-            return NULL;
-        }
-    }
+    import_array();
     PyObject *m = PyModule_Create(&kernels_module);
     if (m == NULL) {
         return NULL;
