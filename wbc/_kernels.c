@@ -15,6 +15,7 @@
 #include <numpy/arrayobject.h>
 
 #include <math.h>
+#include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -22,6 +23,59 @@
 #define TORQUE_MAP_OK 0
 #define TORQUE_MAP_NOT_POSITIVE_DEFINITE 1
 #define TORQUE_MAP_NOT_CERTIFIED 2
+
+/* The arguments of a METH_FASTCALL kernel (no argument tuple is built) as PyArg_ParseTuple
+ * reads them, for the formats used here: 'O' an object (borrowed), 'd' a float, 'n' a
+ * Py_ssize_t, 'p' a truth value (int). Returns 1, or 0 with an exception set (as
+ * PyArg_ParseTuple does). */
+static int unpack_args(const char *kernel, PyObject *const *args, Py_ssize_t nargs,
+                       const char *format, ...) {
+    const Py_ssize_t expected = (Py_ssize_t)strlen(format);
+    if (nargs != expected) {
+        PyErr_Format(PyExc_TypeError, "%s() takes %zd arguments (%zd given)", kernel, expected,
+                     nargs);
+        return 0;
+    }
+    va_list out;
+    va_start(out, format);
+    int status = 0;
+    for (Py_ssize_t i = 0; i < nargs && status == 0; i++) {
+        PyObject *arg = args[i];
+        switch (format[i]) {
+        case 'O':
+            *va_arg(out, PyObject **) = arg;
+            break;
+        case 'd': {
+            const double value = PyFloat_AsDouble(arg);
+            if (value == -1.0 && PyErr_Occurred()) {
+                status = -1;
+            } else {
+                *va_arg(out, double *) = value;
+            }
+            break;
+        }
+        case 'n': {
+            const Py_ssize_t value = PyNumber_AsSsize_t(arg, PyExc_OverflowError);
+            if (value == -1 && PyErr_Occurred()) {
+                status = -1;
+            } else {
+                *va_arg(out, Py_ssize_t *) = value;
+            }
+            break;
+        }
+        default: { /* 'p' */
+            const int value = PyObject_IsTrue(arg);
+            if (value < 0) {
+                status = -1;
+            } else {
+                *va_arg(out, int *) = value;
+            }
+        }
+        }
+    }
+    va_end(out);
+    return status == 0;
+}
 
 /* An array argument: its data, its element count, and the converted copy the kernel owns
  * (NULL when the kernel reads the caller's array itself). */
@@ -535,13 +589,14 @@ static int eq23(const Eq23 *e) {
  * ||L_G^-1||_F^2 * 1e-10 * trace(G) < 1 for G = Lambda Lambda^T = L_G L_G^T, which implies
  * lambda_min(G) > 1e-10 lambda_max(G).
  */
-static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
+                            Py_ssize_t nargs) {
     enum { M_, ORDER, JAC, BIAS, JDV, S, POSTURE, SDOT, POSTURE_V, KP, KD, LAM, GAIN, OFFSET,
            PINV, COUNT };
     PyObject *objs[COUNT];
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOO", &objs[0], &objs[1], &objs[2], &objs[3],
-                          &objs[4], &objs[5], &objs[6], &objs[7], &objs[8], &objs[9],
-                          &objs[10], &objs[11], &objs[12], &objs[13], &objs[14])) {
+    if (!unpack_args("torque_map", args, nargs, "OOOOOOOOOOOOOOO", &objs[0], &objs[1], &objs[2],
+                     &objs[3], &objs[4], &objs[5], &objs[6], &objs[7], &objs[8], &objs[9],
+                     &objs[10], &objs[11], &objs[12], &objs[13], &objs[14])) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -732,7 +787,8 @@ static void motion_act_inv(const double R[9], const double p[3], const double m[
  * row-major then p_X; columns int64 in [0, nv); outputs rotation (3, 3), position (3,),
  * jacobian (6, nv), jdot_v, twist (6,), a_k, a_k_dot (6, 6).
  */
-static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                 Py_ssize_t nargs) {
     enum { JT_, JV_, JA_, PL_, COLS_, COM_, COMV_, ROT_, POS_, JAC_, JDV_, TW_, AK_, AKD_,
            COUNT };
     static const char *names[COUNT] = {
@@ -740,10 +796,10 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *args) {
         "com", "com_velocity", "rotation", "position", "jacobian", "jdot_v", "twist", "a_k",
         "a_k_dot"};
     PyObject *rotation_obj, *jacobians_obj, *objs[COUNT];
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOOO", &rotation_obj, &objs[JT_], &objs[JV_],
-                          &objs[JA_], &jacobians_obj, &objs[PL_], &objs[COLS_], &objs[COM_],
-                          &objs[COMV_], &objs[ROT_], &objs[POS_], &objs[JAC_], &objs[JDV_],
-                          &objs[TW_], &objs[AK_], &objs[AKD_])) {
+    if (!unpack_args("foot_kinematics", args, nargs, "OOOOOOOOOOOOOOOO", &rotation_obj, &objs[JT_],
+                     &objs[JV_], &objs[JA_], &jacobians_obj, &objs[PL_], &objs[COLS_], &objs[COM_],
+                     &objs[COMV_], &objs[ROT_], &objs[POS_], &objs[JAC_], &objs[JDV_], &objs[TW_],
+                     &objs[AK_], &objs[AKD_])) {
         return NULL;
     }
     double Ri[9];
@@ -853,15 +909,16 @@ static int all_finite(const double *x, Py_ssize_t n) {
  * written and the caller centres with a minimum-norm least-squares solve; 3 when A, b, Theta
  * or theta is not finite (checked first, nothing written).
  */
-static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                Py_ssize_t nargs) {
     enum { A_, TARGET, GAIN, TOFFSET, CMAT, BOUND, OFFSET, BASIS, LMAT, LVEC, HESS, GRAD, ROWS,
            RBOUND, COUNT };
     PyObject *objs[COUNT];
     double eps, reg;
-    if (!PyArg_ParseTuple(args, "OOOOddOOOOOOOOOO", &objs[A_], &objs[TARGET], &objs[GAIN],
-                          &objs[TOFFSET], &eps, &reg, &objs[CMAT], &objs[BOUND], &objs[OFFSET],
-                          &objs[BASIS], &objs[LMAT], &objs[LVEC], &objs[HESS], &objs[GRAD],
-                          &objs[ROWS], &objs[RBOUND])) {
+    if (!unpack_args("wrench_problem", args, nargs, "OOOOddOOOOOOOOOO", &objs[A_], &objs[TARGET],
+                     &objs[GAIN], &objs[TOFFSET], &eps, &reg, &objs[CMAT], &objs[BOUND],
+                     &objs[OFFSET], &objs[BASIS], &objs[LMAT], &objs[LVEC], &objs[HESS],
+                     &objs[GRAD], &objs[ROWS], &objs[RBOUND])) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -1049,11 +1106,12 @@ done:
  * Shapes: hessian (nx, nx), gradient (nx,), rows (m, nx), x (nx,), duals (m,). NaN anywhere
  * gives NaN.
  */
-static PyObject *stationarity(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *stationarity(PyObject *Py_UNUSED(module), PyObject *const *args,
+                              Py_ssize_t nargs) {
     enum { H_, G_, ROWS_, X_, Z_, COUNT };
     PyObject *objs[COUNT];
-    if (!PyArg_ParseTuple(args, "OOOOO", &objs[H_], &objs[G_], &objs[ROWS_], &objs[X_],
-                          &objs[Z_])) {
+    if (!unpack_args("stationarity", args, nargs, "OOOOO", &objs[H_], &objs[G_], &objs[ROWS_],
+                     &objs[X_], &objs[Z_])) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -1113,7 +1171,8 @@ done:
  *   rate_ang = L_dot_d - Kp_ang error_ang - Ki_ang integral.
  * Shapes: momentum, rate, error (6,); everything else (3,); integral is updated in place.
  */
-static PyObject *momentum_rate(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *momentum_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
+                               Py_ssize_t nargs) {
     enum { H_, X_, XD_, XR_, XDR_, XDDR_, LR_, LDR_, KP_, KD_, KPA_, KIA_, INT_, RATE_, ERR_,
            COUNT };
     static const char *names[COUNT] = {
@@ -1122,10 +1181,10 @@ static PyObject *momentum_rate(PyObject *Py_UNUSED(module), PyObject *args) {
         "kp_angular", "ki_angular", "integral", "rate", "error"};
     PyObject *objs[COUNT];
     double mass, dt;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOddOO", &objs[H_], &objs[X_], &objs[XD_],
-                          &objs[XR_], &objs[XDR_], &objs[XDDR_], &objs[LR_], &objs[LDR_],
-                          &objs[KP_], &objs[KD_], &objs[KPA_], &objs[KIA_], &objs[INT_], &mass,
-                          &dt, &objs[RATE_], &objs[ERR_])) {
+    if (!unpack_args("momentum_rate", args, nargs, "OOOOOOOOOOOOOddOO", &objs[H_], &objs[X_],
+                     &objs[XD_], &objs[XR_], &objs[XDR_], &objs[XDDR_], &objs[LR_], &objs[LDR_],
+                     &objs[KP_], &objs[KD_], &objs[KPA_], &objs[KIA_], &objs[INT_], &mass, &dt,
+                     &objs[RATE_], &objs[ERR_])) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -1262,11 +1321,12 @@ static void contact_terms(const double *x, const double *c, int radial, double *
  * Shapes: xi (6 nc,); constants (nc, 11) in the column order above; wrench (6 nc,) output;
  * gradient: None, or the (6 nc, 6 nc) output, overwritten whole (block diagonal).
  */
-static PyObject *contact_wrenches(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *contact_wrenches(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                  Py_ssize_t nargs) {
     PyObject *xi_obj, *constants_obj, *wrench_obj, *gradient_obj;
     int radial;
-    if (!PyArg_ParseTuple(args, "OOpOO", &xi_obj, &constants_obj, &radial, &wrench_obj,
-                          &gradient_obj)) {
+    if (!unpack_args("contact_wrenches", args, nargs, "OOpOO", &xi_obj, &constants_obj, &radial,
+                     &wrench_obj, &gradient_obj)) {
         return NULL;
     }
     Buffer b[4];
@@ -1364,7 +1424,8 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
  * (possibly rank deficient: the reference path's rank-revealing solve gives the
  * minimum-norm solution), or a non-finite xi_dot.
  */
-static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
+                           Py_ssize_t nargs) {
     enum { A_, AD_, FM_, GRAV_, H_, VD_, LD_, AD3_, LDD_, JD3_, INT_, KP_, KD_, C1_, C2_, PHI_,
            GAIN_, OFF_, WR_, ERR_, ERATE_, ZETA_, XID_, COUNT };
     static const char *names[COUNT] = {
@@ -1374,12 +1435,11 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *args) {
         "zeta", "xi_dot"};
     PyObject *objs[COUNT];
     double mass, root_damping, k_tau;
-    if (!PyArg_ParseTuple(args, "OOOOOdOOOOOOOOOOOdOOOdOOOO", &objs[A_], &objs[AD_],
-                          &objs[FM_], &objs[GRAV_], &objs[H_], &mass, &objs[VD_], &objs[LD_],
-                          &objs[AD3_], &objs[LDD_], &objs[JD3_], &objs[INT_], &objs[KP_],
-                          &objs[KD_], &objs[C1_], &objs[C2_], &objs[PHI_], &root_damping,
-                          &objs[GAIN_], &objs[OFF_], &objs[WR_], &k_tau, &objs[ERR_],
-                          &objs[ERATE_], &objs[ZETA_], &objs[XID_])) {
+    if (!unpack_args("jerk_rate", args, nargs, "OOOOOdOOOOOOOOOOOdOOOdOOOO", &objs[A_], &objs[AD_],
+                     &objs[FM_], &objs[GRAV_], &objs[H_], &mass, &objs[VD_], &objs[LD_],
+                     &objs[AD3_], &objs[LDD_], &objs[JD3_], &objs[INT_], &objs[KP_], &objs[KD_],
+                     &objs[C1_], &objs[C2_], &objs[PHI_], &root_damping, &objs[GAIN_], &objs[OFF_],
+                     &objs[WR_], &k_tau, &objs[ERR_], &objs[ERATE_], &objs[ZETA_], &objs[XID_])) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -1567,9 +1627,10 @@ done:
  * crba fills M's upper triangle only (wbc.robot.model.RobotModel.snapshot). Shapes: upper
  * (n, n), any strides (pinocchio's data.M is column-major); out (n, n) C-contiguous output.
  */
-static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                      Py_ssize_t nargs) {
     PyObject *upper_obj, *out_obj;
-    if (!PyArg_ParseTuple(args, "OO", &upper_obj, &out_obj)) {
+    if (!unpack_args("symmetric_from_upper", args, nargs, "OO", &upper_obj, &out_obj)) {
         return NULL;
     }
     Strided upper;
@@ -1643,11 +1704,12 @@ static int copy_block(PyObject *item, const char *name, Py_ssize_t rows, Py_ssiz
  * Jacobian and (6,) J_dot v go one below the other, its (6, 6) A_k and A_k_dot side by side.
  * Outputs (6 nc, nv), (6 nc,), (6, 6 nc), (6, 6 nc).
  */
-static PyObject *stack_contacts(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *stack_contacts(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                Py_ssize_t nargs) {
     PyObject *feet, *objs[4];
     Py_ssize_t fields[4], nv;
-    if (!PyArg_ParseTuple(args, "O(nnnn)nOOOO", &feet, &fields[0], &fields[1], &fields[2],
-                          &fields[3], &nv, &objs[0], &objs[1], &objs[2], &objs[3])) {
+    if (!unpack_args("stack_contacts", args, nargs, "OnnnnnOOOO", &feet, &fields[0], &fields[1],
+                     &fields[2], &fields[3], &nv, &objs[0], &objs[1], &objs[2], &objs[3])) {
         return NULL;
     }
     static const char *names[4] = {"jacobian", "jdot_v", "wrench_to_momentum",
@@ -1733,9 +1795,10 @@ static int get_wrenches_and_constants(PyObject *wrenches, PyObject *constants, B
  * backend's check of its exact K). Shapes: wrenches (6 nc,), constants (nc, 7). NaN when a
  * wrench is not finite.
  */
-static PyObject *k_violation(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *k_violation(PyObject *Py_UNUSED(module), PyObject *const *args,
+                             Py_ssize_t nargs) {
     PyObject *wrenches, *constants;
-    if (!PyArg_ParseTuple(args, "OO", &wrenches, &constants)) {
+    if (!unpack_args("k_violation", args, nargs, "OO", &wrenches, &constants)) {
         return NULL;
     }
     Buffer b[2];
@@ -1758,11 +1821,12 @@ static PyObject *k_violation(PyObject *Py_UNUSED(module), PyObject *args) {
  * offset (n,), wrenches (k,), constants (nc, 7) (wbc.contacts.stack_margin_constants), tau
  * (n,) output. Returns NaN, with tau not written, when a wrench is not finite.
  */
-static PyObject *torques_and_violation(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *torques_and_violation(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                       Py_ssize_t nargs) {
     enum { F_, CONST_, GAIN_, OFF_, TAU_, COUNT };
     PyObject *objs[COUNT];
-    if (!PyArg_ParseTuple(args, "OOOOO", &objs[GAIN_], &objs[OFF_], &objs[F_], &objs[CONST_],
-                          &objs[TAU_])) {
+    if (!unpack_args("torques_and_violation", args, nargs, "OOOOO", &objs[GAIN_], &objs[OFF_],
+                     &objs[F_], &objs[CONST_], &objs[TAU_])) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -1804,10 +1868,12 @@ done:
  * wrenches, and ||f||_inf. Shapes: x (nx,), offset (k,), basis (k, nx), wrenches (k,) output.
  * Returns NaN, with wrenches not written, when x is not finite.
  */
-static PyObject *affine_wrenches(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *affine_wrenches(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                 Py_ssize_t nargs) {
     enum { X_, OFF_, BASIS_, F_, COUNT };
     PyObject *objs[COUNT];
-    if (!PyArg_ParseTuple(args, "OOOO", &objs[X_], &objs[OFF_], &objs[BASIS_], &objs[F_])) {
+    if (!unpack_args("affine_wrenches", args, nargs, "OOOO", &objs[X_], &objs[OFF_], &objs[BASIS_],
+                     &objs[F_])) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -1850,10 +1916,11 @@ done:
  * (wbc.backends.qp.QPBackend's linearised K). Shapes: matrix (m, k), bound (m,), wrenches
  * (k,). NaN in the data gives NaN.
  */
-static PyObject *linear_violation(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *linear_violation(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                  Py_ssize_t nargs) {
     enum { M_, R_, F_, COUNT };
     PyObject *objs[COUNT];
-    if (!PyArg_ParseTuple(args, "OOO", &objs[M_], &objs[R_], &objs[F_])) {
+    if (!unpack_args("linear_violation", args, nargs, "OOO", &objs[M_], &objs[R_], &objs[F_])) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -1894,14 +1961,15 @@ done:
  * Shapes: xi, xi_dot, xi_next (k,), saturated (k,) bool; integral, error, integral_next (6,).
  * Returns the number of clipped components.
  */
-static PyObject *jerk_integrate(PyObject *Py_UNUSED(module), PyObject *args) {
+static PyObject *jerk_integrate(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                Py_ssize_t nargs) {
     enum { XI_, XID_, INT_, ERR_, XIN_, INTN_, SAT_, COUNT };
     static const char *names[COUNT] = {"xi",       "xi_dot",        "integral", "error",
                                        "xi_next",  "integral_next", "saturated"};
     PyObject *objs[COUNT];
     double bound, dt;
-    if (!PyArg_ParseTuple(args, "OOddOOOOO", &objs[XI_], &objs[XID_], &bound, &dt, &objs[INT_],
-                          &objs[ERR_], &objs[XIN_], &objs[INTN_], &objs[SAT_])) {
+    if (!unpack_args("jerk_integrate", args, nargs, "OOddOOOOO", &objs[XI_], &objs[XID_], &bound,
+                     &dt, &objs[INT_], &objs[ERR_], &objs[XIN_], &objs[INTN_], &objs[SAT_])) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -1939,33 +2007,33 @@ done:
 }
 
 static PyMethodDef methods[] = {
-    {"torque_map", torque_map, METH_VARARGS,
+    {"torque_map", (PyCFunction)(void (*)(void))torque_map, METH_FASTCALL,
      "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
-    {"wrench_problem", wrench_problem, METH_VARARGS,
+    {"wrench_problem", (PyCFunction)(void (*)(void))wrench_problem, METH_FASTCALL,
      "The centred wrench problem and its solver data (see wbc.backends.wrench_problem)."},
-    {"momentum_rate", momentum_rate, METH_VARARGS,
+    {"momentum_rate", (PyCFunction)(void (*)(void))momentum_rate, METH_FASTCALL,
      "One step of the momentum task (see wbc.tasks.MomentumTask)."},
-    {"stationarity", stationarity, METH_VARARGS,
+    {"stationarity", (PyCFunction)(void (*)(void))stationarity, METH_FASTCALL,
      "Relative KKT stationarity residual (see wbc.backends.wrench_problem.stationarity)."},
-    {"foot_kinematics", foot_kinematics, METH_VARARGS,
+    {"foot_kinematics", (PyCFunction)(void (*)(void))foot_kinematics, METH_FASTCALL,
      "A sole frame's kinematics and the maps of eq. 16 (see RobotModel.snapshot)."},
-    {"contact_wrenches", contact_wrenches, METH_VARARGS,
+    {"contact_wrenches", (PyCFunction)(void (*)(void))contact_wrenches, METH_FASTCALL,
      "phi(xi) and Phi(xi) of one stacked xi (see wbc.parametrization)."},
-    {"jerk_rate", jerk_rate, METH_VARARGS,
+    {"jerk_rate", (PyCFunction)(void (*)(void))jerk_rate, METH_FASTCALL,
      "The linear algebra of one jerk-law step (see wbc.backends.jerk)."},
-    {"jerk_integrate", jerk_integrate, METH_VARARGS,
+    {"jerk_integrate", (PyCFunction)(void (*)(void))jerk_integrate, METH_FASTCALL,
      "The saturation and integration that end a jerk-law step (see wbc.backends.jerk)."},
-    {"symmetric_from_upper", symmetric_from_upper, METH_VARARGS,
+    {"symmetric_from_upper", (PyCFunction)(void (*)(void))symmetric_from_upper, METH_FASTCALL,
      "The full symmetric matrix of an upper triangle (see RobotModel.snapshot)."},
-    {"stack_contacts", stack_contacts, METH_VARARGS,
+    {"stack_contacts", (PyCFunction)(void (*)(void))stack_contacts, METH_FASTCALL,
      "The stacked kinematics of the active contacts (see wbc.torques.contact_set)."},
-    {"affine_wrenches", affine_wrenches, METH_VARARGS,
+    {"affine_wrenches", (PyCFunction)(void (*)(void))affine_wrenches, METH_FASTCALL,
      "f = f_u + Z x of a solver's x and its largest entry (see WrenchBackend._check)."},
-    {"linear_violation", linear_violation, METH_VARARGS,
+    {"linear_violation", (PyCFunction)(void (*)(void))linear_violation, METH_FASTCALL,
      "The largest violation of the rows M f <= r (see QPBackend)."},
-    {"k_violation", k_violation, METH_VARARGS,
+    {"k_violation", (PyCFunction)(void (*)(void))k_violation, METH_FASTCALL,
      "The largest violation of K by stacked wrenches (see SOCPBackend)."},
-    {"torques_and_violation", torques_and_violation, METH_VARARGS,
+    {"torques_and_violation", (PyCFunction)(void (*)(void))torques_and_violation, METH_FASTCALL,
      "tau = gain f + offset and the largest violation of K by f (see Controller.step)."},
     {NULL, NULL, 0, NULL},
 };

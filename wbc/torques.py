@@ -80,7 +80,7 @@ def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
     # np.concatenate four times cost ~5 us (axis 1 most); one compiled copy ~1 us.
     _kernels.stack_contacts(
         [state.feet[foot] for foot in feet],
-        _STACKED_FIELDS,
+        *_STACKED_FIELDS,
         nv,
         jacobian,
         jdot_v,

@@ -1,0 +1,33 @@
+"""The argument handling every compiled kernel shares (wbc._kernels)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wbc import _kernels
+
+
+def test_wrong_argument_count_names_the_kernel() -> None:
+    with pytest.raises(TypeError, match=r"stationarity\(\) takes 5 arguments \(4 given\)"):
+        _kernels.stationarity(np.eye(2), np.zeros(2), np.ones((1, 2)), np.zeros(2))
+    with pytest.raises(TypeError, match=r"k_violation\(\) takes 2 arguments \(0 given\)"):
+        _kernels.k_violation()
+
+
+def test_scalar_arguments_are_checked() -> None:
+    xi, xi_dot = np.zeros(6), np.ones(6)
+    buffers = (np.zeros(6), np.zeros(6), np.empty(6), np.empty(6), np.empty(6, dtype=bool))
+    assert _kernels.jerk_integrate(xi, xi_dot, 0.5, 0.01, *buffers) == 6
+    with pytest.raises(TypeError, match="must be real number"):
+        _kernels.jerk_integrate(xi, xi_dot, "0.5", 0.01, *buffers)
+    assert _kernels.jerk_integrate(xi, xi_dot, 1, np.float32(0.01), *buffers) == 0  # numbers
+    feet, outputs = [], (np.empty((0, 3)), np.empty(0), np.empty((6, 0)), np.empty((6, 0)))
+    assert _kernels.stack_contacts(feet, 2, 3, 5, 6, 3, *outputs) is None
+    with pytest.raises(TypeError, match="cannot be interpreted as an integer"):
+        _kernels.stack_contacts(feet, 2, 3, 5, 6, 3.5, *outputs)
+
+
+def test_no_argument_tuple_is_needed_for_keywords() -> None:
+    with pytest.raises(TypeError):
+        _kernels.k_violation(wrenches=np.zeros(6), constants=np.zeros(7))
