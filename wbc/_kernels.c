@@ -216,24 +216,40 @@ static __attribute__((noinline)) VECTOR_CLONES void axpy(Py_ssize_t n, double al
     }
 }
 
+/* y += scale sum_p coef[p coef_stride] X[p ldx : p ldx + width] over p < count: one output
+ * row from count input rows, the row operation of every triangular solve and product of
+ * eq. 23. One call per output row, not one axpy call per pair of rows (a torque map made
+ * ~2000 calls of 2-13 entries each, whose call and loop set-up cost more than their
+ * arithmetic). y never overlaps the rows it reads. Each entry of y is accumulated over p in
+ * increasing order, as the axpy loops it replaces did, so the results are the same. */
+static __attribute__((noinline)) VECTOR_CLONES void combine_rows(
+    Py_ssize_t count, double scale, const double *coef, Py_ssize_t coef_stride, const double *X,
+    Py_ssize_t ldx, Py_ssize_t width, double *restrict y) {
+    for (Py_ssize_t p = 0; p < count; p++) {
+        const double alpha = scale * coef[p * coef_stride];
+        const double *restrict x = X + p * ldx;
+        for (Py_ssize_t i = 0; i < width; i++) {
+            y[i] += alpha * x[i];
+        }
+    }
+}
+
 /* In-place Cholesky factor L (lower) of the symmetric row-major (size x size) matrix a, both
  * triangles of which must be filled: on return the lower triangle holds L and the upper one
- * L^T. Right-looking on the upper triangle, so that every update is a contiguous row operation
- * without a loop-carried dependency. Returns 0, or -1 when a pivot is not positive (this
- * includes NaN). */
+ * L^T. Row by row on the upper triangle, L^T_i = (a_i - sum_{j<i} L^T_ji L^T_j) / pivot, so
+ * that every update is a contiguous row operation without a loop-carried dependency. Returns
+ * 0, or -1 when a pivot is not positive (this includes NaN). */
 static int cholesky(double *a, Py_ssize_t size) {
-    for (Py_ssize_t j = 0; j < size; j++) {
-        double *row_j = a + j * size;
-        if (!(row_j[j] > 0.0)) {
+    for (Py_ssize_t i = 0; i < size; i++) {
+        double *row_i = a + i * size;
+        combine_rows(i, -1.0, a + i, size, a + i, size, size - i, row_i + i);
+        if (!(row_i[i] > 0.0)) {
             return -1;
         }
-        const double pivot = sqrt(row_j[j]), inv = 1.0 / pivot;
-        row_j[j] = pivot;
-        for (Py_ssize_t q = j + 1; q < size; q++) {
-            row_j[q] *= inv;
-        }
-        for (Py_ssize_t i = j + 1; i < size; i++) {
-            axpy(size - i, -row_j[i], row_j + i, a + i * size + i);
+        const double pivot = sqrt(row_i[i]), inv = 1.0 / pivot;
+        row_i[i] = pivot;
+        for (Py_ssize_t q = i + 1; q < size; q++) {
+            row_i[q] *= inv;
         }
     }
     for (Py_ssize_t i = 1; i < size; i++) {
@@ -248,11 +264,8 @@ static int cholesky(double *a, Py_ssize_t size) {
  * by row, then mirrored. */
 static void gram(const double *X, Py_ssize_t rows, Py_ssize_t cols, double *out) {
     memset(out, 0, sizeof(double) * cols * cols);
-    for (Py_ssize_t i = 0; i < rows; i++) {
-        const double *x_i = X + i * cols;
-        for (Py_ssize_t a = 0; a < cols; a++) {
-            axpy(a + 1, x_i[a], x_i, out + a * cols);
-        }
+    for (Py_ssize_t a = 0; a < cols; a++) {
+        combine_rows(rows, 1.0, X + a, cols, X, cols, a + 1, out + a * cols);
     }
     for (Py_ssize_t a = 0; a < cols; a++) {
         for (Py_ssize_t b = 0; b < a; b++) {
@@ -268,9 +281,7 @@ static void forward_substitution(const double *T, Py_ssize_t ld, Py_ssize_t size
     for (Py_ssize_t i = 0; i < size; i++) {
         const double *t_i = T + i * ld;
         double *x_i = X + i * width;
-        for (Py_ssize_t p = 0; p < i; p++) {
-            axpy(width, -t_i[p], X + p * width, x_i);
-        }
+        combine_rows(i, -1.0, t_i, 1, X, width, width, x_i);
         const double scale = 1.0 / t_i[i];
         for (Py_ssize_t a = 0; a < width; a++) {
             x_i[a] *= scale;
@@ -283,9 +294,7 @@ static void back_substitution(const double *T, Py_ssize_t ld, Py_ssize_t size, d
     for (Py_ssize_t i = size - 1; i >= 0; i--) {
         const double *t_i = T + i * ld;
         double *x_i = X + i * width;
-        for (Py_ssize_t p = i + 1; p < size; p++) {
-            axpy(width, -t_i[p], X + p * width, x_i);
-        }
+        combine_rows(size - i - 1, -1.0, t_i + i + 1, 1, X + (i + 1) * width, width, width, x_i);
         const double scale = 1.0 / t_i[i];
         for (Py_ssize_t a = 0; a < width; a++) {
             x_i[a] *= scale;
@@ -408,27 +417,17 @@ static void apply_pinv(const Eq23 *e, const double *X, Py_ssize_t m, double *Y, 
         double *half = Y + k * m;
         memset(half, 0, sizeof(double) * k * m);
         for (Py_ssize_t a = 0; a < k; a++) {
-            const double *inv_a = e->inv + a * k;
-            for (Py_ssize_t p = 0; p <= a; p++) {
-                axpy(m, inv_a[p], X + p * m, half + a * m);
-            }
+            combine_rows(a + 1, 1.0, e->inv + a * k, 1, X, m, m, half + a * m);
         }
         memset(Y, 0, sizeof(double) * k * m);
-        for (Py_ssize_t p = 0; p < k; p++) {
-            const double *inv_p = e->inv + p * k;
-            for (Py_ssize_t a = 0; a <= p; a++) {
-                axpy(m, inv_p[a], half + p * m, Y + a * m);
-            }
+        for (Py_ssize_t a = 0; a < k; a++) {
+            combine_rows(k - a, 1.0, e->inv + a * k + a, k, half + a * m, m, m, Y + a * m);
         }
         coefficients = Y;
         left = e->lamT;
     }
     for (Py_ssize_t i = 0; i < n; i++) {
-        const double *left_i = left + i * k;
-        double *out_i = out + i * m;
-        for (Py_ssize_t a = 0; a < k; a++) {
-            axpy(m, scale * left_i[a], coefficients + a * m, out_i);
-        }
+        combine_rows(k, scale, left + i * k, 1, coefficients, m, m, out + i * m);
     }
 }
 
@@ -459,10 +458,7 @@ static int eq23(const Eq23 *e) {
     /* W_B = L_B^-1 [J_B^T, h_B]; P = [J_s^T, h_s] - L_sB W_B. */
     forward_substitution(L, nv, 6, WB, c);
     for (Py_ssize_t i = 0; i < n; i++) {
-        const double *l_i = L + (6 + i) * nv;
-        for (Py_ssize_t p = 0; p < 6; p++) {
-            axpy(c, -l_i[p], WB + p * c, P + i * c);
-        }
+        combine_rows(6, -1.0, L + (6 + i) * nv, 1, WB, c, c, P + i * c);
     }
     /* W_Js = L_s^-1 P_J (forward), then Lambda^T = L_s^-T W_Js (backward: L_s^T is the upper
      * triangle of the same block), in lamT. */
@@ -542,11 +538,8 @@ static int eq23(const Eq23 *e) {
     /* D = task - Lambda tau_0 = W_BJ^T W_B - [0, J_dot v] - [0, Lambda u_0]: the joint rows of
      * task = W_J^T W and Lambda tau_0 (without u_0) are both W_Js^T W_s. */
     memset(D, 0, sizeof(double) * k * c);
-    for (Py_ssize_t i = 0; i < 6; i++) {
-        const double *w_i = WB + i * c;
-        for (Py_ssize_t a = 0; a < k; a++) {
-            axpy(c, w_i[a], w_i, D + a * c);
-        }
+    for (Py_ssize_t a = 0; a < k; a++) {
+        combine_rows(6, 1.0, WB + a, c, WB, c, c, D + a * c);
     }
     for (Py_ssize_t a = 0; a < k; a++) {
         double lu = 0.0;
@@ -1031,8 +1024,8 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *const *ar
             const double *gain_i = gain + i * k;
             double *L_i = L + i * nx;
             double value = theta[i];
+            combine_rows(k, 1.0, gain_i, 1, Z, nx, nx, L_i);
             for (Py_ssize_t a = 0; a < k; a++) {
-                axpy(nx, gain_i[a], Z + a * nx, L_i);
                 value += gain_i[a] * offset[a];
             }
             l[i] = value;
