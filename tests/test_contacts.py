@@ -362,3 +362,19 @@ def test_worst_margin_equals_the_smallest_margin() -> None:
         assert contact.worst_margin(w) == pytest.approx(expected, abs=1e-12)
     with pytest.raises(ValueError):
         contact.worst_margin(np.zeros((2, 6)))
+
+
+def test_equal_contacts_hash_equal_and_replace_rehashes() -> None:
+    """The hash is computed once per contact (backends key caches on it) and follows the
+    values: equal contacts, built apart or by dataclasses.replace, hash and compare equal."""
+    import dataclasses
+    import pickle
+
+    base = RectangularContact()
+    same = RectangularContact(x=[-0.07, 0.12])
+    other = dataclasses.replace(base, mu=0.2)
+    assert base == same and hash(base) == hash(same)
+    assert other != base and hash(other) == hash(dataclasses.replace(other))
+    assert {base: 1}[same] == 1 and other not in {base: 1}
+    restored = pickle.loads(pickle.dumps(other))
+    assert restored == other and hash(restored) == hash(other)

@@ -201,6 +201,11 @@ class RectangularContact:
         object.__setattr__(self, "fz_min", fz_min)
         object.__setattr__(self, "x", _interval(owner, "x", self.x))
         object.__setattr__(self, "y", _interval(owner, "y", self.y))
+        # backends key their per-contact-set caches on contacts: hash once, not per step
+        object.__setattr__(self, "_hash", hash((self.mu, self.mu_z, self.fz_min, self.x, self.y)))
+
+    def __hash__(self) -> int:
+        return self._hash
 
     # ------------------------------------------------------------------ geometry
     @property

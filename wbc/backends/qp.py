@@ -249,25 +249,27 @@ class QPBackend(WrenchBackend[_Structure]):
         warm: np.ndarray | None,
         start: float,
     ) -> ConeSolution:
-        """``daqp.solve`` on ``min 0.5 x^T H x + g^T x`` s.t. ``rows x <= bound``."""
+        """``daqp.solve`` on ``min 0.5 x^T H x + g^T x`` s.t. ``rows x <= bound``.
+
+        Unlike the qpsolvers path, no ``warnings.catch_warnings`` around it: ``daqp.solve`` is
+        compiled (Cython on DAQP's C) and emits no Python warning, it reports everything in
+        its exit flag, and the context manager cost ~7 us per step, as much as the solve.
+        """
         setup_time = time.perf_counter() - start
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            x, _, exitflag, info = daqp.solve(
-                hessian,
-                gradient,
-                rows,
-                bound,
-                structure.lower,
-                structure.sense,
-                primal_start=warm,
-                **self.settings,
-            )
+        x, _, exitflag, info = daqp.solve(
+            hessian,
+            gradient,
+            rows,
+            bound,
+            structure.lower,
+            structure.sense,
+            primal_start=warm,
+            **self.settings,
+        )
         found = exitflag > 0
-        status = _DAQP_EXIT_FLAGS.get(exitflag, f"exit flag {exitflag}")
         return ConeSolution(
             x=x if found else None,
-            status=with_warnings(status, caught),
+            status=_DAQP_EXIT_FLAGS.get(exitflag, f"exit flag {exitflag}"),
             solved=found,
             iterations=int(info["iterations"]),
             stationarity=stationarity(hessian, gradient, rows, x, info["lam"]) if found else np.nan,
