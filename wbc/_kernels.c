@@ -764,8 +764,8 @@ static void motion_act_inv(const double R[9], const double p[3], const double m[
 }
 
 /* foot_kinematics(joint_rotation, joint_translation, joint_velocity, joint_acceleration,
- *                 joint_jacobians, placement, columns, com, com_velocity,
- *                 rotation, position, jacobian, jdot_v, twist, a_k, a_k_dot)
+ *                 joint_jacobians, placement, columns, com, com_velocity)
+ *     -> (rotation, position, jacobian, jdot_v, twist, a_k, a_k_dot)
  *
  * One sole frame's FootState from pinocchio's joint-level results of computeAllTerms
  * (wbc.robot.model.RobotModel.snapshot), with the formulas of pinocchio's frame functions:
@@ -777,22 +777,22 @@ static void motion_act_inv(const double R[9], const double p[3], const double m[
  *   a_k, a_k_dot: the maps of eq. 16 (momentum_maps).
  * Shapes: joint_rotation (3, 3) and joint_jacobians (6, nv), any strides; joint_translation,
  * com, com_velocity (3,); joint_velocity, joint_acceleration (6,); placement (12,) = R_X
- * row-major then p_X; columns int64 in [0, nv); outputs rotation (3, 3), position (3,),
- * jacobian (6, nv), jdot_v, twist (6,), a_k, a_k_dot (6, 6).
+ * row-major then p_X; columns int64 in [0, nv). Returns new arrays (the fields of
+ * wbc.robot.model.FootState, in its order): rotation (3, 3), position (3,), jacobian (6, nv),
+ * jdot_v, twist (6,), a_k, a_k_dot (6, 6); allocated here, which cost less than seven
+ * np.empty calls.
  */
 static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *args,
                                  Py_ssize_t nargs) {
-    enum { JT_, JV_, JA_, PL_, COLS_, COM_, COMV_, ROT_, POS_, JAC_, JDV_, TW_, AK_, AKD_,
-           COUNT };
-    static const char *names[COUNT] = {
-        "joint_translation", "joint_velocity", "joint_acceleration", "placement", "columns",
-        "com", "com_velocity", "rotation", "position", "jacobian", "jdot_v", "twist", "a_k",
-        "a_k_dot"};
+    enum { JT_, JV_, JA_, PL_, COLS_, COM_, COMV_, COUNT };
+    enum { ROT_, POS_, JAC_, JDV_, TW_, AK_, AKD_, OUTPUTS };
+    static const char *names[COUNT] = {"joint_translation", "joint_velocity",
+                                       "joint_acceleration", "placement", "columns", "com",
+                                       "com_velocity"};
     PyObject *rotation_obj, *jacobians_obj, *objs[COUNT];
-    if (!unpack_args("foot_kinematics", args, nargs, "OOOOOOOOOOOOOOOO", &rotation_obj, &objs[JT_],
+    if (!unpack_args("foot_kinematics", args, nargs, "OOOOOOOOO", &rotation_obj, &objs[JT_],
                      &objs[JV_], &objs[JA_], &jacobians_obj, &objs[PL_], &objs[COLS_], &objs[COM_],
-                     &objs[COMV_], &objs[ROT_], &objs[POS_], &objs[JAC_], &objs[JDV_], &objs[TW_],
-                     &objs[AK_], &objs[AKD_])) {
+                     &objs[COMV_])) {
         return NULL;
     }
     double Ri[9];
@@ -806,16 +806,15 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
     }
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
-    PyObject *result = NULL;
+    PyObject *result = NULL, *out[OUTPUTS] = {NULL};
     const Py_ssize_t nv = jw.cols;
     if (jw.ndim != 2 || jw.rows != 6) {
         PyErr_SetString(PyExc_ValueError, "joint_jacobians must be a (6, nv) float64 array");
         goto done;
     }
-    const Py_ssize_t sizes[COUNT] = {3, 6, 6, 12, -1, 3, 3, 9, 3, 6 * nv, 6, 6, 36, 36};
+    const Py_ssize_t sizes[COUNT] = {3, 6, 6, 12, -1, 3, 3};
     for (int i = 0; i < COUNT; i++) {
-        if (get_buffer(objs[i], &b[i], names[i], i == COLS_ ? 'q' : 'd', sizes[i],
-                       i >= ROT_) != 0) {
+        if (get_buffer(objs[i], &b[i], names[i], i == COLS_ ? 'q' : 'd', sizes[i], 0) != 0) {
             goto done;
         }
     }
@@ -828,8 +827,16 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
             goto done;
         }
     }
+    const npy_intp shapes[OUTPUTS][2] = {{3, 3}, {3, 0}, {6, nv}, {6, 0}, {6, 0}, {6, 6}, {6, 6}};
+    for (int i = 0; i < OUTPUTS; i++) {
+        out[i] = PyArray_SimpleNew(shapes[i][1] > 0 ? 2 : 1, shapes[i], NPY_FLOAT64);
+        if (out[i] == NULL) {
+            goto done;
+        }
+    }
+#define OUT(i) ((double *)PyArray_DATA((PyArrayObject *)out[i]))
     const double *pi = DATA(b[JT_]), *placement = DATA(b[PL_]);
-    double *R = DATA(b[ROT_]), *p = DATA(b[POS_]), *jac = DATA(b[JAC_]);
+    double *R = OUT(ROT_), *p = OUT(POS_), *jac = OUT(JAC_);
     const double *Rx = placement, *px = placement + 9;
     for (int i = 0; i < 3; i++) {
         for (int j = 0; j < 3; j++) {
@@ -838,8 +845,8 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
         }
         p[i] = Ri[3 * i] * px[0] + Ri[3 * i + 1] * px[1] + Ri[3 * i + 2] * px[2] + pi[i];
     }
-    motion_act_inv(Rx, px, DATA(b[JV_]), DATA(b[TW_]));
-    motion_act_inv(Rx, px, DATA(b[JA_]), DATA(b[JDV_]));
+    motion_act_inv(Rx, px, DATA(b[JV_]), OUT(TW_));
+    motion_act_inv(Rx, px, DATA(b[JA_]), OUT(JDV_));
     memset(jac, 0, sizeof(double) * 6 * nv);
     for (Py_ssize_t c = 0; c < n_columns; c++) {
         const Py_ssize_t col = (Py_ssize_t)columns[c];
@@ -852,11 +859,19 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
             jac[i * nv + col] = out[i];
         }
     }
-    momentum_maps(R, p, DATA(b[COM_]), DATA(b[TW_]), DATA(b[COMV_]), DATA(b[AK_]),
-                  DATA(b[AKD_]));
-    Py_INCREF(Py_None);
-    result = Py_None;
+    momentum_maps(R, p, DATA(b[COM_]), OUT(TW_), DATA(b[COMV_]), OUT(AK_), OUT(AKD_));
+#undef OUT
+    result = PyTuple_New(OUTPUTS);
+    if (result != NULL) {
+        for (int i = 0; i < OUTPUTS; i++) {
+            PyTuple_SET_ITEM(result, i, out[i]); /* steals the reference */
+            out[i] = NULL;
+        }
+    }
 done:
+    for (int i = 0; i < OUTPUTS; i++) {
+        Py_XDECREF(out[i]);
+    }
     strided_release(&jw);
     release(b, COUNT);
     return result;

@@ -152,26 +152,28 @@ def test_snapshot_arrays_are_its_own(icub: Robot) -> None:
 
 def test_foot_kinematics_kernel_checks_its_arguments(icub: Robot) -> None:
     from wbc import _kernels
+    from wbc.robot.model import FootState
 
     model = icub.model
     source = model._frames["left"]
     nv = model.nv
-    outputs = [np.empty((3, 3)), np.empty(3), np.empty((6, nv)), np.empty(6), np.empty(6)]
-    outputs += [np.empty((6, 6)), np.empty((6, 6))]
     inputs = [*source[:4], model._joint_jacobians, source.placement, source.columns]
     inputs += [np.zeros(3), np.zeros(3)]
-    _kernels.foot_kinematics(*inputs, *outputs)
+    arrays = _kernels.foot_kinematics(*inputs)
+    shapes = [(3, 3), (3,), (6, nv), (6,), (6,), (6, 6), (6, 6)]
+    assert len(arrays) == len(FootState._fields) == len(shapes)
+    assert [a.shape for a in arrays] == shapes and all(a.flags.c_contiguous for a in arrays)
+    again = _kernels.foot_kinematics(*inputs)
+    assert all(a is not b for a, b in zip(arrays, again, strict=True))  # fresh each call
     bad_columns = list(inputs)
     bad_columns[6] = np.array([0, nv], dtype=np.int64)
     with pytest.raises(ValueError, match=rf"columns\[1\] = {nv} is not in \[0, {nv}\)"):
-        _kernels.foot_kinematics(*bad_columns, *outputs)
-    bad_jacobian = list(outputs)
-    bad_jacobian[2] = np.empty((6, nv - 1))
-    with pytest.raises(
-        ValueError, match=f"jacobian has {6 * (nv - 1)} elements, expected {6 * nv}"
-    ):
-        _kernels.foot_kinematics(*inputs, *bad_jacobian)
+        _kernels.foot_kinematics(*bad_columns)
+    bad_placement = list(inputs)
+    bad_placement[5] = np.zeros(9)
+    with pytest.raises(ValueError, match="placement has 9 elements, expected 12"):
+        _kernels.foot_kinematics(*bad_placement)
     wide = list(inputs)
     wide[4] = np.zeros((5, nv))
     with pytest.raises(ValueError, match=r"joint_jacobians must be a \(6, nv\) float64 array"):
-        _kernels.foot_kinematics(*wide, *outputs)
+        _kernels.foot_kinematics(*wide)

@@ -246,41 +246,26 @@ class RobotModel:
         momentum = self._momentum.copy()  # (linear, angular about the CoM), world axes
         com = self._com.copy()
         com_velocity = self._com_velocity.copy()
-        nv, jacobians, foot_states = self.nv, self._joint_jacobians, {}
+        jacobians, foot_states = self._joint_jacobians, {}
         for name in self.foot_names if feet is None else feet:
             source = self._frames[name]
-            foot = FootState(
-                np.empty((3, 3)),
-                np.empty(3),
-                np.empty((6, nv)),
-                np.empty(6),
-                np.empty(6),
-                np.empty((6, 6)),
-                np.empty((6, 6)),
-            )
             # The frame functions of pinocchio (updateFramePlacement, getFrameVelocity,
             # getFrameAcceleration, getFrameJacobian in LOCAL) on its joint-level results,
             # and A_k, A_k_dot: compiled, the 6 x 6 blocks cost more in calls than in
-            # arithmetic.
-            _kernels.foot_kinematics(
-                source.joint_rotation,
-                source.joint_translation,
-                source.joint_velocity,
-                source.joint_acceleration,
-                jacobians,
-                source.placement,
-                source.columns,
-                com,
-                com_velocity,
-                foot.rotation,
-                foot.position,
-                foot.jacobian,
-                foot.jdot_v,
-                foot.twist,
-                foot.wrench_to_momentum,
-                foot.wrench_to_momentum_dot,
+            # arithmetic. The kernel returns the FootState fields in their order.
+            foot_states[name] = FootState._make(
+                _kernels.foot_kinematics(
+                    source.joint_rotation,
+                    source.joint_translation,
+                    source.joint_velocity,
+                    source.joint_acceleration,
+                    jacobians,
+                    source.placement,
+                    source.columns,
+                    com,
+                    com_velocity,
+                )
             )
-            foot_states[name] = foot
         return RobotState(
             q=q.copy(),
             v=v.copy(),
