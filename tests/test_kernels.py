@@ -22,10 +22,10 @@ def test_scalar_arguments_are_checked() -> None:
     with pytest.raises(TypeError, match="must be real number"):
         _kernels.jerk_integrate(xi, xi_dot, "0.5", 0.01, *buffers)
     assert _kernels.jerk_integrate(xi, xi_dot, 1, np.float32(0.01), *buffers) == 0  # numbers
-    feet, outputs = [], (np.empty((0, 3)), np.empty(0), np.empty((6, 0)), np.empty((6, 0)))
-    assert _kernels.stack_contacts(feet, 2, 3, 5, 6, 3, *outputs) is None
+    stacked = _kernels.stack_contacts([], 2, 3, 5, 6, 3)
+    assert [a.shape for a in stacked] == [(0, 3), (0,), (6, 0), (6, 0)]
     with pytest.raises(TypeError, match="cannot be interpreted as an integer"):
-        _kernels.stack_contacts(feet, 2, 3, 5, 6, 3.5, *outputs)
+        _kernels.stack_contacts([], 2, 3, 5, 6, 3.5)
 
 
 def test_no_argument_tuple_is_needed_for_keywords() -> None:

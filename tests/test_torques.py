@@ -104,8 +104,8 @@ def test_rank_deficient_lambda_gets_the_svd_pseudo_inverse(icub: Robot) -> None:
 
 
 def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
-    """The compiled map checks every array before reading it: size, and the dtype and
-    contiguity of what it cannot convert (outputs, indices); other inputs are converted."""
+    """The compiled map checks every array before reading it: size, and the dtype of the
+    indices; other inputs are converted; its outputs are new arrays."""
     from wbc import _kernels
     from wbc.torques import _base_then_joints
 
@@ -125,13 +125,11 @@ def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
         state.s_dot,
         np.ones(1),
         np.ones(n),
-        np.empty((k, n)),
-        np.empty((n, k)),
-        np.empty(n),
         None,
     ]
-    assert _kernels.torque_map(*good) == 0
-    expected = [np.copy(a) for a in good[11:14]]
+    status, *outputs = _kernels.torque_map(*good)
+    assert status == 0
+    assert [a.shape for a in outputs] == [(k, n), (n, k), (n,)]
     converted = {
         2: contacts.jacobian.astype(np.float32),
         5: np.repeat(state.s, 2)[::2],
@@ -143,35 +141,25 @@ def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
     for index, value in converted.items():
         arguments = list(good)
         arguments[index] = value
-        arguments[11:14] = [np.empty_like(a) for a in expected]
-        assert _kernels.torque_map(*arguments) == 0
         reference = list(good)
         reference[index] = np.asarray(value, dtype=float).reshape(-1)
-        reference[11:14] = [np.empty_like(a) for a in expected]
-        assert _kernels.torque_map(*reference) == 0
-        for got, want in zip(arguments[11:14], reference[11:14], strict=True):
-            np.testing.assert_array_equal(got, want)
+        got, want = _kernels.torque_map(*arguments), _kernels.torque_map(*reference)
+        assert got[0] == want[0] == 0
+        for a, b in zip(got[1:], want[1:], strict=True):
+            np.testing.assert_array_equal(a, b)
     cases = {
         1: (good[1].astype(np.int32), "order must be an array of int64"),
         2: ("abc", r"jacobian must be a float64 array or convertible to one \(could not"),
         3: (state.bias[:-1], "bias has 28 elements, expected 29"),
         5: (np.ones(2 * n)[::2][:-1], "s has 22 elements, expected 23"),
         10: (np.ones(3), "kp and kd must have 1 or n elements"),
-        12: (np.empty((k, n), dtype=np.float32), "gain must be an array of float64"),
-        13: (np.empty(n - 1), "offset has 22 elements, expected 23"),
-        14: (np.empty((n, k + 1)), "lambda_pinv has 161 elements, expected 138"),
+        11: (np.empty((n, k + 1)), "lambda_pinv has 161 elements, expected 138"),
     }
     for index, (value, message) in cases.items():
         arguments = list(good)
         arguments[index] = value
         with pytest.raises(ValueError, match=message):
             _kernels.torque_map(*arguments)
-    readonly = np.empty(n)
-    readonly.setflags(write=False)
-    arguments = list(good)
-    arguments[13] = readonly
-    with pytest.raises(ValueError, match="offset must be a C-contiguous writable array"):
-        _kernels.torque_map(*arguments)
 
 
 def test_torque_map_with_a_third_contact_is_eq23(icub: Robot) -> None:

@@ -193,6 +193,56 @@ static void strided_release(Strided *m) {
     Py_CLEAR(m->owned);
 }
 
+/* Outputs are allocated by the kernels (PyArray_SimpleNew costs less than an np.empty call
+ * from Python) and returned. */
+typedef struct {
+    PyObject *arrays[8];
+    int count;
+} Outputs;
+
+/* Adds a new C-contiguous float64 array of shape (rows,) (cols < 0) or (rows, cols) to out and
+ * returns its data, or NULL with MemoryError set. */
+static double *new_output(Outputs *out, Py_ssize_t rows, Py_ssize_t cols) {
+    const npy_intp dims[2] = {rows, cols};
+    PyObject *array = PyArray_SimpleNew(cols < 0 ? 1 : 2, dims, NPY_FLOAT64);
+    if (array == NULL) {
+        return NULL;
+    }
+    out->arrays[out->count++] = array;
+    return (double *)PyArray_DATA((PyArrayObject *)array);
+}
+
+/* The tuple (status, *outputs) (status < 0: the outputs alone), taking the outputs'
+ * references; NULL on failure. */
+static PyObject *pack_outputs(Outputs *out, long status) {
+    const int offset = status < 0 ? 0 : 1;
+    PyObject *result = PyTuple_New(out->count + offset);
+    if (result == NULL) {
+        return NULL;
+    }
+    if (offset == 1) {
+        PyObject *code = PyLong_FromLong(status);
+        if (code == NULL) {
+            Py_DECREF(result);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(result, 0, code);
+    }
+    for (int i = 0; i < out->count; i++) {
+        PyTuple_SET_ITEM(result, i + offset, out->arrays[i]);
+        out->arrays[i] = NULL;
+    }
+    out->count = 0;
+    return result;
+}
+
+static void release_outputs(Outputs *out) {
+    for (int i = 0; i < out->count; i++) {
+        Py_CLEAR(out->arrays[i]);
+    }
+    out->count = 0;
+}
+
 #define AT(m, i, j) \
     (*(const double *)((m).data + (i) * (m).row_stride + (j) * (m).col_stride))
 
@@ -560,7 +610,7 @@ static int eq23(const Eq23 *e) {
 }
 
 /* torque_map(mass_matrix, order, jacobian, bias, jdot_v, s, posture, s_dot, posture_velocity,
- *            kp, kd, lam, gain, offset, lambda_pinv) -> status
+ *            kp, kd, lambda_pinv) -> (status, lam, gain, offset)
  *
  * The eq. 23 map tau = gain f + offset of wbc.torques.torque_map (whose docstring derives
  * every term from the Cholesky factor L of M reordered base first, joints in config order):
@@ -572,8 +622,8 @@ static int eq23(const Eq23 *e) {
  *
  * Shapes (n joints, nv = n + 6, k = 6 nc): mass_matrix (nv, nv) full symmetric, pinocchio
  * order; order (nv,) int64; jacobian (k, nv); bias (nv,); jdot_v (k,); s, posture, s_dot,
- * posture_velocity (n,); kp, kd (n,) or (1,); lam (k, n), gain (n, k), offset (n,) outputs;
- * lambda_pinv: None (Lambda^+ = Lambda^T (Lambda Lambda^T)^-1, certified below) or a given
+ * posture_velocity (n,); kp, kd (n,) or (1,); outputs (new arrays) lam (k, n), gain (n, k),
+ * offset (n,); lambda_pinv: None (Lambda^+ = Lambda^T (Lambda Lambda^T)^-1, certified below) or a given
  * (n, k) Lambda^+.
  *
  * Returns 0; 1 when M is not positive definite or not finite (outputs undefined); 2 when the
@@ -584,16 +634,16 @@ static int eq23(const Eq23 *e) {
  */
 static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
                             Py_ssize_t nargs) {
-    enum { M_, ORDER, JAC, BIAS, JDV, S, POSTURE, SDOT, POSTURE_V, KP, KD, LAM, GAIN, OFFSET,
-           PINV, COUNT };
+    enum { M_, ORDER, JAC, BIAS, JDV, S, POSTURE, SDOT, POSTURE_V, KP, KD, PINV, COUNT };
     PyObject *objs[COUNT];
-    if (!unpack_args("torque_map", args, nargs, "OOOOOOOOOOOOOOO", &objs[0], &objs[1], &objs[2],
+    if (!unpack_args("torque_map", args, nargs, "OOOOOOOOOOOO", &objs[0], &objs[1], &objs[2],
                      &objs[3], &objs[4], &objs[5], &objs[6], &objs[7], &objs[8], &objs[9],
-                     &objs[10], &objs[11], &objs[12], &objs[13], &objs[14])) {
+                     &objs[10], &objs[11])) {
         return NULL;
     }
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
+    Outputs out = {.count = 0};
     double *scratch = NULL;
     PyObject *result = NULL;
 
@@ -618,9 +668,6 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
         get_buffer(objs[POSTURE_V], &b[POSTURE_V], "posture_velocity", 'd', n, 0) != 0 ||
         get_buffer(objs[KP], &b[KP], "kp", 'd', -1, 0) != 0 ||
         get_buffer(objs[KD], &b[KD], "kd", 'd', -1, 0) != 0 ||
-        get_buffer(objs[LAM], &b[LAM], "lam", 'd', k * n, 1) != 0 ||
-        get_buffer(objs[GAIN], &b[GAIN], "gain", 'd', n * k, 1) != 0 ||
-        get_buffer(objs[OFFSET], &b[OFFSET], "offset", 'd', n, 1) != 0 ||
         (objs[PINV] != Py_None &&
          get_buffer(objs[PINV], &b[PINV], "lambda_pinv", 'd', n * k, 0) != 0)) {
         goto done;
@@ -637,9 +684,11 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
         }
     }
     const Py_ssize_t c = k + 1;
+    double *lam = new_output(&out, k, n), *gain = new_output(&out, n, k);
+    double *offset = new_output(&out, n, -1);
     scratch = malloc(sizeof(double) * (nv * nv + 6 * c + n * c + n * k + 2 * k * k + 3 * k * c +
                                        4 * n + 2 * k));
-    if (scratch == NULL) {
+    if (lam == NULL || gain == NULL || offset == NULL || scratch == NULL) {
         PyErr_NoMemory();
         goto done;
     }
@@ -650,7 +699,7 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
         .posture_v = DATA(b[POSTURE_V]), .kp = DATA(b[KP]), .kd = DATA(b[KD]),
         .kp_step = b[KP].size == 1 ? 0 : 1, .kd_step = b[KD].size == 1 ? 0 : 1,
         .given_pinv = b[PINV].data != NULL ? DATA(b[PINV]) : NULL,
-        .lam = DATA(b[LAM]), .gain = DATA(b[GAIN]), .offset = DATA(b[OFFSET]),
+        .lam = lam, .gain = gain, .offset = offset,
     };
     e.L = scratch;
     e.WB = e.L + nv * nv;
@@ -663,9 +712,10 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
     e.z = e.Y + 2 * k * c;
     e.t = e.z + 2 * n;
     e.lz = e.t + 2 * n;
-    result = PyLong_FromLong(eq23(&e));
+    result = pack_outputs(&out, eq23(&e));
 done:
     free(scratch);
+    release_outputs(&out);
     release(b, COUNT);
     return result;
 }
@@ -894,8 +944,8 @@ static int all_finite(const double *x, Py_ssize_t n) {
 }
 
 /* wrench_problem(momentum_map, target, gain, torque_offset, eps, nullspace_reg, constraints,
- *                bound, offset, basis, cost_matrix, cost_vector, hessian, gradient, rows,
- *                row_bound) -> status
+ *                bound) -> (status, offset, basis, cost_matrix, cost_vector, hessian, gradient,
+ *                           rows, row_bound)
  *
  * The centred least-squares problem of wbc.backends.wrench_problem (whose module docstring
  * derives it) and the data a solver needs, in one call:
@@ -907,7 +957,8 @@ static int all_finite(const double *x, Py_ssize_t n) {
  *
  * Shapes (k = 6 nc, nx = 6 for one foot, k - 6 otherwise, n joints, m constraint rows):
  * momentum_map (6, k); target (6,); gain (n, k); torque_offset (n,); constraints (m, k);
- * bound (m,); outputs offset (k,), basis (k, nx), cost_matrix (r, nx) and cost_vector (r,)
+ * bound (m,); outputs (new arrays) offset (k,), basis (k, nx), cost_matrix (r, nx) and
+ * cost_vector (r,)
  * with r = 12 for one foot and n + nx otherwise, hessian (nx, nx), gradient (nx,),
  * rows (m, nx), row_bound (m,).
  *
@@ -919,18 +970,16 @@ static int all_finite(const double *x, Py_ssize_t n) {
  */
 static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *const *args,
                                 Py_ssize_t nargs) {
-    enum { A_, TARGET, GAIN, TOFFSET, CMAT, BOUND, OFFSET, BASIS, LMAT, LVEC, HESS, GRAD, ROWS,
-           RBOUND, COUNT };
+    enum { A_, TARGET, GAIN, TOFFSET, CMAT, BOUND, COUNT };
     PyObject *objs[COUNT];
     double eps, reg;
-    if (!unpack_args("wrench_problem", args, nargs, "OOOOddOOOOOOOOOO", &objs[A_], &objs[TARGET],
-                     &objs[GAIN], &objs[TOFFSET], &eps, &reg, &objs[CMAT], &objs[BOUND],
-                     &objs[OFFSET], &objs[BASIS], &objs[LMAT], &objs[LVEC], &objs[HESS],
-                     &objs[GRAD], &objs[ROWS], &objs[RBOUND])) {
+    if (!unpack_args("wrench_problem", args, nargs, "OOOOddOO", &objs[A_], &objs[TARGET],
+                     &objs[GAIN], &objs[TOFFSET], &eps, &reg, &objs[CMAT], &objs[BOUND])) {
         return NULL;
     }
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
+    Outputs out = {.count = 0};
     double *scratch = NULL;
     PyObject *result = NULL;
     if (get_buffer(objs[A_], &b[A_], "momentum_map", 'd', -1, 0) != 0) goto done;
@@ -952,15 +1001,7 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *const *ar
     const Py_ssize_t r = one_foot ? 12 : n + nx;
     if (get_buffer(objs[TARGET], &b[TARGET], "target", 'd', 6, 0) != 0 ||
         get_buffer(objs[GAIN], &b[GAIN], "gain", 'd', n * k, 0) != 0 ||
-        get_buffer(objs[BOUND], &b[BOUND], "bound", 'd', m, 0) != 0 ||
-        get_buffer(objs[OFFSET], &b[OFFSET], "offset", 'd', k, 1) != 0 ||
-        get_buffer(objs[BASIS], &b[BASIS], "basis", 'd', k * nx, 1) != 0 ||
-        get_buffer(objs[LMAT], &b[LMAT], "cost_matrix", 'd', r * nx, 1) != 0 ||
-        get_buffer(objs[LVEC], &b[LVEC], "cost_vector", 'd', r, 1) != 0 ||
-        get_buffer(objs[HESS], &b[HESS], "hessian", 'd', nx * nx, 1) != 0 ||
-        get_buffer(objs[GRAD], &b[GRAD], "gradient", 'd', nx, 1) != 0 ||
-        get_buffer(objs[ROWS], &b[ROWS], "rows", 'd', m * nx, 1) != 0 ||
-        get_buffer(objs[RBOUND], &b[RBOUND], "row_bound", 'd', m, 1) != 0) {
+        get_buffer(objs[BOUND], &b[BOUND], "bound", 'd', m, 0) != 0) {
         goto done;
     }
     if (!(eps >= 0.0) || !(reg >= 0.0)) {
@@ -969,9 +1010,15 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *const *ar
     }
     const double *A = DATA(b[A_]), *target = DATA(b[TARGET]), *gain = DATA(b[GAIN]);
     const double *theta = DATA(b[TOFFSET]), *C = DATA(b[CMAT]), *d = DATA(b[BOUND]);
-    double *offset = DATA(b[OFFSET]), *Z = DATA(b[BASIS]), *L = DATA(b[LMAT]);
-    double *l = DATA(b[LVEC]), *H = DATA(b[HESS]), *g = DATA(b[GRAD]);
-    double *rows = DATA(b[ROWS]), *row_bound = DATA(b[RBOUND]);
+    double *offset = new_output(&out, k, -1), *Z = new_output(&out, k, nx);
+    double *L = new_output(&out, r, nx), *l = new_output(&out, r, -1);
+    double *H = new_output(&out, nx, nx), *g = new_output(&out, nx, -1);
+    double *rows = new_output(&out, m, nx), *row_bound = new_output(&out, m, -1);
+    if (row_bound == NULL || rows == NULL || g == NULL || H == NULL || l == NULL || L == NULL ||
+        Z == NULL || offset == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
     /* scratch: V (6, k) Householder vectors (row j = v_j over entries j..k-1), Q (k, k),
      * y (6), chol (nx, nx), x (nx) */
     scratch = malloc(sizeof(double) * (6 * k + k * k + 6 + nx * nx + nx));
@@ -1099,9 +1146,10 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *const *ar
         row_bound[i] = value;
     }
 finish:
-    result = PyLong_FromLong(status);
+    result = pack_outputs(&out, status);
 done:
     free(scratch);
+    release_outputs(&out);
     release(b, COUNT);
     return result;
 }
@@ -1704,20 +1752,21 @@ static int copy_block(PyObject *item, const char *name, Py_ssize_t rows, Py_ssiz
     return 0;
 }
 
-/* stack_contacts(feet, fields, nv, jacobian, jdot_v, momentum_map, momentum_map_dot)
+/* stack_contacts(feet, jacobian_field, jdot_v_field, map_field, map_dot_field, nv)
+ *     -> (jacobian, jdot_v, momentum_map, momentum_map_dot)
  *
  * The stacking of wbc.torques.contact_set: feet is the list of the active feet's FootState
- * tuples in stacking order, fields the positions in them of (jacobian, jdot_v,
+ * tuples in stacking order, the fields the positions in them of (jacobian, jdot_v,
  * wrench_to_momentum, wrench_to_momentum_dot); per foot (arrays of any strides) its (6, nv)
  * Jacobian and (6,) J_dot v go one below the other, its (6, 6) A_k and A_k_dot side by side.
- * Outputs (6 nc, nv), (6 nc,), (6, 6 nc), (6, 6 nc).
+ * Returns new arrays (6 nc, nv), (6 nc,), (6, 6 nc), (6, 6 nc).
  */
 static PyObject *stack_contacts(PyObject *Py_UNUSED(module), PyObject *const *args,
                                 Py_ssize_t nargs) {
-    PyObject *feet, *objs[4];
+    PyObject *feet;
     Py_ssize_t fields[4], nv;
-    if (!unpack_args("stack_contacts", args, nargs, "OnnnnnOOOO", &feet, &fields[0], &fields[1],
-                     &fields[2], &fields[3], &nv, &objs[0], &objs[1], &objs[2], &objs[3])) {
+    if (!unpack_args("stack_contacts", args, nargs, "Onnnnn", &feet, &fields[0], &fields[1],
+                     &fields[2], &fields[3], &nv)) {
         return NULL;
     }
     static const char *names[4] = {"jacobian", "jdot_v", "wrench_to_momentum",
@@ -1736,30 +1785,33 @@ static PyObject *stack_contacts(PyObject *Py_UNUSED(module), PyObject *const *ar
             }
         }
     }
-    Buffer b[4];
-    memset(b, 0, sizeof(b));
+    if (nv < 0) {
+        PyErr_SetString(PyExc_ValueError, "nv must be >= 0");
+        return NULL;
+    }
+    Outputs out = {.count = 0};
     PyObject *result = NULL;
-    const Py_ssize_t sizes[4] = {6 * nc * nv, 6 * nc, 36 * nc, 36 * nc};
-    for (int i = 0; i < 4; i++) {
-        if (get_buffer(objs[i], &b[i], names[i], 'd', sizes[i], 1) != 0) goto done;
+    double *jacobian = new_output(&out, 6 * nc, nv), *jdot_v = new_output(&out, 6 * nc, -1);
+    double *map = new_output(&out, 6, 6 * nc), *map_dot = new_output(&out, 6, 6 * nc);
+    if (jacobian == NULL || jdot_v == NULL || map == NULL || map_dot == NULL) {
+        goto done;
     }
     for (Py_ssize_t k = 0; k < nc; k++) {
         PyObject *foot = PyList_GET_ITEM(feet, k);
-        if (copy_block(PyTuple_GET_ITEM(foot, fields[0]), names[0], 6, nv, DATA(b[0]), nv,
-                       6 * k, 0) ||
-            copy_block(PyTuple_GET_ITEM(foot, fields[1]), names[1], 1, 6, DATA(b[1]), 6 * nc, 0,
+        if (copy_block(PyTuple_GET_ITEM(foot, fields[0]), names[0], 6, nv, jacobian, nv, 6 * k,
+                       0) ||
+            copy_block(PyTuple_GET_ITEM(foot, fields[1]), names[1], 1, 6, jdot_v, 6 * nc, 0,
                        6 * k) ||
-            copy_block(PyTuple_GET_ITEM(foot, fields[2]), names[2], 6, 6, DATA(b[2]), 6 * nc, 0,
+            copy_block(PyTuple_GET_ITEM(foot, fields[2]), names[2], 6, 6, map, 6 * nc, 0,
                        6 * k) ||
-            copy_block(PyTuple_GET_ITEM(foot, fields[3]), names[3], 6, 6, DATA(b[3]), 6 * nc, 0,
+            copy_block(PyTuple_GET_ITEM(foot, fields[3]), names[3], 6, 6, map_dot, 6 * nc, 0,
                        6 * k)) {
             goto done;
         }
     }
-    Py_INCREF(Py_None);
-    result = Py_None;
+    result = pack_outputs(&out, -1);
 done:
-    release(b, 4);
+    release_outputs(&out);
     return result;
 }
 

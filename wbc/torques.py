@@ -74,20 +74,11 @@ def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
         raise ValueError("at least one contact must be active")
     if len(set(feet)) != len(feet):
         raise ValueError(f"a foot is listed twice in the active contacts {feet}")
-    nc, nv = len(feet), state.v.size
-    jacobian, jdot_v = np.empty((6 * nc, nv)), np.empty(6 * nc)
-    momentum_map, momentum_map_dot = np.empty((6, 6 * nc)), np.empty((6, 6 * nc))
     # np.concatenate four times cost ~5 us (axis 1 most); one compiled copy ~1 us.
-    _kernels.stack_contacts(
-        [state.feet[foot] for foot in feet],
-        *_STACKED_FIELDS,
-        nv,
-        jacobian,
-        jdot_v,
-        momentum_map,
-        momentum_map_dot,
+    stacked = _kernels.stack_contacts(
+        [state.feet[foot] for foot in feet], *_STACKED_FIELDS, state.v.size
     )
-    return ContactSet(feet, jacobian, jdot_v, momentum_map, momentum_map_dot)
+    return ContactSet(feet, *stacked)
 
 
 class TorqueMap(NamedTuple):
@@ -160,14 +151,9 @@ def torque_map(
     Raises:
         ValueError: ``M`` is not positive definite (not finite, or not a valid model).
     """
-    order = _base_then_joints(joint_v_index)
-    n, k = order.size - 6, contacts.size
-    lambda_matrix = np.empty((k, n))
-    gain = np.empty((n, k))
-    offset = np.empty(n)
     arguments = (
         state.mass_matrix,
-        order,
+        _base_then_joints(joint_v_index),
         contacts.jacobian,
         state.bias,
         contacts.jdot_v,
@@ -177,13 +163,12 @@ def torque_map(
         reference.posture_velocity,
         posture_gains.kp,
         posture_gains.kd,
-        lambda_matrix,
-        gain,
-        offset,
     )
-    status = _kernels.torque_map(*arguments, None)
+    status, lambda_matrix, gain, offset = _kernels.torque_map(*arguments, None)
     if status == _kernels.NOT_CERTIFIED:
-        status = _kernels.torque_map(*arguments, right_pseudo_inverse(lambda_matrix))
+        status, lambda_matrix, gain, offset = _kernels.torque_map(
+            *arguments, right_pseudo_inverse(lambda_matrix)
+        )
     if status == _kernels.NOT_POSITIVE_DEFINITE:
         raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
     return TorqueMap(gain, offset, lambda_matrix)

@@ -200,31 +200,14 @@ def build_solver_problem(
         NonFiniteProblemError: The data is not finite.
         ValueError: ``A`` does not have full row rank.
     """
-    size = momentum_map.shape[1]
-    nx = 6 if size == 6 else size - 6
-    cost_rows = 12 if size == 6 else torques.offset.size + nx
-    problem = WrenchProblem(
-        np.empty(size), np.empty((size, nx)), np.empty((cost_rows, nx)), np.empty(cost_rows)
+    status, *arrays = _kernels.wrench_problem(
+        momentum_map, target, torques.gain, torques.offset, eps, nullspace_reg, matrix, bound
     )
-    data = SolverData(
-        np.empty((nx, nx)), np.empty(nx), np.empty((bound.size, nx)), np.empty(bound.size)
-    )
-    status = _kernels.wrench_problem(
-        momentum_map,
-        target,
-        torques.gain,
-        torques.offset,
-        eps,
-        nullspace_reg,
-        matrix,
-        bound,
-        *problem,
-        *data,
-    )
+    problem, data = WrenchProblem(*arrays[:4]), SolverData(*arrays[4:])
     if status == _kernels.NOT_FINITE:
         raise NonFiniteProblemError("the wrench problem's data (A, b, Theta, theta) is not finite")
     if status == _kernels.RANK_DEFICIENT:
-        raise ValueError(f"the 6 x {size} momentum map does not have full row rank")
+        raise ValueError(f"the 6 x {problem.offset.size} momentum map does not have full row rank")
     if status == _kernels.SINGULAR:
         x_u = np.linalg.lstsq(problem.cost_matrix, -problem.cost_vector, rcond=None)[0]
         problem = problem._replace(
