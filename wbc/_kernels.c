@@ -196,13 +196,17 @@ static void strided_release(Strided *m) {
 /* Outputs are allocated by the kernels (PyArray_SimpleNew costs less than an np.empty call
  * from Python) and returned. */
 typedef struct {
-    PyObject *arrays[8];
+    PyObject *arrays[10];
     int count;
 } Outputs;
 
 /* Adds a new C-contiguous float64 array of shape (rows,) (cols < 0) or (rows, cols) to out and
- * returns its data, or NULL with MemoryError set. */
+ * returns its data, or NULL with an exception set. */
 static double *new_output(Outputs *out, Py_ssize_t rows, Py_ssize_t cols) {
+    if (out->count == (int)(sizeof(out->arrays) / sizeof(out->arrays[0]))) {
+        PyErr_SetString(PyExc_RuntimeError, "a kernel made more outputs than Outputs holds");
+        return NULL;
+    }
     const npy_intp dims[2] = {rows, cols};
     PyObject *array = PyArray_SimpleNew(cols < 0 ? 1 : 2, dims, NPY_FLOAT64);
     if (array == NULL) {
@@ -1677,16 +1681,25 @@ done:
     return result;
 }
 
-/* symmetric_from_upper(upper, out)
+/* dynamics_terms(upper, bias, momentum, com, com_velocity, q, v, q_index, v_index)
+ *     -> (mass_matrix, bias, momentum, com, com_velocity, q, v, s, s_dot)
  *
- * out = the symmetric matrix whose upper triangle (diagonal included) is upper's: pinocchio's
- * crba fills M's upper triangle only (wbc.robot.model.RobotModel.snapshot). Shapes: upper
- * (n, n), any strides (pinocchio's data.M is column-major); out (n, n) C-contiguous output.
+ * The arrays of wbc.robot.model.RobotState that the snapshot copies out of pin.Data and its
+ * arguments, as new arrays in one call: mass_matrix is the symmetric matrix whose upper
+ * triangle (diagonal included) is upper's (pinocchio's crba fills M's upper triangle only);
+ * bias, momentum, com, com_velocity, q and v are copies; s = q[q_index], s_dot = v[v_index].
+ * Shapes: upper (nv, nv), any strides (pinocchio's data.M is column-major); bias (nv,);
+ * momentum (6,); com, com_velocity (3,); q (nq,); v (nv,); q_index, v_index (n,) int64.
  */
-static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *const *args,
-                                      Py_ssize_t nargs) {
-    PyObject *upper_obj, *out_obj;
-    if (!unpack_args("symmetric_from_upper", args, nargs, "OO", &upper_obj, &out_obj)) {
+static PyObject *dynamics_terms(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                Py_ssize_t nargs) {
+    enum { H_, MOM_, COM_, COMV_, Q_, V_, QI_, VI_, COUNT };
+    static const char *names[COUNT] = {"bias", "momentum", "com",     "com_velocity",
+                                       "q",    "v",        "q_index", "v_index"};
+    PyObject *upper_obj, *objs[COUNT];
+    if (!unpack_args("dynamics_terms", args, nargs, "OOOOOOOOO", &upper_obj, &objs[H_],
+                     &objs[MOM_], &objs[COM_], &objs[COMV_], &objs[Q_], &objs[V_], &objs[QI_],
+                     &objs[VI_])) {
         return NULL;
     }
     Strided upper;
@@ -1694,28 +1707,58 @@ static PyObject *symmetric_from_upper(PyObject *Py_UNUSED(module), PyObject *con
         PyErr_SetString(PyExc_ValueError, "upper must be a square float64 array");
         return NULL;
     }
+    Buffer b[COUNT];
+    memset(b, 0, sizeof(b));
+    Outputs out = {.count = 0};
+    PyObject *result = NULL;
+    const Py_ssize_t nv = upper.rows;
     if (upper.ndim != 2 || upper.rows != upper.cols) {
-        strided_release(&upper);
         PyErr_SetString(PyExc_ValueError, "upper must be a square float64 array");
-        return NULL;
+        goto done;
     }
-    const Py_ssize_t n = upper.rows;
-    Buffer out;
-    memset(&out, 0, sizeof(out));
-    if (get_buffer(out_obj, &out, "out", 'd', n * n, 1) != 0) {
-        release(&out, 1);
-        strided_release(&upper);
-        return NULL;
-    }
-    double *full = DATA(out);
-    for (Py_ssize_t i = 0; i < n; i++) {
-        for (Py_ssize_t j = i; j < n; j++) {
-            full[i * n + j] = full[j * n + i] = AT(upper, i, j);
+    const Py_ssize_t sizes[COUNT] = {nv, 6, 3, 3, -1, nv, -1, -1};
+    for (int i = 0; i < COUNT; i++) {
+        if (get_buffer(objs[i], &b[i], names[i], i >= QI_ ? 'q' : 'd', sizes[i], 0) != 0) {
+            goto done;
         }
     }
-    release(&out, 1);
+    const Py_ssize_t nq = b[Q_].size, n = b[QI_].size;
+    if (b[VI_].size != n) {
+        PyErr_SetString(PyExc_ValueError, "q_index and v_index must have one length");
+        goto done;
+    }
+    const long long *q_index = (const long long *)b[QI_].data;
+    const long long *v_index = (const long long *)b[VI_].data;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (q_index[i] < 0 || q_index[i] >= nq || v_index[i] < 0 || v_index[i] >= nv) {
+            PyErr_SetString(PyExc_ValueError, "q_index or v_index has an index out of range");
+            goto done;
+        }
+    }
+    double *full = new_output(&out, nv, nv);
+    if (full == NULL) goto done;
+    for (Py_ssize_t i = 0; i < nv; i++) {
+        for (Py_ssize_t j = i; j < nv; j++) {
+            full[i * nv + j] = full[j * nv + i] = AT(upper, i, j);
+        }
+    }
+    for (int i = H_; i <= V_; i++) {
+        double *copy = new_output(&out, b[i].size, -1);
+        if (copy == NULL) goto done;
+        memcpy(copy, b[i].data, sizeof(double) * b[i].size);
+    }
+    double *s = new_output(&out, n, -1), *s_dot = new_output(&out, n, -1);
+    if (s == NULL || s_dot == NULL) goto done;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        s[i] = DATA(b[Q_])[q_index[i]];
+        s_dot[i] = DATA(b[V_])[v_index[i]];
+    }
+    result = pack_outputs(&out, -1);
+done:
+    release_outputs(&out);
+    release(b, COUNT);
     strided_release(&upper);
-    Py_RETURN_NONE;
+    return result;
 }
 
 /* Copies the float64 array item, of shape (rows, cols) (or (cols,) when rows == 1), any
@@ -2083,8 +2126,8 @@ static PyMethodDef methods[] = {
      "The linear algebra of one jerk-law step (see wbc.backends.jerk)."},
     {"jerk_integrate", (PyCFunction)(void (*)(void))jerk_integrate, METH_FASTCALL,
      "The saturation and integration that end a jerk-law step (see wbc.backends.jerk)."},
-    {"symmetric_from_upper", (PyCFunction)(void (*)(void))symmetric_from_upper, METH_FASTCALL,
-     "The full symmetric matrix of an upper triangle (see RobotModel.snapshot)."},
+    {"dynamics_terms", (PyCFunction)(void (*)(void))dynamics_terms, METH_FASTCALL,
+     "The snapshot's M, h, momentum, CoM terms, q, v, s and s_dot (see RobotModel.snapshot)."},
     {"stack_contacts", (PyCFunction)(void (*)(void))stack_contacts, METH_FASTCALL,
      "The stacked kinematics of the active contacts (see wbc.torques.contact_set)."},
     {"affine_wrenches", (PyCFunction)(void (*)(void))affine_wrenches, METH_FASTCALL,

@@ -70,23 +70,34 @@ def test_mass_matrix_is_the_full_symmetric_crba(icub: Robot) -> None:
     np.testing.assert_allclose(state.bias, pin.nonLinearEffects(model, data, q, v), atol=1e-10)
 
 
-def test_symmetric_from_upper_reads_any_layout_and_rejects_bad_buffers() -> None:
+def test_dynamics_terms_reads_any_layout_and_rejects_bad_buffers() -> None:
+    """The snapshot's kernel: the full M from any upper-triangle layout, fresh copies, the
+    joint entries by index; bad shapes and indices named."""
     from wbc import _kernels
 
     rng = np.random.default_rng(3)
-    upper = np.triu(rng.normal(size=(5, 5)))
-    expected = upper + np.triu(upper, 1).T
-    for layout in (upper, np.asfortranarray(upper), np.triu(rng.normal(size=(10, 10)))[::2, ::2]):
-        out = np.empty((5, 5))
-        _kernels.symmetric_from_upper(layout, out)
-        np.testing.assert_array_equal(out, np.triu(layout) + np.triu(layout, 1).T)
-    out = np.empty((5, 5))
-    _kernels.symmetric_from_upper(upper, out)
-    np.testing.assert_array_equal(out, expected)
+    nv, nq = 5, 6
+    vectors = [rng.normal(size=nv), rng.normal(size=6), rng.normal(size=3), rng.normal(size=3)]
+    q, v = rng.normal(size=nq), rng.normal(size=nv)
+    q_index, v_index = np.array([5, 2]), np.array([4, 0])
+    upper = np.triu(rng.normal(size=(nv, nv)))
+    layouts = (upper, np.asfortranarray(upper), np.triu(rng.normal(size=(10, 10)))[::2, ::2])
+    for layout in layouts:
+        terms = _kernels.dynamics_terms(layout, *vectors, q, v, q_index, v_index)
+        np.testing.assert_array_equal(terms[0], np.triu(layout) + np.triu(layout, 1).T)
+        for got, want in zip(terms[1:7], [*vectors, q, v], strict=True):
+            np.testing.assert_array_equal(got, want)
+            assert got is not want and not np.shares_memory(got, want)
+        np.testing.assert_array_equal(terms[7], q[q_index])
+        np.testing.assert_array_equal(terms[8], v[v_index])
     with pytest.raises(ValueError, match="upper must be a square float64"):
-        _kernels.symmetric_from_upper(np.zeros((5, 4)), out)
-    with pytest.raises(ValueError, match="out has 16 elements, expected 25"):
-        _kernels.symmetric_from_upper(upper, np.empty((4, 4)))
+        _kernels.dynamics_terms(np.zeros((5, 4)), *vectors, q, v, q_index, v_index)
+    with pytest.raises(ValueError, match="bias has 4 elements, expected 5"):
+        _kernels.dynamics_terms(upper, vectors[0][:4], *vectors[1:], q, v, q_index, v_index)
+    with pytest.raises(ValueError, match="q_index or v_index has an index out of range"):
+        _kernels.dynamics_terms(upper, *vectors, q, v, np.array([6, 0]), v_index)
+    with pytest.raises(ValueError, match="q_index and v_index must have one length"):
+        _kernels.dynamics_terms(upper, *vectors, q, v, q_index, v_index[:1])
 
 
 def test_snapshot_arrays_are_not_overwritten_by_the_next_step(icub: Robot) -> None:

@@ -240,12 +240,19 @@ class RobotModel:
         # with zero joint acceleration, the drift accelerations J_dot v of every joint; the
         # views bound at construction read them in place.
         pin.computeAllTerms(self.model, self.data, q, v)
-        mass_matrix = np.empty((self.nv, self.nv))
-        _kernels.symmetric_from_upper(self._mass_matrix, mass_matrix)  # pinocchio fills the upper
-        bias = self._bias.copy()
-        momentum = self._momentum.copy()  # (linear, angular about the CoM), world axes
-        com = self._com.copy()
-        com_velocity = self._com_velocity.copy()
+        # M from its upper triangle (all pinocchio fills), copies of h, the momentum
+        # ((linear, angular about the CoM), world axes), the CoM terms, q and v, and s, s_dot
+        mass_matrix, bias, momentum, com, com_velocity, q, v, s, s_dot = _kernels.dynamics_terms(
+            self._mass_matrix,
+            self._bias,
+            self._momentum,
+            self._com,
+            self._com_velocity,
+            q,
+            v,
+            self.q_index,
+            self.v_index,
+        )
         jacobians, foot_states = self._joint_jacobians, {}
         for name in self.foot_names if feet is None else feet:
             source = self._frames[name]
@@ -267,10 +274,10 @@ class RobotModel:
                 )
             )
         return RobotState(
-            q=q.copy(),
-            v=v.copy(),
-            s=q.take(self.q_index),
-            s_dot=v.take(self.v_index),
+            q=q,
+            v=v,
+            s=s,
+            s_dot=s_dot,
             mass_matrix=mass_matrix,
             bias=bias,
             mass=self.mass,
