@@ -627,8 +627,8 @@ static int eq23(const Eq23 *e) {
  * Shapes (n joints, nv = n + 6, k = 6 nc): mass_matrix (nv, nv) full symmetric, pinocchio
  * order; order (nv,) int64; jacobian (k, nv); bias (nv,); jdot_v (k,); s, posture, s_dot,
  * posture_velocity (n,); kp, kd (n,) or (1,); outputs (new arrays) lam (k, n), gain (n, k),
- * offset (n,); lambda_pinv: None (Lambda^+ = Lambda^T (Lambda Lambda^T)^-1, certified below) or a given
- * (n, k) Lambda^+.
+ * offset (n,); lambda_pinv: None (Lambda^+ = Lambda^T (Lambda Lambda^T)^-1, certified below)
+ * or a given (n, k) Lambda^+.
  *
  * Returns 0; 1 when M is not positive definite or not finite (outputs undefined); 2 when the
  * Cholesky certificate of Lambda's full row rank fails (only lam written: the caller computes
@@ -1223,43 +1223,45 @@ done:
 
 /* momentum_rate(momentum, com, com_velocity, com_ref, com_velocity_ref, com_acceleration_ref,
  *               angular_ref, angular_rate_ref, kp_com, kd_com, kp_angular, ki_angular,
- *               integral, mass, dt, rate, error)
+ *               integral, mass, dt) -> (rate, error)
  *
  * One step of wbc.tasks.MomentumTask (whose docstring gives the law):
  *   error = H - (m x_dot_d, L_d);  integral += error_ang dt;
  *   rate_lin = m (x_ddot_d - Kp (x - x_d) - Kd (x_dot - x_dot_d));
  *   rate_ang = L_dot_d - Kp_ang error_ang - Ki_ang integral.
- * Shapes: momentum, rate, error (6,); everything else (3,); integral is updated in place.
+ * Shapes: momentum (6,); everything else (3,); integral is updated in place; rate, error
+ * (6,) new arrays.
  */
 static PyObject *momentum_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
                                Py_ssize_t nargs) {
-    enum { H_, X_, XD_, XR_, XDR_, XDDR_, LR_, LDR_, KP_, KD_, KPA_, KIA_, INT_, RATE_, ERR_,
-           COUNT };
+    enum { H_, X_, XD_, XR_, XDR_, XDDR_, LR_, LDR_, KP_, KD_, KPA_, KIA_, INT_, COUNT };
     static const char *names[COUNT] = {
         "momentum", "com", "com_velocity", "com_ref", "com_velocity_ref",
         "com_acceleration_ref", "angular_ref", "angular_rate_ref", "kp_com", "kd_com",
-        "kp_angular", "ki_angular", "integral", "rate", "error"};
+        "kp_angular", "ki_angular", "integral"};
     PyObject *objs[COUNT];
     double mass, dt;
-    if (!unpack_args("momentum_rate", args, nargs, "OOOOOOOOOOOOOddOO", &objs[H_], &objs[X_],
+    if (!unpack_args("momentum_rate", args, nargs, "OOOOOOOOOOOOOdd", &objs[H_], &objs[X_],
                      &objs[XD_], &objs[XR_], &objs[XDR_], &objs[XDDR_], &objs[LR_], &objs[LDR_],
-                     &objs[KP_], &objs[KD_], &objs[KPA_], &objs[KIA_], &objs[INT_], &mass, &dt,
-                     &objs[RATE_], &objs[ERR_])) {
+                     &objs[KP_], &objs[KD_], &objs[KPA_], &objs[KIA_], &objs[INT_], &mass, &dt)) {
         return NULL;
     }
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
+    Outputs out = {.count = 0};
     PyObject *result = NULL;
     for (int i = 0; i < COUNT; i++) {
-        const int six = i == H_ || i == RATE_ || i == ERR_;
-        const int writable = i == INT_ || i == RATE_ || i == ERR_;
-        if (get_buffer(objs[i], &b[i], names[i], 'd', six ? 6 : 3, writable) != 0) goto done;
+        if (get_buffer(objs[i], &b[i], names[i], 'd', i == H_ ? 6 : 3, i == INT_) != 0) {
+            goto done;
+        }
     }
     const double *H = DATA(b[H_]), *x = DATA(b[X_]), *xd = DATA(b[XD_]), *xr = DATA(b[XR_]);
     const double *xdr = DATA(b[XDR_]), *xddr = DATA(b[XDDR_]), *lr = DATA(b[LR_]);
     const double *ldr = DATA(b[LDR_]), *kp = DATA(b[KP_]), *kd = DATA(b[KD_]);
     const double *kpa = DATA(b[KPA_]), *kia = DATA(b[KIA_]);
-    double *integral = DATA(b[INT_]), *rate = DATA(b[RATE_]), *error = DATA(b[ERR_]);
+    double *integral = DATA(b[INT_]);
+    double *rate = new_output(&out, 6, -1), *error = new_output(&out, 6, -1);
+    if (rate == NULL || error == NULL) goto done;
     for (int i = 0; i < 3; i++) {
         error[i] = H[i] - mass * xdr[i];
         error[3 + i] = H[3 + i] - lr[i];
@@ -1267,9 +1269,9 @@ static PyObject *momentum_rate(PyObject *Py_UNUSED(module), PyObject *const *arg
         rate[i] = mass * (xddr[i] - kp[i] * (x[i] - xr[i]) - kd[i] * (xd[i] - xdr[i]));
         rate[3 + i] = ldr[i] - kpa[i] * error[3 + i] - kia[i] * integral[i];
     }
-    Py_INCREF(Py_None);
-    result = Py_None;
+    result = pack_outputs(&out, -1);
 done:
+    release_outputs(&out);
     release(b, COUNT);
     return result;
 }

@@ -138,8 +138,7 @@ class MomentumTask:
         compiled ``wbc._kernels.momentum_rate``.
         """
         g = self.gains
-        rate, error = np.empty(6), np.empty(6)
-        _kernels.momentum_rate(
+        rate, error = _kernels.momentum_rate(
             state.momentum,
             state.com,
             state.com_velocity,
@@ -155,8 +154,6 @@ class MomentumTask:
             self._angular_integral,
             state.mass,
             dt,
-            rate,
-            error,
         )
         return MomentumCommand(rate=rate, error=error)
 
