@@ -240,6 +240,18 @@ static PyObject *pack_outputs(Outputs *out, long status) {
     return result;
 }
 
+/* The tuple (value, array) of a kernel that returns a number and one new array (or
+ * (value, None) when array is NULL); NULL on failure. */
+static PyObject *value_and_array(double value, PyObject *array) {
+    PyObject *number = PyFloat_FromDouble(value);
+    if (number == NULL) {
+        return NULL;
+    }
+    PyObject *result = PyTuple_Pack(2, number, array != NULL ? array : Py_None);
+    Py_DECREF(number);
+    return result;
+}
+
 static void release_outputs(Outputs *out) {
     for (int i = 0; i < out->count; i++) {
         Py_CLEAR(out->arrays[i]);
@@ -1919,39 +1931,40 @@ static PyObject *k_violation(PyObject *Py_UNUSED(module), PyObject *const *args,
     return result;
 }
 
-/* torques_and_violation(gain, offset, wrenches, constants, tau) -> float
+/* torques_and_violation(gain, offset, wrenches, constants) -> (violation, tau)
  *
  * The tail of wbc.backends.base.Controller.step: tau = gain f + offset (TorqueMap.torques) and
  * the largest violation of K by f (cone_violation). Shapes (n joints, k = 6 nc): gain (n, k),
- * offset (n,), wrenches (k,), constants (nc, 7) (wbc.contacts.stack_margin_constants), tau
- * (n,) output. Returns NaN, with tau not written, when a wrench is not finite.
+ * offset (n,), wrenches (k,), constants (nc, 7) (wbc.contacts.stack_margin_constants); tau
+ * (n,) a new array. Returns (NaN, None) when a wrench is not finite.
  */
 static PyObject *torques_and_violation(PyObject *Py_UNUSED(module), PyObject *const *args,
                                        Py_ssize_t nargs) {
-    enum { F_, CONST_, GAIN_, OFF_, TAU_, COUNT };
+    enum { F_, CONST_, GAIN_, OFF_, COUNT };
     PyObject *objs[COUNT];
-    if (!unpack_args("torques_and_violation", args, nargs, "OOOOO", &objs[GAIN_], &objs[OFF_],
-                     &objs[F_], &objs[CONST_], &objs[TAU_])) {
+    if (!unpack_args("torques_and_violation", args, nargs, "OOOO", &objs[GAIN_], &objs[OFF_],
+                     &objs[F_], &objs[CONST_])) {
         return NULL;
     }
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
+    Outputs out = {.count = 0};
     PyObject *result = NULL;
     if (get_wrenches_and_constants(objs[F_], objs[CONST_], b) != 0 ||
         get_buffer(objs[OFF_], &b[OFF_], "offset", 'd', -1, 0) != 0) {
         goto done;
     }
     const Py_ssize_t k = b[F_].size, n = b[OFF_].size;
-    if (get_buffer(objs[GAIN_], &b[GAIN_], "gain", 'd', n * k, 0) != 0 ||
-        get_buffer(objs[TAU_], &b[TAU_], "tau", 'd', n, 1) != 0) {
+    if (get_buffer(objs[GAIN_], &b[GAIN_], "gain", 'd', n * k, 0) != 0) {
         goto done;
     }
     const double *gain = DATA(b[GAIN_]), *offset = DATA(b[OFF_]), *f = DATA(b[F_]);
-    double *tau = DATA(b[TAU_]);
     if (!all_finite(f, k)) {
-        result = PyFloat_FromDouble(NAN);
+        result = value_and_array(NAN, NULL);
         goto done;
     }
+    double *tau = new_output(&out, n, -1);
+    if (tau == NULL) goto done;
     const double violation = cone_violation(f, DATA(b[CONST_]), k / 6);
     for (Py_ssize_t i = 0; i < n; i++) {
         const double *g_i = gain + i * k;
@@ -1961,44 +1974,46 @@ static PyObject *torques_and_violation(PyObject *Py_UNUSED(module), PyObject *co
         }
         tau[i] = value;
     }
-    result = PyFloat_FromDouble(violation);
+    result = value_and_array(violation, out.arrays[0]);
 done:
+    release_outputs(&out);
     release(b, COUNT);
     return result;
 }
 
-/* affine_wrenches(x, offset, basis, wrenches) -> float
+/* affine_wrenches(x, offset, basis) -> (largest, wrenches)
  *
- * f = f_u + Z x of a solver's x (wbc.backends.wrench_problem.WrenchProblem.wrenches) into
- * wrenches, and ||f||_inf. Shapes: x (nx,), offset (k,), basis (k, nx), wrenches (k,) output.
- * Returns NaN, with wrenches not written, when x is not finite.
+ * f = f_u + Z x of a solver's x (wbc.backends.wrench_problem.WrenchProblem.wrenches), a new
+ * array, and ||f||_inf. Shapes: x (nx,), offset (k,), basis (k, nx). Returns (NaN, None) when
+ * x is not finite.
  */
 static PyObject *affine_wrenches(PyObject *Py_UNUSED(module), PyObject *const *args,
                                  Py_ssize_t nargs) {
-    enum { X_, OFF_, BASIS_, F_, COUNT };
+    enum { X_, OFF_, BASIS_, COUNT };
     PyObject *objs[COUNT];
-    if (!unpack_args("affine_wrenches", args, nargs, "OOOO", &objs[X_], &objs[OFF_], &objs[BASIS_],
-                     &objs[F_])) {
+    if (!unpack_args("affine_wrenches", args, nargs, "OOO", &objs[X_], &objs[OFF_],
+                     &objs[BASIS_])) {
         return NULL;
     }
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
+    Outputs out = {.count = 0};
     PyObject *result = NULL;
     if (get_buffer(objs[X_], &b[X_], "x", 'd', -1, 0) != 0 ||
         get_buffer(objs[OFF_], &b[OFF_], "offset", 'd', -1, 0) != 0) {
         goto done;
     }
     const Py_ssize_t nx = b[X_].size, k = b[OFF_].size;
-    if (get_buffer(objs[BASIS_], &b[BASIS_], "basis", 'd', k * nx, 0) != 0 ||
-        get_buffer(objs[F_], &b[F_], "wrenches", 'd', k, 1) != 0) {
+    if (get_buffer(objs[BASIS_], &b[BASIS_], "basis", 'd', k * nx, 0) != 0) {
         goto done;
     }
     const double *x = DATA(b[X_]), *offset = DATA(b[OFF_]), *basis = DATA(b[BASIS_]);
-    double *f = DATA(b[F_]);
     if (!all_finite(x, nx)) {
-        result = PyFloat_FromDouble(NAN);
+        result = value_and_array(NAN, NULL);
         goto done;
     }
+    double *f = new_output(&out, k, -1);
+    if (f == NULL) goto done;
     double largest = 0.0;
     for (Py_ssize_t i = 0; i < k; i++) {
         const double *z_i = basis + i * nx;
@@ -2009,8 +2024,9 @@ static PyObject *affine_wrenches(PyObject *Py_UNUSED(module), PyObject *const *a
         f[i] = value;
         largest = fabs(value) > largest ? fabs(value) : largest;
     }
-    result = PyFloat_FromDouble(largest);
+    result = value_and_array(largest, out.arrays[0]);
 done:
+    release_outputs(&out);
     release(b, COUNT);
     return result;
 }

@@ -43,8 +43,7 @@ def test_kernel_violation_is_the_worst_margin_of_every_contact() -> None:
     gain, offset = rng.standard_normal((5, 12)), rng.standard_normal(5)
     outside = 0
     for pair in random_wrenches(rng, 400).reshape(200, 12):
-        tau = np.empty(5)
-        violation = _kernels.torques_and_violation(gain, offset, pair, constants, tau)
+        violation, tau = _kernels.torques_and_violation(gain, offset, pair, constants)
         expected = max(
             max(0.0, -cone.worst_margin(pair[6 * i : 6 * i + 6])) for i, cone in enumerate(cones)
         )
@@ -54,32 +53,25 @@ def test_kernel_violation_is_the_worst_margin_of_every_contact() -> None:
     assert 20 < outside < 200  # both sides of K were exercised
 
 
-def test_kernel_returns_nan_for_a_non_finite_wrench_and_leaves_tau() -> None:
+def test_kernel_returns_nan_and_no_torques_for_a_non_finite_wrench() -> None:
     constants = stack_margin_constants([RectangularContact()])
     for bad in (math.nan, math.inf, -math.inf):
         wrench = np.array([0.0, 0.0, 100.0, 0.0, bad, 0.0])
-        tau = np.full(3, 7.0)
-        violation = _kernels.torques_and_violation(
-            np.ones((3, 6)), np.zeros(3), wrench, constants, tau
+        violation, tau = _kernels.torques_and_violation(
+            np.ones((3, 6)), np.zeros(3), wrench, constants
         )
-        assert math.isnan(violation)
-        np.testing.assert_array_equal(tau, 7.0)
+        assert math.isnan(violation) and tau is None
     huge = np.array([0.0, 0.0, 1e308, 0.0, 0.0, 1e308])  # finite, but its sum overflows
-    assert not math.isnan(
-        _kernels.torques_and_violation(np.zeros((3, 6)), np.zeros(3), huge, constants, np.empty(3))
-    )
+    violation, tau = _kernels.torques_and_violation(np.zeros((3, 6)), np.zeros(3), huge, constants)
+    assert not math.isnan(violation) and tau.shape == (3,)
 
 
 def test_kernel_names_a_buffer_of_the_wrong_size() -> None:
     constants = stack_margin_constants([RectangularContact()])
     with pytest.raises(ValueError, match="gain has 12 elements, expected 18"):
-        _kernels.torques_and_violation(
-            np.ones((2, 6)), np.zeros(3), np.ones(6), constants, np.empty(3)
-        )
+        _kernels.torques_and_violation(np.ones((2, 6)), np.zeros(3), np.ones(6), constants)
     with pytest.raises(ValueError, match="constants has 7 elements, expected 14"):
-        _kernels.torques_and_violation(
-            np.ones((3, 12)), np.zeros(3), np.ones(12), constants, np.empty(3)
-        )
+        _kernels.torques_and_violation(np.ones((3, 12)), np.zeros(3), np.ones(12), constants)
 
 
 def test_step_reports_the_violation_and_the_torques_of_the_backends_wrenches(

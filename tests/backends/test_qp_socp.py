@@ -746,7 +746,7 @@ def test_solver_problem_with_three_contacts(icub: Robot, cones) -> None:
 
 def test_solution_check_kernels_are_the_numpy_formulas() -> None:
     """f = f_u + Z x with ||f||_inf, and max(0, max(C f - d)), against numpy; a non-finite x
-    gives NaN and leaves f alone; a non-finite row gives NaN."""
+    gives NaN and no f; a non-finite row gives NaN."""
     from wbc import _kernels
 
     rng = np.random.default_rng(15)
@@ -756,8 +756,7 @@ def test_solution_check_kernels_are_the_numpy_formulas() -> None:
             rng.standard_normal((size, nx)),
             rng.standard_normal(nx),
         )
-        wrenches = np.empty(size)
-        largest = _kernels.affine_wrenches(x, offset, basis, wrenches)
+        largest, wrenches = _kernels.affine_wrenches(x, offset, basis)
         np.testing.assert_allclose(wrenches, offset + basis @ x, rtol=1e-14, atol=1e-14)
         assert largest == np.abs(wrenches).max()
         matrix, bound = rng.standard_normal((19, size)), rng.standard_normal(19)
@@ -767,10 +766,10 @@ def test_solution_check_kernels_are_the_numpy_formulas() -> None:
         )
         assert _kernels.linear_violation(matrix, bound + 1e3, wrenches) == 0.0
         for bad in (np.nan, np.inf):
-            x_bad, untouched = x.copy(), np.full(size, 3.0)
+            x_bad = x.copy()
             x_bad[-1] = bad
-            assert math.isnan(_kernels.affine_wrenches(x_bad, offset, basis, untouched))
-            np.testing.assert_array_equal(untouched, 3.0)
+            largest, none = _kernels.affine_wrenches(x_bad, offset, basis)
+            assert math.isnan(largest) and none is None
         bound[0] = np.nan
         assert math.isnan(_kernels.linear_violation(matrix, bound, wrenches))
 

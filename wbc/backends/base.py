@@ -250,14 +250,11 @@ class Controller:
         decision = self.backend.choose(request)
         torque_start = time.perf_counter()
         wrenches = as_float64(decision.wrenches)
-        tau = np.empty(torques.offset.size)
         # tau = torques.torques(f*) and max(0, -worst_margin) over the contacts, in one call
-        k_violation = (
-            _kernels.torques_and_violation(
-                torques.gain, torques.offset, wrenches, margin_constants, tau
-            )
+        k_violation, tau = (
+            _kernels.torques_and_violation(torques.gain, torques.offset, wrenches, margin_constants)
             if wrenches.shape == (contacts.size,)
-            else math.nan
+            else (math.nan, None)
         )
         if math.isnan(k_violation):
             raise BackendError(

@@ -443,9 +443,8 @@ class WrenchBackend(Backend, Generic[StructureT]):
         ("" when they can)."""
         if not solution.solved or solution.x is None:
             return None, f"solver status {solution.status!r}"
-        wrenches = np.empty(problem.offset.size)
         # f = f_u + Z x (problem.wrenches) and ||f||_inf in one call; NaN: x is not finite
-        largest = _kernels.affine_wrenches(solution.x, problem.offset, problem.basis, wrenches)
+        largest, wrenches = _kernels.affine_wrenches(solution.x, problem.offset, problem.basis)
         if math.isnan(largest):
             return None, f"solver returned a non-finite x (status {solution.status!r})"
         violation = self._violation(structure, wrenches)
