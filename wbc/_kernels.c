@@ -5,9 +5,10 @@
  *
  * The matrices of one step are tiny (nv ~ 30, 6 nc <= 24), so numpy's and LAPACK's per-call
  * overhead, not arithmetic, dominated these computations; here they are plain loops over
- * row-major float64 arrays read through numpy's C API (no numpy call in a kernel). Outputs are
- * written into arrays the caller allocated. Every function checks the shape of each buffer and
- * raises ValueError on a mismatch.
+ * row-major float64 arrays read through numpy's C API (no numpy call in a kernel), called with
+ * METH_FASTCALL. Most kernels allocate their outputs and return them; a few write into arrays
+ * the caller passes (documented per kernel). Every function checks the shape of each array
+ * and raises ValueError naming it on a mismatch.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
