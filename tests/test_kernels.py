@@ -16,12 +16,17 @@ def test_wrong_argument_count_names_the_kernel() -> None:
 
 
 def test_scalar_arguments_are_checked() -> None:
-    xi, xi_dot = np.zeros(6), np.ones(6)
-    buffers = (np.zeros(6), np.zeros(6), np.empty(6), np.empty(6), np.empty(6, dtype=bool))
-    assert _kernels.jerk_integrate(xi, xi_dot, 0.5, 0.01, *buffers) == 6
+    xi, xi_dot, integral, error = np.zeros(6), np.ones(6), np.zeros(6), np.ones(6)
+    clipped, xi_next, integral_next, saturated = _kernels.jerk_integrate(
+        xi, xi_dot, 0.5, 0.01, integral, error
+    )
+    assert clipped == 6 and saturated.dtype == bool and saturated.all()
+    np.testing.assert_array_equal(xi_dot, 0.5)  # clipped in place
+    np.testing.assert_array_equal(xi_next, 0.005)
+    np.testing.assert_array_equal(integral_next, 0.01)
     with pytest.raises(TypeError, match="must be real number"):
-        _kernels.jerk_integrate(xi, xi_dot, "0.5", 0.01, *buffers)
-    assert _kernels.jerk_integrate(xi, xi_dot, 1, np.float32(0.01), *buffers) == 0  # numbers
+        _kernels.jerk_integrate(xi, xi_dot, "0.5", 0.01, integral, error)
+    assert _kernels.jerk_integrate(xi, xi_dot, 1, np.float32(0.01), integral, error)[0] == 0
     stacked = _kernels.stack_contacts([], 2, 3, 5, 6, 3)
     assert [a.shape for a in stacked] == [(0, 3), (0,), (6, 0), (6, 0)]
     with pytest.raises(TypeError, match="cannot be interpreted as an integer"):

@@ -1472,8 +1472,8 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
 
 /* jerk_rate(momentum_map, momentum_map_dot, measured, gravity, momentum, mass, com_velocity,
  *           angular_momentum, com_acceleration, angular_momentum_rate, com_jerk, integral, kp,
- *           kd, c1, c2, gradient, root_damping, gain, offset, wrench, k_tau, error, error_rate,
- *           zeta, xi_dot) -> status
+ *           kd, c1, c2, gradient, root_damping, gain, offset, wrench, k_tau)
+ *     -> (status, error, error_rate, zeta, xi_dot)
  *
  * The linear algebra of one step of wbc.backends.jerk (whose module docstring gives the law):
  *   H_d = (m x_dot_d, L_d), H_dot_d = (m x_ddot_d, L_dot_d), H_ddot_d = (m x_dddot_d, 0)
@@ -1490,8 +1490,8 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
  * Shapes (k = 6 nc, n joints): momentum_map, momentum_map_dot (6, k); measured, wrench (k,):
  * f_m and the current f* = phi(xi); gravity, momentum, integral, kp, kd, c1, c2 (6,); the
  * five references (3,); gradient (k, k), block diagonal (only its 6 x 6 diagonal blocks are
- * read); gain (n, k), offset (n,): the eq. 23 map; outputs error, error_rate, zeta (6,),
- * xi_dot (k,).
+ * read); gain (n, k), offset (n,): the eq. 23 map; outputs (new arrays) error, error_rate,
+ * zeta (6,), xi_dot (k,).
  *
  * Returns 0, or 1 (declined; xi_dot undefined) when the caller's reference path must decide:
  * root_damping = 0 and A Phi singular, n < k - 6, more than three contacts (k - 6 > 12, the
@@ -1502,23 +1502,23 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
 static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
                            Py_ssize_t nargs) {
     enum { A_, AD_, FM_, GRAV_, H_, VD_, LD_, AD3_, LDD_, JD3_, INT_, KP_, KD_, C1_, C2_, PHI_,
-           GAIN_, OFF_, WR_, ERR_, ERATE_, ZETA_, XID_, COUNT };
+           GAIN_, OFF_, WR_, COUNT };
     static const char *names[COUNT] = {
         "momentum_map", "momentum_map_dot", "measured", "gravity", "momentum", "com_velocity",
         "angular_momentum", "com_acceleration", "angular_momentum_rate", "com_jerk", "integral",
-        "kp", "kd", "c1", "c2", "gradient", "gain", "offset", "wrench", "error", "error_rate",
-        "zeta", "xi_dot"};
+        "kp", "kd", "c1", "c2", "gradient", "gain", "offset", "wrench"};
     PyObject *objs[COUNT];
     double mass, root_damping, k_tau;
-    if (!unpack_args("jerk_rate", args, nargs, "OOOOOdOOOOOOOOOOOdOOOdOOOO", &objs[A_], &objs[AD_],
+    if (!unpack_args("jerk_rate", args, nargs, "OOOOOdOOOOOOOOOOOdOOOd", &objs[A_], &objs[AD_],
                      &objs[FM_], &objs[GRAV_], &objs[H_], &mass, &objs[VD_], &objs[LD_],
                      &objs[AD3_], &objs[LDD_], &objs[JD3_], &objs[INT_], &objs[KP_], &objs[KD_],
                      &objs[C1_], &objs[C2_], &objs[PHI_], &root_damping, &objs[GAIN_], &objs[OFF_],
-                     &objs[WR_], &k_tau, &objs[ERR_], &objs[ERATE_], &objs[ZETA_], &objs[XID_])) {
+                     &objs[WR_], &k_tau)) {
         return NULL;
     }
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
+    Outputs out = {.count = 0};
     double *scratch = NULL;
     PyObject *result = NULL;
     if (get_buffer(objs[FM_], &b[FM_], names[FM_], 'd', -1, 0) != 0) goto done;
@@ -1536,9 +1536,8 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
         if (i == A_ || i == AD_) size = 6 * k;
         if (i == PHI_) size = k * k;
         if (i == GAIN_) size = n * k;
-        if (i == WR_ || i == XID_) size = k;
-        const int writable = i >= ERR_;
-        if (get_buffer(objs[i], &b[i], names[i], 'd', size, writable) != 0) goto done;
+        if (i == WR_) size = k;
+        if (get_buffer(objs[i], &b[i], names[i], 'd', size, 0) != 0) goto done;
     }
     if (!(root_damping >= 0.0) || !(k_tau >= 0.0)) {
         PyErr_SetString(PyExc_ValueError, "root_damping and k_tau must be >= 0");
@@ -1549,8 +1548,9 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
     const double *kp = DATA(b[KP_]), *kd = DATA(b[KD_]), *c1 = DATA(b[C1_]), *c2 = DATA(b[C2_]);
     const double *Phi = DATA(b[PHI_]), *gain = DATA(b[GAIN_]), *offset = DATA(b[OFF_]);
     const double *wrench = DATA(b[WR_]);
-    double *error = DATA(b[ERR_]), *error_rate = DATA(b[ERATE_]), *zeta = DATA(b[ZETA_]);
-    double *xi_dot = DATA(b[XID_]);
+    double *error = new_output(&out, 6, -1), *error_rate = new_output(&out, 6, -1);
+    double *zeta = new_output(&out, 6, -1), *xi_dot = new_output(&out, k, -1);
+    if (error == NULL || error_rate == NULL || zeta == NULL || xi_dot == NULL) goto done;
     double momentum_d[6], rate_d[6], jerk_d[6];
     for (int i = 0; i < 3; i++) {
         momentum_d[i] = mass * DATA(b[VD_])[i];
@@ -1689,9 +1689,10 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
         status = JERK_DECLINED;
     }
 finish:
-    result = PyLong_FromLong(status);
+    result = pack_outputs(&out, status);
 done:
     free(scratch);
+    release_outputs(&out);
     release(b, COUNT);
     return result;
 }
@@ -2074,42 +2075,46 @@ done:
     return result;
 }
 
-/* jerk_integrate(xi, xi_dot, bound, dt, integral, error, xi_next, integral_next, saturated)
- *     -> int
+/* jerk_integrate(xi, xi_dot, bound, dt, integral, error)
+ *     -> (clipped, xi_next, integral_next, saturated)
  *
  * The end of a jerk-law step (wbc.backends.jerk.JerkBackend.choose): xi_dot is clipped in
  * place to [-bound, bound] (saturated[i]: whether component i was), then
  *   xi_next = xi + dt xi_dot,  integral_next = integral + dt error.
- * Shapes: xi, xi_dot, xi_next (k,), saturated (k,) bool; integral, error, integral_next (6,).
- * Returns the number of clipped components.
+ * Shapes: xi, xi_dot (k,); integral, error (6,). Returns the number of clipped components and
+ * new arrays xi_next (k,), integral_next (6,), saturated (k,) bool.
  */
 static PyObject *jerk_integrate(PyObject *Py_UNUSED(module), PyObject *const *args,
                                 Py_ssize_t nargs) {
-    enum { XI_, XID_, INT_, ERR_, XIN_, INTN_, SAT_, COUNT };
-    static const char *names[COUNT] = {"xi",       "xi_dot",        "integral", "error",
-                                       "xi_next",  "integral_next", "saturated"};
+    enum { XI_, XID_, INT_, ERR_, COUNT };
+    static const char *names[COUNT] = {"xi", "xi_dot", "integral", "error"};
     PyObject *objs[COUNT];
     double bound, dt;
-    if (!unpack_args("jerk_integrate", args, nargs, "OOddOOOOO", &objs[XI_], &objs[XID_], &bound,
-                     &dt, &objs[INT_], &objs[ERR_], &objs[XIN_], &objs[INTN_], &objs[SAT_])) {
+    if (!unpack_args("jerk_integrate", args, nargs, "OOddOO", &objs[XI_], &objs[XID_], &bound,
+                     &dt, &objs[INT_], &objs[ERR_])) {
         return NULL;
     }
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
+    Outputs out = {.count = 0};
     PyObject *result = NULL;
     if (get_buffer(objs[XI_], &b[XI_], names[XI_], 'd', -1, 0) != 0) goto done;
     const Py_ssize_t k = b[XI_].size;
-    const Py_ssize_t sizes[COUNT] = {k, k, 6, 6, k, 6, k};
-    const char formats[COUNT] = {'d', 'd', 'd', 'd', 'd', 'd', '?'};
-    const int writable[COUNT] = {0, 1, 0, 0, 1, 1, 1};
+    const Py_ssize_t sizes[COUNT] = {k, k, 6, 6};
     for (int i = XID_; i < COUNT; i++) {
-        if (get_buffer(objs[i], &b[i], names[i], formats[i], sizes[i], writable[i]) != 0) {
-            goto done;
-        }
+        if (get_buffer(objs[i], &b[i], names[i], 'd', sizes[i], i == XID_) != 0) goto done;
     }
     const double *xi = DATA(b[XI_]), *integral = DATA(b[INT_]), *error = DATA(b[ERR_]);
-    double *xi_dot = DATA(b[XID_]), *xi_next = DATA(b[XIN_]), *integral_next = DATA(b[INTN_]);
-    unsigned char *saturated = (unsigned char *)b[SAT_].data;
+    double *xi_dot = DATA(b[XID_]);
+    double *xi_next = new_output(&out, k, -1), *integral_next = new_output(&out, 6, -1);
+    const npy_intp dims[1] = {k};
+    PyObject *mask = PyArray_SimpleNew(1, dims, NPY_BOOL);
+    if (xi_next == NULL || integral_next == NULL || mask == NULL) {
+        Py_XDECREF(mask);
+        goto done;
+    }
+    out.arrays[out.count++] = mask; /* room: two outputs so far */
+    npy_bool *saturated = (npy_bool *)PyArray_DATA((PyArrayObject *)mask);
     long clipped = 0;
     for (Py_ssize_t i = 0; i < k; i++) {
         saturated[i] = fabs(xi_dot[i]) > bound;
@@ -2122,15 +2127,16 @@ static PyObject *jerk_integrate(PyObject *Py_UNUSED(module), PyObject *const *ar
     for (int i = 0; i < 6; i++) {
         integral_next[i] = integral[i] + dt * error[i];
     }
-    result = PyLong_FromLong(clipped);
+    result = pack_outputs(&out, clipped);
 done:
+    release_outputs(&out);
     release(b, COUNT);
     return result;
 }
 
 static PyMethodDef methods[] = {
     {"torque_map", (PyCFunction)(void (*)(void))torque_map, METH_FASTCALL,
-     "The eq. 23 torque map into caller-allocated arrays (see wbc.torques.torque_map)."},
+     "The eq. 23 torque map (see wbc.torques.torque_map)."},
     {"wrench_problem", (PyCFunction)(void (*)(void))wrench_problem, METH_FASTCALL,
      "The centred wrench problem and its solver data (see wbc.backends.wrench_problem)."},
     {"momentum_rate", (PyCFunction)(void (*)(void))momentum_rate, METH_FASTCALL,

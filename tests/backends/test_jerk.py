@@ -471,16 +471,16 @@ def test_jerk_rate_kernel_rejects_bad_buffers(scene) -> None:
     three = [np.zeros(3) for _ in range(5)]
     good = [np.zeros((6, k)), np.zeros((6, k)), np.zeros(k), np.zeros(6), np.zeros(6), 30.0,
             *three, *(np.zeros(6) for _ in range(5)), np.eye(k), 1e-3, np.zeros((n, k)),
-            np.zeros(n), np.zeros(k), 1.0, np.empty(6), np.empty(6), np.empty(6),
-            np.empty(k)]  # fmt: skip
-    assert _kernels.jerk_rate(*good) in (0, _kernels.DECLINED)
+            np.zeros(n), np.zeros(k), 1.0]  # fmt: skip
+    status, *outputs = _kernels.jerk_rate(*good)
+    assert status in (0, _kernels.DECLINED)
+    assert [a.shape for a in outputs] == [(6,), (6,), (6,), (k,)]
     for index, size, message in [
         (0, 60, "momentum_map has 60 elements, expected 72"),
         (2, 10, "measured must have shape"),
         (6, 6, "com_velocity has 6 elements, expected 3"),
         (16, 60, "gradient has 60 elements, expected 144"),
         (20, 6, "wrench has 6 elements, expected 12"),
-        (25, 60, "xi_dot has 60 elements, expected 12"),
     ]:
         bad = list(good)
         bad[index] = np.zeros(size)

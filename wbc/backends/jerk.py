@@ -410,21 +410,10 @@ class JerkBackend(Backend):
             xi_d = phi_inv(wrench_d, cones, self.tangential, self.margin)
             xi_dot -= g.k_e * (xi - xi_d)
         # xi_dot clipped to the bound in place, xi and I integrated (explicit Euler)
-        self._xi, self._integral = np.empty(xi.size), np.empty(6)
-        saturated = np.empty(xi.size, dtype=bool)
-        any_saturated = bool(
-            _kernels.jerk_integrate(
-                xi,
-                xi_dot,
-                self.xi_dot_bound,
-                dt,
-                integral,
-                error,
-                self._xi,
-                self._integral,
-                saturated,
-            )
+        clipped, self._xi, self._integral, saturated = _kernels.jerk_integrate(
+            xi, xi_dot, self.xi_dot_bound, dt, integral, error
         )
+        any_saturated = clipped > 0
         self.saturation_events += any_saturated
         assert self._parametrization is not None  # set by _align
         self._wrench, self._gradient = self._parametrization(self._xi)
@@ -461,9 +450,7 @@ class JerkBackend(Backend):
         """
         contacts, torques, g, state = request.contacts, request.torques, self.gains, request.state
         reference = request.reference
-        error, error_rate, zeta = np.empty(6), np.empty(6), np.empty(6)
-        xi_dot = np.empty(contacts.size)
-        status = _kernels.jerk_rate(
+        status, error, error_rate, zeta, xi_dot = _kernels.jerk_rate(
             contacts.momentum_map,
             contacts.momentum_map_dot,
             request.measured,
@@ -486,10 +473,6 @@ class JerkBackend(Backend):
             torques.offset,
             self._wrench,
             g.k_tau,
-            error,
-            error_rate,
-            zeta,
-            xi_dot,
         )
         if status == _kernels.DECLINED:
             return self.reference_rate(request)
