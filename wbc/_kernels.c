@@ -201,20 +201,25 @@ typedef struct {
     int count;
 } Outputs;
 
-/* Adds a new C-contiguous float64 array of shape (rows,) (cols < 0) or (rows, cols) to out and
- * returns its data, or NULL with an exception set. */
-static double *new_output(Outputs *out, Py_ssize_t rows, Py_ssize_t cols) {
+/* Adds a new C-contiguous array of numpy type `type` and shape (rows,) (cols < 0) or
+ * (rows, cols) to out and returns its data, or NULL with an exception set. */
+static void *add_output(Outputs *out, Py_ssize_t rows, Py_ssize_t cols, int type) {
     if (out->count == (int)(sizeof(out->arrays) / sizeof(out->arrays[0]))) {
         PyErr_SetString(PyExc_RuntimeError, "a kernel made more outputs than Outputs holds");
         return NULL;
     }
     const npy_intp dims[2] = {rows, cols};
-    PyObject *array = PyArray_SimpleNew(cols < 0 ? 1 : 2, dims, NPY_FLOAT64);
+    PyObject *array = PyArray_SimpleNew(cols < 0 ? 1 : 2, dims, type);
     if (array == NULL) {
         return NULL;
     }
     out->arrays[out->count++] = array;
-    return (double *)PyArray_DATA((PyArrayObject *)array);
+    return PyArray_DATA((PyArrayObject *)array);
+}
+
+/* add_output for float64, the usual case. */
+static double *new_output(Outputs *out, Py_ssize_t rows, Py_ssize_t cols) {
+    return add_output(out, rows, cols, NPY_FLOAT64);
 }
 
 /* The tuple (status, *outputs) (status < 0: the outputs alone), taking the outputs'
@@ -846,13 +851,11 @@ static void motion_act_inv(const double R[9], const double p[3], const double m[
  * com, com_velocity (3,); joint_velocity, joint_acceleration (6,); placement (12,) = R_X
  * row-major then p_X; columns int64 in [0, nv). Returns new arrays (the fields of
  * wbc.robot.model.FootState, in its order): rotation (3, 3), position (3,), jacobian (6, nv),
- * jdot_v, twist (6,), a_k, a_k_dot (6, 6); allocated here, which cost less than seven
- * np.empty calls.
+ * jdot_v, twist (6,), a_k, a_k_dot (6, 6).
  */
 static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *args,
                                  Py_ssize_t nargs) {
     enum { JT_, JV_, JA_, PL_, COLS_, COM_, COMV_, COUNT };
-    enum { ROT_, POS_, JAC_, JDV_, TW_, AK_, AKD_, OUTPUTS };
     static const char *names[COUNT] = {"joint_translation", "joint_velocity",
                                        "joint_acceleration", "placement", "columns", "com",
                                        "com_velocity"};
@@ -873,7 +876,8 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
     }
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
-    PyObject *result = NULL, *out[OUTPUTS] = {NULL};
+    Outputs out = {.count = 0};
+    PyObject *result = NULL;
     const Py_ssize_t nv = jw.cols;
     if (jw.ndim != 2 || jw.rows != 6) {
         PyErr_SetString(PyExc_ValueError, "joint_jacobians must be a (6, nv) float64 array");
@@ -894,16 +898,16 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
             goto done;
         }
     }
-    const npy_intp shapes[OUTPUTS][2] = {{3, 3}, {3, 0}, {6, nv}, {6, 0}, {6, 0}, {6, 6}, {6, 6}};
-    for (int i = 0; i < OUTPUTS; i++) {
-        out[i] = PyArray_SimpleNew(shapes[i][1] > 0 ? 2 : 1, shapes[i], NPY_FLOAT64);
-        if (out[i] == NULL) {
-            goto done;
-        }
+    /* in the order of FootState's fields */
+    double *R = new_output(&out, 3, 3), *p = new_output(&out, 3, -1);
+    double *jac = new_output(&out, 6, nv), *jdot_v = new_output(&out, 6, -1);
+    double *twist = new_output(&out, 6, -1), *a_k = new_output(&out, 6, 6);
+    double *a_k_dot = new_output(&out, 6, 6);
+    if (R == NULL || p == NULL || jac == NULL || jdot_v == NULL || twist == NULL ||
+        a_k == NULL || a_k_dot == NULL) {
+        goto done;
     }
-#define OUT(i) ((double *)PyArray_DATA((PyArrayObject *)out[i]))
     const double *pi = DATA(b[JT_]), *placement = DATA(b[PL_]);
-    double *R = OUT(ROT_), *p = OUT(POS_), *jac = OUT(JAC_);
     const double *Rx = placement, *px = placement + 9;
     for (int i = 0; i < 3; i++) {
         for (int j = 0; j < 3; j++) {
@@ -912,33 +916,24 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
         }
         p[i] = Ri[3 * i] * px[0] + Ri[3 * i + 1] * px[1] + Ri[3 * i + 2] * px[2] + pi[i];
     }
-    motion_act_inv(Rx, px, DATA(b[JV_]), OUT(TW_));
-    motion_act_inv(Rx, px, DATA(b[JA_]), OUT(JDV_));
+    motion_act_inv(Rx, px, DATA(b[JV_]), twist);
+    motion_act_inv(Rx, px, DATA(b[JA_]), jdot_v);
     memset(jac, 0, sizeof(double) * 6 * nv);
     for (Py_ssize_t c = 0; c < n_columns; c++) {
         const Py_ssize_t col = (Py_ssize_t)columns[c];
-        double column[6], out[6];
+        double column[6], local[6];
         for (int i = 0; i < 6; i++) {
             column[i] = AT(jw, i, col);
         }
-        motion_act_inv(R, p, column, out);
+        motion_act_inv(R, p, column, local);
         for (int i = 0; i < 6; i++) {
-            jac[i * nv + col] = out[i];
+            jac[i * nv + col] = local[i];
         }
     }
-    momentum_maps(R, p, DATA(b[COM_]), OUT(TW_), DATA(b[COMV_]), OUT(AK_), OUT(AKD_));
-#undef OUT
-    result = PyTuple_New(OUTPUTS);
-    if (result != NULL) {
-        for (int i = 0; i < OUTPUTS; i++) {
-            PyTuple_SET_ITEM(result, i, out[i]); /* steals the reference */
-            out[i] = NULL;
-        }
-    }
+    momentum_maps(R, p, DATA(b[COM_]), twist, DATA(b[COMV_]), a_k, a_k_dot);
+    result = pack_outputs(&out, -1);
 done:
-    for (int i = 0; i < OUTPUTS; i++) {
-        Py_XDECREF(out[i]);
-    }
+    release_outputs(&out);
     strided_release(&jw);
     release(b, COUNT);
     return result;
@@ -2107,14 +2102,8 @@ static PyObject *jerk_integrate(PyObject *Py_UNUSED(module), PyObject *const *ar
     const double *xi = DATA(b[XI_]), *integral = DATA(b[INT_]), *error = DATA(b[ERR_]);
     double *xi_dot = DATA(b[XID_]);
     double *xi_next = new_output(&out, k, -1), *integral_next = new_output(&out, 6, -1);
-    const npy_intp dims[1] = {k};
-    PyObject *mask = PyArray_SimpleNew(1, dims, NPY_BOOL);
-    if (xi_next == NULL || integral_next == NULL || mask == NULL) {
-        Py_XDECREF(mask);
-        goto done;
-    }
-    out.arrays[out.count++] = mask; /* room: two outputs so far */
-    npy_bool *saturated = (npy_bool *)PyArray_DATA((PyArrayObject *)mask);
+    npy_bool *saturated = add_output(&out, k, -1, NPY_BOOL);
+    if (xi_next == NULL || integral_next == NULL || saturated == NULL) goto done;
     long clipped = 0;
     for (Py_ssize_t i = 0; i < k; i++) {
         saturated[i] = fabs(xi_dot[i]) > bound;

@@ -133,61 +133,57 @@ class RobotModel:
         Raises:
             RuntimeError: A view does not follow the data (this pinocchio returns copies).
         """
-        model, data = self.model, self.data
-        self._mass_matrix = data.M
-        self._bias = data.nle
-        self._momentum = data.hg.vector
-        self._com = data.com[0]
-        self._com_velocity = data.vcom[0]
-        self._joint_jacobians = data.J
+        model = self.model
+        joints = {name: model.frames[fid].parentJoint for name, fid in self.foot_frame_ids.items()}
+        views = self._data_members(joints)
+        (
+            self._mass_matrix,
+            self._bias,
+            self._momentum,
+            self._com,
+            self._com_velocity,
+            self._joint_jacobians,
+        ) = views[:6]
         self._frames: dict[str, _FrameSource] = {}
-        for name, fid in self.foot_frame_ids.items():
-            frame = model.frames[fid]
-            joint = frame.parentJoint
+        for k, (name, joint) in enumerate(joints.items()):
+            placement = model.frames[self.foot_frame_ids[name]].placement
             columns = [
                 v
                 for j in model.supports[joint]
                 if j > 0
                 for v in range(model.joints[j].idx_v, model.joints[j].idx_v + model.joints[j].nv)
             ]
-            placement = np.concatenate(
-                [frame.placement.rotation.reshape(-1), frame.placement.translation]
-            )
             self._frames[name] = _FrameSource(
-                data.oMi[joint].rotation,
-                data.oMi[joint].translation,
-                data.v[joint].vector,
-                data.a[joint].vector,
-                placement,
+                *views[6 + 4 * k : 10 + 4 * k],
+                np.concatenate([placement.rotation.reshape(-1), placement.translation]),
                 np.array(columns, dtype=np.int64),
             )
         rng = np.random.default_rng(0)
         for _ in range(2):  # two different states: a view that kept the first would show
             q = pin.randomConfiguration(model, -np.ones(self.nq), np.ones(self.nq))
-            pin.computeAllTerms(model, data, q, rng.standard_normal(self.nv))
-            fresh = [data.M, data.nle, data.hg.vector, data.com[0], data.vcom[0], data.J]
-            views = [
-                self._mass_matrix,
-                self._bias,
-                self._momentum,
-                self._com,
-                self._com_velocity,
-                self._joint_jacobians,
-            ]
-            for name, fid in self.foot_frame_ids.items():
-                joint, source = model.frames[fid].parentJoint, self._frames[name]
-                fresh += [
-                    data.oMi[joint].rotation,
-                    data.oMi[joint].translation,
-                    data.v[joint].vector,
-                    data.a[joint].vector,
-                ]
-                views += list(source[:4])
+            pin.computeAllTerms(model, self.data, q, rng.standard_normal(self.nv))
+            fresh = self._data_members(joints)
             if not all(np.array_equal(a, b) for a, b in zip(views, fresh, strict=True)):
                 raise RuntimeError(
                     "this pinocchio/eigenpy returns copies of pin.Data members, not views: "
                     "RobotModel.snapshot cannot read them in place"
                 )
+
+    def _data_members(self, joints: Mapping[str, int]) -> list[np.ndarray]:
+        """What the snapshot reads of ``self.data``, as pinocchio returns it: ``M``, ``h``, the
+        centroidal momentum, CoM, CoM velocity, the joint Jacobians, then per foot its parent
+        joint's rotation, translation, velocity and acceleration."""
+        data = self.data
+        members = [data.M, data.nle, data.hg.vector, data.com[0], data.vcom[0], data.J]
+        for joint in joints.values():
+            placement = data.oMi[joint]
+            members += [
+                placement.rotation,
+                placement.translation,
+                data.v[joint].vector,
+                data.a[joint].vector,
+            ]
+        return members
 
     def configuration(
         self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, s: np.ndarray
