@@ -155,7 +155,7 @@ class MomentumTask:
             state.mass,
             dt,
         )
-        return MomentumCommand(rate=rate, error=error)
+        return MomentumCommand(rate, error)
 
 
 @dataclass(frozen=True)

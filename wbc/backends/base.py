@@ -235,21 +235,25 @@ class Controller:
         momentum = self.momentum_task.update(state, reference, dt)
         torques = torque_map(state, contacts, self.robot.v_index, self.posture_gains, reference)
         torque_time = time.perf_counter() - start
+        measured_wrenches = np.concatenate([measured[foot] for foot in contacts.feet])
+        # NamedTuples built positionally on the per-step path (the names match the fields):
+        # keywords cost ~0.3-0.5 us more per object
         request = WrenchRequest(
-            state=state,
-            contacts=contacts,
-            cones=cones,
-            momentum=momentum,
-            reference=reference,
-            gravity_wrench=self._gravity,
-            torques=torques,
-            measured=np.concatenate([measured[foot] for foot in contacts.feet]),
-            dt=dt,
-            time=time_s,
+            state,
+            contacts,
+            cones,
+            momentum,
+            reference,
+            self._gravity,
+            torques,
+            measured_wrenches,
+            dt,
+            time_s,
         )
         decision = self.backend.choose(request)
         torque_start = time.perf_counter()
-        wrenches = as_float64(decision.wrenches)
+        chosen, status, iterations, build_time, solve_time, fallback = decision
+        wrenches = as_float64(chosen)
         # tau = torques.torques(f*) and max(0, -worst_margin) over the contacts, in one call
         k_violation, tau = (
             _kernels.torques_and_violation(torques.gain, torques.offset, wrenches, margin_constants)
@@ -258,27 +262,24 @@ class Controller:
         )
         if math.isnan(k_violation):
             raise BackendError(
-                f"backend {self.backend.name!r} returned wrenches {decision.wrenches!r} "
+                f"backend {self.backend.name!r} returned wrenches {chosen!r} "
                 f"for contacts {contacts.feet}"
             )
         torque_time += time.perf_counter() - torque_start
+        backend = self.backend
         diagnostics = StepDiagnostics(
-            backend=self.backend.name,
-            solver=self.backend.solver,
-            status=decision.status,
-            fallback=bool(decision.fallback),
-            fallback_reason=decision.fallback,
-            iterations=decision.iterations,
-            build_time=decision.build_time,
-            solve_time=decision.solve_time,
-            torque_time=torque_time,
-            total_time=time.perf_counter() - start,
-            k_violation=k_violation,
+            backend.name,
+            backend.solver,
+            status,
+            bool(fallback),
+            fallback,
+            iterations,
+            build_time,
+            solve_time,
+            torque_time,
+            time.perf_counter() - start,  # total_time
+            k_violation,
         )
         return ControlOutput(
-            tau=tau,
-            wrenches=contacts.split(wrenches),
-            momentum_rate=momentum.rate,
-            momentum_error=momentum.error,
-            diagnostics=diagnostics,
+            tau, contacts.split(wrenches), momentum.rate, momentum.error, diagnostics
         )

@@ -417,26 +417,28 @@ class JerkBackend(Backend):
         self.saturation_events += any_saturated
         assert self._parametrization is not None  # set by _align
         self._wrench, self._gradient = self._parametrization(self._xi)
+        # positional (the names match the fields; keywords cost ~0.5 us per step)
         self.last = JerkStep(
-            feet=contacts.feet,
-            xi=xi,
-            xi_dot=xi_dot,
-            saturated=saturated,
-            xi_d=xi_d,
-            integral=integral,
-            error=error,
-            error_rate=error_rate,
-            zeta=zeta,
-            started=started,
-            defaulted=defaulted,
-            gains=g,
+            contacts.feet,
+            xi,
+            xi_dot,
+            saturated,
+            xi_d,
+            integral,
+            error,
+            error_rate,
+            zeta,
+            started,
+            defaulted,
+            g,
         )
+        # positional, in the field order: wrenches, status, iterations, build_time, solve_time
         return WrenchDecision(
-            wrenches=self._wrench.copy(),
-            status="saturated" if any_saturated else "solved",
-            iterations=0,
-            build_time=build_time,
-            solve_time=time.perf_counter() - start - build_time,
+            self._wrench.copy(),
+            "saturated" if any_saturated else "solved",
+            0,
+            build_time,
+            time.perf_counter() - start - build_time,
         )
 
     def rate(self, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

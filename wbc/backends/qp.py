@@ -267,13 +267,15 @@ class QPBackend(WrenchBackend[_Structure]):
             **self.settings,
         )
         found = exitflag > 0
+        # positional, in the field order: x, status, solved, iterations, stationarity,
+        # setup_time (keywords cost ~0.3 us per step)
         return ConeSolution(
-            x=x if found else None,
-            status=_DAQP_EXIT_FLAGS.get(exitflag, f"exit flag {exitflag}"),
-            solved=found,
-            iterations=int(info["iterations"]),
-            stationarity=stationarity(hessian, gradient, rows, x, info["lam"]) if found else np.nan,
-            setup_time=setup_time,
+            x if found else None,
+            _DAQP_EXIT_FLAGS.get(exitflag, f"exit flag {exitflag}"),
+            found,
+            int(info["iterations"]),
+            stationarity(hessian, gradient, rows, x, info["lam"]) if found else np.nan,
+            setup_time,
         )
 
 

@@ -427,13 +427,14 @@ class WrenchBackend(Backend, Generic[StructureT]):
         else:
             self.failure_policy.remember(slot, wrenches)
             status = "solved"
+        # positional, in the field order (keywords cost ~0.4 us per step)
         return WrenchDecision(
-            wrenches=wrenches,
-            status=status,
-            iterations=solution.iterations,
-            build_time=build_time + solution.setup_time,
-            solve_time=solve_time,
-            fallback=reason,
+            wrenches,
+            status,
+            solution.iterations,
+            build_time + solution.setup_time,
+            solve_time,
+            reason,
         )
 
     def _check(

@@ -269,18 +269,9 @@ class RobotModel:
                     com_velocity,
                 )
             )
+        # positional (the names match the fields): keywords cost ~0.5 us more per step
         return RobotState(
-            q=q,
-            v=v,
-            s=s,
-            s_dot=s_dot,
-            mass_matrix=mass_matrix,
-            bias=bias,
-            mass=self.mass,
-            com=com,
-            com_velocity=com_velocity,
-            momentum=momentum,
-            feet=foot_states,
+            q, v, s, s_dot, mass_matrix, bias, self.mass, com, com_velocity, momentum, foot_states
         )
 
 
