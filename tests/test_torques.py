@@ -249,6 +249,28 @@ def test_torque_map_reads_any_array_layout(icub: Robot) -> None:
     np.testing.assert_array_equal(layouts.offset, expected.offset)
 
 
+def test_scalar_gains_of_any_kind_give_the_same_map(icub: Robot) -> None:
+    """A float gain (read in place by the kernel), a numpy float, an int, a 1-element array
+    and the per-joint array of the same value give the same map, bit for bit."""
+    model = icub.model
+    rng = np.random.default_rng(9)
+    state = model.snapshot(model.home_configuration(), rng.standard_normal(model.nv))
+    contacts = contact_set(state, ("left",))
+    reference = References.hold(state.com, state.s - 0.05)
+    expected = torque_map(state, contacts, model.v_index, PostureGains(12.0, 3.5), reference)
+    for kp, kd in [
+        (np.float64(12.0), np.float64(3.5)),
+        (12, 3.5),
+        (np.array([12.0]), np.array([3.5])),
+        (np.full(model.n, 12.0), np.full(model.n, 3.5)),
+    ]:
+        result = torque_map(state, contacts, model.v_index, PostureGains(kp, kd), reference)
+        np.testing.assert_array_equal(result.gain, expected.gain)
+        np.testing.assert_array_equal(result.offset, expected.offset)
+    other = torque_map(state, contacts, model.v_index, PostureGains(13.0, 3.5), reference)
+    assert not np.array_equal(other.offset, expected.offset)  # the float is really read
+
+
 def test_contact_set_stacks_the_feet_in_order_from_any_layout(icub: Robot) -> None:
     """The compiled stacking is np.concatenate's, bit for bit, also for Fortran-ordered and
     strided foot arrays; a foot array of the wrong shape is named."""

@@ -84,6 +84,7 @@ typedef struct {
     void *data;
     Py_ssize_t size;
     PyObject *owned;
+    double scalar; /* a Python float read as a 1-element input: data points here */
 } Buffer;
 
 /* The numpy type number of each format: 'd' float64, 'q' int64 indices, '?' bool. */
@@ -108,6 +109,11 @@ static int get_buffer(PyObject *obj, Buffer *buf, const char *name, char format,
     if (type_ok && layout_ok) {
         buf->data = PyArray_DATA(array);
         buf->size = PyArray_SIZE(array);
+    } else if (convertible && PyFloat_CheckExact(obj)) {
+        /* a scalar gain: numpy would allocate a 0-d array for it (~800 instructions) */
+        buf->scalar = PyFloat_AS_DOUBLE(obj);
+        buf->data = &buf->scalar;
+        buf->size = 1;
     } else if (!convertible) {
         if (array != NULL && !type_ok) {
             PyErr_Format(PyExc_ValueError, "%s must be an array of %s", name,
@@ -288,15 +294,52 @@ static __attribute__((noinline)) VECTOR_CLONES void axpy(Py_ssize_t n, double al
     }
 }
 
+/* y[0 : width] += sum_p alpha_p X[p ldx : p ldx + width] over p < count, alpha_p = scale
+ * coef[p coef_stride], for a width of at most COMBINE_BLOCK, with y held in a local block
+ * across the whole sum: no load and store of y per row (the loop over p of a short row had
+ * cost more in those than in its multiply-adds). */
+#define COMBINE_BLOCK 8
+static inline __attribute__((always_inline)) void combine_block(
+    Py_ssize_t count, double scale, const double *coef, Py_ssize_t coef_stride, const double *X,
+    Py_ssize_t ldx, int width, double *restrict y) {
+    double acc[COMBINE_BLOCK];
+    for (int i = 0; i < width; i++) {
+        acc[i] = y[i];
+    }
+    for (Py_ssize_t p = 0; p < count; p++) {
+        const double alpha = scale * coef[p * coef_stride];
+        const double *restrict x = X + p * ldx;
+        for (int i = 0; i < width; i++) {
+            acc[i] += alpha * x[i];
+        }
+    }
+    for (int i = 0; i < width; i++) {
+        y[i] = acc[i];
+    }
+}
+
 /* y += scale sum_p coef[p coef_stride] X[p ldx : p ldx + width] over p < count: one output
  * row from count input rows, the row operation of every triangular solve and product of
  * eq. 23. One call per output row, not one axpy call per pair of rows (a torque map made
  * ~2000 calls of 2-13 entries each, whose call and loop set-up cost more than their
- * arithmetic). y never overlaps the rows it reads. Each entry of y is accumulated over p in
- * increasing order, as the axpy loops it replaces did, so the results are the same. */
+ * arithmetic). The row is done in blocks of 8 entries, then one of 4, then the rest (each
+ * block a constant width, so that the compiler keeps it in vector registers). y never
+ * overlaps the rows it reads. Each entry of y is accumulated over p in increasing order, as
+ * the axpy loops it replaces did, so the results are the same to the bit. */
 static __attribute__((noinline)) VECTOR_CLONES void combine_rows(
     Py_ssize_t count, double scale, const double *coef, Py_ssize_t coef_stride, const double *X,
     Py_ssize_t ldx, Py_ssize_t width, double *restrict y) {
+    switch (width) {
+#define SHORT_ROW(w)                                                            \
+    case w:                                                                     \
+        combine_block(count, scale, coef, coef_stride, X, ldx, w, y);          \
+        return;
+        SHORT_ROW(1) SHORT_ROW(2) SHORT_ROW(3) SHORT_ROW(4)
+        SHORT_ROW(5) SHORT_ROW(6) SHORT_ROW(7) SHORT_ROW(8)
+#undef SHORT_ROW
+    default:
+        break;
+    }
     for (Py_ssize_t p = 0; p < count; p++) {
         const double alpha = scale * coef[p * coef_stride];
         const double *restrict x = X + p * ldx;
