@@ -36,3 +36,36 @@ def test_scalar_arguments_are_checked() -> None:
 def test_no_argument_tuple_is_needed_for_keywords() -> None:
     with pytest.raises(TypeError):
         _kernels.k_violation(wrenches=np.zeros(6), constants=np.zeros(7))
+
+
+def test_stack_wrenches_is_concatenate_of_the_active_feet() -> None:
+    rng = np.random.default_rng(0)
+    wide = rng.standard_normal((6, 3))
+    measured = {
+        "left": wide[:, 1],  # strided view
+        "right": list(rng.standard_normal(6)),
+        "third": rng.standard_normal(6).astype(np.float32),
+    }
+    for feet in [("left",), ("right", "left"), ("left", "right", "third"), ()]:
+        expected = np.concatenate([np.asarray(measured[f], float) for f in feet] or [np.zeros(0)])
+        stacked = _kernels.stack_wrenches(measured, feet)
+        np.testing.assert_array_equal(stacked, expected)
+        assert stacked.flags.c_contiguous and stacked.dtype == np.float64
+    with pytest.raises(KeyError, match="'fourth'"):
+        _kernels.stack_wrenches(measured, ("left", "fourth"))
+    with pytest.raises(ValueError, match=r"measured wrench of foot 'left' must .* shape \(6,\)"):
+        _kernels.stack_wrenches({"left": np.zeros(7)}, ("left",))
+    with pytest.raises(ValueError, match="feet must be a tuple of foot names"):
+        _kernels.stack_wrenches(measured, ["left"])
+
+
+def test_split_wrenches_gives_new_arrays_per_foot_in_order() -> None:
+    stacked = np.arange(12.0)
+    parts = _kernels.split_wrenches(stacked, ("right", "left"))
+    assert list(parts) == ["right", "left"]
+    np.testing.assert_array_equal(parts["right"], stacked[:6])
+    np.testing.assert_array_equal(parts["left"], stacked[6:])
+    parts["right"][:] = -1.0  # a copy: the stacked array is not touched
+    np.testing.assert_array_equal(stacked, np.arange(12.0))
+    with pytest.raises(ValueError, match="wrenches has 12 elements, expected 6"):
+        _kernels.split_wrenches(stacked, ("left",))

@@ -1912,6 +1912,99 @@ done:
     return result;
 }
 
+/* The names of the active feet (a tuple of str), checked once for both kernels below. */
+static int check_feet(PyObject *feet) {
+    if (!PyTuple_Check(feet)) {
+        PyErr_SetString(PyExc_ValueError, "feet must be a tuple of foot names");
+        return -1;
+    }
+    for (Py_ssize_t k = 0; k < PyTuple_GET_SIZE(feet); k++) {
+        if (!PyUnicode_Check(PyTuple_GET_ITEM(feet, k))) {
+            PyErr_SetString(PyExc_ValueError, "feet must be a tuple of foot names");
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* stack_wrenches(measured, feet) -> (6 nc,)
+ *
+ * np.concatenate([measured[foot] for foot in feet]) for (6,) wrenches (float64 of any
+ * strides, or convertible): measured is a mapping from foot name to wrench, feet the tuple of
+ * the active feet in stacking order. A foot missing from measured raises its KeyError (as
+ * measured[foot] does); a wrench of another shape a ValueError naming the foot. */
+static PyObject *stack_wrenches(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                Py_ssize_t nargs) {
+    PyObject *measured, *feet;
+    if (!unpack_args("stack_wrenches", args, nargs, "OO", &measured, &feet) ||
+        check_feet(feet) != 0) {
+        return NULL;
+    }
+    const Py_ssize_t nc = PyTuple_GET_SIZE(feet);
+    Outputs out = {.count = 0};
+    double *stacked = new_output(&out, 6 * nc, -1);
+    if (stacked == NULL) {
+        return NULL;
+    }
+    for (Py_ssize_t k = 0; k < nc; k++) {
+        PyObject *foot = PyTuple_GET_ITEM(feet, k);
+        PyObject *wrench = PyObject_GetItem(measured, foot);
+        if (wrench == NULL) {
+            release_outputs(&out);
+            return NULL;
+        }
+        char name[96];
+        snprintf(name, sizeof(name), "the measured wrench of foot '%s'", PyUnicode_AsUTF8(foot));
+        const int failed = copy_block(wrench, name, 1, 6, stacked, 6 * nc, 0, 6 * k);
+        Py_DECREF(wrench);
+        if (failed) {
+            release_outputs(&out);
+            return NULL;
+        }
+    }
+    PyObject *result = out.arrays[0];
+    out.arrays[0] = NULL;
+    out.count = 0;
+    return result;
+}
+
+/* split_wrenches(wrenches, feet) -> {foot: (6,)}
+ *
+ * The stacked wrenches (6 nc,) as a dict of new (6,) arrays, one per foot of the tuple feet
+ * in its order (wbc.torques.ContactSet.split). */
+static PyObject *split_wrenches(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                Py_ssize_t nargs) {
+    PyObject *stacked_obj, *feet;
+    if (!unpack_args("split_wrenches", args, nargs, "OO", &stacked_obj, &feet) ||
+        check_feet(feet) != 0) {
+        return NULL;
+    }
+    const Py_ssize_t nc = PyTuple_GET_SIZE(feet);
+    Buffer b[1];
+    memset(b, 0, sizeof(b));
+    if (get_buffer(stacked_obj, &b[0], "wrenches", 'd', 6 * nc, 0) != 0) {
+        release(b, 1);
+        return NULL;
+    }
+    PyObject *parts = PyDict_New();
+    for (Py_ssize_t k = 0; parts != NULL && k < nc; k++) {
+        const npy_intp dims[1] = {6};
+        PyObject *part = PyArray_SimpleNew(1, dims, NPY_FLOAT64);
+        if (part == NULL) {
+            Py_CLEAR(parts);
+            break;
+        }
+        memcpy(PyArray_DATA((PyArrayObject *)part), DATA(b[0]) + 6 * k, 6 * sizeof(double));
+        const int failed = PyDict_SetItem(parts, PyTuple_GET_ITEM(feet, k), part);
+        Py_DECREF(part);
+        if (failed) {
+            Py_CLEAR(parts);
+        }
+    }
+    release(b, 1);
+    return parts;
+}
+
 /* The largest violation of K by the stacked wrenches f (6 nc,): the max over the contacts of
  * max(0, -m) for the margins m of wbc.contacts.RectangularContact.worst_margin,
  *   fz - fz_min, mu fz - hypot(fx, fy), -my - x_min fz, x_max fz + my, mx - y_min fz,
@@ -2193,6 +2286,10 @@ static PyMethodDef methods[] = {
      "The largest violation of the rows M f <= r (see QPBackend)."},
     {"k_violation", (PyCFunction)(void (*)(void))k_violation, METH_FASTCALL,
      "The largest violation of K by stacked wrenches (see SOCPBackend)."},
+    {"stack_wrenches", (PyCFunction)(void (*)(void))stack_wrenches, METH_FASTCALL,
+     "The measured wrenches of the active feet, stacked (see Controller.step)."},
+    {"split_wrenches", (PyCFunction)(void (*)(void))split_wrenches, METH_FASTCALL,
+     "Stacked wrenches as a dict of per-foot arrays (see wbc.torques.ContactSet.split)."},
     {"torques_and_violation", (PyCFunction)(void (*)(void))torques_and_violation, METH_FASTCALL,
      "tau = gain f + offset and the largest violation of K by f (see Controller.step)."},
     {NULL, NULL, 0, NULL},

@@ -48,8 +48,13 @@ class ContactSet(NamedTuple):
         return 6 * len(self.feet)
 
     def split(self, wrenches: np.ndarray) -> dict[str, np.ndarray]:
-        """Stacked wrenches (6 nc,) to a dict of (6,) arrays per foot."""
-        return {foot: wrenches[6 * i : 6 * i + 6].copy() for i, foot in enumerate(self.feet)}
+        """Stacked wrenches (6 nc,) to a dict of (6,) arrays per foot (new arrays; compiled:
+        the dict comprehension of slices and copies cost ~1.4 us with two feet).
+
+        Raises:
+            ValueError: ``wrenches`` does not have ``6 nc`` entries.
+        """
+        return _kernels.split_wrenches(wrenches, self.feet)
 
 
 #: Positions in :class:`~wbc.robot.model.FootState` of what :func:`contact_set` stacks.

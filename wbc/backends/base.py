@@ -235,7 +235,8 @@ class Controller:
         momentum = self.momentum_task.update(state, reference, dt)
         torques = torque_map(state, contacts, self.robot.v_index, self.posture_gains, reference)
         torque_time = time.perf_counter() - start
-        measured_wrenches = np.concatenate([measured[foot] for foot in contacts.feet])
+        # np.concatenate([measured[foot] for foot in contacts.feet]), compiled (~1 us less)
+        measured_wrenches = _kernels.stack_wrenches(measured, contacts.feet)
         # NamedTuples built positionally on the per-step path (the names match the fields):
         # keywords cost ~0.3-0.5 us more per object
         request = WrenchRequest(
