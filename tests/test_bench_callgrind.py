@@ -89,10 +89,10 @@ def test_markdown_lists_every_cell_and_marks_a_missing_peer() -> None:
 
 def test_one_real_count_under_valgrind() -> None:
     """The whole harness with the real valgrind (``.ci/run`` installs it): two marks, one
-    window, a plausible count (the floor's step is ~1 M instructions)."""
+    window, a plausible count (the floor's step is a few hundred thousand instructions)."""
     (row,) = count_instructions([Cell("iCubGazeboV2_5", "one_foot", "floor")], 3, None).rows
     assert row["steps"] == 3
-    assert 3e5 < row["instructions_per_step"] < 1e7
+    assert 1e5 < row["instructions_per_step"] < 1e7
     assert row["valgrind"].startswith("valgrind")
 
 

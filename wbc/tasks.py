@@ -155,7 +155,8 @@ class MomentumTask:
             state.mass,
             dt,
         )
-        return MomentumCommand(rate, error)
+        # tuple.__new__: the NamedTuple without its Python-level __new__ (~170 ns less)
+        return tuple.__new__(MomentumCommand, (rate, error))
 
 
 @dataclass(frozen=True)

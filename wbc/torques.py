@@ -83,7 +83,8 @@ def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
     stacked = _kernels.stack_contacts(
         [state.feet[foot] for foot in feet], *_STACKED_FIELDS, state.v.size
     )
-    return ContactSet(feet, *stacked)
+    # tuple.__new__: the NamedTuple without its Python-level __new__ (~170 ns less per step)
+    return tuple.__new__(ContactSet, (feet, *stacked))
 
 
 class TorqueMap(NamedTuple):
@@ -176,7 +177,7 @@ def torque_map(
         )
     if status == _kernels.NOT_POSITIVE_DEFINITE:
         raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
-    return TorqueMap(gain, offset, lambda_matrix)
+    return tuple.__new__(TorqueMap, (gain, offset, lambda_matrix))  # as in contact_set
 
 
 _ORDER_CACHE: dict[bytes, np.ndarray] = {}

@@ -417,28 +417,29 @@ class JerkBackend(Backend):
         self.saturation_events += any_saturated
         assert self._parametrization is not None  # set by _align
         self._wrench, self._gradient = self._parametrization(self._xi)
-        # positional (the names match the fields; keywords cost ~0.5 us per step)
-        self.last = JerkStep(
-            contacts.feet,
-            xi,
-            xi_dot,
-            saturated,
-            xi_d,
-            integral,
-            error,
-            error_rate,
-            zeta,
-            started,
-            defaulted,
-            g,
+        # the fields in order (the names match them), without the NamedTuples' Python-level
+        # __new__ (~0.7 us less than keywords per step)
+        self.last = tuple.__new__(
+            JerkStep,
+            (
+                contacts.feet,
+                xi,
+                xi_dot,
+                saturated,
+                xi_d,
+                integral,
+                error,
+                error_rate,
+                zeta,
+                started,
+                defaulted,
+                g,
+            ),
         )
-        # positional, in the field order: wrenches, status, iterations, build_time, solve_time
-        return WrenchDecision(
-            self._wrench.copy(),
-            "saturated" if any_saturated else "solved",
-            0,
-            build_time,
-            time.perf_counter() - start - build_time,
+        status = "saturated" if any_saturated else "solved"
+        solve_time = time.perf_counter() - start - build_time
+        return tuple.__new__(
+            WrenchDecision, (self._wrench.copy(), status, 0, build_time, solve_time, "")
         )
 
     def rate(self, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -267,15 +267,18 @@ class QPBackend(WrenchBackend[_Structure]):
             **self.settings,
         )
         found = exitflag > 0
-        # positional, in the field order: x, status, solved, iterations, stationarity,
-        # setup_time (keywords cost ~0.3 us per step)
-        return ConeSolution(
-            x if found else None,
-            _DAQP_EXIT_FLAGS.get(exitflag, f"exit flag {exitflag}"),
-            found,
-            int(info["iterations"]),
-            stationarity(hessian, gradient, rows, x, info["lam"]) if found else np.nan,
-            setup_time,
+        # the fields in order (x, status, solved, iterations, stationarity, setup_time),
+        # without the NamedTuple's Python-level __new__ (~0.4 us less than keywords per step)
+        return tuple.__new__(
+            ConeSolution,
+            (
+                x if found else None,
+                _DAQP_EXIT_FLAGS.get(exitflag, f"exit flag {exitflag}"),
+                found,
+                int(info["iterations"]),
+                _kernels.stationarity(hessian, gradient, rows, x, info["lam"]) if found else np.nan,
+                setup_time,
+            ),
         )
 
 

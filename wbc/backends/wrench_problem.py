@@ -203,7 +203,9 @@ def build_solver_problem(
     status, *arrays = _kernels.wrench_problem(
         momentum_map, target, torques.gain, torques.offset, eps, nullspace_reg, matrix, bound
     )
-    problem, data = WrenchProblem(*arrays[:4]), SolverData(*arrays[4:])
+    # tuple.__new__: the NamedTuples without their Python-level __new__ (~170 ns less each)
+    problem = tuple.__new__(WrenchProblem, arrays[:4])
+    data = tuple.__new__(SolverData, arrays[4:])
     if status == _kernels.NOT_FINITE:
         raise NonFiniteProblemError("the wrench problem's data (A, b, Theta, theta) is not finite")
     if status == _kernels.RANK_DEFICIENT:
@@ -427,14 +429,18 @@ class WrenchBackend(Backend, Generic[StructureT]):
         else:
             self.failure_policy.remember(slot, wrenches)
             status = "solved"
-        # positional, in the field order (keywords cost ~0.4 us per step)
-        return WrenchDecision(
-            wrenches,
-            status,
-            solution.iterations,
-            build_time + solution.setup_time,
-            solve_time,
-            reason,
+        # the fields in order, without the NamedTuple's Python-level __new__ (~0.5 us less
+        # than keywords per step)
+        return tuple.__new__(
+            WrenchDecision,
+            (
+                wrenches,
+                status,
+                solution.iterations,
+                build_time + solution.setup_time,
+                solve_time,
+                reason,
+            ),
         )
 
     def _check(

@@ -255,8 +255,11 @@ class RobotModel:
             # The frame functions of pinocchio (updateFramePlacement, getFrameVelocity,
             # getFrameAcceleration, getFrameJacobian in LOCAL) on its joint-level results,
             # and A_k, A_k_dot: compiled, the 6 x 6 blocks cost more in calls than in
-            # arithmetic. The kernel returns the FootState fields in their order.
-            foot_states[name] = FootState._make(
+            # arithmetic. The kernel returns the FootState fields in their order (the
+            # NamedTuples of the per-step path are built with tuple.__new__, which skips their
+            # Python-level __new__: ~170 ns less per object, a dozen objects per step).
+            foot_states[name] = tuple.__new__(
+                FootState,
                 _kernels.foot_kinematics(
                     source.joint_rotation,
                     source.joint_translation,
@@ -267,11 +270,23 @@ class RobotModel:
                     source.columns,
                     com,
                     com_velocity,
-                )
+                ),
             )
-        # positional (the names match the fields): keywords cost ~0.5 us more per step
-        return RobotState(
-            q, v, s, s_dot, mass_matrix, bias, self.mass, com, com_velocity, momentum, foot_states
+        return tuple.__new__(
+            RobotState,
+            (
+                q,
+                v,
+                s,
+                s_dot,
+                mass_matrix,
+                bias,
+                self.mass,
+                com,
+                com_velocity,
+                momentum,
+                foot_states,
+            ),
         )
 
 
