@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from wbc.robot import Robot
+from wbc.robot.model import GRAVITY
 from wbc.tasks import MomentumGains, MomentumTask, References
 
 
@@ -52,6 +53,8 @@ def test_momentum_task_is_the_pd_and_pi_law(icub: Robot) -> None:
         np.testing.assert_allclose(command.error, error, rtol=1e-14, atol=1e-12)
         np.testing.assert_allclose(command.rate, np.concatenate([linear, angular]), rtol=1e-13)
         np.testing.assert_allclose(task.angular_integral, integral, rtol=1e-14)
+        weight = np.array([0.0, 0.0, state.mass * GRAVITY, 0.0, 0.0, 0.0])
+        np.testing.assert_array_equal(command.wrench, command.rate + weight)
     task.reset()
     np.testing.assert_array_equal(task.angular_integral, 0.0)
 

@@ -1274,14 +1274,15 @@ done:
 
 /* momentum_rate(momentum, com, com_velocity, com_ref, com_velocity_ref, com_acceleration_ref,
  *               angular_ref, angular_rate_ref, kp_com, kd_com, kp_angular, ki_angular,
- *               integral, mass, dt) -> (rate, error)
+ *               integral, mass, gravity, dt) -> (rate, error, wrench)
  *
  * One step of wbc.tasks.MomentumTask (whose docstring gives the law):
  *   error = H - (m x_dot_d, L_d);  integral += error_ang dt;
  *   rate_lin = m (x_ddot_d - Kp (x - x_d) - Kd (x_dot - x_dot_d));
- *   rate_ang = L_dot_d - Kp_ang error_ang - Ki_ang integral.
- * Shapes: momentum (6,); everything else (3,); integral is updated in place; rate, error
- * (6,) new arrays.
+ *   rate_ang = L_dot_d - Kp_ang error_ang - Ki_ang integral;
+ *   wrench = rate + (0, 0, m gravity, 0, 0, 0).
+ * Shapes: momentum (6,); everything else (3,); integral is updated in place; rate, error,
+ * wrench (6,) new arrays.
  */
 static PyObject *momentum_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
                                Py_ssize_t nargs) {
@@ -1291,10 +1292,11 @@ static PyObject *momentum_rate(PyObject *Py_UNUSED(module), PyObject *const *arg
         "com_acceleration_ref", "angular_ref", "angular_rate_ref", "kp_com", "kd_com",
         "kp_angular", "ki_angular", "integral"};
     PyObject *objs[COUNT];
-    double mass, dt;
-    if (!unpack_args("momentum_rate", args, nargs, "OOOOOOOOOOOOOdd", &objs[H_], &objs[X_],
+    double mass, gravity, dt;
+    if (!unpack_args("momentum_rate", args, nargs, "OOOOOOOOOOOOOddd", &objs[H_], &objs[X_],
                      &objs[XD_], &objs[XR_], &objs[XDR_], &objs[XDDR_], &objs[LR_], &objs[LDR_],
-                     &objs[KP_], &objs[KD_], &objs[KPA_], &objs[KIA_], &objs[INT_], &mass, &dt)) {
+                     &objs[KP_], &objs[KD_], &objs[KPA_], &objs[KIA_], &objs[INT_], &mass,
+                     &gravity, &dt)) {
         return NULL;
     }
     Buffer b[COUNT];
@@ -1312,13 +1314,17 @@ static PyObject *momentum_rate(PyObject *Py_UNUSED(module), PyObject *const *arg
     const double *kpa = DATA(b[KPA_]), *kia = DATA(b[KIA_]);
     double *integral = DATA(b[INT_]);
     double *rate = new_output(&out, 6, -1), *error = new_output(&out, 6, -1);
-    if (rate == NULL || error == NULL) goto done;
+    double *wrench = new_output(&out, 6, -1);
+    if (rate == NULL || error == NULL || wrench == NULL) goto done;
     for (int i = 0; i < 3; i++) {
         error[i] = H[i] - mass * xdr[i];
         error[3 + i] = H[3 + i] - lr[i];
         integral[i] += error[3 + i] * dt;
         rate[i] = mass * (xddr[i] - kp[i] * (x[i] - xr[i]) - kd[i] * (xd[i] - xdr[i]));
         rate[3 + i] = ldr[i] - kpa[i] * error[3 + i] - kia[i] * integral[i];
+    }
+    for (int i = 0; i < 6; i++) {
+        wrench[i] = rate[i] + (i == 2 ? mass * gravity : 0.0);
     }
     result = pack_outputs(&out, -1);
 done:

@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from wbc import _kernels
-from wbc.robot.model import RobotState
+from wbc.robot.model import GRAVITY, RobotState
 
 
 class References(NamedTuple):
@@ -101,10 +101,13 @@ class MomentumCommand(NamedTuple):
     Attributes:
         rate: Desired momentum rate ``H_dot*``, shape (6,), N and N m.
         error: Momentum error ``H - H_d``, shape (6,), kg m/s and kg m^2/s.
+        wrench: ``H_dot* + m g e_3``: the total contact wrench (force, moment about the CoM,
+            world axes) that gives the rate, the ``b`` of ``A f = b`` (eq. 16), shape (6,).
     """
 
     rate: np.ndarray
     error: np.ndarray
+    wrench: np.ndarray
 
 
 class MomentumTask:
@@ -135,10 +138,11 @@ class MomentumTask:
         """Compute ``H_dot*`` and advance the integral by ``dt`` seconds.
 
         The arithmetic (on 3-vectors: numpy's per-call overhead dominated it) runs in the
-        compiled ``wbc._kernels.momentum_rate``.
+        compiled ``wbc._kernels.momentum_rate``, which also adds the weight ``m g e_3`` for
+        :attr:`MomentumCommand.wrench` (a numpy addition per step less for the backends).
         """
         g = self.gains
-        rate, error = _kernels.momentum_rate(
+        fields = _kernels.momentum_rate(
             state.momentum,
             state.com,
             state.com_velocity,
@@ -153,10 +157,11 @@ class MomentumTask:
             g.ki_angular,
             self._angular_integral,
             state.mass,
+            GRAVITY,
             dt,
         )
         # tuple.__new__: the NamedTuple without its Python-level __new__ (~170 ns less)
-        return tuple.__new__(MomentumCommand, (rate, error))
+        return tuple.__new__(MomentumCommand, fields)
 
 
 @dataclass(frozen=True)

@@ -77,7 +77,7 @@ def make_request(
         state=state,
         contacts=contacts,
         cones=cones,
-        momentum=MomentumCommand(np.zeros(6), np.zeros(6)),  # the jerk law ignores it
+        momentum=MomentumCommand(np.zeros(6), np.zeros(6), np.zeros(6)),  # the law ignores it
         reference=reference,
         gravity_wrench=gravity,
         torques=torques,

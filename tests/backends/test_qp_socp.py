@@ -119,7 +119,7 @@ def make_request(
         state=state,
         contacts=contacts,
         cones=tuple(cones[foot] for foot in feet),
-        momentum=MomentumCommand(rate=target - gravity, error=np.zeros(6)),
+        momentum=MomentumCommand(rate=target - gravity, error=np.zeros(6), wrench=target),
         reference=reference,
         gravity_wrench=gravity,
         torques=torques,

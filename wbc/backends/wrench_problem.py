@@ -3,7 +3,7 @@
 The paper's momentum-QP baseline (Gazar et al., section VI-C; reference implementation
 ``floating-base-balancing-torque-control``) chooses the stacked sole wrenches ``f`` (6 nc,)
 from ``A`` (``request.contacts.momentum_map``, 6 x 6 nc) and the target momentum rate
-``b = H_dot* + m g e_3`` (``request.momentum.rate + request.gravity_wrench``):
+``b = H_dot* + m g e_3`` (``request.momentum.wrench``):
 
 * one foot (nc = 1): ``min ||A f - b||^2 + eps ||f||^2`` s.t. ``f in K``;
 * two or more feet: ``f = A^+ b + N_A f_0``, ``min over f_0 of ||tau(f)||^2`` s.t. ``f in K``,
@@ -386,7 +386,7 @@ class WrenchBackend(Backend, Generic[StructureT]):
         """``(A, b, torques, eps, nullspace_reg)`` of the step's problem."""
         return (
             request.contacts.momentum_map,
-            request.momentum.rate + request.gravity_wrench,
+            request.momentum.wrench,
             request.torques,
             self.eps,
             self.nullspace_reg,
@@ -402,14 +402,17 @@ class WrenchBackend(Backend, Generic[StructureT]):
             # RectangularContact dataclasses once per step is enough.
             entry = self._structures[key] = (len(self._structures), self._structure(key[1]))
         slot, structure = entry
-        weight = float(request.gravity_wrench[2])
         try:
             problem, data = build_solver_problem(
                 *self._problem_inputs(request), *self._constraints(structure)
             )
         except NonFiniteProblemError:
             wrenches, reason = self.failure_policy.recover(
-                slot, None, request.contacts.size, weight, "non-finite request data"
+                slot,
+                None,
+                request.contacts.size,
+                float(request.gravity_wrench[2]),
+                "non-finite request data",
             )
             return WrenchDecision(
                 wrenches, "invalid request", 0, time.perf_counter() - start, 0.0, reason
@@ -422,6 +425,7 @@ class WrenchBackend(Backend, Generic[StructureT]):
         solve_time = time.perf_counter() - solve_start - solution.setup_time
         wrenches, reason = self._check(structure, problem, solution)
         if wrenches is None or reason:
+            weight = float(request.gravity_wrench[2])
             wrenches, reason = self.failure_policy.recover(
                 slot, problem.offset, problem.offset.size, weight, reason
             )

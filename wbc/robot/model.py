@@ -77,12 +77,14 @@ class RobotState(NamedTuple):
 
 class _FrameSource(NamedTuple):
     """Where a sole frame's kinematics come from: live views of its parent joint's results in
-    the model's ``pin.Data`` (updated in place by every ``computeAllTerms``) and constants."""
+    the model's ``pin.Data`` (updated in place by every ``computeAllTerms``), the joint
+    Jacobians (a view too) and constants, in the order ``foot_kinematics`` takes them."""
 
     joint_rotation: np.ndarray
     joint_translation: np.ndarray
     joint_velocity: np.ndarray
     joint_acceleration: np.ndarray
+    joint_jacobians: np.ndarray
     placement: np.ndarray  # (12,): the frame's rotation in the joint (row-major), translation
     columns: np.ndarray  # int64: velocity indices of the joints supporting the frame
 
@@ -155,6 +157,7 @@ class RobotModel:
             ]
             self._frames[name] = _FrameSource(
                 *views[6 + 4 * k : 10 + 4 * k],
+                self._joint_jacobians,
                 np.concatenate([placement.rotation.reshape(-1), placement.translation]),
                 np.array(columns, dtype=np.int64),
             )
@@ -249,9 +252,8 @@ class RobotModel:
             self.q_index,
             self.v_index,
         )
-        jacobians, foot_states = self._joint_jacobians, {}
+        foot_states = {}
         for name in self.foot_names if feet is None else feet:
-            source = self._frames[name]
             # The frame functions of pinocchio (updateFramePlacement, getFrameVelocity,
             # getFrameAcceleration, getFrameJacobian in LOCAL) on its joint-level results,
             # and A_k, A_k_dot: compiled, the 6 x 6 blocks cost more in calls than in
@@ -259,18 +261,7 @@ class RobotModel:
             # NamedTuples of the per-step path are built with tuple.__new__, which skips their
             # Python-level __new__: ~170 ns less per object, a dozen objects per step).
             foot_states[name] = tuple.__new__(
-                FootState,
-                _kernels.foot_kinematics(
-                    source.joint_rotation,
-                    source.joint_translation,
-                    source.joint_velocity,
-                    source.joint_acceleration,
-                    jacobians,
-                    source.placement,
-                    source.columns,
-                    com,
-                    com_velocity,
-                ),
+                FootState, _kernels.foot_kinematics(*self._frames[name], com, com_velocity)
             )
         return tuple.__new__(
             RobotState,

@@ -215,7 +215,7 @@ class _MinimumNorm(Backend):
     name: ClassVar[str] = "min_wrench_norm"
 
     def choose(self, request: WrenchRequest) -> WrenchDecision:
-        target = request.momentum.rate + request.gravity_wrench
+        target = request.momentum.wrench
         wrenches = np.linalg.pinv(request.contacts.momentum_map) @ target
         return WrenchDecision(wrenches, "solved", 0, 0.0, 0.0)
 
@@ -493,7 +493,7 @@ class _Evaluator:
         """
         state, reference = self.state(point)
         request = self._request(state, reference)
-        target = request.momentum.rate + request.gravity_wrench
+        target = request.momentum.wrench
         momentum_map = request.contacts.momentum_map
         min_norm = np.linalg.pinv(momentum_map) @ target
         starts = starts or {}
@@ -585,7 +585,7 @@ class _Evaluator:
     ) -> dict[str, object]:
         """One table row (without eta)."""
         f = sample.wrenches
-        target = request.momentum.rate + request.gravity_wrench
+        target = request.momentum.wrench
         row: dict[str, object] = {"backend": label, "xi": point.xi, "com_y": point.com[1]}
         margins = []
         for k, (foot, suffix) in enumerate(FEET):
