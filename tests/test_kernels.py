@@ -69,3 +69,19 @@ def test_split_wrenches_gives_new_arrays_per_foot_in_order() -> None:
     np.testing.assert_array_equal(stacked, np.arange(12.0))
     with pytest.raises(ValueError, match="wrenches has 12 elements, expected 6"):
         _kernels.split_wrenches(stacked, ("left",))
+
+
+def test_all_finite_is_numpys_isfinite_all() -> None:
+    big = np.finfo(float).max
+    cases = [
+        np.zeros(0),
+        np.arange(12.0),
+        np.array([big, big, -big]),  # a plain sum would overflow to inf
+        np.array([1.0, np.inf]),
+        np.array([-np.inf, 2.0]),
+        np.array([np.nan, 1.0]),
+        np.arange(12.0).reshape(3, 4)[:, 1],  # strided
+        [1.0, 2.0],
+    ]
+    for values in cases:
+        assert _kernels.all_finite(values) is bool(np.isfinite(values).all()), values

@@ -217,19 +217,13 @@ def test_contact_wrenches_kernel_rejects_bad_buffers():
 
     packed = np.zeros((1, 11))
     with pytest.raises(ValueError, match="xi must have shape"):
-        _kernels.contact_wrenches(np.zeros(5), packed, False, np.empty(5), None)
+        _kernels.contact_wrenches(np.zeros(5), packed, False, False)
     with pytest.raises(ValueError, match="constants has 22 elements, expected 11"):
-        _kernels.contact_wrenches(np.zeros(6), np.zeros((2, 11)), False, np.empty(6), None)
-    with pytest.raises(ValueError, match="gradient has 6 elements, expected 36"):
-        _kernels.contact_wrenches(np.zeros(6), packed, False, np.empty(6), np.empty(6))
-    with pytest.raises(ValueError, match="wrench must be a C-contiguous writable"):
-        readonly = np.empty(6)
-        readonly.setflags(write=False)
-        _kernels.contact_wrenches(np.zeros(6), packed, False, readonly, None)
-    with pytest.raises(ValueError, match="wrench must be an array of float64"):
-        _kernels.contact_wrenches(np.zeros(6), packed, False, np.empty(6, np.float32), None)
+        _kernels.contact_wrenches(np.zeros(6), np.zeros((2, 11)), False, True)
     with pytest.raises(ValueError, match="xi must be a float64 array or convertible"):
-        _kernels.contact_wrenches([1.0, "x"], packed, False, np.empty(6), None)
+        _kernels.contact_wrenches([1.0, "x"], packed, False, False)
+    wrench, gradient = _kernels.contact_wrenches(np.zeros(12), np.zeros((2, 11)), False, False)
+    assert wrench.shape == (12,) and gradient is None
 
 
 @MAPS

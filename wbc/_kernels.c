@@ -264,6 +264,16 @@ static PyObject *value_and_array(double value, PyObject *array) {
     return result;
 }
 
+/* The pair (the one output, None), taking the output's reference; NULL on failure. */
+static PyObject *value_or_none_pair(Outputs *out) {
+    PyObject *result = PyTuple_Pack(2, out->arrays[0], Py_None);
+    if (result != NULL) {
+        Py_CLEAR(out->arrays[0]);
+        out->count = 0;
+    }
+    return result;
+}
+
 static void release_outputs(Outputs *out) {
     for (int i = 0; i < out->count; i++) {
         Py_CLEAR(out->arrays[i]);
@@ -1434,22 +1444,23 @@ static void contact_terms(const double *x, const double *c, int radial, double *
     row5[5] = c[C_MU_Z] * sech2(x[5]) * F;
 }
 
-/* contact_wrenches(xi, constants, radial, wrench, gradient)
+/* contact_wrenches(xi, constants, radial, gradient) -> (wrench, gradient or None)
  *
- * f = phi(xi) and Phi(xi) of wbc.parametrization for one stacked xi of nc contacts.
- * Shapes: xi (6 nc,); constants (nc, 11) in the column order above; wrench (6 nc,) output;
- * gradient: None, or the (6 nc, 6 nc) output, overwritten whole (block diagonal).
+ * f = phi(xi) and, when gradient is true, Phi(xi) of wbc.parametrization for one stacked xi
+ * of nc contacts. Shapes: xi (6 nc,); constants (nc, 11) in the column order above; returns
+ * new arrays wrench (6 nc,) and gradient (6 nc, 6 nc) (block diagonal).
  */
 static PyObject *contact_wrenches(PyObject *Py_UNUSED(module), PyObject *const *args,
                                   Py_ssize_t nargs) {
-    PyObject *xi_obj, *constants_obj, *wrench_obj, *gradient_obj;
-    int radial;
-    if (!unpack_args("contact_wrenches", args, nargs, "OOpOO", &xi_obj, &constants_obj, &radial,
-                     &wrench_obj, &gradient_obj)) {
+    PyObject *xi_obj, *constants_obj;
+    int radial, with_gradient;
+    if (!unpack_args("contact_wrenches", args, nargs, "OOpp", &xi_obj, &constants_obj, &radial,
+                     &with_gradient)) {
         return NULL;
     }
-    Buffer b[4];
+    Buffer b[2];
     memset(b, 0, sizeof(b));
+    Outputs out = {.count = 0};
     PyObject *result = NULL;
     if (get_buffer(xi_obj, &b[0], "xi", 'd', -1, 0) != 0) goto done;
     const Py_ssize_t k = b[0].size, nc = k / 6;
@@ -1457,14 +1468,11 @@ static PyObject *contact_wrenches(PyObject *Py_UNUSED(module), PyObject *const *
         PyErr_SetString(PyExc_ValueError, "xi must have shape (6 nc,), nc >= 1");
         goto done;
     }
-    const int with_gradient = gradient_obj != Py_None;
-    if (get_buffer(constants_obj, &b[1], "constants", 'd', nc * C_COUNT, 0) != 0 ||
-        get_buffer(wrench_obj, &b[2], "wrench", 'd', k, 1) != 0 ||
-        (with_gradient && get_buffer(gradient_obj, &b[3], "gradient", 'd', k * k, 1) != 0)) {
-        goto done;
-    }
+    if (get_buffer(constants_obj, &b[1], "constants", 'd', nc * C_COUNT, 0) != 0) goto done;
     const double *xi = DATA(b[0]), *constants = DATA(b[1]);
-    double *wrench = DATA(b[2]), *gradient = with_gradient ? DATA(b[3]) : NULL;
+    double *wrench = new_output(&out, k, -1);
+    double *gradient = with_gradient ? new_output(&out, k, k) : NULL;
+    if (wrench == NULL || (with_gradient && gradient == NULL)) goto done;
     if (with_gradient) {
         memset(gradient, 0, sizeof(double) * k * k);
     }
@@ -1472,11 +1480,30 @@ static PyObject *contact_wrenches(PyObject *Py_UNUSED(module), PyObject *const *
         contact_terms(xi + 6 * j, constants + C_COUNT * j, radial, wrench + 6 * j,
                       with_gradient ? gradient + 6 * j * k + 6 * j : NULL, k);
     }
-    Py_INCREF(Py_None);
-    result = Py_None;
+    result = with_gradient ? pack_outputs(&out, -1) : value_or_none_pair(&out);
 done:
-    release(b, 4);
+    release_outputs(&out);
+    release(b, 2);
     return result;
+}
+
+/* all_finite(array) -> bool: whether every entry of the float64 array (any layout, or
+ * convertible) is finite, without numpy's isfinite and reduction (~1 us less per call). */
+static PyObject *all_finite_kernel(PyObject *Py_UNUSED(module), PyObject *const *args,
+                                   Py_ssize_t nargs) {
+    PyObject *obj;
+    if (!unpack_args("all_finite", args, nargs, "O", &obj)) {
+        return NULL;
+    }
+    Buffer b[1];
+    memset(b, 0, sizeof(b));
+    if (get_buffer(obj, &b[0], "array", 'd', -1, 0) != 0) {
+        release(b, 1);
+        return NULL;
+    }
+    const int finite = all_finite(DATA(b[0]), b[0].size);
+    release(b, 1);
+    return PyBool_FromLong(finite);
 }
 
 /* ||T||_1 ||T^-1||_1 of the upper triangular (size, size) row-major T (inf when singular):
@@ -2292,6 +2319,8 @@ static PyMethodDef methods[] = {
      "The largest violation of the rows M f <= r (see QPBackend)."},
     {"k_violation", (PyCFunction)(void (*)(void))k_violation, METH_FASTCALL,
      "The largest violation of K by stacked wrenches (see SOCPBackend)."},
+    {"all_finite", (PyCFunction)(void (*)(void))all_finite_kernel, METH_FASTCALL,
+     "Whether every entry of a float64 array is finite (see JerkBackend.choose)."},
     {"stack_wrenches", (PyCFunction)(void (*)(void))stack_wrenches, METH_FASTCALL,
      "The measured wrenches of the active feet, stacked (see Controller.step)."},
     {"split_wrenches", (PyCFunction)(void (*)(void))split_wrenches, METH_FASTCALL,

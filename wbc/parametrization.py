@@ -373,12 +373,9 @@ def _evaluate(
 def _evaluate_one(
     xi: np.ndarray, packed: np.ndarray, radial: bool, gradient: bool
 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """``phi`` and ``Phi`` of one stacked ``xi`` (6 nc,) by ``wbc._kernels.contact_wrenches``."""
-    size = xi.size
-    wrench = np.empty(size)
-    out = np.empty((size, size)) if gradient else None
-    _kernels.contact_wrenches(xi, packed, radial, wrench, out)
-    return wrench, out
+    """``phi`` and ``Phi`` of one stacked ``xi`` (6 nc,) by ``wbc._kernels.contact_wrenches``
+    (new arrays)."""
+    return _kernels.contact_wrenches(xi, packed, radial, gradient)
 
 
 class Parametrization:
@@ -414,8 +411,10 @@ class Parametrization:
         Raises:
             ValueError: ``xi`` does not have 6 nc entries.
         """
-        if np.shape(xi) != (self.size,):
-            raise ValueError(f"xi must have shape ({self.size},), got {np.shape(xi)}")
+        # xi.shape first: np.shape's dispatch costs ~0.5 us per step
+        shape = xi.shape if isinstance(xi, np.ndarray) else np.shape(xi)
+        if shape != (self.size,):
+            raise ValueError(f"xi must have shape ({self.size},), got {shape}")
         return cast(
             tuple[np.ndarray, np.ndarray], _evaluate_one(xi, self._packed, self._radial, True)
         )

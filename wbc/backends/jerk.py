@@ -392,7 +392,7 @@ class JerkBackend(Backend):
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"the jerk backend needs a positive finite dt, got {dt!r}")
         measured = request.measured
-        if not np.isfinite(measured).all():
+        if not _kernels.all_finite(measured):  # np.isfinite(measured).all(), ~1 us less
             raise ValueError(f"measured wrenches must be finite, got {measured!r}")
         contacts, cones, g = request.contacts, request.cones, self.gains
         gravity = request.gravity_wrench
