@@ -888,20 +888,26 @@ static void motion_act_inv(const double R[9], const double p[3], const double m[
     }
 }
 
-/* foot_kinematics(joint_rotation, joint_translation, joint_velocity, joint_acceleration,
- *                 joint_jacobians, placement, columns, com, com_velocity)
+/* foot_kinematics(joint_rotation, joint_translation, joint_velocity, joint_acceleration_gf,
+ *                 gravity, joint_jacobians, placement, columns, com, com_velocity)
  *     -> (rotation, position, jacobian, jdot_v, twist, a_k, a_k_dot)
  *
- * One sole frame's FootState from pinocchio's joint-level results of computeAllTerms
- * (wbc.robot.model.RobotModel.snapshot), with the formulas of pinocchio's frame functions:
+ * One sole frame's FootState from pinocchio's joint-level results (crba in WORLD convention
+ * and nonLinearEffects, see wbc.robot.model.RobotModel.snapshot), with the formulas of
+ * pinocchio's frame functions:
  *   oMf = oMi X (X = (R_X, p_X): the frame's placement in its parent joint);
- *   twist = X.actInv(v_i), jdot_v = X.actInv(a_i) (LOCAL: data.v, data.a are in joint axes;
- *   a_i at zero joint acceleration is J_dot v);
+ *   a_i = a_gf_i - (R_i^T (0, 0, gravity), 0): nonLinearEffects propagates the spatial
+ *   acceleration a_gf with the base accelerated upwards by gravity (its a_gf_0 = -g), a pure
+ *   linear term that every joint sees rotated into its axes; a_i at zero joint acceleration
+ *   is J_dot v (what forwardKinematics(q, v, 0) puts in data.a);
+ *   twist = X.actInv(v_i), jdot_v = X.actInv(a_i) (LOCAL: data.v, data.a_gf are in joint
+ *   axes);
  *   jacobian[:, c] = oMf.actInv(J_world[:, c]) for the columns c of the joints that support
  *   the frame, zero elsewhere (LOCAL; data.J is in world axes about the world origin);
  *   a_k, a_k_dot: the maps of eq. 16 (momentum_maps).
  * Shapes: joint_rotation (3, 3) and joint_jacobians (6, nv), any strides; joint_translation,
- * com, com_velocity (3,); joint_velocity, joint_acceleration (6,); placement (12,) = R_X
+ * com, com_velocity (3,); joint_velocity, joint_acceleration_gf (6,); gravity the magnitude
+ * of the model's gravity (m/s^2, along -z); placement (12,) = R_X
  * row-major then p_X; columns int64 in [0, nv). Returns new arrays (the fields of
  * wbc.robot.model.FootState, in its order): rotation (3, 3), position (3,), jacobian (6, nv),
  * jdot_v, twist (6,), a_k, a_k_dot (6, 6).
@@ -910,12 +916,13 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
                                  Py_ssize_t nargs) {
     enum { JT_, JV_, JA_, PL_, COLS_, COM_, COMV_, COUNT };
     static const char *names[COUNT] = {"joint_translation", "joint_velocity",
-                                       "joint_acceleration", "placement", "columns", "com",
+                                       "joint_acceleration_gf", "placement", "columns", "com",
                                        "com_velocity"};
     PyObject *rotation_obj, *jacobians_obj, *objs[COUNT];
-    if (!unpack_args("foot_kinematics", args, nargs, "OOOOOOOOO", &rotation_obj, &objs[JT_],
-                     &objs[JV_], &objs[JA_], &jacobians_obj, &objs[PL_], &objs[COLS_], &objs[COM_],
-                     &objs[COMV_])) {
+    double gravity;
+    if (!unpack_args("foot_kinematics", args, nargs, "OOOOdOOOOO", &rotation_obj, &objs[JT_],
+                     &objs[JV_], &objs[JA_], &gravity, &jacobians_obj, &objs[PL_], &objs[COLS_],
+                     &objs[COM_], &objs[COMV_])) {
         return NULL;
     }
     double Ri[9];
@@ -970,7 +977,13 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
         p[i] = Ri[3 * i] * px[0] + Ri[3 * i + 1] * px[1] + Ri[3 * i + 2] * px[2] + pi[i];
     }
     motion_act_inv(Rx, px, DATA(b[JV_]), twist);
-    motion_act_inv(Rx, px, DATA(b[JA_]), jdot_v);
+    const double *a_gf = DATA(b[JA_]);
+    double drift[6];
+    for (int i = 0; i < 3; i++) {
+        drift[i] = a_gf[i] - gravity * Ri[6 + i]; /* (R_i^T e_z)_i = R_i[2][i] */
+        drift[3 + i] = a_gf[3 + i];
+    }
+    motion_act_inv(Rx, px, drift, jdot_v);
     memset(jac, 0, sizeof(double) * 6 * nv);
     for (Py_ssize_t c = 0; c < n_columns; c++) {
         const Py_ssize_t col = (Py_ssize_t)columns[c];

@@ -125,9 +125,9 @@ def test_foot_kinematics_are_pinocchios_frame_functions(model_name: str) -> None
             state = robot.model.snapshot(q, v, feet=feet)
             assert tuple(state.feet) == (robot.model.foot_names if feet is None else feet)
             pin.computeAllTerms(model, data, q, v)
-            np.testing.assert_array_equal(state.momentum, data.hg.vector)
-            np.testing.assert_array_equal(state.com, data.com[0])
-            np.testing.assert_array_equal(state.com_velocity, data.vcom[0])
+            np.testing.assert_allclose(state.momentum, data.hg.vector, rtol=1e-13, atol=1e-13)
+            np.testing.assert_allclose(state.com, data.com[0], rtol=0, atol=1e-14)
+            np.testing.assert_allclose(state.com_velocity, data.vcom[0], rtol=0, atol=1e-14)
             for name, foot in state.feet.items():
                 fid = robot.model.foot_frame_ids[name]
                 placement = pin.updateFramePlacement(model, data, fid)
@@ -143,6 +143,42 @@ def test_foot_kinematics_are_pinocchios_frame_functions(model_name: str) -> None
                     np.testing.assert_allclose(
                         getattr(foot, field), value, atol=1e-12, err_msg=f"{name} {field}"
                     )
+
+
+@pytest.mark.parametrize("model_name", ["iCubGazeboV2_5", "iCubGazeboV2_5_full"])
+def test_compute_terms_gives_compute_all_terms_results(model_name: str) -> None:
+    """crba (WORLD) + nonLinearEffects + computeCentroidalMomentum leave in pin.Data what the
+    snapshot reads, as computeAllTerms computes it: M's upper triangle, h, J, hg, the CoM
+    terms, every joint's placement and velocity, and its acceleration at zero joint
+    acceleration once the gravity term of a_gf is taken out."""
+    from wbc.robot import load_robot
+    from wbc.robot.model import GRAVITY
+
+    robot = load_robot(model_name)
+    model = robot.model.model
+    reference = model.createData()
+    for seed in range(3):
+        q, v = random_state(robot, seed)
+        robot.model.compute_terms(q, v)
+        data = robot.model.data
+        pin.computeAllTerms(model, reference, q, v)
+        np.testing.assert_allclose(np.triu(data.M), np.triu(reference.M), rtol=1e-13, atol=1e-13)
+        for name in ("nle", "J"):
+            np.testing.assert_allclose(
+                getattr(data, name), getattr(reference, name), rtol=1e-13, atol=1e-13
+            )
+        np.testing.assert_allclose(data.hg.vector, reference.hg.vector, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(data.com[0], reference.com[0], atol=1e-14)
+        np.testing.assert_allclose(data.vcom[0], reference.vcom[0], atol=1e-14)
+        for joint in range(1, model.njoints):
+            placement = data.oMi[joint]
+            np.testing.assert_allclose(
+                placement.homogeneous, reference.oMi[joint].homogeneous, atol=1e-14
+            )
+            np.testing.assert_allclose(data.v[joint].vector, reference.v[joint].vector, atol=1e-13)
+            drift = data.a_gf[joint].vector.copy()
+            drift[:3] -= GRAVITY * placement.rotation.T[:, 2]
+            np.testing.assert_allclose(drift, reference.a[joint].vector, atol=1e-12)
 
 
 def test_snapshot_arrays_are_its_own(icub: Robot) -> None:
@@ -168,8 +204,7 @@ def test_foot_kinematics_kernel_checks_its_arguments(icub: Robot) -> None:
     model = icub.model
     source = model._frames["left"]
     nv = model.nv
-    inputs = [*source[:4], model._joint_jacobians, source.placement, source.columns]
-    inputs += [np.zeros(3), np.zeros(3)]
+    inputs = [*source, np.zeros(3), np.zeros(3)]
     arrays = _kernels.foot_kinematics(*inputs)
     shapes = [(3, 3), (3,), (6, nv), (6,), (6,), (6, 6), (6, 6)]
     assert len(arrays) == len(FootState._fields) == len(shapes)
@@ -177,14 +212,14 @@ def test_foot_kinematics_kernel_checks_its_arguments(icub: Robot) -> None:
     again = _kernels.foot_kinematics(*inputs)
     assert all(a is not b for a, b in zip(arrays, again, strict=True))  # fresh each call
     bad_columns = list(inputs)
-    bad_columns[6] = np.array([0, nv], dtype=np.int64)
+    bad_columns[7] = np.array([0, nv], dtype=np.int64)
     with pytest.raises(ValueError, match=rf"columns\[1\] = {nv} is not in \[0, {nv}\)"):
         _kernels.foot_kinematics(*bad_columns)
     bad_placement = list(inputs)
-    bad_placement[5] = np.zeros(9)
+    bad_placement[6] = np.zeros(9)
     with pytest.raises(ValueError, match="placement has 9 elements, expected 12"):
         _kernels.foot_kinematics(*bad_placement)
     wide = list(inputs)
-    wide[4] = np.zeros((5, nv))
+    wide[5] = np.zeros((5, nv))
     with pytest.raises(ValueError, match=r"joint_jacobians must be a \(6, nv\) float64 array"):
         _kernels.foot_kinematics(*wide)

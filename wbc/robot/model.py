@@ -77,13 +77,14 @@ class RobotState(NamedTuple):
 
 class _FrameSource(NamedTuple):
     """Where a sole frame's kinematics come from: live views of its parent joint's results in
-    the model's ``pin.Data`` (updated in place by every ``computeAllTerms``), the joint
+    the model's ``pin.Data`` (updated in place by :meth:`RobotModel.compute_terms`), the joint
     Jacobians (a view too) and constants, in the order ``foot_kinematics`` takes them."""
 
     joint_rotation: np.ndarray
     joint_translation: np.ndarray
     joint_velocity: np.ndarray
-    joint_acceleration: np.ndarray
+    joint_acceleration_gf: np.ndarray  # with the base accelerated upwards by gravity
+    gravity: float  # m/s^2, the magnitude of the model's gravity (along -z)
     joint_jacobians: np.ndarray
     placement: np.ndarray  # (12,): the frame's rotation in the joint (row-major), translation
     columns: np.ndarray  # int64: velocity indices of the joints supporting the frame
@@ -129,7 +130,7 @@ class RobotModel:
     def _bind_data_views(self) -> None:
         """Keep numpy views of what :meth:`snapshot` reads of ``self.data`` (eigenpy exposes
         the Eigen members of ``pin.Data`` as views without copying; ``self.data`` is never
-        replaced, so they stay valid), and check once that they follow ``computeAllTerms``:
+        replaced, so they stay valid), and check once that they follow :meth:`compute_terms`:
         each pinocchio attribute access costs ~0.3-1 us, the views nothing.
 
         Raises:
@@ -157,6 +158,7 @@ class RobotModel:
             ]
             self._frames[name] = _FrameSource(
                 *views[6 + 4 * k : 10 + 4 * k],
+                GRAVITY,
                 self._joint_jacobians,
                 np.concatenate([placement.rotation.reshape(-1), placement.translation]),
                 np.array(columns, dtype=np.int64),
@@ -164,7 +166,7 @@ class RobotModel:
         rng = np.random.default_rng(0)
         for _ in range(2):  # two different states: a view that kept the first would show
             q = pin.randomConfiguration(model, -np.ones(self.nq), np.ones(self.nq))
-            pin.computeAllTerms(model, self.data, q, rng.standard_normal(self.nv))
+            self.compute_terms(q, rng.standard_normal(self.nv))
             fresh = self._data_members(joints)
             if not all(np.array_equal(a, b) for a, b in zip(views, fresh, strict=True)):
                 raise RuntimeError(
@@ -175,7 +177,7 @@ class RobotModel:
     def _data_members(self, joints: Mapping[str, int]) -> list[np.ndarray]:
         """What the snapshot reads of ``self.data``, as pinocchio returns it: ``M``, ``h``, the
         centroidal momentum, CoM, CoM velocity, the joint Jacobians, then per foot its parent
-        joint's rotation, translation, velocity and acceleration."""
+        joint's rotation, translation, velocity and acceleration (``a_gf``, gravity included)."""
         data = self.data
         members = [data.M, data.nle, data.hg.vector, data.com[0], data.vcom[0], data.J]
         for joint in joints.values():
@@ -184,9 +186,25 @@ class RobotModel:
                 placement.rotation,
                 placement.translation,
                 data.v[joint].vector,
-                data.a[joint].vector,
+                data.a_gf[joint].vector,
             ]
         return members
+
+    def compute_terms(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Run the pinocchio algorithms whose results :meth:`snapshot` reads, into ``self.data``.
+
+        ``crba`` in WORLD convention gives ``M`` (upper triangle), the joint placements
+        ``oMi`` and the world joint Jacobians ``J``; ``nonLinearEffects`` gives ``h`` and the
+        joint velocities and accelerations at zero joint acceleration (``v``, ``a_gf``:
+        gravity included); ``computeCentroidalMomentum`` on those gives the CoM, its velocity
+        and the centroidal momentum ``hg``. The same terms as ``computeAllTerms`` (to
+        round-off, tested), ~2 us less: it also computes the Jacobians' time variation, the
+        CoM Jacobian, the centroidal map and its derivative, and the energies.
+        """
+        model, data = self.model, self.data
+        pin.crba(model, data, q, pin.Convention.WORLD)
+        pin.nonLinearEffects(model, data, q, v)
+        pin.computeCentroidalMomentum(model, data)
 
     def configuration(
         self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, s: np.ndarray
@@ -234,11 +252,10 @@ class RobotModel:
         Returns:
             The snapshot; arrays are fresh copies.
         """
-        # computeAllTerms gives M, h, the joint Jacobians, CoM and its velocity, the
-        # centroidal momentum (data.hg, via ccrba) and, since it runs the forward kinematics
-        # with zero joint acceleration, the drift accelerations J_dot v of every joint; the
+        # M, h, the joint Jacobians, CoM and its velocity, the centroidal momentum and the
+        # joint velocities and accelerations at zero joint acceleration (whence J_dot v); the
         # views bound at construction read them in place.
-        pin.computeAllTerms(self.model, self.data, q, v)
+        self.compute_terms(q, v)
         # M from its upper triangle (all pinocchio fills), copies of h, the momentum
         # ((linear, angular about the CoM), world axes), the CoM terms, q and v, and s, s_dot
         mass_matrix, bias, momentum, com, com_velocity, q, v, s, s_dot = _kernels.dynamics_terms(
