@@ -1999,11 +1999,14 @@ static PyObject *stack_wrenches(PyObject *Py_UNUSED(module), PyObject *const *ar
             release_outputs(&out);
             return NULL;
         }
-        char name[96];
-        snprintf(name, sizeof(name), "the measured wrench of foot '%s'", PyUnicode_AsUTF8(foot));
-        const int failed = copy_block(wrench, name, 1, 6, stacked, 6 * nc, 0, 6 * k);
+        const int failed = copy_block(wrench, "wrench", 1, 6, stacked, 6 * nc, 0, 6 * k);
         Py_DECREF(wrench);
         if (failed) {
+            /* the message names the foot (formatted only here, not at every call) */
+            PyErr_Clear();
+            PyErr_Format(PyExc_ValueError,
+                         "the measured wrench of foot %R must be a float64 array of shape (6,)",
+                         foot);
             release_outputs(&out);
             return NULL;
         }
