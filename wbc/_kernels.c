@@ -293,6 +293,16 @@ static void release_outputs(Outputs *out) {
 #define VECTOR_CLONES
 #endif
 
+/* start + sum_j a[j] b[j], summed in order j = 0, 1, ...: the row-times-vector products of
+ * the kernels, with one order of additions wherever they are computed. */
+static inline double dot_from(double start, const double *a, const double *b, Py_ssize_t n) {
+    double value = start;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        value += a[j] * b[j];
+    }
+    return value;
+}
+
 /* y += alpha x over n entries (rows of one matrix never overlap, hence restrict). Not
  * inlined: inlined into the short loops of its callers, gcc lost the restrict and left them
  * scalar (about 25 % more instructions per torque map). */
@@ -1163,12 +1173,8 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *const *ar
         for (Py_ssize_t i = 0; i < n; i++) {
             const double *gain_i = gain + i * k;
             double *L_i = L + i * nx;
-            double value = theta[i];
             combine_rows(k, 1.0, gain_i, 1, Z, nx, nx, L_i);
-            for (Py_ssize_t a = 0; a < k; a++) {
-                value += gain_i[a] * offset[a];
-            }
-            l[i] = value;
+            l[i] = dot_from(theta[i], gain_i, offset, k);
         }
     }
     const Py_ssize_t data_rows = r - nx;
@@ -1202,10 +1208,7 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *const *ar
     memset(g, 0, sizeof(double) * nx);
     for (Py_ssize_t i = 0; i < r; i++) {
         const double *L_i = L + i * nx;
-        double value = l[i];
-        for (Py_ssize_t a = 0; a < nx; a++) {
-            value += L_i[a] * x[a];
-        }
+        const double value = dot_from(l[i], L_i, x, nx);
         l[i] = value;
         axpy(nx, value, L_i, g);
     }
@@ -1270,11 +1273,7 @@ static PyObject *stationarity(PyObject *Py_UNUSED(module), PyObject *const *args
     }
     double *curvature = work, *reaction = work + nx;
     for (Py_ssize_t i = 0; i < nx; i++) {
-        double value = 0.0;
-        for (Py_ssize_t j = 0; j < nx; j++) {
-            value += H[i * nx + j] * x[j];
-        }
-        curvature[i] = value;
+        curvature[i] = dot_from(0.0, H + i * nx, x, nx);
     }
     for (Py_ssize_t r = 0; r < m; r++) {
         axpy(nx, z[r], rows + r * nx, reaction);
@@ -1712,11 +1711,7 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
         memcpy(xi_dot, y, sizeof(double) * 6);
     } else {
         for (Py_ssize_t i = 0; i < k; i++) {
-            double value = 0.0;
-            for (Py_ssize_t j = 0; j < 6; j++) {
-                value += Q[i * k + j] * y[j];
-            }
-            xi_dot[i] = value;
+            xi_dot[i] = dot_from(0.0, Q + i * k, y, 6);
         }
         if (n < nz) {
             status = JERK_DECLINED;
@@ -1761,12 +1756,7 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
         apply_qt(U, tau_u, nz, n, y);
         back_substitution(R_t, nz, nz, y, 1);
         for (Py_ssize_t i = 0; i < k; i++) {
-            const double *q_i = Q + i * k + 6;
-            double value = 0.0;
-            for (Py_ssize_t c = 0; c < nz; c++) {
-                value += q_i[c] * y[c];
-            }
-            xi_dot[i] -= value;
+            xi_dot[i] -= dot_from(0.0, Q + i * k + 6, y, nz);
         }
     }
     if (!all_finite(xi_dot, k)) {
@@ -2149,12 +2139,7 @@ static PyObject *torques_and_violation(PyObject *Py_UNUSED(module), PyObject *co
     if (tau == NULL) goto done;
     const double violation = cone_violation(f, DATA(b[CONST_]), k / 6);
     for (Py_ssize_t i = 0; i < n; i++) {
-        const double *g_i = gain + i * k;
-        double value = offset[i];
-        for (Py_ssize_t a = 0; a < k; a++) {
-            value += g_i[a] * f[a];
-        }
-        tau[i] = value;
+        tau[i] = dot_from(offset[i], gain + i * k, f, k);
     }
     result = value_and_array(violation, out.arrays[0]);
 done:
@@ -2198,11 +2183,7 @@ static PyObject *affine_wrenches(PyObject *Py_UNUSED(module), PyObject *const *a
     if (f == NULL) goto done;
     double largest = 0.0;
     for (Py_ssize_t i = 0; i < k; i++) {
-        const double *z_i = basis + i * nx;
-        double value = offset[i];
-        for (Py_ssize_t j = 0; j < nx; j++) {
-            value += z_i[j] * x[j];
-        }
+        const double value = dot_from(offset[i], basis + i * nx, x, nx);
         f[i] = value;
         largest = fabs(value) > largest ? fabs(value) : largest;
     }
@@ -2241,11 +2222,7 @@ static PyObject *linear_violation(PyObject *Py_UNUSED(module), PyObject *const *
     double violation = 0.0;
     int nan_seen = 0;
     for (Py_ssize_t r = 0; r < m; r++) {
-        const double *row = matrix + r * k;
-        double value = -bound[r];
-        for (Py_ssize_t j = 0; j < k; j++) {
-            value += row[j] * f[j];
-        }
+        const double value = dot_from(-bound[r], matrix + r * k, f, k);
         nan_seen |= isnan(value);
         violation = value > violation ? value : violation;
     }

@@ -160,7 +160,7 @@ class MomentumTask:
             GRAVITY,
             dt,
         )
-        # tuple.__new__: the NamedTuple without its Python-level __new__ (~170 ns less)
+        # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
         return tuple.__new__(MomentumCommand, fields)
 
 

@@ -83,7 +83,7 @@ def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
     stacked = _kernels.stack_contacts(
         [state.feet[foot] for foot in feet], *_STACKED_FIELDS, state.v.size
     )
-    # tuple.__new__: the NamedTuple without its Python-level __new__ (~170 ns less per step)
+    # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
     return tuple.__new__(ContactSet, (feet, *stacked))
 
 
@@ -177,7 +177,8 @@ def torque_map(
         )
     if status == _kernels.NOT_POSITIVE_DEFINITE:
         raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
-    return tuple.__new__(TorqueMap, (gain, offset, lambda_matrix))  # as in contact_set
+    # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
+    return tuple.__new__(TorqueMap, (gain, offset, lambda_matrix))
 
 
 _ORDER_CACHE: dict[bytes, np.ndarray] = {}

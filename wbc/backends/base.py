@@ -238,8 +238,8 @@ class Controller:
         # np.concatenate([measured[foot] for foot in contacts.feet]), compiled (~1 us less)
         measured_wrenches = _kernels.stack_wrenches(measured, contacts.feet)
         # The per-step NamedTuples are built with tuple.__new__ (their fields in order; the
-        # names match them), which skips their Python-level __new__: ~170 ns less per object
-        # than positionally, ~0.5 us less than with keywords, a dozen objects per step.
+        # names match them), which skips their Python-level __new__: ~0.5 us less per object
+        # than with keywords, a dozen objects per step (docs/bench.md).
         request = tuple.__new__(
             WrenchRequest,
             (

@@ -417,8 +417,7 @@ class JerkBackend(Backend):
         self.saturation_events += any_saturated
         assert self._parametrization is not None  # set by _align
         self._wrench, self._gradient = self._parametrization(self._xi)
-        # the fields in order (the names match them), without the NamedTuples' Python-level
-        # __new__ (~0.7 us less than keywords per step)
+        # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
         self.last = tuple.__new__(
             JerkStep,
             (

@@ -267,8 +267,7 @@ class QPBackend(WrenchBackend[_Structure]):
             **self.settings,
         )
         found = exitflag > 0
-        # the fields in order (x, status, solved, iterations, stationarity, setup_time),
-        # without the NamedTuple's Python-level __new__ (~0.4 us less than keywords per step)
+        # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
         return tuple.__new__(
             ConeSolution,
             (
@@ -276,7 +275,7 @@ class QPBackend(WrenchBackend[_Structure]):
                 _DAQP_EXIT_FLAGS.get(exitflag, f"exit flag {exitflag}"),
                 found,
                 int(info["iterations"]),
-                _kernels.stationarity(hessian, gradient, rows, x, info["lam"]) if found else np.nan,
+                stationarity(hessian, gradient, rows, x, info["lam"]) if found else np.nan,
                 setup_time,
             ),
         )

@@ -203,7 +203,7 @@ def build_solver_problem(
     status, *arrays = _kernels.wrench_problem(
         momentum_map, target, torques.gain, torques.offset, eps, nullspace_reg, matrix, bound
     )
-    # tuple.__new__: the NamedTuples without their Python-level __new__ (~170 ns less each)
+    # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
     problem = tuple.__new__(WrenchProblem, arrays[:4])
     data = tuple.__new__(SolverData, arrays[4:])
     if status == _kernels.NOT_FINITE:
@@ -267,13 +267,7 @@ def stationarity(
     Returns:
         ``||H x + g + rows^T z||_inf / max(1, ||H x||_inf, ||rows^T z||_inf)``.
     """
-    return _kernels.stationarity(
-        hessian,
-        gradient,
-        rows,
-        x,
-        duals,
-    )
+    return _kernels.stationarity(hessian, gradient, rows, x, duals)
 
 
 def with_warnings(status: str, caught: list[warnings.WarningMessage]) -> str:
@@ -433,8 +427,7 @@ class WrenchBackend(Backend, Generic[StructureT]):
         else:
             self.failure_policy.remember(slot, wrenches)
             status = "solved"
-        # the fields in order, without the NamedTuple's Python-level __new__ (~0.5 us less
-        # than keywords per step)
+        # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
         return tuple.__new__(
             WrenchDecision,
             (

@@ -274,9 +274,8 @@ class RobotModel:
             # The frame functions of pinocchio (updateFramePlacement, getFrameVelocity,
             # getFrameAcceleration, getFrameJacobian in LOCAL) on its joint-level results,
             # and A_k, A_k_dot: compiled, the 6 x 6 blocks cost more in calls than in
-            # arithmetic. The kernel returns the FootState fields in their order (the
-            # NamedTuples of the per-step path are built with tuple.__new__, which skips their
-            # Python-level __new__: ~170 ns less per object, a dozen objects per step).
+            # arithmetic. The kernel returns the FootState fields in their order.
+            # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
             foot_states[name] = tuple.__new__(
                 FootState, _kernels.foot_kinematics(*self._frames[name], com, com_velocity)
             )
