@@ -1456,6 +1456,19 @@ static void contact_terms(const double *x, const double *c, int radial, double *
     row5[5] = c[C_MU_Z] * sech2(x[5]) * F;
 }
 
+/* phi (k,) and, when gradient is not NULL, the block-diagonal Phi (k, k) of one stacked xi
+ * of k / 6 contacts (contact_wrenches and jerk_step). */
+static void evaluate_contacts(Py_ssize_t k, const double *xi, const double *constants,
+                              int radial, double *wrench, double *gradient) {
+    if (gradient != NULL) {
+        memset(gradient, 0, sizeof(double) * k * k);
+    }
+    for (Py_ssize_t j = 0; j < k / 6; j++) {
+        contact_terms(xi + 6 * j, constants + C_COUNT * j, radial, wrench + 6 * j,
+                      gradient != NULL ? gradient + 6 * j * k + 6 * j : NULL, k);
+    }
+}
+
 /* contact_wrenches(xi, constants, radial, gradient) -> (wrench, gradient or None)
  *
  * f = phi(xi) and, when gradient is true, Phi(xi) of wbc.parametrization for one stacked xi
@@ -1485,13 +1498,7 @@ static PyObject *contact_wrenches(PyObject *Py_UNUSED(module), PyObject *const *
     double *wrench = new_output(&out, k, -1);
     double *gradient = with_gradient ? new_output(&out, k, k) : NULL;
     if (wrench == NULL || (with_gradient && gradient == NULL)) goto done;
-    if (with_gradient) {
-        memset(gradient, 0, sizeof(double) * k * k);
-    }
-    for (Py_ssize_t j = 0; j < nc; j++) {
-        contact_terms(xi + 6 * j, constants + C_COUNT * j, radial, wrench + 6 * j,
-                      with_gradient ? gradient + 6 * j * k + 6 * j : NULL, k);
-    }
+    evaluate_contacts(k, xi, constants, radial, wrench, gradient);
     result = with_gradient ? pack_outputs(&out, -1) : value_or_none_pair(&out);
 done:
     release_outputs(&out);
@@ -1553,94 +1560,80 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
  * path's rank-revealing solve) would drop a column, so both give the same, unique solution. */
 #define JERK_MAX_CONDITION 1e10
 
-/* jerk_rate(momentum_map, momentum_map_dot, measured, gravity, momentum, mass, com_velocity,
- *           angular_momentum, com_acceleration, angular_momentum_rate, com_jerk, integral, kp,
- *           kd, c1, c2, gradient, root_damping, gain, offset, wrench, k_tau)
- *     -> (status, error, error_rate, zeta, xi_dot)
- *
- * The linear algebra of one step of wbc.backends.jerk (whose module docstring gives the law):
- *   H_d = (m x_dot_d, L_d), H_dot_d = (m x_ddot_d, L_dot_d), H_ddot_d = (m x_dddot_d, 0)
- *   (wbc.tasks.References.momentum),  H~ = H - H_d,  tau* = Theta f* + theta,
- *   H~_dot = A f_m - m g e3 - H_dot_d,  zeta = H~_dot + K_d H~ + K_p I,
- *   r = H_ddot_d - c1 H~_dot - c2 H~ - K_p I - A_dot f_m,
- *   xi_dot = (A Phi)^+ r                                      (damped: see below)
- *   and with more than one contact
- *   xi_dot -= Z lstsq(Theta Phi Z, Theta Phi xi_dot + K_tau tau*),
- * where (A Phi)^T = [Q_1 Z] [R; 0] (Householder) and (A Phi)^+ r = Q_1 z, z the
- * least-squares solution of [R^T; sqrt(lambda) 1] z = [r; 0] (Householder QR of the stacked
- * matrix, as LAPACK's dgels); with one contact R^T is A Phi itself.
- *
- * Shapes (k = 6 nc, n joints): momentum_map, momentum_map_dot (6, k); measured, wrench (k,):
- * f_m and the current f* = phi(xi); gravity, momentum, integral, kp, kd, c1, c2 (6,); the
- * five references (3,); gradient (k, k), block diagonal (only its 6 x 6 diagonal blocks are
- * read); gain (n, k), offset (n,): the eq. 23 map; outputs (new arrays) error, error_rate,
- * zeta (6,), xi_dot (k,).
- *
- * Returns 0, or 1 (declined; xi_dot undefined) when the caller's reference path must decide:
- * root_damping = 0 and A Phi singular, n < k - 6, more than three contacts (k - 6 > 12, the
- * size of the kernel's R buffer), Theta Phi Z's condition number above JERK_MAX_CONDITION
- * (possibly rank deficient: the reference path's rank-revealing solve gives the
- * minimum-norm solution), or a non-finite xi_dot.
- */
-static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
-                           Py_ssize_t nargs) {
-    enum { A_, AD_, FM_, GRAV_, H_, VD_, LD_, AD3_, LDD_, JD3_, INT_, KP_, KD_, C1_, C2_, PHI_,
-           GAIN_, OFF_, WR_, COUNT };
-    static const char *names[COUNT] = {
-        "momentum_map", "momentum_map_dot", "measured", "gravity", "momentum", "com_velocity",
-        "angular_momentum", "com_acceleration", "angular_momentum_rate", "com_jerk", "integral",
-        "kp", "kd", "c1", "c2", "gradient", "gain", "offset", "wrench"};
-    PyObject *objs[COUNT];
+/* The arguments of the jerk law, the first ones of jerk_rate and of jerk_step, in order. */
+enum { JL_A, JL_AD, JL_FM, JL_GRAV, JL_H, JL_MASS, JL_VD, JL_LD, JL_AD3, JL_LDD, JL_JD3, JL_INT,
+       JL_KP, JL_KD, JL_C1, JL_C2, JL_PHI, JL_ROOT, JL_GAIN, JL_OFF, JL_WR, JL_KTAU, JL_COUNT };
+
+/* The inputs of one step of the jerk law (see jerk_rate), read by read_jerk_law. */
+typedef struct {
+    Py_ssize_t k, n;
     double mass, root_damping, k_tau;
-    if (!unpack_args("jerk_rate", args, nargs, "OOOOOdOOOOOOOOOOOdOOOd", &objs[A_], &objs[AD_],
-                     &objs[FM_], &objs[GRAV_], &objs[H_], &mass, &objs[VD_], &objs[LD_],
-                     &objs[AD3_], &objs[LDD_], &objs[JD3_], &objs[INT_], &objs[KP_], &objs[KD_],
-                     &objs[C1_], &objs[C2_], &objs[PHI_], &root_damping, &objs[GAIN_], &objs[OFF_],
-                     &objs[WR_], &k_tau)) {
-        return NULL;
+    Buffer b[JL_COUNT]; /* the arrays; release with release(law.b, JL_COUNT) */
+} JerkLaw;
+
+#define LAW(law, index) DATA((law)->b[index])
+
+/* Reads args[0 : JL_COUNT] into law (zeroed first); 0, or -1 with an exception set. */
+static int read_jerk_law(PyObject *const *args, JerkLaw *law) {
+    static const char *names[JL_COUNT] = {
+        "momentum_map", "momentum_map_dot", "measured", "gravity", "momentum", "mass",
+        "com_velocity", "angular_momentum", "com_acceleration", "angular_momentum_rate",
+        "com_jerk", "integral", "kp", "kd", "c1", "c2", "gradient", "root_damping", "gain",
+        "offset", "wrench", "k_tau"};
+    memset(law, 0, sizeof(*law));
+    double *scalars[3] = {&law->mass, &law->root_damping, &law->k_tau};
+    const int scalar_index[3] = {JL_MASS, JL_ROOT, JL_KTAU};
+    for (int s = 0; s < 3; s++) {
+        *scalars[s] = PyFloat_AsDouble(args[scalar_index[s]]);
+        if (*scalars[s] == -1.0 && PyErr_Occurred()) {
+            return -1;
+        }
     }
-    Buffer b[COUNT];
-    memset(b, 0, sizeof(b));
-    Outputs out = {.count = 0};
-    double *scratch = NULL;
-    PyObject *result = NULL;
-    if (get_buffer(objs[FM_], &b[FM_], names[FM_], 'd', -1, 0) != 0) goto done;
-    const Py_ssize_t k = b[FM_].size;
+    if (!(law->root_damping >= 0.0) || !(law->k_tau >= 0.0)) {
+        PyErr_SetString(PyExc_ValueError, "root_damping and k_tau must be >= 0");
+        return -1;
+    }
+    Buffer *b = law->b;
+    if (get_buffer(args[JL_FM], &b[JL_FM], names[JL_FM], 'd', -1, 0) != 0) return -1;
+    const Py_ssize_t k = law->k = b[JL_FM].size;
     if (k == 0 || k % 6 != 0) {
         PyErr_SetString(PyExc_ValueError, "measured must have shape (6 nc,), nc >= 1");
-        goto done;
+        return -1;
     }
-    if (get_buffer(objs[OFF_], &b[OFF_], names[OFF_], 'd', -1, 0) != 0) goto done;
-    const Py_ssize_t n = b[OFF_].size, nz = k - 6;
-    for (int i = 0; i < COUNT; i++) {
-        if (i == FM_ || i == OFF_) continue;
+    if (get_buffer(args[JL_OFF], &b[JL_OFF], names[JL_OFF], 'd', -1, 0) != 0) return -1;
+    const Py_ssize_t n = law->n = b[JL_OFF].size;
+    for (int i = 0; i < JL_COUNT; i++) {
+        if (i == JL_FM || i == JL_OFF || i == JL_MASS || i == JL_ROOT || i == JL_KTAU) continue;
         Py_ssize_t size = 6;
-        if (i >= VD_ && i <= JD3_) size = 3;
-        if (i == A_ || i == AD_) size = 6 * k;
-        if (i == PHI_) size = k * k;
-        if (i == GAIN_) size = n * k;
-        if (i == WR_) size = k;
-        if (get_buffer(objs[i], &b[i], names[i], 'd', size, 0) != 0) goto done;
+        if (i >= JL_VD && i <= JL_JD3) size = 3;
+        if (i == JL_A || i == JL_AD) size = 6 * k;
+        if (i == JL_PHI) size = k * k;
+        if (i == JL_GAIN) size = n * k;
+        if (i == JL_WR) size = k;
+        if (get_buffer(args[i], &b[i], names[i], 'd', size, 0) != 0) return -1;
     }
-    if (!(root_damping >= 0.0) || !(k_tau >= 0.0)) {
-        PyErr_SetString(PyExc_ValueError, "root_damping and k_tau must be >= 0");
-        goto done;
-    }
-    const double *A = DATA(b[A_]), *Ad = DATA(b[AD_]), *fm = DATA(b[FM_]);
-    const double *gravity = DATA(b[GRAV_]), *H = DATA(b[H_]), *integral = DATA(b[INT_]);
-    const double *kp = DATA(b[KP_]), *kd = DATA(b[KD_]), *c1 = DATA(b[C1_]), *c2 = DATA(b[C2_]);
-    const double *Phi = DATA(b[PHI_]), *gain = DATA(b[GAIN_]), *offset = DATA(b[OFF_]);
-    const double *wrench = DATA(b[WR_]);
-    double *error = new_output(&out, 6, -1), *error_rate = new_output(&out, 6, -1);
-    double *zeta = new_output(&out, 6, -1), *xi_dot = new_output(&out, k, -1);
-    if (error == NULL || error_rate == NULL || zeta == NULL || xi_dot == NULL) goto done;
+    return 0;
+}
+
+/* The law of jerk_rate into error, error_rate, zeta (6,) and xi_dot (k,): JERK_OK,
+ * JERK_DECLINED, or -1 (no memory, exception set). */
+static int jerk_law(const JerkLaw *law, double *error, double *error_rate, double *zeta,
+                    double *xi_dot) {
+    const Py_ssize_t k = law->k, n = law->n, nz = k - 6;
+    const double mass = law->mass, root_damping = law->root_damping, k_tau = law->k_tau;
+    const double *A = LAW(law, JL_A), *Ad = LAW(law, JL_AD), *fm = LAW(law, JL_FM);
+    const double *gravity = LAW(law, JL_GRAV), *H = LAW(law, JL_H);
+    const double *integral = LAW(law, JL_INT), *kp = LAW(law, JL_KP), *kd = LAW(law, JL_KD);
+    const double *c1 = LAW(law, JL_C1), *c2 = LAW(law, JL_C2), *Phi = LAW(law, JL_PHI);
+    const double *gain = LAW(law, JL_GAIN), *offset = LAW(law, JL_OFF);
+    const double *wrench = LAW(law, JL_WR);
     double momentum_d[6], rate_d[6], jerk_d[6];
     for (int i = 0; i < 3; i++) {
-        momentum_d[i] = mass * DATA(b[VD_])[i];
-        momentum_d[3 + i] = DATA(b[LD_])[i];
-        rate_d[i] = mass * DATA(b[AD3_])[i];
-        rate_d[3 + i] = DATA(b[LDD_])[i];
-        jerk_d[i] = mass * DATA(b[JD3_])[i];
+        momentum_d[i] = mass * LAW(law, JL_VD)[i];
+        momentum_d[3 + i] = LAW(law, JL_LD)[i];
+        rate_d[i] = mass * LAW(law, JL_AD3)[i];
+        rate_d[3 + i] = LAW(law, JL_LDD)[i];
+        jerk_d[i] = mass * LAW(law, JL_JD3)[i];
         jerk_d[3 + i] = 0.0;
     }
     for (int i = 0; i < 6; i++) {
@@ -1649,10 +1642,10 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
     /* scratch: V (6, k) = A Phi then its reflectors, Q (k, k), TP (n, k) = Theta Phi,
      * U (nz, n) = (Theta Phi Z)^T then its reflectors, y (max(n, 12)), inv (nz, nz). */
     const Py_ssize_t ylen = n > 12 ? n : 12;
-    scratch = malloc(sizeof(double) * (6 * k + k * k + n * k + nz * n + ylen + nz * nz));
+    double *scratch = malloc(sizeof(double) * (6 * k + k * k + n * k + nz * n + ylen + nz * nz));
     if (scratch == NULL) {
         PyErr_NoMemory();
-        goto done;
+        return -1;
     }
     double *V = scratch, *Q = V + 6 * k, *TP = Q + k * k, *U = TP + n * k, *y = U + nz * n;
     double *inv = y + ylen;
@@ -1671,12 +1664,13 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
         rhs[i] = jerk_d[i] - c1[i] * error_rate[i] - c2[i] * error[i] - kp_integral - force_rate;
     }
     /* V = A Phi (row i of A Phi is column i of (A Phi)^T); Phi is block diagonal, so row a
-     * of Phi is non-zero only in its contact's block of 6 columns. */
+     * of Phi is non-zero only in its contact's block of 6 columns: each block of 6 entries
+     * of a row of V (and of TP below) combines the 6 rows of its block. */
     memset(V, 0, sizeof(double) * 6 * k);
     for (Py_ssize_t i = 0; i < 6; i++) {
-        for (Py_ssize_t a = 0; a < k; a++) {
-            const Py_ssize_t block = a - a % 6;
-            axpy(6, A[i * k + a], Phi + a * k + block, V + i * k + block);
+        for (Py_ssize_t block = 0; block < k; block += 6) {
+            combine_rows(6, 1.0, A + i * k + block, 1, Phi + block * k + block, k, 6,
+                         V + i * k + block);
         }
     }
     /* S = R^T (or A Phi with one contact); W (6, 6 or 12) = the columns of [S; sqrt(lambda) 1]. */
@@ -1723,9 +1717,9 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
         for (Py_ssize_t i = 0; i < n; i++) {
             const double *gain_i = gain + i * k;
             double *tp_i = TP + i * k;
-            for (Py_ssize_t a = 0; a < k; a++) {
-                const Py_ssize_t block = a - a % 6;
-                axpy(6, gain_i[a], Phi + a * k + block, tp_i + block);
+            for (Py_ssize_t block = 0; block < k; block += 6) {
+                combine_rows(6, 1.0, gain_i + block, 1, Phi + block * k + block, k, 6,
+                             tp_i + block);
             }
             double torque = offset[i];
             for (Py_ssize_t a = 0; a < k; a++) {
@@ -1763,11 +1757,144 @@ static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
         status = JERK_DECLINED;
     }
 finish:
-    result = pack_outputs(&out, status);
-done:
     free(scratch);
+    return status;
+}
+
+/* jerk_rate(momentum_map, momentum_map_dot, measured, gravity, momentum, mass, com_velocity,
+ *           angular_momentum, com_acceleration, angular_momentum_rate, com_jerk, integral, kp,
+ *           kd, c1, c2, gradient, root_damping, gain, offset, wrench, k_tau)
+ *     -> (status, error, error_rate, zeta, xi_dot)
+ *
+ * The linear algebra of one step of wbc.backends.jerk (whose module docstring gives the law):
+ *   H_d = (m x_dot_d, L_d), H_dot_d = (m x_ddot_d, L_dot_d), H_ddot_d = (m x_dddot_d, 0)
+ *   (wbc.tasks.References.momentum),  H~ = H - H_d,  tau* = Theta f* + theta,
+ *   H~_dot = A f_m - m g e3 - H_dot_d,  zeta = H~_dot + K_d H~ + K_p I,
+ *   r = H_ddot_d - c1 H~_dot - c2 H~ - K_p I - A_dot f_m,
+ *   xi_dot = (A Phi)^+ r                                      (damped: see below)
+ *   and with more than one contact
+ *   xi_dot -= Z lstsq(Theta Phi Z, Theta Phi xi_dot + K_tau tau*),
+ * where (A Phi)^T = [Q_1 Z] [R; 0] (Householder) and (A Phi)^+ r = Q_1 z, z the
+ * least-squares solution of [R^T; sqrt(lambda) 1] z = [r; 0] (Householder QR of the stacked
+ * matrix, as LAPACK's dgels); with one contact R^T is A Phi itself.
+ *
+ * Shapes (k = 6 nc, n joints): momentum_map, momentum_map_dot (6, k); measured, wrench (k,):
+ * f_m and the current f* = phi(xi); gravity, momentum, integral, kp, kd, c1, c2 (6,); the
+ * five references (3,); gradient (k, k), block diagonal (only its 6 x 6 diagonal blocks are
+ * read); gain (n, k), offset (n,): the eq. 23 map; outputs (new arrays) error, error_rate,
+ * zeta (6,), xi_dot (k,).
+ *
+ * Returns 0, or 1 (declined; xi_dot undefined) when the caller's reference path must decide:
+ * root_damping = 0 and A Phi singular, n < k - 6, more than three contacts (k - 6 > 12, the
+ * size of the kernel's R buffer), Theta Phi Z's condition number above JERK_MAX_CONDITION
+ * (possibly rank deficient: the reference path's rank-revealing solve gives the
+ * minimum-norm solution), or a non-finite xi_dot.
+ */
+static PyObject *jerk_rate(PyObject *Py_UNUSED(module), PyObject *const *args,
+                           Py_ssize_t nargs) {
+    if (nargs != JL_COUNT) {
+        PyErr_Format(PyExc_TypeError, "jerk_rate() takes %d arguments (%zd given)", JL_COUNT,
+                     nargs);
+        return NULL;
+    }
+    JerkLaw law;
+    Outputs out = {.count = 0};
+    PyObject *result = NULL;
+    if (read_jerk_law(args, &law) != 0) goto done;
+    double *error = new_output(&out, 6, -1), *error_rate = new_output(&out, 6, -1);
+    double *zeta = new_output(&out, 6, -1), *xi_dot = new_output(&out, law.k, -1);
+    if (error == NULL || error_rate == NULL || zeta == NULL || xi_dot == NULL) goto done;
+    const int status = jerk_law(&law, error, error_rate, zeta, xi_dot);
+    if (status >= 0) {
+        result = pack_outputs(&out, status);
+    }
+done:
     release_outputs(&out);
-    release(b, COUNT);
+    release(law.b, JL_COUNT);
+    return result;
+}
+
+/* xi_dot (k,) clipped in place to [-bound, bound] (saturated marks the clipped components),
+ * xi_next = xi + dt xi_dot, integral_next = integral + dt error (6,); returns the number of
+ * clipped components (jerk_integrate and jerk_step). */
+static long integrate_xi(Py_ssize_t k, const double *xi, double *xi_dot, double bound, double dt,
+                         const double *integral, const double *error, double *xi_next,
+                         double *integral_next, npy_bool *saturated) {
+    long clipped = 0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        saturated[i] = fabs(xi_dot[i]) > bound;
+        if (saturated[i]) {
+            xi_dot[i] = copysign(bound, xi_dot[i]);
+            clipped++;
+        }
+        xi_next[i] = xi[i] + dt * xi_dot[i];
+    }
+    for (int i = 0; i < 6; i++) {
+        integral_next[i] = integral[i] + dt * error[i];
+    }
+    return clipped;
+}
+
+/* jerk_step(<the 22 arguments of jerk_rate>, xi, xi_dot_bound, dt, constants, radial)
+ *     -> None, or (clipped, error, error_rate, zeta, xi_dot, saturated, xi_next,
+ *                  integral_next, wrench_next, gradient_next, wrench_out)
+ *
+ * A whole step of the jerk law without regularisation (k_e = 0) in one call: jerk_rate at xi
+ * (whose phi and Phi the caller passes as wrench and gradient), then jerk_integrate (xi_dot
+ * clipped to +-xi_dot_bound, explicit Euler for xi and the integral by dt), then
+ * contact_wrenches at xi_next (constants (nc, 11), radial: the tangential map). Returns None
+ * when jerk_rate declines (nothing is integrated: the caller's reference path decides), else
+ * the number of clipped components and new arrays: those of jerk_rate (xi_dot clipped),
+ * saturated (k,) bool, xi_next (k,), integral_next (6,), phi(xi_next) (k,), Phi(xi_next)
+ * (k, k) and a copy of phi(xi_next) (the backend keeps one and returns the other).
+ */
+static PyObject *jerk_step(PyObject *Py_UNUSED(module), PyObject *const *args,
+                           Py_ssize_t nargs) {
+    enum { XI_ = JL_COUNT, BOUND_, DT_, CONST_, RADIAL_, COUNT };
+    if (nargs != COUNT) {
+        PyErr_Format(PyExc_TypeError, "jerk_step() takes %d arguments (%zd given)", COUNT,
+                     nargs);
+        return NULL;
+    }
+    JerkLaw law;
+    Buffer b[2];
+    memset(b, 0, sizeof(b));
+    Outputs out = {.count = 0};
+    PyObject *result = NULL;
+    if (read_jerk_law(args, &law) != 0) goto done;
+    const Py_ssize_t k = law.k;
+    const double bound = PyFloat_AsDouble(args[BOUND_]), dt = PyFloat_AsDouble(args[DT_]);
+    const int radial = PyObject_IsTrue(args[RADIAL_]);
+    if (PyErr_Occurred() || radial < 0 ||
+        get_buffer(args[XI_], &b[0], "xi", 'd', k, 0) != 0 ||
+        get_buffer(args[CONST_], &b[1], "constants", 'd', (k / 6) * C_COUNT, 0) != 0) {
+        goto done;
+    }
+    double *error = new_output(&out, 6, -1), *error_rate = new_output(&out, 6, -1);
+    double *zeta = new_output(&out, 6, -1), *xi_dot = new_output(&out, k, -1);
+    npy_bool *saturated = add_output(&out, k, -1, NPY_BOOL);
+    double *xi_next = new_output(&out, k, -1), *integral_next = new_output(&out, 6, -1);
+    double *wrench = new_output(&out, k, -1), *gradient = new_output(&out, k, k);
+    double *wrench_out = new_output(&out, k, -1);
+    if (error == NULL || error_rate == NULL || zeta == NULL || xi_dot == NULL ||
+        saturated == NULL || xi_next == NULL || integral_next == NULL || wrench == NULL ||
+        gradient == NULL || wrench_out == NULL) {
+        goto done;
+    }
+    const int status = jerk_law(&law, error, error_rate, zeta, xi_dot);
+    if (status == JERK_DECLINED) {
+        result = Py_NewRef(Py_None);
+    } else if (status == JERK_OK) {
+        const long clipped = integrate_xi(k, DATA(b[0]), xi_dot, bound, dt, LAW(&law, JL_INT),
+                                          error, xi_next, integral_next, saturated);
+        evaluate_contacts(k, xi_next, DATA(b[1]), radial, wrench, gradient);
+        memcpy(wrench_out, wrench, sizeof(double) * k);
+        result = pack_outputs(&out, clipped);
+    }
+done:
+    release_outputs(&out);
+    release(b, 2);
+    release(law.b, JL_COUNT);
     return result;
 }
 
@@ -2266,19 +2393,8 @@ static PyObject *jerk_integrate(PyObject *Py_UNUSED(module), PyObject *const *ar
     double *xi_next = new_output(&out, k, -1), *integral_next = new_output(&out, 6, -1);
     npy_bool *saturated = add_output(&out, k, -1, NPY_BOOL);
     if (xi_next == NULL || integral_next == NULL || saturated == NULL) goto done;
-    long clipped = 0;
-    for (Py_ssize_t i = 0; i < k; i++) {
-        saturated[i] = fabs(xi_dot[i]) > bound;
-        if (saturated[i]) {
-            xi_dot[i] = copysign(bound, xi_dot[i]);
-            clipped++;
-        }
-        xi_next[i] = xi[i] + dt * xi_dot[i];
-    }
-    for (int i = 0; i < 6; i++) {
-        integral_next[i] = integral[i] + dt * error[i];
-    }
-    result = pack_outputs(&out, clipped);
+    result = pack_outputs(&out, integrate_xi(k, xi, xi_dot, bound, dt, integral, error, xi_next,
+                                             integral_next, saturated));
 done:
     release_outputs(&out);
     release(b, COUNT);
@@ -2300,6 +2416,8 @@ static PyMethodDef methods[] = {
      "phi(xi) and Phi(xi) of one stacked xi (see wbc.parametrization)."},
     {"jerk_rate", (PyCFunction)(void (*)(void))jerk_rate, METH_FASTCALL,
      "The linear algebra of one jerk-law step (see wbc.backends.jerk)."},
+    {"jerk_step", (PyCFunction)(void (*)(void))jerk_step, METH_FASTCALL,
+     "A whole jerk-law step without regularisation: rate, integration, phi (see JerkBackend)."},
     {"jerk_integrate", (PyCFunction)(void (*)(void))jerk_integrate, METH_FASTCALL,
      "The saturation and integration that end a jerk-law step (see wbc.backends.jerk)."},
     {"dynamics_terms", (PyCFunction)(void (*)(void))dynamics_terms, METH_FASTCALL,

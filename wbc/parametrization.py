@@ -389,6 +389,12 @@ class Parametrization:
         contacts: One contact or a sequence of ``nc`` contacts.
         tangential: Tangential map, one of :data:`TANGENTIAL_MAPS`.
 
+    Attributes:
+        size: ``6 nc``.
+        constants: The contacts' constants as ``wbc._kernels`` reads them, shape (nc, 11),
+            read-only.
+        radial: Whether the tangential map is ``"radial"``.
+
     Raises:
         ValueError: Unknown ``tangential`` name or no contact.
         InvalidContactError: A contact has ``mu_z == 0``.
@@ -402,8 +408,8 @@ class Parametrization:
         stack = (contacts,) if isinstance(contacts, RectangularContact) else tuple(contacts)
         _, p, nc = _setup(np.zeros(6 * len(stack)), stack, tangential, "xi")
         self.size = 6 * nc
-        self._packed = p.packed
-        self._radial = tangential == "radial"
+        self.constants = p.packed
+        self.radial = tangential == "radial"
 
     def __call__(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(phi(xi), Phi(xi))`` for ``xi`` of shape (6 nc,).
@@ -416,7 +422,7 @@ class Parametrization:
         if shape != (self.size,):
             raise ValueError(f"xi must have shape ({self.size},), got {shape}")
         return cast(
-            tuple[np.ndarray, np.ndarray], _evaluate_one(xi, self._packed, self._radial, True)
+            tuple[np.ndarray, np.ndarray], _evaluate_one(xi, self.constants, self.radial, True)
         )
 
 

@@ -417,6 +417,58 @@ def test_compiled_rate_is_the_reference_rate(scene, feet, damping, tangential) -
     assert counter.calls == 0
 
 
+@pytest.mark.parametrize("tangential", TANGENTIAL_MAPS)
+@pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
+def test_one_call_step_is_the_step_in_parts(scene, feet, tangential, monkeypatch) -> None:
+    """The compiled whole step (rate, saturation, integration, phi and Phi) gives, to the
+    bit, what the separate kernels give along a run that saturates at some steps."""
+    from wbc import _kernels
+
+    def run() -> list[np.ndarray]:
+        rng = np.random.default_rng(12)
+        backend = JerkBackend(tangential=tangential, xi_dot_bound=2.0)
+        out = []
+        for _ in range(8):
+            decision = backend.choose(perturbed_request(scene, feet, rng))
+            last = backend.last
+            out += [decision.wrenches, last.xi_dot, last.saturated, last.zeta]
+            out += [backend._xi, backend._integral, backend._gradient]
+        out.append(np.array([backend.saturation_events]))
+        return out
+
+    fused = run()
+    monkeypatch.setattr(_kernels, "jerk_step", lambda *args: None)  # always "declines"
+    in_parts = run()
+    assert fused[-1][0] > 0  # some steps were clipped
+    for a, b in zip(fused, in_parts, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_jerk_step_kernel_rejects_bad_arguments(scene) -> None:
+    from wbc import _kernels
+
+    request = perturbed_request(scene, ("left",), np.random.default_rng(15))
+    backend = JerkBackend()
+    backend.choose(request)
+    law = backend._law_arguments(request)
+    constants = backend._parametrization.constants
+    good = [*law, backend._xi, 10.0, 0.01, constants, False]
+    clipped, *outputs = _kernels.jerk_step(*good)
+    assert clipped == int(outputs[4].sum())  # the saturated components
+    assert [a.shape for a in outputs] == [(6,)] * 3 + [(6,)] * 3 + [(6,), (6,), (6, 6), (6,)]
+    with pytest.raises(TypeError, match="takes 27 arguments"):
+        _kernels.jerk_step(*good[:-1])
+    for index, value, message in [
+        (22, np.zeros(5), "xi has 5 elements, expected 6"),
+        (25, np.zeros((2, 11)), "constants has 22 elements, expected 11"),
+        (23, "fast", "must be real number"),
+    ]:
+        bad = list(good)
+        bad[index] = value
+        with pytest.raises((ValueError, TypeError), match=message):
+            _kernels.jerk_step(*bad)
+
+
 def test_kernel_declines_a_singular_undamped_a_phi(scene) -> None:
     rng = np.random.default_rng(13)
     request = perturbed_request(scene, ("left",), rng)

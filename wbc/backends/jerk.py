@@ -394,29 +394,48 @@ class JerkBackend(Backend):
         measured = request.measured
         if not _kernels.all_finite(measured):  # np.isfinite(measured).all(), ~1 us less
             raise ValueError(f"measured wrenches must be finite, got {measured!r}")
-        contacts, cones, g = request.contacts, request.cones, self.gains
-        gravity = request.gravity_wrench
-        started, defaulted = self._align(contacts.feet, cones, measured, float(gravity[2]))
+        contacts = request.contacts
+        started, defaulted = self._align(
+            contacts.feet, request.cones, measured, float(request.gravity_wrench[2])
+        )
         xi, integral = self._xi, self._integral
 
         build_time = time.perf_counter() - start
 
-        error, error_rate, zeta, xi_dot = self.rate(request)
-        xi_d = None
-        if g.k_e > 0.0:
-            # Minimum-norm f_d = A^+ (H_dot_d + m g e3), as in the QP and SOCP problems.
-            _, rate_d, _ = request.reference.momentum(request.state.mass)
-            wrench_d, _ = minimum_norm_split(contacts.momentum_map, rate_d + gravity)
-            xi_d = phi_inv(wrench_d, cones, self.tangential, self.margin)
-            xi_dot -= g.k_e * (xi - xi_d)
-        # xi_dot clipped to the bound in place, xi and I integrated (explicit Euler)
-        clipped, self._xi, self._integral, saturated = _kernels.jerk_integrate(
-            xi, xi_dot, self.xi_dot_bound, dt, integral, error
+        law = self._law_arguments(request)
+        assert self._parametrization is not None  # set by _align
+        # Without regularisation the whole step (rate, saturation, integration, phi and Phi at
+        # the new xi) is one compiled call; None when the kernel declines.
+        fused = (
+            _kernels.jerk_step(
+                *law,
+                xi,
+                self.xi_dot_bound,
+                dt,
+                self._parametrization.constants,
+                self._parametrization.radial,
+            )
+            if self.gains.k_e == 0.0
+            else None
         )
+        xi_d = None
+        if fused is None:
+            fused, xi_d = self._step_in_parts(request, law)
+        (
+            clipped,
+            error,
+            error_rate,
+            zeta,
+            xi_dot,
+            saturated,
+            self._xi,
+            self._integral,
+            self._wrench,
+            self._gradient,
+            wrenches,
+        ) = fused
         any_saturated = clipped > 0
         self.saturation_events += any_saturated
-        assert self._parametrization is not None  # set by _align
-        self._wrench, self._gradient = self._parametrization(self._xi)
         # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
         self.last = tuple.__new__(
             JerkStep,
@@ -432,27 +451,44 @@ class JerkBackend(Backend):
                 zeta,
                 started,
                 defaulted,
-                g,
+                self.gains,
             ),
         )
         status = "saturated" if any_saturated else "solved"
         solve_time = time.perf_counter() - start - build_time
-        return tuple.__new__(
-            WrenchDecision, (self._wrench.copy(), status, 0, build_time, solve_time, "")
+        return tuple.__new__(WrenchDecision, (wrenches, status, 0, build_time, solve_time, ""))
+
+    def _step_in_parts(
+        self, request: WrenchRequest, law: tuple[object, ...]
+    ) -> tuple[tuple[object, ...], np.ndarray | None]:
+        """What ``_kernels.jerk_step`` returns, computed in parts: the rate (compiled, or
+        :meth:`reference_rate` when the kernel declines), the regularisation of eq. 24 when
+        ``k_e > 0``, then the saturation, the integration and ``phi``, ``Phi`` at the new
+        ``xi``. Also returns ``xi_d`` (None when ``k_e == 0``)."""
+        g, xi = self.gains, self._xi
+        error, error_rate, zeta, xi_dot = self._rate(request, law)
+        xi_d = None
+        if g.k_e > 0.0:
+            # Minimum-norm f_d = A^+ (H_dot_d + m g e3), as in the QP and SOCP problems.
+            _, rate_d, _ = request.reference.momentum(request.state.mass)
+            wrench_d, _ = minimum_norm_split(
+                request.contacts.momentum_map, rate_d + request.gravity_wrench
+            )
+            xi_d = phi_inv(wrench_d, request.cones, self.tangential, self.margin)
+            xi_dot -= g.k_e * (xi - xi_d)
+        # xi_dot clipped to the bound in place, xi and I integrated (explicit Euler)
+        clipped, xi_next, integral_next, saturated = _kernels.jerk_integrate(
+            xi, xi_dot, self.xi_dot_bound, request.dt, self._integral, error
         )
+        wrench, gradient = self._parametrization(xi_next)
+        step = (clipped, error, error_rate, zeta, xi_dot, saturated, xi_next, integral_next)
+        return (*step, wrench, gradient, wrench.copy()), xi_d
 
-    def rate(self, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(H~, H~_dot, zeta, xi_dot)`` of the law at the current ``xi`` and ``I`` (before
-        ``k_e`` and the saturation): the compiled kernel, or :meth:`reference_rate` when it
-        declines.
-
-        Args:
-            request: The step's request (state, references, contacts, measured wrenches,
-                torque map).
-        """
+    def _law_arguments(self, request: WrenchRequest) -> tuple[object, ...]:
+        """The arguments of ``_kernels.jerk_rate`` (the first ones of ``jerk_step``)."""
         contacts, torques, g, state = request.contacts, request.torques, self.gains, request.state
         reference = request.reference
-        status, error, error_rate, zeta, xi_dot = _kernels.jerk_rate(
+        return (
             contacts.momentum_map,
             contacts.momentum_map_dot,
             request.measured,
@@ -476,6 +512,22 @@ class JerkBackend(Backend):
             self._wrench,
             g.k_tau,
         )
+
+    def rate(self, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(H~, H~_dot, zeta, xi_dot)`` of the law at the current ``xi`` and ``I`` (before
+        ``k_e`` and the saturation): the compiled kernel, or :meth:`reference_rate` when it
+        declines.
+
+        Args:
+            request: The step's request (state, references, contacts, measured wrenches,
+                torque map).
+        """
+        return self._rate(request, self._law_arguments(request))
+
+    def _rate(
+        self, request: WrenchRequest, law: tuple[object, ...]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        status, error, error_rate, zeta, xi_dot = _kernels.jerk_rate(*law)
         if status == _kernels.DECLINED:
             return self.reference_rate(request)
         return error, error_rate, zeta, xi_dot
