@@ -898,11 +898,10 @@ static void motion_act_inv(const double R[9], const double p[3], const double m[
     }
 }
 
-/* foot_kinematics(joint_rotation, joint_translation, joint_velocity, joint_acceleration_gf,
- *                 gravity, joint_jacobians, placement, columns, com, com_velocity)
- *     -> (rotation, position, jacobian, jdot_v, twist, a_k, a_k_dot)
- *
- * One sole frame's FootState from pinocchio's joint-level results (crba in WORLD convention
+/* One sole frame's FootState (for snapshot_terms): the source is the frame's
+ * wbc.robot.model._FrameSource, the tuple (joint_rotation, joint_translation, joint_velocity,
+ * joint_acceleration_gf, gravity, joint_jacobians, placement, columns); com and com_velocity
+ * are the snapshot's. The FootState from pinocchio's joint-level results (crba in WORLD convention
  * and nonLinearEffects, see wbc.robot.model.RobotModel.snapshot), with the formulas of
  * pinocchio's frame functions:
  *   oMf = oMi X (X = (R_X, p_X): the frame's placement in its parent joint);
@@ -918,42 +917,44 @@ static void motion_act_inv(const double R[9], const double p[3], const double m[
  * Shapes: joint_rotation (3, 3) and joint_jacobians (6, nv), any strides; joint_translation,
  * com, com_velocity (3,); joint_velocity, joint_acceleration_gf (6,); gravity the magnitude
  * of the model's gravity (m/s^2, along -z); placement (12,) = R_X
- * row-major then p_X; columns int64 in [0, nv). Returns new arrays (the fields of
+ * row-major then p_X; columns int64 in [0, nv). Adds to out new arrays (the fields of
  * wbc.robot.model.FootState, in its order): rotation (3, 3), position (3,), jacobian (6, nv),
- * jdot_v, twist (6,), a_k, a_k_dot (6, 6).
+ * jdot_v, twist (6,), a_k, a_k_dot (6, 6). Returns 0, or -1 with an exception set.
  */
-static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *args,
-                                 Py_ssize_t nargs) {
-    enum { JT_, JV_, JA_, PL_, COLS_, COM_, COMV_, COUNT };
+static int foot_terms(PyObject *source, const double *com, const double *com_velocity,
+                      Outputs *out) {
+    enum { JT_, JV_, JA_, PL_, COLS_, COUNT };
     static const char *names[COUNT] = {"joint_translation", "joint_velocity",
-                                       "joint_acceleration_gf", "placement", "columns", "com",
-                                       "com_velocity"};
-    PyObject *rotation_obj, *jacobians_obj, *objs[COUNT];
-    double gravity;
-    if (!unpack_args("foot_kinematics", args, nargs, "OOOOdOOOOO", &rotation_obj, &objs[JT_],
-                     &objs[JV_], &objs[JA_], &gravity, &jacobians_obj, &objs[PL_], &objs[COLS_],
-                     &objs[COM_], &objs[COMV_])) {
-        return NULL;
+                                       "joint_acceleration_gf", "placement", "columns"};
+    if (!PyTuple_Check(source) || PyTuple_GET_SIZE(source) != 8) {
+        PyErr_SetString(PyExc_ValueError, "a frame source must be a _FrameSource (8 fields)");
+        return -1;
+    }
+    PyObject *objs[COUNT] = {PyTuple_GET_ITEM(source, 1), PyTuple_GET_ITEM(source, 2),
+                             PyTuple_GET_ITEM(source, 3), PyTuple_GET_ITEM(source, 6),
+                             PyTuple_GET_ITEM(source, 7)};
+    const double gravity = PyFloat_AsDouble(PyTuple_GET_ITEM(source, 4));
+    if (gravity == -1.0 && PyErr_Occurred()) {
+        return -1;
     }
     double Ri[9];
-    if (read_rotation(rotation_obj, Ri) != 0) {
-        return NULL;
+    if (read_rotation(PyTuple_GET_ITEM(source, 0), Ri) != 0) {
+        return -1;
     }
     Strided jw;
-    if (get_strided(jacobians_obj, &jw) != 0) {
+    if (get_strided(PyTuple_GET_ITEM(source, 5), &jw) != 0) {
         PyErr_SetString(PyExc_ValueError, "joint_jacobians must be a (6, nv) float64 array");
-        return NULL;
+        return -1;
     }
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
-    Outputs out = {.count = 0};
-    PyObject *result = NULL;
+    int status = -1;
     const Py_ssize_t nv = jw.cols;
     if (jw.ndim != 2 || jw.rows != 6) {
         PyErr_SetString(PyExc_ValueError, "joint_jacobians must be a (6, nv) float64 array");
         goto done;
     }
-    const Py_ssize_t sizes[COUNT] = {3, 6, 6, 12, -1, 3, 3};
+    const Py_ssize_t sizes[COUNT] = {3, 6, 6, 12, -1};
     for (int i = 0; i < COUNT; i++) {
         if (get_buffer(objs[i], &b[i], names[i], i == COLS_ ? 'q' : 'd', sizes[i], 0) != 0) {
             goto done;
@@ -969,10 +970,10 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
         }
     }
     /* in the order of FootState's fields */
-    double *R = new_output(&out, 3, 3), *p = new_output(&out, 3, -1);
-    double *jac = new_output(&out, 6, nv), *jdot_v = new_output(&out, 6, -1);
-    double *twist = new_output(&out, 6, -1), *a_k = new_output(&out, 6, 6);
-    double *a_k_dot = new_output(&out, 6, 6);
+    double *R = new_output(out, 3, 3), *p = new_output(out, 3, -1);
+    double *jac = new_output(out, 6, nv), *jdot_v = new_output(out, 6, -1);
+    double *twist = new_output(out, 6, -1), *a_k = new_output(out, 6, 6);
+    double *a_k_dot = new_output(out, 6, 6);
     if (R == NULL || p == NULL || jac == NULL || jdot_v == NULL || twist == NULL ||
         a_k == NULL || a_k_dot == NULL) {
         goto done;
@@ -1006,13 +1007,12 @@ static PyObject *foot_kinematics(PyObject *Py_UNUSED(module), PyObject *const *a
             jac[i * nv + col] = local[i];
         }
     }
-    momentum_maps(R, p, DATA(b[COM_]), twist, DATA(b[COMV_]), a_k, a_k_dot);
-    result = pack_outputs(&out, -1);
+    momentum_maps(R, p, com, twist, com_velocity, a_k, a_k_dot);
+    status = 0;
 done:
-    release_outputs(&out);
     strided_release(&jw);
     release(b, COUNT);
-    return result;
+    return status;
 }
 
 /* Return codes of wrench_problem. */
@@ -1898,25 +1898,38 @@ done:
     return result;
 }
 
-/* dynamics_terms(upper, bias, momentum, com, com_velocity, q, v, q_index, v_index)
- *     -> (mass_matrix, bias, momentum, com, com_velocity, q, v, s, s_dot)
+/* snapshot_terms(upper, bias, momentum, com, com_velocity, q, v, q_index, v_index, feet,
+ *                foot_state)
+ *     -> (mass_matrix, bias, momentum, com, com_velocity, q, v, s, s_dot, foot_states)
  *
  * The arrays of wbc.robot.model.RobotState that the snapshot copies out of pin.Data and its
  * arguments, as new arrays in one call: mass_matrix is the symmetric matrix whose upper
  * triangle (diagonal included) is upper's (pinocchio's crba fills M's upper triangle only);
- * bias, momentum, com, com_velocity, q and v are copies; s = q[q_index], s_dot = v[v_index].
+ * bias, momentum, com, com_velocity, q and v are copies; s = q[q_index], s_dot = v[v_index];
+ * foot_states the dict {name: foot_state(fields)} of the feet, a tuple of (name, source) pairs
+ * (source: the foot's _FrameSource, see foot_terms), in their order; foot_state is the
+ * FootState class (a tuple subclass), built as tuple.__new__(foot_state, fields) builds it.
  * Shapes: upper (nv, nv), any strides (pinocchio's data.M is column-major); bias (nv,);
  * momentum (6,); com, com_velocity (3,); q (nq,); v (nv,); q_index, v_index (n,) int64.
  */
-static PyObject *dynamics_terms(PyObject *Py_UNUSED(module), PyObject *const *args,
+static PyObject *snapshot_terms(PyObject *Py_UNUSED(module), PyObject *const *args,
                                 Py_ssize_t nargs) {
     enum { H_, MOM_, COM_, COMV_, Q_, V_, QI_, VI_, COUNT };
     static const char *names[COUNT] = {"bias", "momentum", "com",     "com_velocity",
                                        "q",    "v",        "q_index", "v_index"};
-    PyObject *upper_obj, *objs[COUNT];
-    if (!unpack_args("dynamics_terms", args, nargs, "OOOOOOOOO", &upper_obj, &objs[H_],
+    PyObject *upper_obj, *objs[COUNT], *feet, *foot_state;
+    if (!unpack_args("snapshot_terms", args, nargs, "OOOOOOOOOOO", &upper_obj, &objs[H_],
                      &objs[MOM_], &objs[COM_], &objs[COMV_], &objs[Q_], &objs[V_], &objs[QI_],
-                     &objs[VI_])) {
+                     &objs[VI_], &feet, &foot_state)) {
+        return NULL;
+    }
+    if (!PyTuple_Check(feet)) {
+        PyErr_SetString(PyExc_ValueError, "feet must be a tuple of (name, source) pairs");
+        return NULL;
+    }
+    if (!PyType_Check(foot_state) ||
+        !PyType_IsSubtype((PyTypeObject *)foot_state, &PyTuple_Type)) {
+        PyErr_SetString(PyExc_ValueError, "foot_state must be a tuple subclass");
         return NULL;
     }
     Strided upper;
@@ -1927,7 +1940,7 @@ static PyObject *dynamics_terms(PyObject *Py_UNUSED(module), PyObject *const *ar
     Buffer b[COUNT];
     memset(b, 0, sizeof(b));
     Outputs out = {.count = 0};
-    PyObject *result = NULL;
+    PyObject *result = NULL, *foot_states = NULL;
     const Py_ssize_t nv = upper.rows;
     if (upper.ndim != 2 || upper.rows != upper.cols) {
         PyErr_SetString(PyExc_ValueError, "upper must be a square float64 array");
@@ -1970,8 +1983,42 @@ static PyObject *dynamics_terms(PyObject *Py_UNUSED(module), PyObject *const *ar
         s[i] = DATA(b[Q_])[q_index[i]];
         s_dot[i] = DATA(b[V_])[v_index[i]];
     }
-    result = pack_outputs(&out, -1);
+    foot_states = PyDict_New();
+    if (foot_states == NULL) goto done;
+    for (Py_ssize_t f = 0; f < PyTuple_GET_SIZE(feet); f++) {
+        PyObject *pair = PyTuple_GET_ITEM(feet, f);
+        if (!PyTuple_Check(pair) || PyTuple_GET_SIZE(pair) != 2) {
+            PyErr_SetString(PyExc_ValueError, "feet must be a tuple of (name, source) pairs");
+            goto done;
+        }
+        Outputs fields = {.count = 0};
+        if (foot_terms(PyTuple_GET_ITEM(pair, 1), DATA(b[COM_]), DATA(b[COMV_]), &fields) != 0) {
+            release_outputs(&fields);
+            goto done;
+        }
+        PyObject *packed = pack_outputs(&fields, -1);
+        release_outputs(&fields);
+        PyObject *arguments = packed == NULL ? NULL : PyTuple_Pack(1, packed);
+        Py_XDECREF(packed);
+        PyObject *state = arguments == NULL
+                              ? NULL
+                              : PyTuple_Type.tp_new((PyTypeObject *)foot_state, arguments, NULL);
+        Py_XDECREF(arguments);
+        const int failed = state == NULL || PyDict_SetItem(foot_states, PyTuple_GET_ITEM(pair, 0),
+                                                           state) != 0;
+        Py_XDECREF(state);
+        if (failed) goto done;
+    }
+    result = PyTuple_New(out.count + 1);
+    if (result == NULL) goto done;
+    for (int i = 0; i < out.count; i++) {
+        PyTuple_SET_ITEM(result, i, out.arrays[i]);
+    }
+    PyTuple_SET_ITEM(result, out.count, foot_states);
+    out.count = 0;
+    foot_states = NULL;
 done:
+    Py_XDECREF(foot_states);
     release_outputs(&out);
     release(b, COUNT);
     strided_release(&upper);
@@ -2410,8 +2457,6 @@ static PyMethodDef methods[] = {
      "One step of the momentum task (see wbc.tasks.MomentumTask)."},
     {"stationarity", (PyCFunction)(void (*)(void))stationarity, METH_FASTCALL,
      "Relative KKT stationarity residual (see wbc.backends.wrench_problem.stationarity)."},
-    {"foot_kinematics", (PyCFunction)(void (*)(void))foot_kinematics, METH_FASTCALL,
-     "A sole frame's kinematics and the maps of eq. 16 (see RobotModel.snapshot)."},
     {"contact_wrenches", (PyCFunction)(void (*)(void))contact_wrenches, METH_FASTCALL,
      "phi(xi) and Phi(xi) of one stacked xi (see wbc.parametrization)."},
     {"jerk_rate", (PyCFunction)(void (*)(void))jerk_rate, METH_FASTCALL,
@@ -2420,8 +2465,8 @@ static PyMethodDef methods[] = {
      "A whole jerk-law step without regularisation: rate, integration, phi (see JerkBackend)."},
     {"jerk_integrate", (PyCFunction)(void (*)(void))jerk_integrate, METH_FASTCALL,
      "The saturation and integration that end a jerk-law step (see wbc.backends.jerk)."},
-    {"dynamics_terms", (PyCFunction)(void (*)(void))dynamics_terms, METH_FASTCALL,
-     "The snapshot's M, h, momentum, CoM terms, q, v, s and s_dot (see RobotModel.snapshot)."},
+    {"snapshot_terms", (PyCFunction)(void (*)(void))snapshot_terms, METH_FASTCALL,
+     "The snapshot's arrays and its feet's kinematics (see RobotModel.snapshot)."},
     {"stack_contacts", (PyCFunction)(void (*)(void))stack_contacts, METH_FASTCALL,
      "The stacked kinematics of the active contacts (see wbc.torques.contact_set)."},
     {"affine_wrenches", (PyCFunction)(void (*)(void))affine_wrenches, METH_FASTCALL,

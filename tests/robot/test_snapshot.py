@@ -70,10 +70,11 @@ def test_mass_matrix_is_the_full_symmetric_crba(icub: Robot) -> None:
     np.testing.assert_allclose(state.bias, pin.nonLinearEffects(model, data, q, v), atol=1e-10)
 
 
-def test_dynamics_terms_reads_any_layout_and_rejects_bad_buffers() -> None:
+def test_snapshot_terms_reads_any_layout_and_rejects_bad_buffers() -> None:
     """The snapshot's kernel: the full M from any upper-triangle layout, fresh copies, the
     joint entries by index; bad shapes and indices named."""
     from wbc import _kernels
+    from wbc.robot.model import FootState
 
     rng = np.random.default_rng(3)
     nv, nq = 5, 6
@@ -82,22 +83,34 @@ def test_dynamics_terms_reads_any_layout_and_rejects_bad_buffers() -> None:
     q_index, v_index = np.array([5, 2]), np.array([4, 0])
     upper = np.triu(rng.normal(size=(nv, nv)))
     layouts = (upper, np.asfortranarray(upper), np.triu(rng.normal(size=(10, 10)))[::2, ::2])
+
+    def terms(*args):
+        return _kernels.snapshot_terms(*args, (), FootState)
+
     for layout in layouts:
-        terms = _kernels.dynamics_terms(layout, *vectors, q, v, q_index, v_index)
-        np.testing.assert_array_equal(terms[0], np.triu(layout) + np.triu(layout, 1).T)
-        for got, want in zip(terms[1:7], [*vectors, q, v], strict=True):
+        out = terms(layout, *vectors, q, v, q_index, v_index)
+        np.testing.assert_array_equal(out[0], np.triu(layout) + np.triu(layout, 1).T)
+        for got, want in zip(out[1:7], [*vectors, q, v], strict=True):
             np.testing.assert_array_equal(got, want)
             assert got is not want and not np.shares_memory(got, want)
-        np.testing.assert_array_equal(terms[7], q[q_index])
-        np.testing.assert_array_equal(terms[8], v[v_index])
+        np.testing.assert_array_equal(out[7], q[q_index])
+        np.testing.assert_array_equal(out[8], v[v_index])
+        assert out[9] == {}
     with pytest.raises(ValueError, match="upper must be a square float64"):
-        _kernels.dynamics_terms(np.zeros((5, 4)), *vectors, q, v, q_index, v_index)
+        terms(np.zeros((5, 4)), *vectors, q, v, q_index, v_index)
     with pytest.raises(ValueError, match="bias has 4 elements, expected 5"):
-        _kernels.dynamics_terms(upper, vectors[0][:4], *vectors[1:], q, v, q_index, v_index)
+        terms(upper, vectors[0][:4], *vectors[1:], q, v, q_index, v_index)
     with pytest.raises(ValueError, match="q_index or v_index has an index out of range"):
-        _kernels.dynamics_terms(upper, *vectors, q, v, np.array([6, 0]), v_index)
+        terms(upper, *vectors, q, v, np.array([6, 0]), v_index)
     with pytest.raises(ValueError, match="q_index and v_index must have one length"):
-        _kernels.dynamics_terms(upper, *vectors, q, v, q_index, v_index[:1])
+        terms(upper, *vectors, q, v, q_index, v_index[:1])
+    arrays = (upper, *vectors, q, v, q_index, v_index)
+    with pytest.raises(ValueError, match="feet must be a tuple of"):
+        _kernels.snapshot_terms(*arrays, [], FootState)
+    with pytest.raises(ValueError, match="feet must be a tuple of"):
+        _kernels.snapshot_terms(*arrays, ("left",), FootState)
+    with pytest.raises(ValueError, match="foot_state must be a tuple subclass"):
+        _kernels.snapshot_terms(*arrays, (), dict)
 
 
 def test_snapshot_arrays_are_not_overwritten_by_the_next_step(icub: Robot) -> None:
@@ -197,29 +210,38 @@ def test_snapshot_arrays_are_its_own(icub: Robot) -> None:
             np.testing.assert_array_equal(got, want)
 
 
-def test_foot_kinematics_kernel_checks_its_arguments(icub: Robot) -> None:
+def test_snapshot_terms_checks_the_frame_sources(icub: Robot) -> None:
     from wbc import _kernels
     from wbc.robot.model import FootState
 
     model = icub.model
-    source = model._frames["left"]
     nv = model.nv
-    inputs = [*source, np.zeros(3), np.zeros(3)]
-    arrays = _kernels.foot_kinematics(*inputs)
+    source = model._frames["left"]
+    arrays = (
+        model._mass_matrix,
+        model._bias,
+        model._momentum,
+        model._com,
+        model._com_velocity,
+        *random_state(icub, 4),
+        model.q_index,
+        model.v_index,
+    )
+
+    def feet(frame_source) -> dict:
+        return _kernels.snapshot_terms(*arrays, (("left", frame_source),), FootState)[-1]
+
+    state = feet(source)["left"]
     shapes = [(3, 3), (3,), (6, nv), (6,), (6,), (6, 6), (6, 6)]
-    assert len(arrays) == len(FootState._fields) == len(shapes)
-    assert [a.shape for a in arrays] == shapes and all(a.flags.c_contiguous for a in arrays)
-    again = _kernels.foot_kinematics(*inputs)
-    assert all(a is not b for a, b in zip(arrays, again, strict=True))  # fresh each call
-    bad_columns = list(inputs)
-    bad_columns[7] = np.array([0, nv], dtype=np.int64)
+    assert type(state) is FootState and len(state) == len(shapes)
+    assert [a.shape for a in state] == shapes and all(a.flags.c_contiguous for a in state)
+    again = feet(source)["left"]
+    assert all(a is not b for a, b in zip(state, again, strict=True))  # fresh each call
     with pytest.raises(ValueError, match=rf"columns\[1\] = {nv} is not in \[0, {nv}\)"):
-        _kernels.foot_kinematics(*bad_columns)
-    bad_placement = list(inputs)
-    bad_placement[6] = np.zeros(9)
+        feet(source._replace(columns=np.array([0, nv], dtype=np.int64)))
     with pytest.raises(ValueError, match="placement has 9 elements, expected 12"):
-        _kernels.foot_kinematics(*bad_placement)
-    wide = list(inputs)
-    wide[5] = np.zeros((5, nv))
+        feet(source._replace(placement=np.zeros(9)))
     with pytest.raises(ValueError, match=r"joint_jacobians must be a \(6, nv\) float64 array"):
-        _kernels.foot_kinematics(*wide)
+        feet(source._replace(joint_jacobians=np.zeros((5, nv))))
+    with pytest.raises(ValueError, match="a frame source must be a _FrameSource"):
+        feet(tuple(source)[:7])

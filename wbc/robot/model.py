@@ -78,7 +78,7 @@ class RobotState(NamedTuple):
 class _FrameSource(NamedTuple):
     """Where a sole frame's kinematics come from: live views of its parent joint's results in
     the model's ``pin.Data`` (updated in place by :meth:`RobotModel.compute_terms`), the joint
-    Jacobians (a view too) and constants, in the order ``foot_kinematics`` takes them."""
+    Jacobians (a view too) and constants, in the order ``_kernels.snapshot_terms`` reads them."""
 
     joint_rotation: np.ndarray
     joint_translation: np.ndarray
@@ -163,6 +163,7 @@ class RobotModel:
                 np.concatenate([placement.rotation.reshape(-1), placement.translation]),
                 np.array(columns, dtype=np.int64),
             )
+        self._all_frames = tuple(self._frames.items())
         rng = np.random.default_rng(0)
         for _ in range(2):  # two different states: a view that kept the first would show
             q = pin.randomConfiguration(model, -np.ones(self.nq), np.ones(self.nq))
@@ -256,29 +257,31 @@ class RobotModel:
         # joint velocities and accelerations at zero joint acceleration (whence J_dot v); the
         # views bound at construction read them in place.
         self.compute_terms(q, v)
-        # M from its upper triangle (all pinocchio fills), copies of h, the momentum
-        # ((linear, angular about the CoM), world axes), the CoM terms, q and v, and s, s_dot
-        mass_matrix, bias, momentum, com, com_velocity, q, v, s, s_dot = _kernels.dynamics_terms(
-            self._mass_matrix,
-            self._bias,
-            self._momentum,
-            self._com,
-            self._com_velocity,
-            q,
-            v,
-            self.q_index,
-            self.v_index,
+        # One compiled call: M from its upper triangle (all pinocchio fills), copies of h, the
+        # momentum ((linear, angular about the CoM), world axes), the CoM terms, q and v, and
+        # s, s_dot; and per foot the frame functions of pinocchio (updateFramePlacement,
+        # getFrameVelocity, getFrameAcceleration, getFrameJacobian in LOCAL) on its joint-level
+        # results, with A_k and A_k_dot, as a FootState (the 6 x 6 blocks cost more in calls
+        # than in arithmetic).
+        frames = (
+            self._all_frames if feet is None else tuple((name, self._frames[name]) for name in feet)
         )
-        foot_states = {}
-        for name in self.foot_names if feet is None else feet:
-            # The frame functions of pinocchio (updateFramePlacement, getFrameVelocity,
-            # getFrameAcceleration, getFrameJacobian in LOCAL) on its joint-level results,
-            # and A_k, A_k_dot: compiled, the 6 x 6 blocks cost more in calls than in
-            # arithmetic. The kernel returns the FootState fields in their order.
-            # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
-            foot_states[name] = tuple.__new__(
-                FootState, _kernels.foot_kinematics(*self._frames[name], com, com_velocity)
+        mass_matrix, bias, momentum, com, com_velocity, q, v, s, s_dot, foot_states = (
+            _kernels.snapshot_terms(
+                self._mass_matrix,
+                self._bias,
+                self._momentum,
+                self._com,
+                self._com_velocity,
+                q,
+                v,
+                self.q_index,
+                self.v_index,
+                frames,
+                FootState,
             )
+        )
+        # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
         return tuple.__new__(
             RobotState,
             (
