@@ -1711,9 +1711,14 @@ static int jerk_law(const JerkLaw *law, double *error, double *error_rate, doubl
             status = JERK_DECLINED;
             goto finish;
         }
-        /* TP = Theta Phi; y = TP xi_dot + k_tau tau*; U = (TP Z)^T. */
+        double R_t[144], tpz[12];
+        if (nz > 12) {
+            status = JERK_DECLINED; /* more than three contacts */
+            goto finish;
+        }
+        /* TP = Theta Phi; y = TP xi_dot + k_tau tau*; U = (TP Z)^T, row i of TP Z combining
+         * the rows of Z (Z: the last nz columns of Q). */
         memset(TP, 0, sizeof(double) * n * k);
-        memset(U, 0, sizeof(double) * nz * n);
         for (Py_ssize_t i = 0; i < n; i++) {
             const double *gain_i = gain + i * k;
             double *tp_i = TP + i * k;
@@ -1721,24 +1726,12 @@ static int jerk_law(const JerkLaw *law, double *error, double *error_rate, doubl
                 combine_rows(6, 1.0, gain_i + block, 1, Phi + block * k + block, k, 6,
                              tp_i + block);
             }
-            double torque = offset[i];
-            for (Py_ssize_t a = 0; a < k; a++) {
-                torque += gain_i[a] * wrench[a];
+            y[i] = dot_from(k_tau * dot_from(offset[i], gain_i, wrench, k), tp_i, xi_dot, k);
+            memset(tpz, 0, sizeof(double) * nz);
+            combine_rows(k, 1.0, tp_i, 1, Q + 6, k, nz, tpz);
+            for (Py_ssize_t c = 0; c < nz; c++) {
+                U[c * n + i] = tpz[c];
             }
-            double value = k_tau * torque;
-            for (Py_ssize_t a = 0; a < k; a++) {
-                value += tp_i[a] * xi_dot[a];
-                const double *q_a = Q + a * k + 6; /* row a of Z */
-                for (Py_ssize_t c = 0; c < nz; c++) {
-                    U[c * n + i] += tp_i[a] * q_a[c];
-                }
-            }
-            y[i] = value;
-        }
-        double R_t[144];
-        if (nz > 12) {
-            status = JERK_DECLINED; /* more than three contacts */
-            goto finish;
         }
         double tau_u[12];
         memset(R_t, 0, sizeof(double) * nz * nz);
