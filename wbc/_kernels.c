@@ -203,7 +203,7 @@ static void strided_release(Strided *m) {
 /* Outputs are allocated by the kernels (PyArray_SimpleNew costs less than an np.empty call
  * from Python) and returned. */
 typedef struct {
-    PyObject *arrays[10];
+    PyObject *arrays[12];
     int count;
 } Outputs;
 
@@ -1828,22 +1828,122 @@ static long integrate_xi(Py_ssize_t k, const double *xi, double *xi_dot, double 
     return clipped;
 }
 
-/* jerk_step(<the 22 arguments of jerk_rate>, xi, xi_dot_bound, dt, constants, radial)
+/* min and max as Python's builtins compute them on floats (the first argument unless the
+ * second is strictly smaller / larger), which wbc.parametrization's float path uses. */
+static inline double py_min(double a, double b) {
+    return b < a ? b : a;
+}
+
+static inline double py_max(double a, double b) {
+    return b > a ? b : a;
+}
+
+static inline double py_clamp(double x, double lim) {
+    return py_min(py_max(x, -lim), lim);
+}
+
+/* The bound of the normalised tangential force before phi^-1 (wbc.parametrization._HUGE). */
+#define INVERSE_HUGE 1e100
+
+/* xi = phi^-1(f) of one contact (wbc.parametrization._inverse_terms, whose formulas and
+ * operation order this follows): f (6,), c the contact's constants, lim = 1 - margin. */
+static void inverse_terms(const double *w, const double *c, int radial, double lim,
+                          double fz_floor, double *xi) {
+    const double F = py_max(w[2], c[C_FZ_MIN] + fz_floor);
+    const double muF = c[C_MU] * F;
+    double u = py_clamp(w[0] / muF, INVERSE_HUGE), v = py_clamp(w[1] / muF, INVERSE_HUGE);
+    if (radial) {
+        const double rho = hypot(u, v);
+        const double q = atanh(py_min(rho, lim)) / py_max(rho, TINY);
+        xi[0] = q * u;
+        xi[1] = q * v;
+    } else {
+        double u2 = u * u, v2 = v * v, uv2 = u2 * v2;
+        if (py_max(u2, v2) + 2.0 * uv2 > 1.0) { /* (u, v) outside R: onto its boundary */
+            const double sc = 1.0 / py_max(hypot(u, v), 1.0);
+            u2 = u2 * sc * sc;
+            v2 = v2 * sc * sc;
+            const double uv8 = 8.0 * u2 * v2;
+            const double k1 = 2.0 / py_max(u2 + sqrt(u2 * u2 + uv8), TINY);
+            const double k2 = 2.0 / py_max(v2 + sqrt(v2 * v2 + uv8), TINY);
+            const double scale = sc * sqrt(py_min(1.0, py_min(k1, k2)));
+            u = u * scale;
+            v = v * scale;
+            u2 = u * u;
+            v2 = v * v;
+            uv2 = u2 * v2;
+        }
+        const double den = 1.0 - uv2;
+        xi[0] = atanh(py_clamp(u * sqrt((1.0 + v2) / den), lim));
+        xi[1] = atanh(py_clamp(v * sqrt((1.0 + u2) / den), lim));
+    }
+    xi[2] = log(F - c[C_FZ_MIN]);
+    xi[3] = atanh(py_clamp((w[3] / F - c[C_DY0]) / c[C_DY], lim));
+    xi[4] = atanh(py_clamp((-w[4] / F - c[C_DX0]) / c[C_DX], lim));
+    xi[5] = atanh(py_clamp(w[5] / (c[C_MU_Z] * F), lim));
+}
+
+/* The rank tolerance of wbc.linalg.RowSpaceQR.full_rank. */
+#define RANK_TOL 1e-14
+
+/* x (k,) = A^+ b, the minimum-norm solution of A x = b for A (6, k) of full row rank
+ * (wbc.linalg.minimum_norm_split): A^T = Q [R; 0] (Householder), R^T y = b, x = Q [y; 0].
+ * V (6, k) is scratch. Returns 0, or 1 when A is rank deficient or not finite (the
+ * full_rank criterion: every |R_jj| > RANK_TOL max |R_jj|). */
+static int minimum_norm_solve(const double *A, Py_ssize_t k, const double *b, double *x,
+                              double *V) {
+    double tau[6], R[36] = {0.0}, y[6];
+    memcpy(V, A, sizeof(double) * 6 * k); /* the rows of A: the columns of A^T */
+    column_qr(V, 6, k, tau, R);
+    double largest = 0.0;
+    for (int j = 0; j < 6; j++) {
+        largest = py_max(largest, fabs(R[j * 6 + j]));
+    }
+    for (int j = 0; j < 6; j++) {
+        if (!(fabs(R[j * 6 + j]) > RANK_TOL * largest)) {
+            return 1;
+        }
+    }
+    for (int j = 0; j < 6; j++) { /* R^T y = b: column j of R is row j of R^T */
+        double value = b[j];
+        for (int i = 0; i < j; i++) {
+            value -= R[i * 6 + j] * y[i];
+        }
+        y[j] = value / R[j * 6 + j];
+    }
+    memset(x, 0, sizeof(double) * k);
+    memcpy(x, y, sizeof(double) * 6);
+    for (Py_ssize_t j = 5; j >= 0; j--) { /* Q [y; 0] = H_0 ... H_5 [y; 0] */
+        const double *v = V + j * k;
+        const double dot = tau[j] * dot_from(0.0, v + j, x + j, k - j);
+        for (Py_ssize_t i = j; i < k; i++) {
+            x[i] -= dot * v[i];
+        }
+    }
+    return 0;
+}
+
+/* jerk_step(<the 22 arguments of jerk_rate>, xi, xi_dot_bound, dt, constants, radial, k_e,
+ *           margin, fz_floor)
  *     -> None, or (clipped, error, error_rate, zeta, xi_dot, saturated, xi_next,
- *                  integral_next, wrench_next, gradient_next, wrench_out)
+ *                  integral_next, wrench_next, gradient_next, wrench_out, xi_d)
  *
- * A whole step of the jerk law without regularisation (k_e = 0) in one call: jerk_rate at xi
- * (whose phi and Phi the caller passes as wrench and gradient), then jerk_integrate (xi_dot
- * clipped to +-xi_dot_bound, explicit Euler for xi and the integral by dt), then
- * contact_wrenches at xi_next (constants (nc, 11), radial: the tangential map). Returns None
- * when jerk_rate declines (nothing is integrated: the caller's reference path decides), else
- * the number of clipped components and new arrays: those of jerk_rate (xi_dot clipped),
- * saturated (k,) bool, xi_next (k,), integral_next (6,), phi(xi_next) (k,), Phi(xi_next)
- * (k, k) and a copy of phi(xi_next) (the backend keeps one and returns the other).
+ * A whole step of the jerk law (wbc.backends.jerk) in one call: jerk_rate at xi (whose phi and
+ * Phi the caller passes as wrench and gradient); with k_e > 0 the regularisation of eq. 24,
+ *   xi_d = phi^-1(A^+ (H_dot_d + m g e3)),  xi_dot -= k_e (xi - xi_d)
+ * (minimum_norm_solve, then inverse_terms with lim = 1 - margin and fz_floor, per contact);
+ * then jerk_integrate (xi_dot clipped to +-xi_dot_bound, explicit Euler for xi and the
+ * integral by dt) and contact_wrenches at xi_next (constants (nc, 11), radial: the tangential
+ * map). Returns None when jerk_rate declines or, with k_e > 0, when A is rank deficient or
+ * A^+ (H_dot_d + m g e3) is not finite (nothing is integrated: the caller's path in parts
+ * decides); else the number of clipped components and new arrays: those of jerk_rate (xi_dot
+ * regularised and clipped), saturated (k,) bool, xi_next (k,), integral_next (6,),
+ * phi(xi_next) (k,), Phi(xi_next) (k, k), a copy of phi(xi_next) (the backend keeps one and
+ * returns the other) and xi_d (k,) (None when k_e = 0).
  */
 static PyObject *jerk_step(PyObject *Py_UNUSED(module), PyObject *const *args,
                            Py_ssize_t nargs) {
-    enum { XI_ = JL_COUNT, BOUND_, DT_, CONST_, RADIAL_, COUNT };
+    enum { XI_ = JL_COUNT, BOUND_, DT_, CONST_, RADIAL_, KE_, MARGIN_, FLOOR_, COUNT };
     if (nargs != COUNT) {
         PyErr_Format(PyExc_TypeError, "jerk_step() takes %d arguments (%zd given)", COUNT,
                      nargs);
@@ -1857,6 +1957,8 @@ static PyObject *jerk_step(PyObject *Py_UNUSED(module), PyObject *const *args,
     if (read_jerk_law(args, &law) != 0) goto done;
     const Py_ssize_t k = law.k;
     const double bound = PyFloat_AsDouble(args[BOUND_]), dt = PyFloat_AsDouble(args[DT_]);
+    const double k_e = PyFloat_AsDouble(args[KE_]), margin = PyFloat_AsDouble(args[MARGIN_]);
+    const double fz_floor = PyFloat_AsDouble(args[FLOOR_]);
     const int radial = PyObject_IsTrue(args[RADIAL_]);
     if (PyErr_Occurred() || radial < 0 ||
         get_buffer(args[XI_], &b[0], "xi", 'd', k, 0) != 0 ||
@@ -1869,20 +1971,57 @@ static PyObject *jerk_step(PyObject *Py_UNUSED(module), PyObject *const *args,
     double *xi_next = new_output(&out, k, -1), *integral_next = new_output(&out, 6, -1);
     double *wrench = new_output(&out, k, -1), *gradient = new_output(&out, k, k);
     double *wrench_out = new_output(&out, k, -1);
+    double *xi_d = k_e > 0.0 ? new_output(&out, k, -1) : NULL;
     if (error == NULL || error_rate == NULL || zeta == NULL || xi_dot == NULL ||
         saturated == NULL || xi_next == NULL || integral_next == NULL || wrench == NULL ||
-        gradient == NULL || wrench_out == NULL) {
+        gradient == NULL || wrench_out == NULL || (k_e > 0.0 && xi_d == NULL)) {
         goto done;
     }
-    const int status = jerk_law(&law, error, error_rate, zeta, xi_dot);
+    const double *xi = DATA(b[0]), *constants = DATA(b[1]);
+    int status = jerk_law(&law, error, error_rate, zeta, xi_dot);
+    if (status == JERK_OK && k_e > 0.0) {
+        /* b = H_dot_d + m g e3 (wbc.tasks.References.momentum, as jerk_law reads it) */
+        double rhs[6], *wrench_d = wrench_out, *V = gradient; /* both free until the end */
+        for (int i = 0; i < 3; i++) {
+            rhs[i] = law.mass * LAW(&law, JL_AD3)[i] + LAW(&law, JL_GRAV)[i];
+            rhs[3 + i] = LAW(&law, JL_LDD)[i] + LAW(&law, JL_GRAV)[3 + i];
+        }
+        if (minimum_norm_solve(LAW(&law, JL_A), k, rhs, wrench_d, V) != 0 ||
+            !all_finite(wrench_d, k)) {
+            status = JERK_DECLINED;
+        } else {
+            for (Py_ssize_t j = 0; j < k / 6; j++) {
+                inverse_terms(wrench_d + 6 * j, constants + C_COUNT * j, radial, 1.0 - margin,
+                              fz_floor, xi_d + 6 * j);
+            }
+            for (Py_ssize_t i = 0; i < k; i++) {
+                xi_dot[i] -= k_e * (xi[i] - xi_d[i]);
+            }
+        }
+    }
     if (status == JERK_DECLINED) {
         result = Py_NewRef(Py_None);
     } else if (status == JERK_OK) {
-        const long clipped = integrate_xi(k, DATA(b[0]), xi_dot, bound, dt, LAW(&law, JL_INT),
-                                          error, xi_next, integral_next, saturated);
-        evaluate_contacts(k, xi_next, DATA(b[1]), radial, wrench, gradient);
+        const long clipped = integrate_xi(k, xi, xi_dot, bound, dt, LAW(&law, JL_INT), error,
+                                          xi_next, integral_next, saturated);
+        evaluate_contacts(k, xi_next, constants, radial, wrench, gradient);
         memcpy(wrench_out, wrench, sizeof(double) * k);
-        result = pack_outputs(&out, clipped);
+        result = PyTuple_New(12); /* clipped, the 10 arrays, xi_d or None */
+        if (result != NULL) {
+            PyObject *count = PyLong_FromLong(clipped);
+            if (count == NULL) {
+                Py_CLEAR(result);
+                goto done;
+            }
+            PyTuple_SET_ITEM(result, 0, count);
+            for (int i = 0; i < out.count; i++) {
+                PyTuple_SET_ITEM(result, 1 + i, out.arrays[i]);
+            }
+            if (xi_d == NULL) {
+                PyTuple_SET_ITEM(result, 11, Py_NewRef(Py_None));
+            }
+            out.count = 0;
+        }
     }
 done:
     release_outputs(&out);

@@ -11,6 +11,7 @@ from wbc.backends import Controller, make_backend
 from wbc.backends.base import WrenchRequest
 from wbc.backends.jerk import JerkBackend
 from wbc.contacts import RectangularContact
+from wbc.linalg import minimum_norm_split
 from wbc.parametrization import TANGENTIAL_MAPS, Phi, phi, phi_inv
 from wbc.robot import Robot
 from wbc.robot.model import GRAVITY, RobotState, standing_configuration, wrench_to_momentum_maps
@@ -417,22 +418,26 @@ def test_compiled_rate_is_the_reference_rate(scene, feet, damping, tangential) -
     assert counter.calls == 0
 
 
+@pytest.mark.parametrize("k_e", [0.0, 1.0])
 @pytest.mark.parametrize("tangential", TANGENTIAL_MAPS)
 @pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
-def test_one_call_step_is_the_step_in_parts(scene, feet, tangential, monkeypatch) -> None:
-    """The compiled whole step (rate, saturation, integration, phi and Phi) gives, to the
-    bit, what the separate kernels give along a run that saturates at some steps."""
+def test_one_call_step_is_the_step_in_parts(scene, feet, tangential, k_e, monkeypatch) -> None:
+    """The compiled whole step (rate, regularisation, saturation, integration, phi and Phi)
+    gives what the separate kernels and numpy give along a run that saturates at some steps:
+    to the bit without regularisation; with it to round-off (the kernel's Householder QR of
+    A^T against LAPACK's in A^+)."""
     from wbc import _kernels
 
     def run() -> list[np.ndarray]:
         rng = np.random.default_rng(12)
-        backend = JerkBackend(tangential=tangential, xi_dot_bound=2.0)
+        backend = JerkBackend(tangential=tangential, xi_dot_bound=2.0, k_e=k_e)
         out = []
         for _ in range(8):
             decision = backend.choose(perturbed_request(scene, feet, rng))
             last = backend.last
             out += [decision.wrenches, last.xi_dot, last.saturated, last.zeta]
             out += [backend._xi, backend._integral, backend._gradient]
+            out.append(np.zeros(0) if last.xi_d is None else last.xi_d)
         out.append(np.array([backend.saturation_events]))
         return out
 
@@ -441,7 +446,43 @@ def test_one_call_step_is_the_step_in_parts(scene, feet, tangential, monkeypatch
     in_parts = run()
     assert fused[-1][0] > 0  # some steps were clipped
     for a, b in zip(fused, in_parts, strict=True):
-        np.testing.assert_array_equal(a, b)
+        if k_e == 0.0:
+            np.testing.assert_array_equal(a, b)
+        else:
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
+    assert (fused[7].size > 0) == (k_e > 0.0)  # xi_d only with regularisation
+
+
+@pytest.mark.parametrize("tangential", TANGENTIAL_MAPS)
+@pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
+def test_one_call_regularisation_target_is_phi_inv_of_the_min_norm_split(
+    scene, feet, tangential
+) -> None:
+    """xi_d of the compiled step is phi^-1(A^+ (H_dot_d + m g e3)) also when the target leaves
+    K (large horizontal CoM accelerations and angular-momentum rates: the tangential force
+    outside the friction pyramid, the CoP outside the sole), where phi^-1 saturates."""
+    rng = np.random.default_rng(16)
+    backend = JerkBackend(tangential=tangential, k_e=1.0)
+    cones = (CONE,) * len(feet)
+    for acceleration, angular_rate in [
+        ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+        ((1.5, -0.8, 0.5), (2.0, -3.0, 1.0)),
+        ((25.0, 3.0, 0.0), (0.0, 0.0, 0.0)),
+        ((-30.0, -30.0, 2.0), (40.0, -60.0, 30.0)),
+    ]:
+        request = perturbed_request(scene, feet, rng)
+        reference = request.reference._replace(
+            com_acceleration=np.array(acceleration),
+            angular_momentum_rate=np.array(angular_rate),
+        )
+        request = request._replace(reference=reference)
+        backend.choose(request)
+        _, rate_d, _ = reference.momentum(scene.state.mass)
+        wrench_d, _ = minimum_norm_split(
+            request.contacts.momentum_map, rate_d + request.gravity_wrench
+        )
+        expected = phi_inv(wrench_d, cones, tangential, backend.margin)
+        np.testing.assert_allclose(backend.last.xi_d, expected, rtol=1e-9, atol=1e-9)
 
 
 def test_jerk_step_kernel_rejects_bad_arguments(scene) -> None:
@@ -452,11 +493,15 @@ def test_jerk_step_kernel_rejects_bad_arguments(scene) -> None:
     backend.choose(request)
     law = backend._law_arguments(request)
     constants = backend._parametrization.constants
-    good = [*law, backend._xi, 10.0, 0.01, constants, False]
-    clipped, *outputs = _kernels.jerk_step(*good)
+    good = [*law, backend._xi, 10.0, 0.01, constants, False, 0.0, 1e-3, 1e-6]
+    clipped, *outputs, xi_d = _kernels.jerk_step(*good)
     assert clipped == int(outputs[4].sum())  # the saturated components
     assert [a.shape for a in outputs] == [(6,)] * 3 + [(6,)] * 3 + [(6,), (6,), (6, 6), (6,)]
-    with pytest.raises(TypeError, match="takes 27 arguments"):
+    assert xi_d is None  # k_e = 0
+    with_target = list(good)
+    with_target[-3] = 1.0
+    assert _kernels.jerk_step(*with_target)[-1].shape == (6,)
+    with pytest.raises(TypeError, match="takes 30 arguments"):
         _kernels.jerk_step(*good[:-1])
     for index, value, message in [
         (22, np.zeros(5), "xi has 5 elements, expected 6"),

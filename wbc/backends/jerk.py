@@ -46,7 +46,7 @@ from wbc import _kernels
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.contacts import RectangularContact
 from wbc.linalg import minimum_norm_split, row_space_qr
-from wbc.parametrization import TANGENTIAL_MAPS, Parametrization, phi_inv
+from wbc.parametrization import DEFAULT_FZ_FLOOR, TANGENTIAL_MAPS, Parametrization, phi_inv
 
 __all__ = ["JerkBackend", "JerkGains", "JerkStep"]
 
@@ -345,20 +345,20 @@ class JerkBackend(Backend):
         feet: tuple[str, ...],
         cones: tuple[RectangularContact, ...],
         measured: np.ndarray,
-        weight: float,
+        gravity_wrench: np.ndarray,
     ) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """Re-stack ``xi`` and ``f*`` for a new contact set; returns (started, defaulted).
 
         A contact that stays active (same foot, same K) keeps its ``xi``; a removed contact's
         block is dropped; an added one starts from :meth:`_start`, whose default normal force
         is ``touchdown_fz`` for a touch-down and the weight shared equally among the contacts
-        (``weight / nc``) at the first step after a reset. ``phi(xi)`` and ``Phi(xi)`` are
-        re-evaluated for the new stack.
+        (``m g / nc``, ``m g = gravity_wrench[2]``) at the first step after a reset.
+        ``phi(xi)`` and ``Phi(xi)`` are re-evaluated for the new stack.
         """
         if feet == self._feet and cones == self._cones:
             return (), ()
         if self._feet is None:
-            old, default_fz = {}, weight / len(feet)
+            old, default_fz = {}, float(gravity_wrench[2]) / len(feet)
         else:
             old = {foot: k for k, foot in enumerate(self._feet)}
             default_fz = self.touchdown_fz
@@ -396,7 +396,7 @@ class JerkBackend(Backend):
             raise ValueError(f"measured wrenches must be finite, got {measured!r}")
         contacts = request.contacts
         started, defaulted = self._align(
-            contacts.feet, request.cones, measured, float(request.gravity_wrench[2])
+            contacts.feet, request.cones, measured, request.gravity_wrench
         )
         xi, integral = self._xi, self._integral
 
@@ -404,23 +404,21 @@ class JerkBackend(Backend):
 
         law = self._law_arguments(request)
         assert self._parametrization is not None  # set by _align
-        # Without regularisation the whole step (rate, saturation, integration, phi and Phi at
-        # the new xi) is one compiled call; None when the kernel declines.
-        fused = (
-            _kernels.jerk_step(
-                *law,
-                xi,
-                self.xi_dot_bound,
-                dt,
-                self._parametrization.constants,
-                self._parametrization.radial,
-            )
-            if self.gains.k_e == 0.0
-            else None
+        # The whole step (rate, regularisation, saturation, integration, phi and Phi at the new
+        # xi) in one compiled call; None when the kernel declines.
+        step = _kernels.jerk_step(
+            *law,
+            xi,
+            self.xi_dot_bound,
+            dt,
+            self._parametrization.constants,
+            self._parametrization.radial,
+            self.gains.k_e,
+            self.margin,
+            DEFAULT_FZ_FLOOR,
         )
-        xi_d = None
-        if fused is None:
-            fused, xi_d = self._step_in_parts(request, law)
+        if step is None:
+            step = self._step_in_parts(request, law)
         (
             clipped,
             error,
@@ -433,7 +431,8 @@ class JerkBackend(Backend):
             self._wrench,
             self._gradient,
             wrenches,
-        ) = fused
+            xi_d,
+        ) = step
         any_saturated = clipped > 0
         self.saturation_events += any_saturated
         # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
@@ -458,13 +457,12 @@ class JerkBackend(Backend):
         solve_time = time.perf_counter() - start - build_time
         return tuple.__new__(WrenchDecision, (wrenches, status, 0, build_time, solve_time, ""))
 
-    def _step_in_parts(
-        self, request: WrenchRequest, law: tuple[object, ...]
-    ) -> tuple[tuple[object, ...], np.ndarray | None]:
+    def _step_in_parts(self, request: WrenchRequest, law: tuple[object, ...]) -> tuple[object, ...]:
         """What ``_kernels.jerk_step`` returns, computed in parts: the rate (compiled, or
         :meth:`reference_rate` when the kernel declines), the regularisation of eq. 24 when
-        ``k_e > 0``, then the saturation, the integration and ``phi``, ``Phi`` at the new
-        ``xi``. Also returns ``xi_d`` (None when ``k_e == 0``)."""
+        ``k_e > 0`` (numpy and LAPACK), then the saturation, the integration and ``phi``,
+        ``Phi`` at the new ``xi``. The path of the steps the one-call kernel declines (on the
+        same inputs the rate kernel then declines too), and its reference in the tests."""
         g, xi = self.gains, self._xi
         error, error_rate, zeta, xi_dot = self._rate(request, law)
         xi_d = None
@@ -480,9 +478,10 @@ class JerkBackend(Backend):
         clipped, xi_next, integral_next, saturated = _kernels.jerk_integrate(
             xi, xi_dot, self.xi_dot_bound, request.dt, self._integral, error
         )
+        assert self._parametrization is not None  # set by _align
         wrench, gradient = self._parametrization(xi_next)
         step = (clipped, error, error_rate, zeta, xi_dot, saturated, xi_next, integral_next)
-        return (*step, wrench, gradient, wrench.copy()), xi_d
+        return (*step, wrench, gradient, wrench.copy(), xi_d)
 
     def _law_arguments(self, request: WrenchRequest) -> tuple[object, ...]:
         """The arguments of ``_kernels.jerk_rate`` (the first ones of ``jerk_step``)."""

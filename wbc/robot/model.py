@@ -20,6 +20,8 @@ from wbc.robot.description import RobotDescription
 GRAVITY = 9.81
 """Gravity acceleration magnitude used by both models, m/s^2."""
 
+_WORLD = pin.Convention.WORLD  # read once: two attribute lookups less per snapshot
+
 
 class FootState(NamedTuple):
     """Kinematics of one sole frame at one instant (pinocchio conventions).
@@ -203,7 +205,7 @@ class RobotModel:
         CoM Jacobian, the centroidal map and its derivative, and the energies.
         """
         model, data = self.model, self.data
-        pin.crba(model, data, q, pin.Convention.WORLD)
+        pin.crba(model, data, q, _WORLD)
         pin.nonLinearEffects(model, data, q, v)
         pin.computeCentroidalMomentum(model, data)
 
