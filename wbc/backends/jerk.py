@@ -24,12 +24,15 @@ the paper's ``N (Theta Phi N)^+ (...)`` for every orthonormal ``Z`` (``N = Z Z^T
 and ``Phi`` are evaluated together, once per step, at the integrated ``xi``. See
 ``docs/jerk.md`` for every choice where the paper is silent.
 
-The arithmetic from ``H~`` to ``xi_dot`` (before ``k_e`` and the saturation) runs in the
-compiled ``wbc._kernels.jerk_rate`` (the same Householder factorisations, no LAPACK call).
-It declines, and :meth:`JerkBackend.reference_rate` (scipy's LAPACK, the formulas above
-written out) decides instead, when ``lambda = 0`` and ``A Phi`` is singular or when
-``Theta Phi Z`` is too ill-conditioned (1-norm condition number above 1e10) to be certainly
-of full column rank: that solve must then be the rank-revealing minimum-norm one.
+A whole step (the law, ``xi_d`` when ``k_e > 0``, the saturation, the integration, ``phi``
+and ``Phi`` at the new ``xi``) is one call of the compiled ``wbc._kernels.jerk_step`` (the
+same Householder factorisations, no LAPACK call). Its arithmetic from ``H~`` to ``xi_dot``
+is also ``wbc._kernels.jerk_rate``. The rate kernel declines, and
+:meth:`JerkBackend.reference_rate` (scipy's LAPACK, the formulas above written out) decides
+instead, when ``lambda = 0`` and ``A Phi`` is singular or when ``Theta Phi Z`` is too
+ill-conditioned (1-norm condition number above 1e10) to be certainly of full column rank:
+that solve must then be the rank-revealing minimum-norm one. A declined step is computed in
+parts (the separate kernels, ``reference_rate``, numpy for ``xi_d``).
 """
 
 from __future__ import annotations
