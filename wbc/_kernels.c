@@ -538,6 +538,7 @@ typedef struct {
     double *z;     /* (n, 2): L_s L_s^T [e, e_dot], then N of it */
     double *t;     /* (n, 2): L_s^T [e, e_dot] */
     double *lz;    /* (k, 2): Lambda z */
+    double *v;     /* (4 n + 3 k): the columns of [e, e_dot], of z and of Lambda z, Lambda u_0 */
 } Eq23;
 
 /* out (n, m) = Lambda^+ X for X (k, m): the given Lambda^+, or Lambda^T L_G^-T L_G^-1 X.
@@ -637,32 +638,33 @@ static int eq23(const Eq23 *e) {
         }
     }
     /* z = L_s L_s^T [e, e_dot]; N z = z - Lambda^+ (Lambda z); u_0 into P's last column,
-     * which makes P = tau_0. */
-    for (Py_ssize_t j = 0; j < n; j++) {
-        const double *u_j = L + (6 + j) * nv + 6;
-        double te = 0.0, ted = 0.0;
-        for (Py_ssize_t i = j; i < n; i++) {
-            te += u_j[i] * (e->s[i] - e->posture[i]);
-            ted += u_j[i] * (e->s_dot[i] - e->posture_v[i]);
-        }
-        t[2 * j] = te;
-        t[2 * j + 1] = ted;
-    }
-    memset(z, 0, sizeof(double) * 2 * n);
-    for (Py_ssize_t j = 0; j < n; j++) {
-        const double *u_j = L + (6 + j) * nv + 6;
-        for (Py_ssize_t i = j; i < n; i++) {
-            z[2 * i] += u_j[i] * t[2 * j];
-            z[2 * i + 1] += u_j[i] * t[2 * j + 1];
-        }
-    }
-    memset(lz, 0, sizeof(double) * 2 * k);
+     * which makes P = tau_0. Column by column (dev: e, e_dot; ze, zd: the columns of z), each
+     * product row by row of L_s^T (the upper triangle u_j); then interleaved as apply_pinv
+     * reads them. */
+    double *dev = e->v, *dev_dot = dev + n, *ze = dev_dot + n, *zd = ze + n;
+    double *lze = zd + n, *lzd = lze + k, *lu = lzd + k;
     for (Py_ssize_t i = 0; i < n; i++) {
-        const double *x_i = lamT + i * k;
-        for (Py_ssize_t a = 0; a < k; a++) {
-            lz[2 * a] += x_i[a] * z[2 * i];
-            lz[2 * a + 1] += x_i[a] * z[2 * i + 1];
-        }
+        dev[i] = e->s[i] - e->posture[i];
+        dev_dot[i] = e->s_dot[i] - e->posture_v[i];
+    }
+    memset(ze, 0, sizeof(double) * 2 * n);
+    for (Py_ssize_t j = 0; j < n; j++) {
+        const double *u_j = L + (6 + j) * nv + 6;
+        t[2 * j] = dot_from(0.0, u_j + j, dev + j, n - j);
+        t[2 * j + 1] = dot_from(0.0, u_j + j, dev_dot + j, n - j);
+        axpy(n - j, t[2 * j], u_j + j, ze + j);
+        axpy(n - j, t[2 * j + 1], u_j + j, zd + j);
+    }
+    memset(lze, 0, sizeof(double) * 2 * k);
+    combine_rows(n, 1.0, ze, 1, lamT, k, k, lze);
+    combine_rows(n, 1.0, zd, 1, lamT, k, k, lzd);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        z[2 * i] = ze[i];
+        z[2 * i + 1] = zd[i];
+    }
+    for (Py_ssize_t a = 0; a < k; a++) {
+        lz[2 * a] = lze[a];
+        lz[2 * a + 1] = lzd[a];
     }
     apply_pinv(e, lz, 2, e->Y, z, -1.0);
     double *u0 = t; /* t is free again */
@@ -676,12 +678,10 @@ static int eq23(const Eq23 *e) {
     for (Py_ssize_t a = 0; a < k; a++) {
         combine_rows(6, 1.0, WB + a, c, WB, c, c, D + a * c);
     }
+    memset(lu, 0, sizeof(double) * k);
+    combine_rows(n, 1.0, u0, 1, lamT, k, k, lu);
     for (Py_ssize_t a = 0; a < k; a++) {
-        double lu = 0.0;
-        for (Py_ssize_t i = 0; i < n; i++) {
-            lu += lamT[i * k + a] * u0[i];
-        }
-        D[a * c + k] -= e->jdv[a] + lu;
+        D[a * c + k] -= e->jdv[a] + lu[a];
     }
     /* [-gain, offset] = tau_0 + Lambda^+ D. */
     apply_pinv(e, D, c, e->Y, P, 1.0);
@@ -772,7 +772,7 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
     double *lam = new_output(&out, k, n), *gain = new_output(&out, n, k);
     double *offset = new_output(&out, n, -1);
     scratch = malloc(sizeof(double) * (nv * nv + 6 * c + n * c + n * k + 2 * k * k + 3 * k * c +
-                                       4 * n + 2 * k));
+                                       4 * n + 2 * k + 4 * n + 3 * k));
     if (lam == NULL || gain == NULL || offset == NULL || scratch == NULL) {
         PyErr_NoMemory();
         goto done;
@@ -797,6 +797,7 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
     e.z = e.Y + 2 * k * c;
     e.t = e.z + 2 * n;
     e.lz = e.t + 2 * n;
+    e.v = e.lz + 2 * k;
     result = pack_outputs(&out, eq23(&e));
 done:
     free(scratch);
