@@ -27,10 +27,16 @@ def test_scalar_arguments_are_checked() -> None:
     with pytest.raises(TypeError, match="must be real number"):
         _kernels.jerk_integrate(xi, xi_dot, "0.5", 0.01, integral, error)
     assert _kernels.jerk_integrate(xi, xi_dot, 1, np.float32(0.01), integral, error)[0] == 0
-    stacked = _kernels.stack_contacts([], 2, 3, 5, 6, 3)
+    stacked = _kernels.stack_contacts({}, (), 2, 3, 5, 6, 3)
     assert [a.shape for a in stacked] == [(0, 3), (0,), (6, 0), (6, 0)]
     with pytest.raises(TypeError, match="cannot be interpreted as an integer"):
-        _kernels.stack_contacts([], 2, 3, 5, 6, 3.5)
+        _kernels.stack_contacts({}, (), 2, 3, 5, 6, 3.5)
+    with pytest.raises(KeyError, match="'left'"):
+        _kernels.stack_contacts({}, ("left",), 2, 3, 5, 6, 3)
+    with pytest.raises(ValueError, match="foot_states must map names to FootState"):
+        _kernels.stack_contacts({"left": (1, 2)}, ("left",), 2, 3, 5, 6, 3)
+    with pytest.raises(ValueError, match="feet must be a tuple of foot names"):
+        _kernels.stack_contacts({}, ["left"], 2, 3, 5, 6, 3)
 
 
 def test_no_argument_tuple_is_needed_for_keywords() -> None:

@@ -2192,52 +2192,60 @@ static int copy_block(PyObject *item, const char *name, Py_ssize_t rows, Py_ssiz
     return 0;
 }
 
-/* stack_contacts(feet, jacobian_field, jdot_v_field, map_field, map_dot_field, nv)
+/* stack_contacts(foot_states, feet, jacobian_field, jdot_v_field, map_field, map_dot_field, nv)
  *     -> (jacobian, jdot_v, momentum_map, momentum_map_dot)
  *
- * The stacking of wbc.torques.contact_set: feet is the list of the active feet's FootState
- * tuples in stacking order, the fields the positions in them of (jacobian, jdot_v,
- * wrench_to_momentum, wrench_to_momentum_dot); per foot (arrays of any strides) its (6, nv)
- * Jacobian and (6,) J_dot v go one below the other, its (6, 6) A_k and A_k_dot side by side.
- * Returns new arrays (6 nc, nv), (6 nc,), (6, 6 nc), (6, 6 nc).
+ * The stacking of wbc.torques.contact_set: foot_states maps a foot's name to its FootState
+ * (RobotState.feet), feet is the tuple of the active feet's names in stacking order, the
+ * fields the positions in a FootState of (jacobian, jdot_v, wrench_to_momentum,
+ * wrench_to_momentum_dot); per foot (arrays of any strides) its (6, nv) Jacobian and (6,)
+ * J_dot v go one below the other, its (6, 6) A_k and A_k_dot side by side. Returns new arrays
+ * (6 nc, nv), (6 nc,), (6, 6 nc), (6, 6 nc); a foot missing from foot_states raises its
+ * KeyError.
  */
 static PyObject *stack_contacts(PyObject *Py_UNUSED(module), PyObject *const *args,
                                 Py_ssize_t nargs) {
-    PyObject *feet;
+    PyObject *foot_states, *feet;
     Py_ssize_t fields[4], nv;
-    if (!unpack_args("stack_contacts", args, nargs, "Onnnnn", &feet, &fields[0], &fields[1],
-                     &fields[2], &fields[3], &nv)) {
+    if (!unpack_args("stack_contacts", args, nargs, "OOnnnnn", &foot_states, &feet, &fields[0],
+                     &fields[1], &fields[2], &fields[3], &nv)) {
         return NULL;
     }
     static const char *names[4] = {"jacobian", "jdot_v", "wrench_to_momentum",
                                    "wrench_to_momentum_dot"};
-    if (!PyList_Check(feet)) {
-        PyErr_SetString(PyExc_ValueError, "feet must be a list of FootState");
+    if (!PyTuple_Check(feet)) {
+        PyErr_SetString(PyExc_ValueError, "feet must be a tuple of foot names");
         return NULL;
-    }
-    const Py_ssize_t nc = PyList_GET_SIZE(feet);
-    for (Py_ssize_t k = 0; k < nc; k++) {
-        PyObject *foot = PyList_GET_ITEM(feet, k);
-        for (int i = 0; i < 4; i++) {
-            if (!PyTuple_Check(foot) || fields[i] < 0 || fields[i] >= PyTuple_GET_SIZE(foot)) {
-                PyErr_SetString(PyExc_ValueError, "feet must be a list of FootState");
-                return NULL;
-            }
-        }
     }
     if (nv < 0) {
         PyErr_SetString(PyExc_ValueError, "nv must be >= 0");
         return NULL;
     }
+    const Py_ssize_t nc = PyTuple_GET_SIZE(feet);
     Outputs out = {.count = 0};
     PyObject *result = NULL;
+    PyObject *states = PyTuple_New(nc); /* holds the FootStates while they are read */
+    if (states == NULL) {
+        return NULL;
+    }
+    for (Py_ssize_t k = 0; k < nc; k++) {
+        PyObject *foot = PyObject_GetItem(foot_states, PyTuple_GET_ITEM(feet, k));
+        if (foot == NULL) goto done;
+        PyTuple_SET_ITEM(states, k, foot);
+        for (int i = 0; i < 4; i++) {
+            if (!PyTuple_Check(foot) || fields[i] < 0 || fields[i] >= PyTuple_GET_SIZE(foot)) {
+                PyErr_SetString(PyExc_ValueError, "foot_states must map names to FootState");
+                goto done;
+            }
+        }
+    }
     double *jacobian = new_output(&out, 6 * nc, nv), *jdot_v = new_output(&out, 6 * nc, -1);
     double *map = new_output(&out, 6, 6 * nc), *map_dot = new_output(&out, 6, 6 * nc);
     if (jacobian == NULL || jdot_v == NULL || map == NULL || map_dot == NULL) {
         goto done;
     }
     for (Py_ssize_t k = 0; k < nc; k++) {
-        PyObject *foot = PyList_GET_ITEM(feet, k);
+        PyObject *foot = PyTuple_GET_ITEM(states, k);
         if (copy_block(PyTuple_GET_ITEM(foot, fields[0]), names[0], 6, nv, jacobian, nv, 6 * k,
                        0) ||
             copy_block(PyTuple_GET_ITEM(foot, fields[1]), names[1], 1, 6, jdot_v, 6 * nc, 0,
@@ -2251,6 +2259,7 @@ static PyObject *stack_contacts(PyObject *Py_UNUSED(module), PyObject *const *ar
     }
     result = pack_outputs(&out, -1);
 done:
+    Py_DECREF(states);
     release_outputs(&out);
     return result;
 }
@@ -2413,9 +2422,10 @@ static PyObject *k_violation(PyObject *Py_UNUSED(module), PyObject *const *args,
 /* torques_and_violation(gain, offset, wrenches, constants) -> (violation, tau)
  *
  * The tail of wbc.backends.base.Controller.step: tau = gain f + offset (TorqueMap.torques) and
- * the largest violation of K by f (cone_violation). Shapes (n joints, k = 6 nc): gain (n, k),
- * offset (n,), wrenches (k,), constants (nc, 7) (wbc.contacts.stack_margin_constants); tau
- * (n,) a new array. Returns (NaN, None) when a wrench is not finite.
+ * the largest violation of K by f (cone_violation). Shapes (n joints, k = 6 nc, nc from
+ * constants): gain (n, k), offset (n,), constants (nc, 7) (wbc.contacts.stack_margin_constants);
+ * wrenches: a float64 array (or convertible to one), which a backend chose; tau (n,) a new
+ * array. Returns (NaN, None) when the wrenches do not have shape (k,) or one is not finite.
  */
 static PyObject *torques_and_violation(PyObject *Py_UNUSED(module), PyObject *const *args,
                                        Py_ssize_t nargs) {
@@ -2429,22 +2439,30 @@ static PyObject *torques_and_violation(PyObject *Py_UNUSED(module), PyObject *co
     memset(b, 0, sizeof(b));
     Outputs out = {.count = 0};
     PyObject *result = NULL;
-    if (get_wrenches_and_constants(objs[F_], objs[CONST_], b) != 0 ||
-        get_buffer(objs[OFF_], &b[OFF_], "offset", 'd', -1, 0) != 0) {
+    if (get_buffer(objs[CONST_], &b[CONST_], "constants", 'd', -1, 0) != 0 ||
+        get_buffer(objs[OFF_], &b[OFF_], "offset", 'd', -1, 0) != 0 ||
+        get_buffer(objs[F_], &b[F_], "wrenches", 'd', -1, 0) != 0) {
         goto done;
     }
-    const Py_ssize_t k = b[F_].size, n = b[OFF_].size;
+    const Py_ssize_t nc = b[CONST_].size / 7, k = 6 * nc, n = b[OFF_].size;
+    if (nc < 1 || 7 * nc != b[CONST_].size) {
+        PyErr_SetString(PyExc_ValueError, "constants must have shape (nc, 7), nc >= 1");
+        goto done;
+    }
     if (get_buffer(objs[GAIN_], &b[GAIN_], "gain", 'd', n * k, 0) != 0) {
         goto done;
     }
+    PyObject *wrenches = b[F_].owned != NULL ? b[F_].owned : objs[F_];
+    const int one_dimensional = PyArray_Check(wrenches) &&
+                                PyArray_NDIM((PyArrayObject *)wrenches) == 1;
     const double *gain = DATA(b[GAIN_]), *offset = DATA(b[OFF_]), *f = DATA(b[F_]);
-    if (!all_finite(f, k)) {
+    if (!one_dimensional || b[F_].size != k || !all_finite(f, k)) {
         result = value_and_array(NAN, NULL);
         goto done;
     }
     double *tau = new_output(&out, n, -1);
     if (tau == NULL) goto done;
-    const double violation = cone_violation(f, DATA(b[CONST_]), k / 6);
+    const double violation = cone_violation(f, DATA(b[CONST_]), nc);
     for (Py_ssize_t i = 0; i < n; i++) {
         tau[i] = dot_from(offset[i], gain + i * k, f, k);
     }

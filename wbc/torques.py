@@ -80,9 +80,7 @@ def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
     if len(set(feet)) != len(feet):
         raise ValueError(f"a foot is listed twice in the active contacts {feet}")
     # np.concatenate four times cost ~5 us (axis 1 most); one compiled copy ~1 us.
-    stacked = _kernels.stack_contacts(
-        [state.feet[foot] for foot in feet], *_STACKED_FIELDS, state.v.size
-    )
+    stacked = _kernels.stack_contacts(state.feet, feet, *_STACKED_FIELDS, state.v.size)
     # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
     return tuple.__new__(ContactSet, (feet, *stacked))
 

@@ -66,12 +66,18 @@ def test_kernel_returns_nan_and_no_torques_for_a_non_finite_wrench() -> None:
     assert not math.isnan(violation) and tau.shape == (3,)
 
 
-def test_kernel_names_a_buffer_of_the_wrong_size() -> None:
+def test_kernel_names_a_buffer_of_the_wrong_size_and_refuses_misshapen_wrenches() -> None:
     constants = stack_margin_constants([RectangularContact()])
+    gain, offset = np.ones((3, 6)), np.zeros(3)
     with pytest.raises(ValueError, match="gain has 12 elements, expected 18"):
-        _kernels.torques_and_violation(np.ones((2, 6)), np.zeros(3), np.ones(6), constants)
-    with pytest.raises(ValueError, match="constants has 7 elements, expected 14"):
-        _kernels.torques_and_violation(np.ones((3, 12)), np.zeros(3), np.ones(12), constants)
+        _kernels.torques_and_violation(np.ones((2, 6)), offset, np.ones(6), constants)
+    with pytest.raises(ValueError, match=r"constants must have shape \(nc, 7\)"):
+        _kernels.torques_and_violation(gain, offset, np.ones(6), np.zeros(8))
+    for wrenches in (np.ones(12), np.ones((1, 6)), [1.0] * 5):  # a backend's, not (6,)
+        violation, tau = _kernels.torques_and_violation(gain, offset, wrenches, constants)
+        assert math.isnan(violation) and tau is None
+    violation, tau = _kernels.torques_and_violation(gain, offset, [0, 0, 10, 0, 0, 0], constants)
+    np.testing.assert_array_equal(tau, np.full(3, 10.0))  # a sequence is converted
 
 
 def test_step_reports_the_violation_and_the_torques_of_the_backends_wrenches(

@@ -25,7 +25,6 @@ import numpy as np
 from wbc import _kernels
 from wbc.contacts import RectangularContact, stack_margin_constants
 from wbc.exceptions import WbcError
-from wbc.linalg import as_float64
 from wbc.robot.model import GRAVITY, RobotModel, RobotState
 from wbc.tasks import MomentumCommand, MomentumGains, MomentumTask, PostureGains, References
 from wbc.torques import ContactSet, TorqueMap, contact_set, torque_map
@@ -257,17 +256,15 @@ class Controller:
         )
         decision = self.backend.choose(request)
         torque_start = time.perf_counter()
-        chosen, status, iterations, build_time, solve_time, fallback = decision
-        wrenches = as_float64(chosen)
-        # tau = torques.torques(f*) and max(0, -worst_margin) over the contacts, in one call
-        k_violation, tau = (
-            _kernels.torques_and_violation(torques.gain, torques.offset, wrenches, margin_constants)
-            if wrenches.shape == (contacts.size,)
-            else (math.nan, None)
+        wrenches, status, iterations, build_time, solve_time, fallback = decision
+        # tau = torques.torques(f*) and max(0, -worst_margin) over the contacts, in one call;
+        # NaN when f* is not finite or not of shape (6 nc,)
+        k_violation, tau = _kernels.torques_and_violation(
+            torques.gain, torques.offset, wrenches, margin_constants
         )
         if math.isnan(k_violation):
             raise BackendError(
-                f"backend {self.backend.name!r} returned wrenches {chosen!r} "
+                f"backend {self.backend.name!r} returned wrenches {wrenches!r} "
                 f"for contacts {contacts.feet}"
             )
         torque_time += time.perf_counter() - torque_start
