@@ -107,7 +107,6 @@ def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
     """The compiled map checks every array before reading it: size, and the dtype of the
     indices; other inputs are converted; its outputs are new arrays."""
     from wbc import _kernels
-    from wbc.torques import _base_then_joints
 
     model = icub.model
     state = model.snapshot(model.home_configuration(), np.zeros(model.nv))
@@ -115,7 +114,7 @@ def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
     n, k = model.n, contacts.size
     good = [
         state.mass_matrix,
-        _base_then_joints(model.v_index),
+        model.v_index,
         contacts.jacobian,
         state.bias,
         contacts.jdot_v,
@@ -148,7 +147,8 @@ def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
         for a, b in zip(got[1:], want[1:], strict=True):
             np.testing.assert_array_equal(a, b)
     cases = {
-        1: (good[1].astype(np.int32), "order must be an array of int64"),
+        1: (good[1].astype(np.int32), "joint_v_index must be an array of int64"),
+        0: (state.mass_matrix[:-1], "mass_matrix has 812 elements, expected 841"),
         2: ("abc", r"jacobian must be a float64 array or convertible to one \(could not"),
         3: (state.bias[:-1], "bias has 28 elements, expected 29"),
         5: (np.ones(2 * n)[::2][:-1], "s has 22 elements, expected 23"),
@@ -159,6 +159,11 @@ def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
         arguments = list(good)
         arguments[index] = value
         with pytest.raises(ValueError, match=message):
+            _kernels.torque_map(*arguments)
+    for joints in (np.r_[model.v_index[:-1], 3], np.r_[model.v_index[:-1], model.nv]):
+        arguments = list(good)
+        arguments[1] = joints  # a base column, or past the last one
+        with pytest.raises(ValueError, match=r"joint_v_index has an index out of \[6, nv\)"):
             _kernels.torque_map(*arguments)
 
 

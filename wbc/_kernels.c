@@ -694,7 +694,8 @@ static int eq23(const Eq23 *e) {
     return TORQUE_MAP_OK;
 }
 
-/* torque_map(mass_matrix, order, jacobian, bias, jdot_v, s, posture, s_dot, posture_velocity,
+/* torque_map(mass_matrix, joint_v_index, jacobian, bias, jdot_v, s, posture, s_dot,
+ *            posture_velocity,
  *            kp, kd, lambda_pinv) -> (status, lam, gain, offset)
  *
  * The eq. 23 map tau = gain f + offset of wbc.torques.torque_map (whose docstring derives
@@ -706,7 +707,9 @@ static int eq23(const Eq23 *e) {
  * with N x = x - Lambda^+ Lambda x never formed.
  *
  * Shapes (n joints, nv = n + 6, k = 6 nc): mass_matrix (nv, nv) full symmetric, pinocchio
- * order; order (nv,) int64; jacobian (k, nv); bias (nv,); jdot_v (k,); s, posture, s_dot,
+ * order; joint_v_index (n,) int64: the velocity index of each joint in config order, in
+ * [6, nv) (the base's are 0..5: the reordering is base first, then the joints in config
+ * order); jacobian (k, nv); bias (nv,); jdot_v (k,); s, posture, s_dot,
  * posture_velocity (n,); kp, kd (n,) or (1,); outputs (new arrays) lam (k, n), gain (n, k),
  * offset (n,); lambda_pinv: None (Lambda^+ = Lambda^T (Lambda Lambda^T)^-1, certified below)
  * or a given (n, k) Lambda^+.
@@ -730,12 +733,13 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
     memset(b, 0, sizeof(b));
     Outputs out = {.count = 0};
     double *scratch = NULL;
+    long long *order = NULL; /* velocity indices of the base (0..5), then of the joints */
     PyObject *result = NULL;
 
-    if (get_buffer(objs[ORDER], &b[ORDER], "order", 'q', -1, 0) != 0) goto done;
-    const Py_ssize_t nv = b[ORDER].size, n = nv - 6;
+    if (get_buffer(objs[ORDER], &b[ORDER], "joint_v_index", 'q', -1, 0) != 0) goto done;
+    const Py_ssize_t n = b[ORDER].size, nv = n + 6;
     if (n < 1) {
-        PyErr_SetString(PyExc_ValueError, "order must have more than 6 entries");
+        PyErr_SetString(PyExc_ValueError, "joint_v_index must have at least one entry");
         goto done;
     }
     if (get_buffer(objs[M_], &b[M_], "mass_matrix", 'd', nv * nv, 0) != 0) goto done;
@@ -761,10 +765,16 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
         PyErr_SetString(PyExc_ValueError, "kp and kd must have 1 or n elements");
         goto done;
     }
-    const long long *order = (const long long *)b[ORDER].data;
+    const long long *joint_v_index = (const long long *)b[ORDER].data;
+    order = malloc(sizeof(long long) * nv);
+    if (order == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
     for (Py_ssize_t i = 0; i < nv; i++) {
-        if (order[i] < 0 || order[i] >= nv) {
-            PyErr_SetString(PyExc_ValueError, "order has an index out of range");
+        order[i] = i < 6 ? i : joint_v_index[i - 6];
+        if (order[i] < (i < 6 ? 0 : 6) || order[i] >= nv) {
+            PyErr_SetString(PyExc_ValueError, "joint_v_index has an index out of [6, nv)");
             goto done;
         }
     }
@@ -800,6 +810,7 @@ static PyObject *torque_map(PyObject *Py_UNUSED(module), PyObject *const *args,
     e.v = e.lz + 2 * k;
     result = pack_outputs(&out, eq23(&e));
 done:
+    free(order);
     free(scratch);
     release_outputs(&out);
     release(b, COUNT);

@@ -145,7 +145,8 @@ def torque_map(
     Args:
         state: Dynamics snapshot.
         contacts: Active contacts.
-        joint_v_index: Velocity index of each controlled joint (config order), shape (n,).
+        joint_v_index: Velocity index of each controlled joint (config order), int64, shape
+            (n,) (``RobotModel.v_index``).
         posture_gains: Gains of ``u_0``.
         reference: Posture reference (``posture``, ``posture_velocity``).
 
@@ -157,7 +158,7 @@ def torque_map(
     """
     arguments = (
         state.mass_matrix,
-        _base_then_joints(joint_v_index),
+        joint_v_index,
         contacts.jacobian,
         state.bias,
         contacts.jdot_v,
@@ -177,23 +178,6 @@ def torque_map(
         raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
     # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
     return tuple.__new__(TorqueMap, (gain, offset, lambda_matrix))
-
-
-_ORDER_CACHE: dict[bytes, np.ndarray] = {}
-
-
-def _base_then_joints(joint_v_index: np.ndarray) -> np.ndarray:
-    """Velocity indices of the base (0..5) then of the joints in config order, int64, cached
-    by the joint map."""
-    key = np.asarray(joint_v_index).tobytes()
-    order = _ORDER_CACHE.get(key)
-    if order is None:
-        if len(_ORDER_CACHE) > 64:
-            _ORDER_CACHE.clear()
-        order = np.concatenate([np.arange(6), joint_v_index]).astype(np.int64)
-        order.setflags(write=False)
-        _ORDER_CACHE[key] = order
-    return order
 
 
 def right_pseudo_inverse(matrix: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
