@@ -360,7 +360,22 @@ static __attribute__((noinline)) VECTOR_CLONES void combine_rows(
     default:
         break;
     }
-    for (Py_ssize_t p = 0; p < count; p++) {
+    /* Four input rows per pass over y: y[i] + a0 x0[i] + a1 x1[i] + ... is evaluated left to
+     * right (no contraction in ISO C), the same additions in the same order as four passes,
+     * with a quarter of the loads and stores of y. */
+    Py_ssize_t p = 0;
+    for (; p + 4 <= count; p += 4) {
+        const double a0 = scale * coef[p * coef_stride];
+        const double a1 = scale * coef[(p + 1) * coef_stride];
+        const double a2 = scale * coef[(p + 2) * coef_stride];
+        const double a3 = scale * coef[(p + 3) * coef_stride];
+        const double *restrict x0 = X + p * ldx, *restrict x1 = x0 + ldx;
+        const double *restrict x2 = x1 + ldx, *restrict x3 = x2 + ldx;
+        for (Py_ssize_t i = 0; i < width; i++) {
+            y[i] = y[i] + a0 * x0[i] + a1 * x1[i] + a2 * x2[i] + a3 * x3[i];
+        }
+    }
+    for (; p < count; p++) {
         const double alpha = scale * coef[p * coef_stride];
         const double *restrict x = X + p * ldx;
         for (Py_ssize_t i = 0; i < width; i++) {
