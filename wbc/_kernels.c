@@ -501,17 +501,20 @@ static void form_q(const double *V, const double *tau, Py_ssize_t cols, Py_ssize
     for (Py_ssize_t i = 0; i < len; i++) {
         Q[i * len + i] = 1.0;
     }
+    double dots[len];
     for (Py_ssize_t j = cols - 1; j >= 0; j--) {
+        /* Q[j:, j:] -= tau v v^T Q[j:, j:] by rows: dots = tau v^T Q[j:, j:] (each entry summed
+         * over the rows in order, as a column's dot product would be), then each row i of Q
+         * less v[i] dots. */
         const double *v = V + j * len;
-        for (Py_ssize_t col = j; col < len; col++) {
-            double dot = 0.0;
-            for (Py_ssize_t i = j; i < len; i++) {
-                dot += v[i] * Q[i * len + col];
-            }
-            dot *= tau[j];
-            for (Py_ssize_t i = j; i < len; i++) {
-                Q[i * len + col] -= dot * v[i];
-            }
+        const Py_ssize_t width = len - j;
+        memset(dots, 0, sizeof(double) * width);
+        combine_rows(width, 1.0, v + j, 1, Q + j * len + j, len, width, dots);
+        for (Py_ssize_t col = 0; col < width; col++) {
+            dots[col] *= tau[j];
+        }
+        for (Py_ssize_t i = j; i < len; i++) {
+            axpy(width, -v[i], dots, Q + i * len + j);
         }
     }
 }
