@@ -1669,16 +1669,18 @@ static int jerk_law(const JerkLaw *law, double *error, double *error_rate, doubl
     for (int i = 0; i < 6; i++) {
         error[i] = H[i] - momentum_d[i];
     }
-    /* scratch: V (6, k) = A Phi then its reflectors, Q (k, k), TP (n, k) = Theta Phi,
-     * U (nz, n) = (Theta Phi Z)^T then its reflectors, y (max(n, 12)), inv (nz, nz). */
+    /* scratch: V (6, k) = A Phi then its reflectors, Q (k, k), PZ (k, nz) = Phi Z and
+     * pxd (k,) = Phi xi_dot, U (nz, n) = (Theta Phi Z)^T then its reflectors, y (max(n, 12)),
+     * inv (nz, nz). */
     const Py_ssize_t ylen = n > 12 ? n : 12;
-    double *scratch = malloc(sizeof(double) * (6 * k + k * k + n * k + nz * n + ylen + nz * nz));
+    double *scratch = malloc(sizeof(double) *
+                             (6 * k + k * k + k * nz + k + nz * n + ylen + nz * nz));
     if (scratch == NULL) {
         PyErr_NoMemory();
         return -1;
     }
-    double *V = scratch, *Q = V + 6 * k, *TP = Q + k * k, *U = TP + n * k, *y = U + nz * n;
-    double *inv = y + ylen;
+    double *V = scratch, *Q = V + 6 * k, *PZ = Q + k * k, *pxd = PZ + k * nz;
+    double *U = pxd + k, *y = U + nz * n, *inv = y + ylen;
     int status = JERK_OK;
 
     double rhs[6];
@@ -1695,7 +1697,7 @@ static int jerk_law(const JerkLaw *law, double *error, double *error_rate, doubl
     }
     /* V = A Phi (row i of A Phi is column i of (A Phi)^T); Phi is block diagonal, so row a
      * of Phi is non-zero only in its contact's block of 6 columns: each block of 6 entries
-     * of a row of V (and of TP below) combines the 6 rows of its block. */
+     * of a row of V combines the 6 rows of its block. */
     memset(V, 0, sizeof(double) * 6 * k);
     for (Py_ssize_t i = 0; i < 6; i++) {
         for (Py_ssize_t block = 0; block < k; block += 6) {
@@ -1746,19 +1748,21 @@ static int jerk_law(const JerkLaw *law, double *error, double *error_rate, doubl
             status = JERK_DECLINED; /* more than three contacts */
             goto finish;
         }
-        /* TP = Theta Phi; y = TP xi_dot + k_tau tau*; U = (TP Z)^T, row i of TP Z combining
-         * the rows of Z (Z: the last nz columns of Q). */
-        memset(TP, 0, sizeof(double) * n * k);
+        /* Theta Phi is never formed: with the block-diagonal Phi, PZ = Phi Z (Z: the last nz
+         * columns of Q) and pxd = Phi xi_dot cost 6 x 6 blocks, then per joint
+         * y = Theta (Phi xi_dot) + k_tau tau* and row i of Theta Phi Z = Theta_i PZ (in U
+         * transposed). */
+        memset(PZ, 0, sizeof(double) * k * nz);
+        for (Py_ssize_t a = 0; a < k; a++) {
+            const Py_ssize_t block = a - a % 6;
+            combine_rows(6, 1.0, Phi + a * k + block, 1, Q + block * k + 6, k, nz, PZ + a * nz);
+            pxd[a] = dot_from(0.0, Phi + a * k + block, xi_dot + block, 6);
+        }
         for (Py_ssize_t i = 0; i < n; i++) {
             const double *gain_i = gain + i * k;
-            double *tp_i = TP + i * k;
-            for (Py_ssize_t block = 0; block < k; block += 6) {
-                combine_rows(6, 1.0, gain_i + block, 1, Phi + block * k + block, k, 6,
-                             tp_i + block);
-            }
-            y[i] = dot_from(k_tau * dot_from(offset[i], gain_i, wrench, k), tp_i, xi_dot, k);
+            y[i] = dot_from(k_tau * dot_from(offset[i], gain_i, wrench, k), gain_i, pxd, k);
             memset(tpz, 0, sizeof(double) * nz);
-            combine_rows(k, 1.0, tp_i, 1, Q + 6, k, nz, tpz);
+            combine_rows(k, 1.0, gain_i, 1, PZ, nz, nz, tpz);
             for (Py_ssize_t c = 0; c < nz; c++) {
                 U[c * n + i] = tpz[c];
             }
