@@ -464,8 +464,10 @@ class JerkBackend(Backend):
         """What ``_kernels.jerk_step`` returns, computed in parts: the rate (compiled, or
         :meth:`reference_rate` when the kernel declines), the regularisation of eq. 24 when
         ``k_e > 0`` (numpy and LAPACK), then the saturation, the integration and ``phi``,
-        ``Phi`` at the new ``xi``. The path of the steps the one-call kernel declines (on the
-        same inputs the rate kernel then declines too), and its reference in the tests."""
+        ``Phi`` at the new ``xi``. The path of the steps the one-call kernel declines, and its
+        reference in the tests: where it declined for the rate, the rate kernel declines too
+        and :meth:`reference_rate` decides; where ``A`` is rank deficient (``k_e > 0``),
+        ``minimum_norm_split`` raises."""
         g, xi = self.gains, self._xi
         error, error_rate, zeta, xi_dot = self._rate(request, law)
         xi_d = None
