@@ -535,6 +535,38 @@ static void apply_qt(const double *V, const double *tau, Py_ssize_t cols, Py_ssi
     }
 }
 
+/* The rank tolerance of wbc.linalg.RowSpaceQR.full_rank. */
+#define RANK_TOL 1e-14
+
+/* A^T = Q [R; 0] for A (6, k), k >= 6 (column_qr: V (6, k) gets the reflectors, tau their
+ * factors, R the upper triangle), and y = R^-T b (R^T y = b). Returns 0, or 1 when A is rank
+ * deficient or not finite (the full_rank criterion: every |R_jj| > RANK_TOL max |R_jj|;
+ * y is then undefined). Shared by the QP/SOCP problem's f_u and the jerk law's A^+ b. */
+static int row_space_solve(const double *A, Py_ssize_t k, const double *b, double *V,
+                           double tau[6], double R[36], double y[6]) {
+    memcpy(V, A, sizeof(double) * 6 * k); /* the rows of A: the columns of A^T */
+    memset(R, 0, sizeof(double) * 36);
+    column_qr(V, 6, k, tau, R);
+    double largest = 0.0;
+    for (int j = 0; j < 6; j++) {
+        const double pivot = fabs(R[j * 6 + j]);
+        largest = pivot > largest ? pivot : largest;
+    }
+    for (int j = 0; j < 6; j++) {
+        if (!(fabs(R[j * 6 + j]) > RANK_TOL * largest)) { /* NaN included */
+            return 1;
+        }
+    }
+    for (int j = 0; j < 6; j++) { /* column j of R is row j of R^T */
+        double value = b[j];
+        for (int p = 0; p < j; p++) {
+            value -= R[p * 6 + j] * y[p];
+        }
+        y[j] = value / R[j * 6 + j];
+    }
+    return 0;
+}
+
 /* The inputs, outputs and scratch of one eq. 23 map (see torque_map below). All matrices
  * are row-major; "reordered" means base first, then the joints in config order. */
 typedef struct {
@@ -1164,33 +1196,13 @@ static PyObject *wrench_problem(PyObject *Py_UNUSED(module), PyObject *const *ar
             l[i] = -target[i];
         }
     } else {
-        /* Householder QR of A^T: column j of A^T is row j of A, copied into V. */
-        double R[36] = {0.0}, tau[6];
-        memcpy(V, A, sizeof(double) * 6 * k);
-        column_qr(V, 6, k, tau, R);
-        double largest = 0.0, smallest = INFINITY;
-        for (Py_ssize_t j = 0; j < 6; j++) {
-            const double pivot = fabs(R[j * 6 + j]);
-            if (isnan(pivot)) {
-                smallest = NAN;
-                break;
-            }
-            largest = pivot > largest ? pivot : largest;
-            smallest = pivot < smallest ? pivot : smallest;
-        }
-        if (!(smallest > 1e-14 * largest)) {
+        /* A^T = Q [R; 0], y = R^-T b; f_p = Q_1 y; Z = Q_2. */
+        double R[36], tau[6];
+        if (row_space_solve(A, k, target, V, tau, R, y) != 0) {
             status = PROBLEM_RANK_DEFICIENT;
             goto finish;
         }
         form_q(V, tau, 6, k, Q);
-        /* y = R^-T b; f_p = Q_1 y; Z = Q_2. */
-        for (Py_ssize_t j = 0; j < 6; j++) {
-            double value = target[j];
-            for (Py_ssize_t p = 0; p < j; p++) {
-                value -= R[p * 6 + j] * y[p];
-            }
-            y[j] = value / R[j * 6 + j];
-        }
         for (Py_ssize_t i = 0; i < k; i++) {
             double value = 0.0;
             for (Py_ssize_t j = 0; j < 6; j++) {
@@ -1917,33 +1929,14 @@ static void inverse_terms(const double *w, const double *c, int radial, double l
     xi[5] = atanh(py_clamp(w[5] / (c[C_MU_Z] * F), lim));
 }
 
-/* The rank tolerance of wbc.linalg.RowSpaceQR.full_rank. */
-#define RANK_TOL 1e-14
-
 /* x (k,) = A^+ b, the minimum-norm solution of A x = b for A (6, k) of full row rank
- * (wbc.linalg.minimum_norm_split): A^T = Q [R; 0] (Householder), R^T y = b, x = Q [y; 0].
- * V (6, k) is scratch. Returns 0, or 1 when A is rank deficient or not finite (the
- * full_rank criterion: every |R_jj| > RANK_TOL max |R_jj|). */
+ * (wbc.linalg.minimum_norm_split): x = Q [y; 0] with row_space_solve's Q and y. V (6, k) is
+ * scratch. Returns 0, or 1 when A is rank deficient or not finite. */
 static int minimum_norm_solve(const double *A, Py_ssize_t k, const double *b, double *x,
                               double *V) {
-    double tau[6], R[36] = {0.0}, y[6];
-    memcpy(V, A, sizeof(double) * 6 * k); /* the rows of A: the columns of A^T */
-    column_qr(V, 6, k, tau, R);
-    double largest = 0.0;
-    for (int j = 0; j < 6; j++) {
-        largest = py_max(largest, fabs(R[j * 6 + j]));
-    }
-    for (int j = 0; j < 6; j++) {
-        if (!(fabs(R[j * 6 + j]) > RANK_TOL * largest)) {
-            return 1;
-        }
-    }
-    for (int j = 0; j < 6; j++) { /* R^T y = b: column j of R is row j of R^T */
-        double value = b[j];
-        for (int i = 0; i < j; i++) {
-            value -= R[i * 6 + j] * y[i];
-        }
-        y[j] = value / R[j * 6 + j];
+    double tau[6], R[36], y[6];
+    if (row_space_solve(A, k, b, V, tau, R, y) != 0) {
+        return 1;
     }
     memset(x, 0, sizeof(double) * k);
     memcpy(x, y, sizeof(double) * 6);
@@ -2225,6 +2218,21 @@ static int copy_block(PyObject *item, const char *name, Py_ssize_t rows, Py_ssiz
     return 0;
 }
 
+/* The names of the active feet (a tuple of str), checked once per call of the kernels below. */
+static int check_feet(PyObject *feet) {
+    if (!PyTuple_Check(feet)) {
+        PyErr_SetString(PyExc_ValueError, "feet must be a tuple of foot names");
+        return -1;
+    }
+    for (Py_ssize_t k = 0; k < PyTuple_GET_SIZE(feet); k++) {
+        if (!PyUnicode_Check(PyTuple_GET_ITEM(feet, k))) {
+            PyErr_SetString(PyExc_ValueError, "feet must be a tuple of foot names");
+            return -1;
+        }
+    }
+    return 0;
+}
+
 /* stack_contacts(foot_states, feet, jacobian_field, jdot_v_field, map_field, map_dot_field, nv)
  *     -> (jacobian, jdot_v, momentum_map, momentum_map_dot)
  *
@@ -2246,8 +2254,7 @@ static PyObject *stack_contacts(PyObject *Py_UNUSED(module), PyObject *const *ar
     }
     static const char *names[4] = {"jacobian", "jdot_v", "wrench_to_momentum",
                                    "wrench_to_momentum_dot"};
-    if (!PyTuple_Check(feet)) {
-        PyErr_SetString(PyExc_ValueError, "feet must be a tuple of foot names");
+    if (check_feet(feet) != 0) {
         return NULL;
     }
     if (nv < 0) {
@@ -2295,21 +2302,6 @@ done:
     Py_DECREF(states);
     release_outputs(&out);
     return result;
-}
-
-/* The names of the active feet (a tuple of str), checked once for both kernels below. */
-static int check_feet(PyObject *feet) {
-    if (!PyTuple_Check(feet)) {
-        PyErr_SetString(PyExc_ValueError, "feet must be a tuple of foot names");
-        return -1;
-    }
-    for (Py_ssize_t k = 0; k < PyTuple_GET_SIZE(feet); k++) {
-        if (!PyUnicode_Check(PyTuple_GET_ITEM(feet, k))) {
-            PyErr_SetString(PyExc_ValueError, "feet must be a tuple of foot names");
-            return -1;
-        }
-    }
-    return 0;
 }
 
 /* stack_wrenches(measured, feet) -> (6 nc,)
