@@ -1,0 +1,201 @@
+"""The contact_switching state machine, driven without a simulation: its phase sequence, the
+feet it declares in contact, its waits and time-outs, and references that stay continuous
+(position, velocity, acceleration) through every switch.
+
+The driven "robot" follows the references exactly (its CoM and joint positions at a step are
+the references of the step before) and its swing-foot force sensor reads what each test
+says; the support foot always carries the weight.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wbc.robot import Robot
+from wbc.robot.model import RobotState, standing_configuration
+from wbc.scenario import ScenarioError, Section
+from wbc.sim.state_machine import ContactSwitching, Phase
+
+DT = 0.01  # the scenarios' 100 Hz control
+SHORT = {  # the demo's sequence, faster: every phase takes a few tenths of a second
+    "two_feet_time": 0.2,
+    "shift_time": 0.5,
+    "lift_time": 0.3,
+    "one_foot_time": 0.2,
+    "movement_time": 0.3,
+    "touchdown_time": 0.4,
+    "final_shift_time": 0.5,
+    "phase_timeout": 1.0,
+}
+SEQUENCE = (
+    "two_feet",
+    "shift",
+    "one_foot",
+    "movements",
+    "return",
+    "lower",
+    "touchdown",
+    "two_feet_final",
+)
+UNLOADED, LOADED = 20.0, 300.0  # N: below unload_force (100), above touchdown_force (50)
+
+SwingForce = Callable[[str, float], float]
+
+
+def _machine(icub: Robot, **settings: object) -> tuple[ContactSwitching, RobotState]:
+    section = Section({**SHORT, **settings}, "state_machine", Path("test.yaml"))
+    model = icub.model
+    initial = model.snapshot(standing_configuration(model), np.zeros(model.nv))
+    return ContactSwitching(ContactSwitching.validate(section), model, initial), initial
+
+
+def _unloads_then_touches_down(touchdown_after: float = 0.3) -> SwingForce:
+    """The swing foot unloads when the CoM has shifted, and meets the ground
+    ``touchdown_after`` s into the touch-down phase."""
+    start: list[float] = []
+
+    def force(phase: str, t: float) -> float:
+        if phase in ("two_feet", "two_feet_final"):
+            return LOADED
+        if phase == "shift":
+            return UNLOADED
+        if phase == "touchdown":
+            start.append(t)
+            return LOADED if t - start[0] >= touchdown_after else 0.0
+        return 0.0  # lifted
+
+    return force
+
+
+def _drive(
+    machine: ContactSwitching, initial: RobotState, duration: float, swing_force: SwingForce
+) -> list[tuple[float, Phase, tuple[np.ndarray, ...]]]:
+    """Steps of ``(t, phase, the trajectories sampled at t before the update)``."""
+    state, steps = initial, []
+    for k in range(round(duration / DT)):
+        t = k * DT
+        before = machine.com(t), machine.posture(t)
+        measured = {
+            machine.support: np.array([0.0, 0.0, LOADED, 0.0, 0.0, 0.0]),
+            machine.swing: np.array([0.0, 0.0, swing_force(machine.phase, t), 0.0, 0.0, 0.0]),
+        }
+        phase = machine.update(t, state, measured)
+        sampled = (
+            before[0].position,
+            before[0].velocity,
+            before[0].acceleration,
+            before[1].position,
+            before[1].velocity,
+        )
+        steps.append((t, phase, sampled))
+        state = state._replace(com=phase.references.com.copy(), s=phase.references.posture.copy())
+    return steps
+
+
+def _phases(steps: list[tuple[float, Phase, tuple[np.ndarray, ...]]]) -> list[tuple[str, float]]:
+    """(phase, start time) of each phase in order."""
+    starts: list[tuple[str, float]] = []
+    for t, phase, _ in steps:
+        if not starts or starts[-1][0] != phase.name:
+            starts.append((phase.name, t))
+    return starts
+
+
+def test_the_demo_sequence_and_its_contacts(icub: Robot) -> None:
+    machine, initial = _machine(icub)
+    steps = _drive(machine, initial, 6.0, _unloads_then_touches_down())
+    assert [name for name, _ in _phases(steps)] == list(SEQUENCE)
+    both, support = ("left", "right"), ("left",)
+    for _, phase, _ in steps:
+        expected = both if phase.name in ("two_feet", "shift", "two_feet_final") else support
+        assert phase.active == expected, phase.name
+    assert machine.timeouts == []
+    starts = dict(_phases(steps))
+    assert starts["shift"] == pytest.approx(SHORT["two_feet_time"])
+    # the shift waits for its min-jerk transition, then for the CoM and the unloaded foot
+    assert starts["one_foot"] == pytest.approx(starts["shift"] + SHORT["shift_time"], abs=DT)
+    movements = len(ContactSwitching.DEFAULT_MOVEMENTS) * SHORT["movement_time"]
+    assert starts["return"] - starts["movements"] == pytest.approx(movements, abs=5 * DT)
+    # the sensor reads the ground 0.3 s into the touch-down (seen from its second step on)
+    assert starts["two_feet_final"] - starts["touchdown"] == pytest.approx(0.3, abs=2.5 * DT)
+
+
+def _meets_the_ground_while_lowered() -> SwingForce:
+    """The swing foot reads the ground in the first step of the lowering: its posture
+    transition is cut short by the touch-down, and then by the final shift."""
+    base = _unloads_then_touches_down()
+    return lambda phase, t: LOADED if phase == "lower" else base(phase, t)
+
+
+@pytest.mark.parametrize(
+    "swing_force", [_unloads_then_touches_down, _meets_the_ground_while_lowered]
+)
+def test_references_are_continuous_through_every_switch(
+    icub: Robot, swing_force: Callable[[], SwingForce]
+) -> None:
+    """Each new transition starts from the state of the one it replaces (MinimumJerk.continuing):
+    at every step the references equal the trajectories before the update, sampled at the
+    same instant. A CoM velocity step would be a momentum-error step for every backend."""
+    machine, initial = _machine(icub)
+    steps = _drive(machine, initial, 6.0, swing_force())
+    switches = 0
+    for k, (t, phase, sampled) in enumerate(steps):
+        r = phase.references
+        now = (r.com, r.com_velocity, r.com_acceleration, r.posture, r.posture_velocity)
+        for name, before, after in zip(
+            ("com", "v", "a", "posture", "posture v"), sampled, now, strict=True
+        ):
+            np.testing.assert_allclose(after, before, atol=1e-12, err_msg=f"{name} at {t:.2f}s")
+        switches += k > 0 and phase.name != steps[k - 1][1].name
+    assert switches == len(SEQUENCE) - 1
+
+
+def test_a_foot_that_does_not_unload_ends_the_shift_at_the_timeout(icub: Robot) -> None:
+    machine, initial = _machine(icub)
+    steps = _drive(machine, initial, 2.5, lambda phase, t: LOADED)
+    starts = dict(_phases(steps))
+    assert machine.timeouts == [f"shift@{starts['one_foot']:.2f}s"]
+    waited = starts["one_foot"] - starts["shift"]
+    assert waited == pytest.approx(SHORT["phase_timeout"], abs=1.5 * DT)
+
+
+def test_touchdown_waits_for_the_sensor_however_long(icub: Robot) -> None:
+    """The swing foot is never declared in contact before its sensor reads the ground."""
+    machine, initial = _machine(icub)
+    steps = _drive(machine, initial, 12.0, _unloads_then_touches_down(touchdown_after=1e9))
+    assert steps[-1][1].name == "touchdown"
+    assert steps[-1][1].active == ("left",)
+    assert machine.timeouts == []
+
+
+def test_a_lowered_foot_that_meets_the_ground_early_goes_to_touchdown(icub: Robot) -> None:
+    machine, initial = _machine(icub)
+    steps = _drive(machine, initial, 6.0, _meets_the_ground_while_lowered())
+    starts = dict(_phases(steps))
+    assert starts["touchdown"] - starts["lower"] == pytest.approx(DT)  # the next step
+    assert not machine.posture.done(starts["two_feet_final"] - DT)  # lowering was cut short
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"swing_foot": "left"}, "support_foot and swing_foot must differ"),
+        ({"support_foot": "middle"}, "'middle' is not a foot"),
+        ({"movements": [{"torso_yaw": 0.1, "tail": 0.2}]}, "'tail' is not a controlled joint"),
+    ],
+)
+def test_wrong_settings_are_refused_when_the_machine_is_built(
+    icub: Robot, settings: dict[str, object], message: str
+) -> None:
+    with pytest.raises(ValueError, match=message):
+        _machine(icub, **settings)
+
+
+def test_a_timeout_that_is_not_positive_is_a_scenario_error() -> None:
+    section = Section({"phase_timeout": 0.0}, "state_machine", Path("test.yaml"))
+    with pytest.raises(ScenarioError, match=r"state_machine.phase_timeout': must be > 0"):
+        ContactSwitching.validate(section)
