@@ -110,3 +110,76 @@ def test_throughput_row_counts_the_whole_control_step(tmp_path: Path) -> None:
     assert row["step_median_us"] == pytest.approx(1e6 * step.median())
     assert row["step_max_us"] == pytest.approx(120.0)
     assert row["step_share"] == pytest.approx(step.sum() / 0.01)
+
+
+def test_a_push_too_strong_is_a_fall(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    push = {"link": "chest", "force": [0.0, 400.0, 0.0], "start": 0.1, "duration": 0.3}
+    scenario = load_scenario(short_scenario(tmp_path, duration=2.0, disturbances=[push]))
+    run = next(r for r in scenario.backends if r.label == "qp")
+    result = run_backend(scenario, run)
+    assert result.outcome == "fell" and result.fell
+    assert 0.1 < result.fall_time < 2.0
+    assert result.log["time"].iloc[-1] == pytest.approx(result.fall_time)
+    assert result.simulated_time == pytest.approx(result.fall_time)
+    assert "fell at" in caplog.text
+
+
+def test_a_backend_error_ends_the_run_and_is_reported(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A backend that returns a NaN wrench (a bug) stops the run at that step, by name."""
+    import wbc.sim.runner as runner
+    from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
+
+    class FailsAtTheFifthStep(Backend):
+        name = "fails"
+
+        def __init__(self, inner: Backend) -> None:
+            self.inner, self.steps = inner, 0
+
+        def choose(self, request: WrenchRequest) -> WrenchDecision:
+            self.steps += 1
+            decision = self.inner.choose(request)
+            if self.steps < 5:
+                return decision
+            return decision._replace(wrenches=np.full(request.contacts.size, np.nan))
+
+    make = runner.make_backend
+    monkeypatch.setattr(runner, "make_backend", lambda *a, **k: FailsAtTheFifthStep(make(*a, **k)))
+    scenario = load_scenario(short_scenario(tmp_path, duration=0.5))
+    result = run_backend(scenario, next(r for r in scenario.backends if r.label == "jerk"))
+    assert result.outcome.startswith("error: backend 'fails' returned wrenches")
+    assert result.fell and result.fall_time == pytest.approx(4 * scenario.control_period)
+    assert len(result.log) == 4  # the steps before
+    assert "returned wrenches" in caplog.text
+
+
+def test_a_simulation_mujoco_resets_is_diverged_not_a_fall(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """MuJoCo resets the state it finds a NaN or huge velocity in (and zeroes a bad control)
+    and carries on: the state stays finite, so only its warning counters tell. The run must
+    end there as diverged, not as a fall of the reset robot or not at all."""
+    import mujoco
+
+    import wbc.sim.runner as runner
+
+    step, settle, armed = mujoco.mj_step, runner.settle, []
+
+    def unstable_step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        if armed and 0.1 <= data.time < 0.1 + model.opt.timestep / 2:
+            data.qvel[10] = np.nan
+        step(model, data)
+
+    def settle_then_arm(*args: object) -> None:
+        settle(*args)
+        armed.append(True)
+
+    monkeypatch.setattr(mujoco, "mj_step", unstable_step)
+    monkeypatch.setattr(runner, "settle", settle_then_arm)
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its warnings to MUJOCO_LOG.TXT here
+    scenario = load_scenario(short_scenario(tmp_path, duration=0.5))
+    result = run_backend(scenario, next(r for r in scenario.backends if r.label == "qp"))
+    assert result.outcome == "diverged" and result.fell
+    assert 0.1 < result.fall_time <= 0.1 + scenario.control_period + 1e-9
+    assert any("mjWARN_BADQVEL" in event for event in result.events), result.events

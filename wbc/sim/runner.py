@@ -37,6 +37,34 @@ FALL_COM_HEIGHT_RATIO = 0.7
 FALL_BASE_TILT = 0.8
 """... or the base tilts more than this, rad."""
 
+#: MuJoCo's warnings of an unstable simulation. It resets the state in which it finds a NaN
+#: or huge position, velocity or acceleration, and zeroes a bad control, then carries on: the
+#: state stays finite, so only these counters tell that the run is no longer the physics.
+_UNSTABLE = tuple(
+    int(warning)
+    for warning in (
+        mujoco.mjtWarning.mjWARN_BADQPOS,
+        mujoco.mjtWarning.mjWARN_BADQVEL,
+        mujoco.mjtWarning.mjWARN_BADQACC,
+        mujoco.mjtWarning.mjWARN_BADCTRL,
+    )
+)
+
+
+def _instability(data: mujoco.MjData) -> str | None:
+    """Why the simulation is not to be trusted any more, or None: a non-finite state, or one
+    of MuJoCo's instability warnings raised since ``data`` was made (the first, by name)."""
+    if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+        return "non-finite state"
+    warnings = data.warning
+    for index in _UNSTABLE:
+        if warnings[index].number:
+            return (
+                f"MuJoCo warned {mujoco.mjtWarning(index).name} ({warnings[index].number}x): "
+                "it reset the state or zeroed the controls"
+            )
+    return None
+
 
 @dataclass(frozen=True)
 class RunResult:
@@ -49,7 +77,8 @@ class RunResult:
         log: Per-control-step log.
         fell: Whether the robot fell (or the run was aborted).
         fall_time: Time of the fall or abort, s (None if it did not happen).
-        outcome: ``"completed"``, ``"fell"``, ``"diverged"`` (NaN state) or ``"error: ..."``.
+        outcome: ``"completed"``, ``"fell"``, ``"diverged"`` (a non-finite state, or MuJoCo
+            warned of an unstable simulation: the events say which) or ``"error: ..."``.
         events: Notable events (state-machine timeouts, first fallback, ...).
         wall_time: Wall-clock duration of the run, s.
         simulated_time: Simulated duration actually run, s.
@@ -228,8 +257,10 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     for step in range(n_steps):
         t = step * scenario.simulation.timestep
         if step % scenario.substeps == 0:
-            if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+            unstable = _instability(data)
+            if unstable is not None:
                 outcome, fall_time = "diverged", t
+                events.append(f"diverged by {t:.3f} s: {unstable}")
                 break
             q, v = bridge.to_pinocchio(data.qpos, data.qvel)
             snapshot_start = time.perf_counter()
@@ -273,6 +304,9 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
             if wrench is not None:
                 data.xfrc_applied[body] = wrench
         mujoco.mj_step(model, data)
+    if outcome == "completed" and (unstable := _instability(data)) is not None:
+        outcome, fall_time = "diverged", t  # in the steps after the last control step
+        events.append(f"diverged by {t:.3f} s: {unstable}")
     meter.close(
         f"{outcome} ({t:.2f} s simulated in {time.perf_counter() - wall_start:.1f} s)", progress
     )
