@@ -183,3 +183,29 @@ def test_a_simulation_mujoco_resets_is_diverged_not_a_fall(
     assert result.outcome == "diverged" and result.fell
     assert 0.1 < result.fall_time <= 0.1 + scenario.control_period + 1e-9
     assert any("mjWARN_BADQVEL" in event for event in result.events), result.events
+
+
+@pytest.mark.parametrize(
+    ("warning", "outcome", "consequence"),
+    [
+        ("mjWARN_BADQPOS", "diverged", "it reset the state"),
+        ("mjWARN_BADQACC", "diverged", "it reset the state"),
+        ("mjWARN_BADCTRL", "diverged", "it zeroed the controls"),
+        ("mjWARN_CONTACTFULL", "error", "it dropped contacts"),
+        ("mjWARN_CNSTRFULL", "error", "it dropped constraints"),
+    ],
+)
+def test_every_mujoco_fault_is_named(warning: str, outcome: str, consequence: str) -> None:
+    import mujoco
+
+    from wbc.sim.runner import simulation_fault
+
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
+    data = mujoco.MjData(model)
+    assert simulation_fault(data) is None
+    data.warning[int(getattr(mujoco.mjtWarning, warning))].number = 3
+    assert simulation_fault(data) == (outcome, f"MuJoCo warned {warning} (3x): {consequence}")
+    data.qvel[0] = np.inf  # a non-finite state is named first
+    assert simulation_fault(data) == ("diverged", "non-finite state")

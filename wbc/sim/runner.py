@@ -37,32 +37,35 @@ FALL_COM_HEIGHT_RATIO = 0.7
 FALL_BASE_TILT = 0.8
 """... or the base tilts more than this, rad."""
 
-#: MuJoCo's warnings of an unstable simulation. It resets the state in which it finds a NaN
-#: or huge position, velocity or acceleration, and zeroes a bad control, then carries on: the
-#: state stays finite, so only these counters tell that the run is no longer the physics.
-_UNSTABLE = tuple(
-    int(warning)
-    for warning in (
-        mujoco.mjtWarning.mjWARN_BADQPOS,
-        mujoco.mjtWarning.mjWARN_BADQVEL,
-        mujoco.mjtWarning.mjWARN_BADQACC,
-        mujoco.mjtWarning.mjWARN_BADCTRL,
-    )
-)
+#: MuJoCo's warnings after which a run no longer simulates the physics, with the outcome they
+#: give it. On a NaN or huge position, velocity or acceleration MuJoCo resets the state, and
+#: it zeroes a bad control, then carries on: the state stays finite, so only these counters
+#: tell. With a full contact or constraint buffer it drops contacts or constraints.
+_MUJOCO_FAULTS = {
+    int(mujoco.mjtWarning.mjWARN_BADQPOS): ("diverged", "it reset the state"),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL): ("diverged", "it reset the state"),
+    int(mujoco.mjtWarning.mjWARN_BADQACC): ("diverged", "it reset the state"),
+    int(mujoco.mjtWarning.mjWARN_BADCTRL): ("diverged", "it zeroed the controls"),
+    int(mujoco.mjtWarning.mjWARN_CONTACTFULL): ("error", "it dropped contacts"),
+    int(mujoco.mjtWarning.mjWARN_CNSTRFULL): ("error", "it dropped constraints"),
+}
 
 
-def _instability(data: mujoco.MjData) -> str | None:
-    """Why the simulation is not to be trusted any more, or None: a non-finite state, or one
-    of MuJoCo's instability warnings raised since ``data`` was made (the first, by name)."""
+def simulation_fault(data: mujoco.MjData) -> tuple[str, str] | None:
+    """Why a run's simulation is not to be trusted any more, as ``(outcome, reason)``, or None.
+
+    ``("diverged", ...)`` for a non-finite state or one of MuJoCo's instability warnings,
+    ``("error", ...)`` for a full MuJoCo buffer; the warnings count from the making of
+    ``data`` (the first one raised is named).
+    """
     if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
-        return "non-finite state"
+        return "diverged", "non-finite state"
     warnings = data.warning
-    for index in _UNSTABLE:
-        if warnings[index].number:
-            return (
-                f"MuJoCo warned {mujoco.mjtWarning(index).name} ({warnings[index].number}x): "
-                "it reset the state or zeroed the controls"
-            )
+    for index, (outcome, consequence) in _MUJOCO_FAULTS.items():
+        count = warnings[index].number
+        if count:
+            name = mujoco.mjtWarning(index).name
+            return outcome, f"MuJoCo warned {name} ({count}x): {consequence}"
     return None
 
 
@@ -78,7 +81,8 @@ class RunResult:
         fell: Whether the robot fell (or the run was aborted).
         fall_time: Time of the fall or abort, s (None if it did not happen).
         outcome: ``"completed"``, ``"fell"``, ``"diverged"`` (a non-finite state, or MuJoCo
-            warned of an unstable simulation: the events say which) or ``"error: ..."``.
+            warned of an unstable simulation: the events say which) or ``"error: ..."`` (a
+            backend's error, or MuJoCo's full contact or constraint buffer).
         events: Notable events (state-machine timeouts, first fallback, ...).
         wall_time: Wall-clock duration of the run, s.
         simulated_time: Simulated duration actually run, s.
@@ -180,6 +184,14 @@ def settle(robot: Robot, data: mujoco.MjData, seconds: float) -> None:
     mujoco.mj_forward(robot.scene.model, data)
 
 
+def _fault_outcome(fault: tuple[str, str], t: float, events: list[str]) -> tuple[str, float]:
+    """The run's outcome and end time for a simulation fault seen at ``t``; logs it in
+    ``events``."""
+    outcome, reason = fault
+    events.append(f"{outcome} by {t:.3f} s: {reason}")
+    return (outcome if outcome == "diverged" else f"{outcome}: {reason}"), t
+
+
 def _disturbance_wrench(disturbance: Disturbance, t: float) -> np.ndarray | None:
     elapsed = t - disturbance.start
     if not 0.0 <= elapsed < disturbance.duration:
@@ -257,10 +269,9 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     for step in range(n_steps):
         t = step * scenario.simulation.timestep
         if step % scenario.substeps == 0:
-            unstable = _instability(data)
-            if unstable is not None:
-                outcome, fall_time = "diverged", t
-                events.append(f"diverged by {t:.3f} s: {unstable}")
+            fault = simulation_fault(data)
+            if fault is not None:
+                outcome, fall_time = _fault_outcome(fault, t, events)
                 break
             q, v = bridge.to_pinocchio(data.qpos, data.qvel)
             snapshot_start = time.perf_counter()
@@ -304,9 +315,8 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
             if wrench is not None:
                 data.xfrc_applied[body] = wrench
         mujoco.mj_step(model, data)
-    if outcome == "completed" and (unstable := _instability(data)) is not None:
-        outcome, fall_time = "diverged", t  # in the steps after the last control step
-        events.append(f"diverged by {t:.3f} s: {unstable}")
+    if outcome == "completed" and (fault := simulation_fault(data)) is not None:
+        outcome, fall_time = _fault_outcome(fault, t, events)  # after the last control step
     meter.close(
         f"{outcome} ({t:.2f} s simulated in {time.perf_counter() - wall_start:.1f} s)", progress
     )
