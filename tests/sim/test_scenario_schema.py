@@ -99,6 +99,43 @@ def test_minimal_scenario_defaults(tmp_path: Path) -> None:
             "ends after",
         ),
         (["robot"], "iCubV9", "robot", "unknown robot config"),
+        (["disturbances"], [{"start": 0.1, "duration": 0.1}], "disturbances[0].link", "required"),
+        (["simulation", "duration"], 700.0, "simulation.duration", "must be <= 600"),
+        (["measurement", "seed"], 1.5, "measurement.seed", "must be an integer"),
+        (["state_machine", "kind"], 5, "state_machine.kind", "must be a string"),
+        (["disturbances"], "push", "disturbances", "must be a list"),
+        (
+            ["measurement", "noise_std"],
+            {"left": [-1, 0, 0, 0, 0, 0]},
+            "measurement.noise_std.left",
+            ">= 0",
+        ),
+        (["backends"], [], "backends", "non-empty list"),
+        (["backends"], [{"backend": "qp", "options": "fast"}], "backends[0].options", "mapping"),
+        (
+            ["controller", "momentum_gains"],
+            {"kp_com": [1, -2, 3]},
+            "controller.momentum_gains.kp_com",
+            "gains must be >= 0",
+        ),
+        (
+            ["controller", "posture_gains"],
+            {"kp": {"*": -1}},
+            "controller.posture_gains.kp.*",
+            "must be a number >= 0",
+        ),
+        (
+            ["controller", "posture_gains"],
+            {"kp": {"*": 10, "tail_*": 5}},
+            "controller.posture_gains.kp",
+            "'tail_*' matches no controlled joint",
+        ),
+        (
+            ["controller", "posture_gains"],
+            {"kd": {"torso_*": 5}},
+            "controller.posture_gains.kd",
+            "no gain for joints",
+        ),
     ],
 )
 def test_bad_scenarios_name_file_and_key(tmp_path: Path, path, value, key, hint) -> None:
@@ -109,6 +146,13 @@ def test_bad_scenarios_name_file_and_key(tmp_path: Path, path, value, key, hint)
     assert str(bad) in message
     assert f"key '{key}'" in message
     assert hint in message
+
+
+def test_a_scenario_that_is_not_a_mapping(tmp_path: Path) -> None:
+    path = tmp_path / "list.yaml"
+    path.write_text("- qp\n- socp\n")
+    with pytest.raises(ScenarioError, match=r"key '<top level>': must be a mapping, got list"):
+        load_scenario(path)
 
 
 def test_missing_and_invalid_yaml(tmp_path: Path) -> None:
