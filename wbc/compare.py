@@ -34,7 +34,7 @@ from pathlib import Path
 import pandas as pd
 
 from wbc.metrics import metrics_by_phase, run_metrics
-from wbc.scenario import BackendRun, Scenario, load_scenario
+from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario
 from wbc.sim.runner import RunResult, run_backend
 
 logger = logging.getLogger("wbc.compare")
@@ -72,17 +72,24 @@ def run_comparison(
         ``out_dir`` as a Path.
 
     Raises:
-        ScenarioError: A scenario is invalid (nothing is run, nothing is written).
-        ValueError: ``jobs`` is not a positive integer, or two scenarios share a name.
+        ScenarioError: A scenario is invalid, or two scenarios share a name (nothing is
+            run, nothing is written).
+        ValueError: ``jobs`` is not a positive integer.
     """
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
     scenarios: list[Scenario] = [load_scenario(p) for p in scenario_paths]
     if backends:
         scenarios = [s.with_backends(list(backends)) for s in scenarios]
-    names = [s.name for s in scenarios]
-    if len(set(names)) != len(names):
-        raise ValueError(f"scenario names must be unique in one comparison, got {names}")
+    first_of: dict[str, Scenario] = {}
+    for scenario in scenarios:
+        other = first_of.setdefault(scenario.name, scenario)
+        if other is not scenario:
+            raise ScenarioError(
+                f"{scenario.source}: key 'name': {scenario.name!r} is also the name of "
+                f"{other.source}; the scenarios of one comparison need distinct names (they "
+                "name its logs and report sections)"
+            )
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))

@@ -92,6 +92,18 @@ def test_bad_scenario_runs_nothing_and_writes_nothing(tmp_path: Path, capsys) ->
     assert not list(tmp_path.glob(".never.*"))
 
 
+def test_two_scenarios_of_one_name_run_nothing_and_write_nothing(tmp_path: Path, capsys) -> None:
+    first = tiny_switching(tmp_path)
+    second = tmp_path / "copy.yaml"
+    second.write_text(first.read_text())  # same 'name:' inside
+    out = tmp_path / "never"
+    assert main(["compare", str(first), str(second), "--out", str(out)]) == 2
+    error = capsys.readouterr().err
+    assert f"{second}: key 'name'" in error and str(first) in error
+    assert not out.exists()
+    assert not list(tmp_path.glob(".never.*"))
+
+
 def test_report_of_a_non_comparison_directory(tmp_path: Path, capsys) -> None:
     assert main(["report", str(tmp_path)]) == 2
     assert "not a comparison directory" in capsys.readouterr().err
