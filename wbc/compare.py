@@ -33,7 +33,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from wbc.exceptions import OutputError
 from wbc.metrics import metrics_by_phase, run_metrics
+from wbc.outputs import make_output_dir
 from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario
 from wbc.sim.runner import RunResult, run_backend
 
@@ -74,6 +76,7 @@ def run_comparison(
     Raises:
         ScenarioError: A scenario is invalid, or two scenarios share a name (nothing is
             run, nothing is written).
+        OutputError: ``out_dir`` cannot be made (nothing is run).
         ValueError: ``jobs`` is not a positive integer.
     """
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
@@ -91,8 +94,14 @@ def run_comparison(
                 "name its logs and report sections)"
             )
     out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"cannot write the comparison to {out_dir}: a file is in its place")
+    # before any run: the results are written next to out_dir, then moved in place
+    make_output_dir(out_dir.parent)
+    try:
+        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    except OSError as exc:
+        raise OutputError(f"cannot write the comparison next to {out_dir}: {exc}") from exc
     try:
         (staging / "logs").mkdir()
         (staging / "scenarios").mkdir()

@@ -19,3 +19,7 @@ class InvalidContactError(WbcError, ValueError):
 
 class BackendNotFoundError(WbcError, LookupError):
     """A controller backend or solver name is unknown or not installed."""
+
+
+class OutputError(WbcError, OSError):
+    """An output directory cannot be made or written (a file in its place, no permission)."""

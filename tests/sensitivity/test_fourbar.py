@@ -296,5 +296,5 @@ def test_backend_placeholder_when_not_computed(tmp_path):
 def test_module_entry_point_reports_unwritable_output(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
-    assert main(["--out", str(blocker / "out")]) == 1
-    assert "cannot write" in capsys.readouterr().err
+    assert main(["--out", str(blocker / "out")]) == 2  # a bad --out, refused before any work
+    assert "error: cannot make the output directory" in capsys.readouterr().err

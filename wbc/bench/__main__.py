@@ -47,6 +47,10 @@ from wbc.bench.throughput import (
     measure_throughput,
     profile_run,
 )
+from wbc.exceptions import ConfigError, OutputError
+from wbc.outputs import make_output_dir
+from wbc.robot import load_robot_config
+from wbc.scenario import load_scenario
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -132,6 +136,16 @@ def main(argv: list[str] | None = None) -> int:
     repeats = args.repeats if args.repeats is not None else (1 if quick else 3)
     specs = _specs(args.backends)
     out: Path = args.out
+    scenario = args.scenario or default_scenario_path()
+    try:  # wrong names and a bad --out fail here, before the peer is made or a step is timed
+        for model in args.models:
+            load_robot_config(model)
+        if not args.no_throughput:
+            load_scenario(scenario)
+        make_output_dir(out)
+    except (ConfigError, OutputError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     log = sys.stderr
     pinning = pin_cpu(args.cpu)
     started, machine_start = now_utc(), machine_info()
@@ -170,7 +184,6 @@ def main(argv: list[str] | None = None) -> int:
         write_csv(out / "scaling.csv", scaling, SCALING_COLUMNS)
 
     throughput = []
-    scenario = args.scenario or default_scenario_path()
     if not args.no_throughput:
         throughput = measure_throughput(scenario, args.rates, duration, repeats=repeats, log=log)
         write_csv(out / "throughput.csv", throughput, THROUGHPUT_COLUMNS)

@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 
 from wbc.contacts import RectangularContact
 from wbc.exceptions import ConfigError
+from wbc.outputs import make_output_dir
 from wbc.report.html import HtmlReport, collect_run_header, write_atomic
 from wbc.robot.config import load_robot_config
 from wbc.sensitivity import closed_form, icub
@@ -520,7 +521,8 @@ def run_sensitivity(
 
     Raises:
         ConfigError: Invalid lengths or sample count (checked before anything is written).
-        OSError: ``out_dir`` cannot be created or written.
+        OutputError: ``out_dir`` cannot be made (checked before any work).
+        OSError: ``out_dir`` cannot be written.
     """
     out_dir = Path(out_dir)
     if not linkages:
@@ -532,7 +534,7 @@ def run_sensitivity(
         raise ConfigError(
             f"backend_table must be 'compute', a DataFrame or None, got {backend_table!r}"
         )
-    out_dir.mkdir(parents=True, exist_ok=True)  # fail early if it cannot be created
+    make_output_dir(out_dir)  # fail early if it cannot be made
     if isinstance(backend_table, str):
         backend_table = icub.icub_backend_sensitivity()
     result = sweep(linkages, xi)
