@@ -215,61 +215,41 @@ def _variants(argument: object) -> tuple[object, ...]:
     return tuple(variants)
 
 
+def _replaced(items: tuple, index: int, value: object) -> tuple:
+    """``items`` with entry ``index`` replaced, of the same type (a NamedTuple stays one)."""
+    changed = (*items[:index], value, *items[index + 1 :])
+    return type(items)(*changed) if hasattr(items, "_fields") else changed
+
+
 def _argument_variants(args: tuple[object, ...]) -> Iterator[tuple[str, tuple[object, ...]]]:
     """``args`` with one argument replaced by each of its variants, and one entry of a
     container argument replaced likewise: a field of a frame source of ``snapshot_terms``, of
     a FootState of ``stack_contacts``, a wrench of ``stack_wrenches``."""
     for position, argument in enumerate(args):
         for variant in _variants(argument):
-            yield (
-                f"argument {position} = {variant!r}",
-                (
-                    *args[:position],
-                    variant,
-                    *args[position + 1 :],
-                ),
-            )
+            yield f"argument {position} = {variant!r}", _replaced(args, position, variant)
         if isinstance(argument, dict):
             entries = [(key, value) for key, value in argument.items() if isinstance(value, tuple)]
             if entries:  # FootStates: each field of the first one
                 key, fields = entries[0]
                 for field, value in enumerate(fields):
                     for variant in _variants(value):
-                        changed = (*fields[:field], variant, *fields[field + 1 :])
-                        replaced = {**argument, key: type(fields)(*changed)}
-                        yield (
-                            f"argument {position}[{key!r}][{field}] = {variant!r}",
-                            (
-                                *args[:position],
-                                replaced,
-                                *args[position + 1 :],
-                            ),
-                        )
+                        replaced = {**argument, key: _replaced(fields, field, variant)}
+                        label = f"argument {position}[{key!r}][{field}] = {variant!r}"
+                        yield label, _replaced(args, position, replaced)
             else:  # wrenches by foot
                 key = next(iter(argument))
                 for variant in _variants(argument[key]):
-                    replaced = {**argument, key: variant}
-                    yield (
-                        f"argument {position}[{key!r}] = {variant!r}",
-                        (
-                            *args[:position],
-                            replaced,
-                            *args[position + 1 :],
-                        ),
-                    )
+                    label = f"argument {position}[{key!r}] = {variant!r}"
+                    yield label, _replaced(args, position, {**argument, key: variant})
         elif isinstance(argument, tuple) and argument and isinstance(argument[0], tuple):
             name, source = argument[0]  # (name, _FrameSource) pairs: each field of the first
             for field, value in enumerate(source):
                 for variant in _variants(value):
-                    changed = (*source[:field], variant, *source[field + 1 :])
-                    pair = (name, type(source)(*changed))
+                    pairs = _replaced(argument, 0, (name, _replaced(source, field, variant)))
                     yield (
                         f"argument {position}[0][{field}] = {variant!r}",
-                        (
-                            *args[:position],
-                            (pair, *argument[1:]),
-                            *args[position + 1 :],
-                        ),
+                        (_replaced(args, position, pairs)),
                     )
 
 
