@@ -3,13 +3,18 @@ run or measurement, and nothing is written."""
 
 from __future__ import annotations
 
+import os
+import stat
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
+from wbc.bench.files import write_csv
 from wbc.cli import main
 from wbc.exceptions import OutputError, WbcError
-from wbc.outputs import make_output_dir
+from wbc.outputs import make_output_dir, make_public, write_atomic
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "two_feet_balancing.yaml"
 
@@ -25,6 +30,26 @@ def test_make_output_dir(tmp_path: Path) -> None:
     with pytest.raises(OutputError, match=r"file/sub: .*Not a directory"):
         make_output_dir(blocker / "sub")
     assert issubclass(OutputError, WbcError) and issubclass(OutputError, OSError)
+
+
+@pytest.fixture(params=[0o022, 0o027], ids=["umask022", "umask027"])
+def umask(request: pytest.FixtureRequest) -> Iterator[int]:
+    previous = os.umask(request.param)
+    yield request.param
+    os.umask(previous)
+
+
+def test_written_files_get_the_mode_of_a_new_file(tmp_path: Path, umask: int) -> None:
+    """tempfile makes its files 0o600 and its directories 0o700; what the commands rename
+    into place is readable as any file the user makes."""
+    text = write_atomic(tmp_path / "a.md", "x\r\ny\n")
+    assert text.read_bytes() == b"x\r\ny\n"  # UTF-8, line ends as given
+    write_csv(tmp_path / "b.csv", [{"x": 1.0}], ["x"])
+    staging = Path(tempfile.mkdtemp(dir=tmp_path))
+    make_public(staging)
+    for path, base in ((text, 0o666), (tmp_path / "b.csv", 0o666), (staging, 0o777)):
+        assert stat.S_IMODE(path.stat().st_mode) == base & ~umask, path
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md", "b.csv", staging.name]
 
 
 @pytest.mark.parametrize("where", ["file", "file/sub"])
@@ -59,4 +84,15 @@ def test_the_bench_refuses_bad_names_and_outputs_before_measuring(
     (tmp_path / "file").write_text("x")
     assert bench(["--out", str(tmp_path / "file" / "o"), *quick]) == 2
     assert "cannot make the output directory" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_the_instruction_count_refuses_a_bad_output_before_counting(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from wbc.bench.callgrind import main as count
+
+    (tmp_path / "file").write_text("x")
+    assert count(["--out", str(tmp_path / "file" / "o"), "--no-peer", "--steps", "1"]) == 2
+    assert "error: cannot make the output directory" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
-from wbc.report import html as report_html
+import wbc.outputs
 from wbc.report.html import HtmlReport, collect_run_header, git_sha, write_atomic
 
 SHA = "0123456789abcdef0123456789abcdef01234567"
@@ -101,7 +101,7 @@ def test_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch
     def broken_replace(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr(report_html.os, "replace", broken_replace)
+    monkeypatch.setattr(wbc.outputs.os, "replace", broken_replace)
     with pytest.raises(OSError, match="disk full"):
         HtmlReport("new").write(target)
     assert target.read_text(encoding="utf-8") == "old"

@@ -35,7 +35,7 @@ import pandas as pd
 
 from wbc.exceptions import OutputError
 from wbc.metrics import metrics_by_phase, run_metrics
-from wbc.outputs import make_output_dir
+from wbc.outputs import make_output_dir, make_public
 from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario
 from wbc.sim.runner import RunResult, run_backend
 
@@ -103,6 +103,7 @@ def run_comparison(
     except OSError as exc:
         raise OutputError(f"cannot write the comparison next to {out_dir}: {exc}") from exc
     try:
+        make_public(staging)
         (staging / "logs").mkdir()
         (staging / "scenarios").mkdir()
         metric_rows, phase_tables, run_rows = [], [], []

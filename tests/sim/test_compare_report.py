@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 
 import pandas as pd
@@ -42,6 +44,12 @@ def test_directory_layout(comparison: Path) -> None:
         assert (comparison / "logs" / f"tiny_switching__{label}.csv").is_file()
     assert (comparison / "scenarios" / "tiny_switching.yaml").is_file()
     assert not list(comparison.parent.glob(".out.*")), "staging directory left behind"
+    # as any new file or directory of the user (the staging directory began private)
+    umask = os.umask(0)
+    os.umask(umask)
+    for path in [comparison, *comparison.rglob("*")]:
+        expected = (0o777 if path.is_dir() else 0o666) & ~umask
+        assert stat.S_IMODE(path.stat().st_mode) == expected, path
 
 
 def test_metrics_table(comparison: Path) -> None:

@@ -20,7 +20,7 @@ import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
-from wbc.bench.files import atomic_write_text, write_csv
+from wbc.bench.files import write_csv
 from wbc.bench.peer import PeerError, PlacoPeer, ensure_peer_venv
 from wbc.bench.report import (
     RunInfo,
@@ -48,7 +48,7 @@ from wbc.bench.throughput import (
     profile_run,
 )
 from wbc.exceptions import ConfigError, OutputError
-from wbc.outputs import make_output_dir
+from wbc.outputs import make_output_dir, write_atomic
 from wbc.robot import load_robot_config
 from wbc.scenario import load_scenario
 
@@ -198,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.no_throughput:
             parts.append(profile_run(scenario, None, 100.0, 1.0 if quick else 3.0))
         text = "\n".join(parts)
-        atomic_write_text(out / "profile.txt", text)
+        write_atomic(out / "profile.txt", text)
 
     info = RunInfo(
         command=command_line(),
@@ -214,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
         throughput_settings={"scenario": scenario.stem, "duration": duration, "repeats": repeats},
     )
     targets = evaluate_targets(rows, throughput)
-    atomic_write_text(out / "README.md", render_readme(info, rows, scaling, throughput, targets))
+    write_atomic(out / "README.md", render_readme(info, rows, scaling, throughput, targets))
     log.write(f"[bench] wrote {out / 'README.md'}\n")
     for target in targets:
         log.write(f"[bench] target {target.name}: {target.status} ({target.measured})\n")

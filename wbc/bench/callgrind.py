@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import IO, Any, NamedTuple
 
 from wbc.bench.cases import SUPPORTS, make_case
-from wbc.bench.files import atomic_write_text, write_csv
+from wbc.bench.files import write_csv
 from wbc.bench.floor import FLOOR
 from wbc.bench.instructions import WARMUP_STEPS
 from wbc.bench.peer import PeerError, PlacoPeer, ensure_peer_venv
@@ -45,7 +45,8 @@ from wbc.bench.report import (
     package_versions,
 )
 from wbc.bench.steps import foot_cones
-from wbc.exceptions import ConfigError
+from wbc.exceptions import ConfigError, OutputError
+from wbc.outputs import make_output_dir, write_atomic
 from wbc.robot import load_robot
 from wbc.robot.config import load_robot_config
 from wbc.scenario import ContactParameters
@@ -340,7 +341,9 @@ def main(argv: list[str] | None = None) -> int:
     started = f"{now_utc():%Y-%m-%d %H:%M:%S}"
     python, peer_note = None, "not run (--no-peer)"
     try:
-        load_robot_config(args.model)  # a wrong name fails here, not after valgrind's start-up
+        # a wrong name or output folder fails here, not after the counting
+        load_robot_config(args.model)
+        make_output_dir(args.out)
         if not args.no_peer:
             try:
                 python = ensure_peer_venv(args.peer_venv, sys.stderr)
@@ -349,13 +352,13 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"[callgrind] no peer: {exc}", file=sys.stderr)
         cells = [Cell(args.model, s, b) for s in args.supports for b in args.backends]
         counts = count_instructions(cells, args.steps, python, jobs=args.jobs)
-    except (InstructionCountError, PeerError, ConfigError, ValueError) as exc:
+    except (InstructionCountError, PeerError, ConfigError, OutputError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     command = " ".join(["python -m wbc.bench.callgrind", *(argv or sys.argv[1:])])
     text = render_markdown(counts, command, started, f"{now_utc():%H:%M:%S}", args.steps, peer_note)
     write_csv(args.out / "instructions.csv", counts.rows, INSTRUCTION_COLUMNS)
-    atomic_write_text(args.out / "instructions.md", text)
+    write_atomic(args.out / "instructions.md", text)
     print(text)
     print(f"wrote {args.out / 'instructions.csv'} and {args.out / 'instructions.md'}")
     return 0

@@ -1,32 +1,16 @@
-"""Atomic output files: written to a temporary file in the same folder, then renamed."""
+"""The bench's CSV files, written atomically (:func:`wbc.outputs.write_atomic`)."""
 
 from __future__ import annotations
 
 import csv
 import io
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write_text", "format_cell", "write_csv"]
+from wbc.outputs import write_atomic
 
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see the old file or the new one, never half.
-
-    Creates the parent folder when needed.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+__all__ = ["format_cell", "write_csv"]
 
 
 def format_cell(value: Any) -> Any:
@@ -45,4 +29,4 @@ def write_csv(path: Path, rows: Sequence[Mapping[str, Any]], columns: Sequence[s
     writer.writeheader()
     for row in rows:
         writer.writerow({c: format_cell(row.get(c, "")) for c in columns})
-    atomic_write_text(path, buffer.getvalue())
+    write_atomic(path, buffer.getvalue())

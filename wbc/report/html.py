@@ -23,7 +23,6 @@ import io
 import os
 import platform
 import re
-import tempfile
 from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -33,6 +32,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 import wbc
+from wbc.outputs import write_atomic
 
 #: Distributions whose version is recorded in the run header when installed.
 DEFAULT_PACKAGES: tuple[str, ...] = (
@@ -209,36 +209,6 @@ def collect_run_header(packages: Sequence[str] = DEFAULT_PACKAGES) -> RunHeader:
         cpu_model=cpu_model(),
         cpu_count=os.cpu_count(),
     )
-
-
-def write_atomic(path: Path, data: str | bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same directory and a rename.
-
-    Readers see either the previous file or the complete new one, never a partial write; on
-    failure the temporary file is removed and an existing ``path`` is left untouched.
-
-    Args:
-        path: Destination; its parent directory is created if missing.
-        data: Text (written as UTF-8) or bytes.
-
-    Returns:
-        ``path``.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = data.encode("utf-8") if isinstance(data, str) else data
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as tmp:
-            tmp.write(payload)
-            tmp.flush()
-            os.fsync(tmp.fileno())
-        os.chmod(tmp_name, 0o644)
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def figure_svg(fig: Figure) -> bytes:
