@@ -21,25 +21,34 @@ from pathlib import Path
 
 from wbc.exceptions import WbcError
 
+_OUT_HELP = "output directory (made if missing; its previous content is replaced)"
+_PROGRESS_HELP = "no progress indicator on stderr"
+
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="wbc", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="wbc",
+        description="Run the balancing controllers (qp, socp, jerk) on MuJoCo scenarios of the "
+        "iCub and compare them: per-step logs, metrics.csv and a self-contained index.html.",
+        epilog="A bad input (scenario file, key, robot, backend, output directory) stops the "
+        "command before any run: 'wbc: error: ...', exit status 2, nothing written.",
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run one scenario (all or some of its backends)")
-    run.add_argument("scenario", type=Path)
+    run.add_argument("scenario", type=Path, help="scenario YAML file (see docs/scenarios.md)")
     run.add_argument("--backend", action="append", help="run label or backend name (repeatable)")
-    run.add_argument("--out", type=Path, required=True)
-    run.add_argument("--no-progress", action="store_true")
+    run.add_argument("--out", type=Path, required=True, help=_OUT_HELP)
+    run.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
 
     compare = sub.add_parser("compare", help="run several scenarios and write one report")
-    compare.add_argument("scenarios", type=Path, nargs="+")
+    compare.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
     compare.add_argument(
         "--backend", action="append", help="run label or backend name (repeatable)"
     )
-    compare.add_argument("--out", type=Path, required=True)
-    compare.add_argument("--no-progress", action="store_true")
+    compare.add_argument("--out", type=Path, required=True, help=_OUT_HELP)
+    compare.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
     compare.add_argument(
         "--no-sensitivity", action="store_true", help="skip the per-backend CoP sensitivity"
     )
@@ -53,10 +62,12 @@ def _parser() -> argparse.ArgumentParser:
         )
 
     report = sub.add_parser("report", help="(re)write DIR/index.html from a comparison directory")
-    report.add_argument("directory", type=Path)
+    report.add_argument("directory", type=Path, help="output directory of wbc run or compare")
 
     sensitivity = sub.add_parser("sensitivity", help="CoP sensitivity analysis")
-    sensitivity.add_argument("--out", type=Path, required=True)
+    sensitivity.add_argument(
+        "--out", type=Path, required=True, help="output directory (made if missing)"
+    )
 
     sub.add_parser("backends", help="list backends and installed QP solvers")
     return parser

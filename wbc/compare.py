@@ -44,6 +44,15 @@ logger = logging.getLogger("wbc.compare")
 SENSITIVITY_TABLE = "sensitivity_icub.csv"
 """Per-criterion CoP sensitivity along the iCub's lateral lean (long table)."""
 
+COMPARISON_FILES = ("metrics.csv", "runs.csv")
+"""Files every comparison directory holds: a directory with them may be replaced by a new
+comparison; any other non-empty directory is refused (``--out ~`` must not erase a home)."""
+
+
+def is_comparison_dir(path: Path) -> bool:
+    """Whether ``path`` holds the output of an earlier comparison (:data:`COMPARISON_FILES`)."""
+    return all((path / name).is_file() for name in COMPARISON_FILES)
+
 
 def log_path(directory: Path, scenario: str, label: str) -> Path:
     """Where the per-step log of one run lives inside a comparison directory."""
@@ -62,7 +71,8 @@ def run_comparison(
 
     Args:
         scenario_paths: Scenario YAML files.
-        out_dir: Output directory (replaced when the comparison has finished).
+        out_dir: Output directory: new, empty, or an earlier comparison's (replaced as a
+            whole when the comparison has finished).
         backends: Run only the runs with these labels or backend names (all when None).
         progress: Print progress on stderr.
         sensitivity: Also compute the iCub CoP sensitivity of every backend's force
@@ -76,7 +86,8 @@ def run_comparison(
     Raises:
         ScenarioError: A scenario is invalid, or two scenarios share a name (nothing is
             run, nothing is written).
-        OutputError: ``out_dir`` cannot be made (nothing is run).
+        OutputError: ``out_dir`` cannot be made, or is a directory with other content than
+            an earlier comparison's (nothing is run).
         ValueError: ``jobs`` is not a positive integer.
     """
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
@@ -96,6 +107,11 @@ def run_comparison(
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(f"cannot write the comparison to {out_dir}: a file is in its place")
+    if out_dir.is_dir() and any(out_dir.iterdir()) and not is_comparison_dir(out_dir):
+        raise OutputError(
+            f"will not replace {out_dir}: it is neither empty nor the output of an earlier "
+            f"comparison (no {' and '.join(COMPARISON_FILES)}); give a new or empty directory"
+        )
     # before any run: the results are written next to out_dir, then moved in place
     make_output_dir(out_dir.parent)
     try:

@@ -134,8 +134,13 @@ def test_report_shows_the_backend_sensitivity(comparison: Path, tmp_path: Path) 
 
 
 def test_parallel_runs_give_the_same_results(comparison: Path, tmp_path: Path) -> None:
-    """``--jobs 2``: the same logs (timing columns aside), in the same order."""
+    """``--jobs 2``: the same logs (timing columns aside), in the same order; written over an
+    earlier comparison, which is replaced as a whole."""
+    import shutil
+
     out = tmp_path / "parallel"
+    shutil.copytree(comparison, out)
+    (out / "logs" / "stale__qp.csv").write_text("from an earlier comparison")
     scenario = tiny_switching(tmp_path)
     arguments = ["compare", str(scenario), "--out", str(out), "--no-progress", "--jobs", "2"]
     assert main([*arguments, "--no-sensitivity"]) == 0
@@ -147,6 +152,25 @@ def test_parallel_runs_give_the_same_results(comparison: Path, tmp_path: Path) -
     runs = pd.read_csv(out / "runs.csv")
     assert list(runs["backend"]) == list(pd.read_csv(comparison / "runs.csv")["backend"])
     assert set(runs["parallel_runs"]) == {2}
+    assert not (out / "logs" / "stale__qp.csv").exists()
+
+
+@pytest.mark.parametrize("content", ["notes.txt", "metrics.csv"])
+def test_a_directory_of_other_files_is_not_replaced(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: str
+) -> None:
+    """Only an empty directory or an earlier comparison (metrics.csv and runs.csv) is
+    replaced: ``--out ~`` must not erase a home."""
+    out = tmp_path / "papers"
+    out.mkdir()
+    (out / content).write_text("keep me")
+    scenario = tiny_switching(tmp_path)
+    assert main(["compare", str(scenario), "--out", str(out), "--no-progress"]) == 2
+    error = capsys.readouterr().err
+    assert f"will not replace {out}: it is neither empty nor the output of an earlier" in error
+    assert [p.name for p in out.iterdir()] == [content]
+    assert (out / content).read_text() == "keep me"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["papers", scenario.name]
 
 
 def test_jobs_must_be_positive(tmp_path: Path, capsys) -> None:
