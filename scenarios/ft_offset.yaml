@@ -2,7 +2,9 @@ name: ft_offset
 description: >
   The jerk paper's Fig. 2 experiment: two-feet balancing with a constant 2.5 N offset on the
   measured f_x of the left foot. Jerk with k_e = 0 (the paper's robot falls after a few
-  seconds) and k_e = 1 (regularised, eq. 24), and the QP for reference.
+  seconds) and k_e = 1 (regularised, eq. 24), and the QP for reference. Here neither jerk run
+  falls: both settle with the CoM 3.0 cm behind its reference, the offset the jerk law
+  predicts, -(K_d + 1) delta / (K_p m), which k_e does not change (docs/scenarios.md).
 robot: iCubGazeboV2_5
 contacts: {mu: 0.3333333333, mu_z: 0.0133333333, fz_min: 10.0, cop_margin: 0.01}
 simulation: {timestep: 0.001, duration: 20.0, friction: 1.0, cone: elliptic}

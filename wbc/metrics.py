@@ -11,6 +11,9 @@ Definitions (units are in the column names):
 * Momentum error ``H - H_d``: RMS over time and max of the norm of its linear part
   (kg m/s) and of its angular part (kg m^2/s), overall (``metrics.csv``) and per phase
   (``metrics_by_phase.csv``).
+* CoM error ``c - c_d``: RMS and max of its norm (m), and its mean per axis over the last
+  :data:`END_WINDOW` of the run (``com_offset_end_{x,y,z}_m``: the steady-state offset a
+  biased force measurement leaves, docs/scenarios.md; NaN when the log is shorter).
 * Posture error norm RMS and max (rad); minimum CoP margin to the sole edge over the steps a
   foot is in contact (m, negative: outside); maximum friction use ``||f_t|| / (mu f_z)`` of
   the measured wrenches in contact; number of steps with a measured wrench of a foot in
@@ -25,6 +28,9 @@ import pandas as pd
 
 SWITCH_WINDOW = 0.05
 """Half-width of the window around a contact switch in which jumps are measured, s."""
+
+END_WINDOW = 1.0
+"""Length of the end of a run over which the final CoM offset is averaged, s."""
 
 METRIC_COLUMNS = (
     "scenario",
@@ -98,6 +104,32 @@ def momentum_errors(log: pd.DataFrame) -> dict[str, float]:
     return out
 
 
+def com_errors(log: pd.DataFrame) -> dict[str, float]:
+    """RMS and max of the CoM error norm, and its mean per axis over the run's last
+    :data:`END_WINDOW` (see module doc)."""
+    if not len(log):
+        nan = float("nan")
+        return {
+            "com_error_rms_m": nan,
+            "com_error_max_m": nan,
+            **{f"com_offset_end_{a}_m": nan for a in "xyz"},
+        }
+    error = (
+        log[[f"com_{a}" for a in "xyz"]].to_numpy()
+        - log[[f"com_ref_{a}" for a in "xyz"]].to_numpy()
+    )
+    norm = np.linalg.norm(error, axis=1)
+    t = log["time"].to_numpy()
+    end = t >= t[-1] - END_WINDOW + 1e-12
+    long_enough = t[-1] - t[0] >= END_WINDOW
+    offset = error[end].mean(axis=0) if long_enough else np.full(3, np.nan)
+    return {
+        "com_error_rms_m": float(np.sqrt(np.mean(norm**2))),
+        "com_error_max_m": float(np.max(norm)),
+        **{f"com_offset_end_{a}_m": float(v) for a, v in zip("xyz", offset, strict=True)},
+    }
+
+
 def run_metrics(
     log: pd.DataFrame,
     feet: tuple[str, ...],
@@ -124,6 +156,7 @@ def run_metrics(
         for kind in ("cmd", "meas"):
             metrics.update(continuity(log, foot, kind))
     metrics.update(momentum_errors(log))
+    metrics.update(com_errors(log))
     if len(log):
         posture = log["posture_error_norm"].to_numpy()
         metrics["posture_error_rms_rad"] = float(np.sqrt(np.mean(posture**2)))

@@ -61,6 +61,8 @@ def test_metrics_table(comparison: Path) -> None:
         "fell",
         "left_cmd_max_switch_jump_N",
         "momentum_linear_rms_kgm_per_s",
+        "com_error_rms_m",
+        "com_offset_end_x_m",
         "step_time_p99_us",
         "fallbacks",
     ):
@@ -77,6 +79,15 @@ def test_report_has_every_figure_and_the_metrics(comparison: Path) -> None:
         assert caption in html
     assert "momentum_linear_rms_kgm_per_s" in html
     assert "largest one-step jump of the commanded left-foot (stance) force" in html
+    metrics = pd.read_csv(comparison / "metrics.csv")
+    sentence = "CoM offset from its reference over the last second (x, y, z), runs that completed: "
+    shown = "; ".join(
+        f"{r.backend} ({100 * r.com_offset_end_x_m:+.2f}, {100 * r.com_offset_end_y_m:+.2f}, "
+        f"{100 * r.com_offset_end_z_m:+.2f} cm)"
+        for r in metrics.itertuples()
+        if not r.fell
+    )
+    assert sentence + shown + "." in html
     assert "inscribed" in html.lower()
     assert "Wrench parametrisation coverage (Lemma 1)" in html
     assert "Tangential map radial" in html

@@ -7,7 +7,9 @@ import pandas as pd
 import pytest
 
 from wbc.metrics import (
+    END_WINDOW,
     SWITCH_WINDOW,
+    com_errors,
     contact_switch_times,
     continuity,
     metrics_by_phase,
@@ -33,6 +35,9 @@ def synthetic_log(n: int = 101, dt: float = 0.01) -> pd.DataFrame:
     for c in ("lx", "ly", "lz", "ax", "ay", "az"):
         log[f"H_{c}"] = np.zeros(n)
         log[f"H_ref_{c}"] = np.zeros(n)
+    for a in "xyz":
+        log[f"com_{a}"] = np.zeros(n)
+        log[f"com_ref_{a}"] = np.zeros(n)
     log["posture_error_norm"] = np.zeros(n)
     log["tau_j1"] = np.zeros(n)
     log["tau_j2"] = np.zeros(n)
@@ -84,6 +89,27 @@ def test_momentum_error_rms_and_max() -> None:
     assert row["momentum_linear_max_kgm_per_s"] == pytest.approx(5.0)
     assert row["momentum_angular_rms_kgm2_per_s"] == pytest.approx(np.sqrt(0.5))
     assert row["momentum_angular_max_kgm2_per_s"] == pytest.approx(1.0)
+
+
+def test_com_error_and_end_offset() -> None:
+    log = synthetic_log(n=301)  # 3 s
+    t = log["time"].to_numpy()
+    log["com_x"] = np.where(t < 1.0, -0.02 * t, -0.02)  # settles 2 cm behind
+    log["com_ref_z"] = 0.5
+    log["com_z"] = 0.5 + np.where(t < 1.5, 0.0, 0.004)  # 4 mm up, from 1.5 s on
+    out = com_errors(log)
+    tail = t >= t[-1] - END_WINDOW + 1e-12
+    assert tail.sum() == round(END_WINDOW / 0.01)
+    assert out["com_offset_end_x_m"] == pytest.approx(-0.02)
+    assert out["com_offset_end_y_m"] == 0.0
+    assert out["com_offset_end_z_m"] == pytest.approx(0.004)
+    norm = np.hypot(log["com_x"], log["com_z"] - 0.5)
+    assert out["com_error_max_m"] == pytest.approx(np.hypot(0.02, 0.004))
+    assert out["com_error_rms_m"] == pytest.approx(np.sqrt(np.mean(norm**2)))
+    short = com_errors(log.iloc[:50])  # 0.49 s: no end window
+    assert np.isnan(short["com_offset_end_x_m"]) and short["com_error_max_m"] > 0
+    row = run_metrics(log, FEET, "s", "b", "b", "completed", None)
+    assert row["com_offset_end_x_m"] == pytest.approx(-0.02)
 
 
 def test_counts_and_extremes() -> None:

@@ -26,6 +26,7 @@ SUMMARY_COLUMNS = (
     "fall_time_s",
     "momentum_linear_rms_kgm_per_s",
     "momentum_angular_rms_kgm2_per_s",
+    "com_error_rms_m",
     "posture_error_rms_rad",
     "min_cop_margin_m",
     "max_friction_use",
@@ -54,6 +55,10 @@ def stance_foot(log: pd.DataFrame, feet: tuple[str, ...]) -> str | None:
 
 def _fmt(value: float, unit: str) -> str:
     return "n/a" if pd.isna(value) else f"{value:.3g} {unit}"
+
+
+def _signed_cm(value_m: float) -> str:
+    return "n/a" if pd.isna(value_m) else f"{100 * value_m:+.2f}"
 
 
 def summarize(metrics: pd.DataFrame, stance: dict[str, str]) -> list[str]:
@@ -101,6 +106,18 @@ def summarize(metrics: pd.DataFrame, stance: dict[str, str]) -> list[str]:
         )
         sentences.append(f"{scenario}: RMS linear momentum error: {lin}.")
         sentences.append(f"{scenario}: RMS angular momentum error: {ang}.")
+        standing = table[~table["fell"].astype(bool)]
+        if len(standing) and "com_offset_end_x_m" in table:
+            offsets = "; ".join(
+                f"{r.backend} ("
+                + ", ".join(_signed_cm(getattr(r, f"com_offset_end_{a}_m")) for a in "xyz")
+                + " cm)"
+                for r in standing.itertuples()
+            )
+            sentences.append(
+                f"{scenario}: CoM offset from its reference over the last second (x, y, z), "
+                f"runs that completed: {offsets}."
+            )
     return sentences
 
 

@@ -1,0 +1,29 @@
+name: ft_offset_5N
+description: >
+  The ft_offset experiment with a 5 N offset on the measured f_x of the left foot: beyond
+  what the jerk law tolerates on this robot. At rest it settles with the CoM
+  -(K_d + 1) delta / (K_p m), 1.2 cm per newton, behind its reference; from about +3.7 N
+  that is outside the controllers' CoP rectangle (docs/scenarios.md). k_e = 0 and k_e = 1
+  alike; the QP, which does not read the measured wrenches, for reference.
+robot: iCubGazeboV2_5
+contacts: {mu: 0.3333333333, mu_z: 0.0133333333, fz_min: 10.0, cop_margin: 0.01}
+simulation: {timestep: 0.001, duration: 10.0, friction: 1.0, cone: elliptic}
+controller:
+  rate: 100
+  # Measured choice (docs/scenarios.md): the reference's Kd_CoM = 2 sqrt(Kp)/20 lets the QP
+  # fall within 3 s here; Kd_CoM = 2 sqrt(Kp) balances. Angular PI of 4.5 / 5.
+  momentum_gains: {kp_com: [50, 50, 10], kd_com: [14.14, 14.14, 6.32], kp_angular: 4.5, ki_angular: 5.0}
+  # Per-joint postural impedances of the reference implementation (eq. 23, u_0).
+  posture_gains:
+    kp: {"*": 10, "torso_*": 30, "*_elbow": 8, "*_hip_pitch": 30, "*_hip_roll": 50, "*_hip_yaw": 30, "*_knee": 60, "*_ankle_*": 50}
+    kd: {"*": 6, "torso_*": 11, "*_hip_pitch": 11, "*_hip_roll": 14, "*_hip_yaw": 11, "*_knee": 15, "*_ankle_*": 14}
+state_machine:
+  kind: balancing
+  orientation_gain: 2.0
+measurement:
+  offsets:
+    left: [5.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+backends:
+  - {backend: jerk, label: jerk_ke0, options: {kp: [30, 30, 10, 30, 30, 30], touchdown_margin: 0.5, k_e: 0.0}}
+  - {backend: jerk, label: jerk_ke1, options: {kp: [30, 30, 10, 30, 30, 30], touchdown_margin: 0.5, k_e: 1.0}}
+  - {backend: qp, label: qp, options: {solver: daqp, n_facets: 12}}

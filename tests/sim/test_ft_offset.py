@@ -1,0 +1,67 @@
+"""A constant offset on a measured force: where the jerk law settles, and what k_e changes.
+
+At rest the jerk law's rate ``r`` (docs/jerk.md) vanishes only with
+``(K_d + 1) A delta + K_p I = 0``: the measured wrenches carry the offset ``delta``, the true
+ones balance gravity. So the momentum-error integral settles at
+``I = -(K_d + 1) A delta / K_p``; its linear part is ``m (c - c_d)``, a CoM offset of
+``-(K_d + 1) delta_x / (K_p m)`` for an offset ``delta_x`` on a sole's measured ``f_x``.
+``k_e`` (eq. 24) pulls ``xi`` towards ``xi_d`` only along the null space of ``A``: it
+cannot move this offset. The QP never reads the measured wrenches.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from wbc.metrics import com_errors
+from wbc.scenario import load_scenario
+from wbc.sim.runner import build_controller, run_backend
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+OFFSET = 2.5  # N, on the left sole's measured f_x: the shipped ft_offset scenario
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory: pytest.TempPathFactory):
+    doc = yaml.safe_load((SCENARIOS / "ft_offset.yaml").read_text())
+    assert doc["measurement"]["offsets"]["left"] == [OFFSET, 0.0, 0.0, 0.0, 0.0, 0.0]
+    doc["simulation"]["duration"] = 8.0  # settled to ~0.1 % (time constant ~1 s)
+    doc["simulation"]["settle_time"] = 0.3
+    path = tmp_path_factory.mktemp("ft_offset") / "ft_offset.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return load_scenario(path)
+
+
+@pytest.fixture(scope="module")
+def end_offsets(scenario) -> dict[str, np.ndarray]:
+    """CoM offset c - c_d averaged over the last second, per run of the scenario (m)."""
+    offsets = {}
+    for run in scenario.backends:
+        result = run_backend(scenario, run)
+        assert result.outcome == "completed", (run.label, result.outcome)
+        errors = com_errors(result.log)
+        offsets[run.label] = np.array([errors[f"com_offset_end_{a}_m"] for a in "xyz"])
+    return offsets
+
+
+def test_jerk_settles_where_its_law_predicts(scenario, end_offsets) -> None:
+    from wbc.robot import load_robot
+
+    robot = load_robot(scenario.robot)
+    for label in ("jerk_ke0", "jerk_ke1"):
+        run = next(r for r in scenario.backends if r.label == label)
+        gains = build_controller(scenario, run, robot).backend.gains
+        predicted = -(gains.kd[0] + 1.0) * OFFSET / (gains.kp[0] * robot.model.mass)
+        assert predicted == pytest.approx(-0.030, abs=1e-3)  # 3 cm behind, with these gains
+        x, y, z = end_offsets[label]
+        assert x == pytest.approx(predicted, rel=0.02), label
+        assert abs(y) < 1e-3 and abs(z) < 1e-3, label  # an f_x offset moves the CoM in x only
+
+
+def test_k_e_does_not_move_the_offset_and_the_qp_ignores_it(end_offsets) -> None:
+    np.testing.assert_allclose(end_offsets["jerk_ke1"], end_offsets["jerk_ke0"], atol=1e-4)
+    assert np.abs(end_offsets["qp"]).max() < 1e-6
