@@ -87,6 +87,8 @@ class MujocoScene:
         sole_sites: Site name per foot (at the sole-frame origin, same orientation).
         sole_geoms: Box geom name per foot.
         base_body: Name of the body carrying the free joint.
+        geom_feet: The foot of each sole geom, by geom id.
+        site_ids: Site id per foot.
     """
 
     model: mujoco.MjModel
@@ -95,6 +97,8 @@ class MujocoScene:
     sole_sites: dict[str, str]
     sole_geoms: dict[str, str]
     base_body: str
+    geom_feet: dict[int, str]
+    site_ids: dict[str, int]
 
 
 def build_mujoco_scene(
@@ -176,6 +180,14 @@ def build_mujoco_scene(
         sole_sites=sole_sites,
         sole_geoms=sole_geoms,
         base_body=config.base_link,
+        geom_feet={
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, geom): name
+            for name, geom in sole_geoms.items()
+        },
+        site_ids={
+            name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+            for name, site in sole_sites.items()
+        },
     )
 
 
@@ -195,10 +207,7 @@ def sole_wrenches(scene: MujocoScene, data: mujoco.MjData) -> dict[str, np.ndarr
     ncon = data.ncon
     if ncon == 0:
         return totals
-    geom_to_foot = {
-        mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, geom): name
-        for name, geom in scene.sole_geoms.items()
-    }
+    geom_to_foot = scene.geom_feet
     contacts = data.contact
     geom1, geom2 = contacts.geom1.tolist(), contacts.geom2.tolist()
     frames, positions = contacts.frame.tolist(), contacts.pos.tolist()
@@ -228,7 +237,7 @@ def sole_wrenches(scene: MujocoScene, data: mujoco.MjData) -> dict[str, np.ndarr
         acc[4] += sign * (a1 * t0 + b1 * t1 + c1 * t2) + pz * fx - px * fz
         acc[5] += sign * (a2 * t0 + b2 * t1 + c2 * t2) + px * fy - py * fx
     for foot, acc in sums.items():
-        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, scene.sole_sites[foot])
+        sid = scene.site_ids[foot]
         rotation_t = data.site_xmat[sid].reshape(3, 3).T
         fx, fy, fz = acc[:3]
         ox, oy, oz = data.site_xpos[sid].tolist()
