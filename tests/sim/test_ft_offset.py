@@ -65,3 +65,18 @@ def test_jerk_settles_where_its_law_predicts(scenario, end_offsets) -> None:
 def test_k_e_does_not_move_the_offset_and_the_qp_ignores_it(end_offsets) -> None:
     np.testing.assert_allclose(end_offsets["jerk_ke1"], end_offsets["jerk_ke0"], atol=1e-4)
     assert np.abs(end_offsets["qp"]).max() < 1e-6
+
+
+@pytest.mark.parametrize("label", ["jerk_ke0", "jerk_ke1", "qp"])
+def test_five_newtons_are_past_the_jerk_tolerance(label: str) -> None:
+    """ft_offset_5N: the predicted CoM offset (6 cm) is past the heel edge of the CoP
+    rectangle (4.5 cm behind the CoM): the jerk runs drift back and fall, the QP stands."""
+    scenario = load_scenario(SCENARIOS / "ft_offset_5N.yaml")
+    result = run_backend(scenario, next(r for r in scenario.backends if r.label == label))
+    log = result.log
+    drift = (log["com_x"] - log["com_ref_x"]).to_numpy()
+    if label == "qp":
+        assert result.outcome == "completed" and np.abs(drift).max() < 1e-4
+    else:
+        assert result.outcome == "fell", result.outcome
+        assert drift.min() < -0.04  # it went back before it fell
