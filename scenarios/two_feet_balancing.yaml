@@ -7,8 +7,9 @@ contacts: {mu: 0.3333333333, mu_z: 0.0133333333, fz_min: 10.0, cop_margin: 0.01}
 simulation: {timestep: 0.001, duration: 10.0, friction: 1.0, cone: elliptic}
 controller:
   rate: 100
-  # Measured choice (docs/scenarios.md): the reference's Kd_CoM = 2 sqrt(Kp)/20 lets the QP
-  # fall within 3 s here; Kd_CoM = 2 sqrt(Kp) balances. Angular PI of 4.5 / 5.
+  # Measured choice (docs/scenarios.md): with the reference's Kd_CoM = 2 sqrt(Kp)/20 the QP
+  # falls at the 40 N push of push_recovery and late in contact_switching; Kd_CoM = 2 sqrt(Kp)
+  # balances. Angular PI of 4.5 / 5.
   momentum_gains: {kp_com: [50, 50, 10], kd_com: [14.14, 14.14, 6.32], kp_angular: 4.5, ki_angular: 5.0}
   # Per-joint postural impedances of the reference implementation (eq. 23, u_0).
   posture_gains:
