@@ -54,6 +54,16 @@ def _parser() -> argparse.ArgumentParser:
     )
     for command in (run, compare):
         command.add_argument(
+            "--set",
+            dest="overrides",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="set a key of the scenario file(s) before the run (repeatable): KEY a dotted "
+            "path (backends.2.options.k_e), VALUE read as YAML, e.g. "
+            "--set measurement.offsets.left=[4,0,0,0,0,0] --set name=ft_offset_4N",
+        )
+        command.add_argument(
             "--jobs",
             type=_positive_int,
             default=1,
@@ -94,8 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command in ("run", "compare"):
             from wbc.compare import run_comparison
+            from wbc.scenario import parse_override
 
             paths = [args.scenario] if args.command == "run" else args.scenarios
+            overrides = [parse_override(text) for text in args.overrides]
             out = run_comparison(
                 paths,
                 args.out,
@@ -103,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
                 progress=not args.no_progress,
                 sensitivity=args.command == "compare" and not args.no_sensitivity,
                 jobs=args.jobs,
+                overrides=overrides,
             )
             print(f"report: {out / 'index.html'}")
         elif args.command == "report":

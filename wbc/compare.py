@@ -30,13 +30,14 @@ import tempfile
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
 from wbc.exceptions import OutputError
 from wbc.metrics import metrics_by_phase, run_metrics
 from wbc.outputs import make_output_dir, make_public
-from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario
+from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario, scenario_document
 from wbc.sim.runner import RunResult, run_backend
 
 logger = logging.getLogger("wbc.compare")
@@ -66,6 +67,7 @@ def run_comparison(
     progress: bool = True,
     sensitivity: bool = True,
     jobs: int = 1,
+    overrides: Sequence[tuple[str, Any]] = (),
 ) -> Path:
     """Validate every scenario, run every (selected) backend on each, write ``out_dir``.
 
@@ -79,6 +81,9 @@ def run_comparison(
             distribution along a lateral lean (:mod:`wbc.sensitivity.icub`, about 20 s).
         jobs: Runs executed at once, in worker processes (1: one after the other, in this
             process).
+        overrides: ``(KEY, VALUE)`` pairs set in every scenario before its validation
+            (:func:`wbc.scenario.load_scenario`); the comparison records each scenario with
+            them applied.
 
     Returns:
         ``out_dir`` as a Path.
@@ -92,7 +97,7 @@ def run_comparison(
     """
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
-    scenarios: list[Scenario] = [load_scenario(p) for p in scenario_paths]
+    scenarios: list[Scenario] = [load_scenario(p, overrides) for p in scenario_paths]
     if backends:
         scenarios = [s.with_backends(list(backends)) for s in scenarios]
     first_of: dict[str, Scenario] = {}
@@ -124,7 +129,9 @@ def run_comparison(
         (staging / "scenarios").mkdir()
         metric_rows, phase_tables, run_rows = [], [], []
         for scenario in scenarios:
-            shutil.copy(scenario.source, staging / "scenarios" / f"{scenario.name}.yaml")
+            (staging / "scenarios" / f"{scenario.name}.yaml").write_text(
+                scenario_document(scenario)
+            )
         tasks = [(scenario, run) for scenario in scenarios for run in scenario.backends]
         results, table = _run_all(tasks, jobs, progress, sensitivity)
         for (scenario, _), result in zip(tasks, results, strict=True):

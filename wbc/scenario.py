@@ -5,11 +5,19 @@ controller rate and gains, the state machine and its references, disturbances, t
 force/torque measurement model, and the backends to run. See ``scenarios/*.yaml`` and
 ``docs/scenarios.md`` for every key. A typo, an unknown key, a wrong type or an out-of-range
 value raises :class:`ScenarioError` naming the file, the key and what is allowed.
+
+A run can change keys of a file without editing it: overrides ``KEY=VALUE`` (the command
+line's ``--set``), ``KEY`` a dotted path into the document (a list entry by its index:
+``backends.2.options.k_e``), ``VALUE`` read as YAML. They are applied before the validation,
+which checks them as it checks the file; what a comparison records is the file with them
+applied (:func:`scenario_document`).
 """
 
 from __future__ import annotations
 
+import copy
 import fnmatch
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -17,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from wbc.exceptions import ConfigError
 
@@ -245,6 +254,7 @@ class Scenario:
         disturbances: External wrenches.
         measurement: Force/torque sensor model.
         backends: Runs, in order.
+        overrides: The ``(KEY, VALUE)`` overrides applied to the file, in order.
     """
 
     name: str
@@ -260,6 +270,7 @@ class Scenario:
     disturbances: tuple[Disturbance, ...]
     measurement: MeasurementParameters
     backends: tuple[BackendRun, ...]
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     @property
     def control_period(self) -> float:
@@ -280,16 +291,94 @@ class Scenario:
         return replace(self, backends=chosen)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file (the robot, backends and links are checked too).
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"KEY=VALUE"`` as ``(KEY, VALUE)``, the value read as YAML (``4`` a number, ``[1, 0]``
+    a list, ``radial`` a string).
 
     Raises:
-        ScenarioError: The file is missing, not YAML, or any key is invalid.
+        ScenarioError: No ``=``, an empty key or part of a key, or a value that is not YAML.
+    """
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key or not all(key.split(".")):
+        raise ScenarioError(
+            f"--set {text!r}: expected KEY=VALUE, KEY a dotted path such as simulation.duration"
+        )
+    try:
+        return key, yaml.safe_load(value)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"--set {key}: the value {value!r} is not YAML ({exc})") from exc
+
+
+def apply_overrides(raw: Any, overrides: Sequence[tuple[str, Any]], source: Path) -> Any:
+    """A copy of the document ``raw`` with each ``(KEY, VALUE)`` set, in order.
+
+    A missing last part of a key is added (the validation then says whether it is allowed);
+    every part before it must lead to a mapping, or to a list through an index.
+
+    Raises:
+        ScenarioError: A part of a key leads nowhere; the message names the file and the key.
+    """
+    document = copy.deepcopy(raw) if raw is not None else {}
+    for key, value in overrides:
+        *parents, last = key.split(".")
+        node = document
+        for depth, part in enumerate([*parents, last]):
+            where = ".".join(key.split(".")[: depth + 1])
+            if isinstance(node, list):
+                if not (part.isdigit() and int(part) < len(node)):
+                    raise ScenarioError(
+                        f"{source}: --set {key}: '{where}' needs an index below {len(node)}"
+                    )
+                index: Any = int(part)
+            elif isinstance(node, dict):
+                index = part
+            else:
+                raise ScenarioError(
+                    f"{source}: --set {key}: '{where}' is inside a "
+                    f"{type(node).__name__}, not a mapping or a list"
+                )
+            if depth == len(parents):
+                node[index] = value
+            else:
+                if isinstance(node, dict) and node.get(index) is None:
+                    node[index] = {}
+                node = node[index]
+    return document
+
+
+def scenario_document(scenario: Scenario) -> str:
+    """The YAML text a run of ``scenario`` used: its file, or, with overrides, the file's
+    document with them applied, after a comment naming them."""
+    text = scenario.source.read_text()
+    if not scenario.overrides:
+        return text
+    document = apply_overrides(yaml.safe_load(text), scenario.overrides, scenario.source)
+    changes = ", ".join(f"{key}={json.dumps(value)}" for key, value in scenario.overrides)
+    header = f"# {scenario.source} with --set {changes}\n"
+    return header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None)
+
+
+def load_scenario(path: str | Path, overrides: Sequence[tuple[str, Any]] = ()) -> Scenario:
+    """Read and validate a scenario file (the robot, backends and links are checked too).
+
+    Args:
+        path: The YAML file.
+        overrides: ``(KEY, VALUE)`` pairs set in the document before the validation (see the
+            module docstring; :func:`parse_override` reads them from ``KEY=VALUE``).
+
+    Raises:
+        ScenarioError: The file is missing, not YAML, any key is invalid, or an override leads
+            nowhere.
     """
     from wbc.robot.config import read_yaml
 
     source = Path(path)
-    scenario = parse_scenario(read_yaml(source, ScenarioError, "scenario"), source)
+    raw = read_yaml(source, ScenarioError, "scenario")
+    overrides = tuple(overrides)
+    if overrides:
+        raw = apply_overrides(raw, overrides, source)
+    scenario = replace(parse_scenario(raw, source), overrides=overrides)
     _check_against_robot(scenario)
     return scenario
 

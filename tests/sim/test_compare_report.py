@@ -191,3 +191,19 @@ def test_jobs_must_be_positive(tmp_path: Path, capsys) -> None:
         )
     assert "must be >= 1" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_set_changes_the_run_and_the_record(tmp_path: Path, capsys) -> None:
+    scenario = tiny_switching(tmp_path)
+    out = tmp_path / "set"
+    common = ["run", str(scenario), "--backend", "qp", "--no-progress", "--out", str(out)]
+    bad = [*common, "--set", "simulation.duraton=0.5"]
+    assert main(bad) == 2
+    assert "key 'simulation.duraton': unknown key" in capsys.readouterr().err
+    assert not out.exists()
+    assert main([*common, "--set", "simulation.duration=0.5", "--set", "name=tiny_half"]) == 0
+    log = pd.read_csv(out / "logs" / "tiny_half__qp.csv")
+    assert len(log) == 50  # 0.5 s at 100 Hz
+    recorded = (out / "scenarios" / "tiny_half.yaml").read_text()
+    assert recorded.startswith(f'# {scenario} with --set simulation.duration=0.5, name="tiny_half"')
+    assert yaml.safe_load(recorded)["simulation"]["duration"] == 0.5

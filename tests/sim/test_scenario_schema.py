@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -162,3 +163,78 @@ def test_missing_and_invalid_yaml(tmp_path: Path) -> None:
     broken.write_text("backends: [qp\n")
     with pytest.raises(ScenarioError, match="not valid YAML"):
         load_scenario(broken)
+
+
+# --- overrides (--set) ------------------------------------------------------------------
+
+
+def test_parse_override_reads_the_value_as_yaml() -> None:
+    from wbc.scenario import parse_override
+
+    assert parse_override("simulation.duration=2.5") == ("simulation.duration", 2.5)
+    assert parse_override("measurement.offsets.left=[4, 0, 0, 0, 0, 0]") == (
+        "measurement.offsets.left",
+        [4, 0, 0, 0, 0, 0],
+    )
+    assert parse_override("name=ft_offset_4N") == ("name", "ft_offset_4N")
+    assert parse_override(" a.b = x=y") == ("a.b", "x=y")  # the first '=' splits
+    for bad in ("simulation.duration", "=3", "a..b=1", "a.=1"):
+        with pytest.raises(ScenarioError, match="expected KEY=VALUE"):
+            parse_override(bad)
+    with pytest.raises(ScenarioError, match=r"--set a: the value '\[1' is not YAML"):
+        parse_override("a=[1")
+
+
+def test_overrides_change_the_scenario_and_leave_the_file(tmp_path: Path) -> None:
+    path = write(tmp_path, MINIMAL)
+    text = path.read_text()
+    scenario = load_scenario(
+        path,
+        [
+            ("simulation.duration", 2.0),
+            ("measurement.offsets.left", [4.0, 0, 0, 0, 0, 0]),  # a section the file lacks
+            ("backends.0.options", {"solver": "quadprog"}),  # a list entry by its index
+        ],
+    )
+    assert scenario.simulation.duration == 2.0
+    assert list(scenario.measurement.offsets["left"]) == [4.0, 0, 0, 0, 0, 0]
+    assert scenario.backends[0].options["solver"] == "quadprog"
+    assert path.read_text() == text
+    assert load_scenario(path).simulation.duration == 1.0
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        (("simulaton.duration", 2.0), "key 'simulaton': unknown key"),
+        (("simulation.duration", -1.0), "key 'simulation.duration': must be > 0.0, got -1.0"),
+        (
+            ("backends.3.options.k_e", 1.0),
+            "--set backends.3.options.k_e: 'backends.3' needs an index below 1",
+        ),
+        (("backends.qp.options", {}), "'backends.qp' needs an index below 1"),
+        (("simulation.duration.x", 1.0), "'simulation.duration.x' is inside a float"),
+    ],
+)
+def test_a_bad_override_names_the_file_and_the_key(
+    tmp_path: Path, override: tuple[str, object], message: str
+) -> None:
+    path = write(tmp_path, MINIMAL)
+    with pytest.raises(ScenarioError, match=re.escape(f"{path}: ") + ".*" + re.escape(message)):
+        load_scenario(path, [override])
+
+
+def test_the_recorded_document_is_the_file_with_the_overrides(tmp_path: Path) -> None:
+    from wbc.scenario import scenario_document
+
+    path = write(tmp_path, MINIMAL)
+    assert scenario_document(load_scenario(path)) == path.read_text()  # verbatim, comments kept
+    overrides = [("name", "mini_2s"), ("simulation.duration", 2.0)]
+    scenario = load_scenario(path, overrides)
+    text = scenario_document(scenario)
+    assert text.splitlines()[0] == (f'# {path} with --set name="mini_2s", simulation.duration=2.0')
+    recorded = tmp_path / "recorded.yaml"
+    recorded.write_text(text)
+    again = load_scenario(recorded)
+    assert again.name == "mini_2s" and again.simulation.duration == 2.0
+    assert again.backends == scenario.backends
