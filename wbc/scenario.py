@@ -321,10 +321,10 @@ def apply_overrides(raw: Any, overrides: Sequence[tuple[str, Any]], source: Path
     """
     document = copy.deepcopy(raw) if raw is not None else {}
     for key, value in overrides:
-        *parents, last = key.split(".")
+        parts = key.split(".")
         node = document
-        for depth, part in enumerate([*parents, last]):
-            where = ".".join(key.split(".")[: depth + 1])
+        for depth, part in enumerate(parts):
+            where = ".".join(parts[: depth + 1])
             if isinstance(node, list):
                 if not (part.isdigit() and int(part) < len(node)):
                     raise ScenarioError(
@@ -338,7 +338,7 @@ def apply_overrides(raw: Any, overrides: Sequence[tuple[str, Any]], source: Path
                     f"{source}: --set {key}: '{where}' is inside a "
                     f"{type(node).__name__}, not a mapping or a list"
                 )
-            if depth == len(parents):
+            if depth == len(parts) - 1:
                 node[index] = value
             else:
                 if isinstance(node, dict) and node.get(index) is None:
