@@ -187,3 +187,52 @@ def test_bench_cells_feed_each_f_star_back_as_the_next_measurement() -> None:
         assert case.measured[foot] is not cell.measured[foot]
     assert cell.samples.statuses == {"solved": 300}
     assert backend.saturation_events == 0
+
+
+def test_the_throughput_table_shows_the_same_backend_per_step() -> None:
+    from wbc.bench.report import _throughput_table
+
+    cells = [
+        {
+            "model": "m",
+            "backend": "qp",
+            "solver": "daqp",
+            "support": "two_feet",
+            "median_us": 41.94,
+        },
+        {"model": "m", "backend": "qp", "solver": "daqp", "support": "one_foot", "median_us": 37.1},
+        {
+            "model": "big",
+            "backend": "qp",
+            "solver": "daqp",
+            "support": "two_feet",
+            "median_us": 99.0,
+        },
+        {"model": "m", "backend": "jerk", "solver": "-", "support": "two_feet", "median_us": 33.9},
+    ]
+    run = {
+        "label": "qp",
+        "backend": "qp",
+        "solver": "daqp",
+        "rate_hz": 100.0,
+        "outcome": "completed",
+        "simulated_s": 6.0,
+        "wall_s": 0.45,
+        "realtime_factor": 13.3,
+        "realtime_factor_min": 13.0,
+        "realtime_factor_max": 15.0,
+        "repeats": 3,
+        "control_steps": 600,
+        "fallbacks": 0,
+        "step_share": 0.17,
+        "step_median_us": 108.4,
+        "step_p99_us": 184.9,
+        "phases": "two_feet",
+    }
+    jerk = {**run, "label": "jerk", "backend": "jerk", "solver": "-"}
+    socp = {**run, "label": "socp", "backend": "socp", "solver": "clarabel"}
+    table = _throughput_table([run, jerk, socp], cells).splitlines()
+    assert "per-step cells' medians, two / one foot (us)" in table[0]
+    assert "| 108.4 | 41.9 / 37.1 | 184.9 |" in table[2]  # the first model's, not "big"'s
+    assert "| 108.4 | 33.9 / - | 184.9 |" in table[3]
+    assert "| 108.4 | - | 184.9 |" in table[4]

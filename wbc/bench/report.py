@@ -406,7 +406,22 @@ def _scaling_table(scaling: Sequence[Mapping[str, Any]]) -> str:
     )
 
 
-def _throughput_table(rows: Sequence[Mapping[str, Any]]) -> str:
+def _cell_medians(cells: Sequence[Mapping[str, Any]], model: str, backend: str, solver: str) -> str:
+    """The per-step medians of one backend on ``model``, two feet / one foot, us."""
+    medians = {
+        c["support"]: c["median_us"]
+        for c in cells
+        if (c["model"], c["backend"], c["solver"]) == (model, backend, solver)
+    }
+    if not medians:
+        return "-"
+    return " / ".join(
+        f"{medians[s]:.1f}" if s in medians else "-" for s in ("two_feet", "one_foot")
+    )
+
+
+def _throughput_table(rows: Sequence[Mapping[str, Any]], cells: Sequence[Mapping[str, Any]]) -> str:
+    model = cells[0]["model"] if cells else ""
     body = [
         [
             r["label"],
@@ -421,6 +436,7 @@ def _throughput_table(rows: Sequence[Mapping[str, Any]]) -> str:
             r["fallbacks"],
             f"{100 * r['step_share']:.0f} %",
             r["step_median_us"],
+            _cell_medians(cells, model, r["backend"], r["solver"]),
             r["step_p99_us"],
             r["phases"],
         ]
@@ -439,6 +455,7 @@ def _throughput_table(rows: Sequence[Mapping[str, Any]]) -> str:
             "fallbacks",
             "control step share of wall",
             "control step median (us)",
+            "per-step cells' medians, two / one foot (us)",
             "p99 (us)",
             "phases reached",
         ],
@@ -576,9 +593,12 @@ def render_readme(
             "factor is the median of the repeats (their range in brackets); the per-step columns",
             "come from the first repeat. A *control step* is `RobotModel.snapshot` +",
             "`Controller.step`, the same as in the per-step tables; between two of them the",
-            "loop runs MuJoCo and the rest, as a controller on a robot would.",
+            "loop runs MuJoCo and the rest, as a controller on a robot would. The per-step",
+            "cells of the same backend and solver (the first model, the bench's options) stand",
+            "beside it: in the loop the step starts on caches the rest has evicted, and costs",
+            "more (`docs/bench.md`).",
             "",
-            _throughput_table(throughput),
+            _throughput_table(throughput, rows),
             "",
         ]
     if info.notes:
