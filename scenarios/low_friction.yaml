@@ -1,12 +1,14 @@
 name: low_friction
 description: >
-  Two-feet balancing on a slippery floor (simulator friction 0.15, controllers told
-  mu = 0.1) with a lateral CoM sinusoid (2 cm, 0.5 Hz): the friction constraint binds (the
-  torque-minimising distribution pushes the feet apart), the inscribed polygons of the QP
-  (4 and 12 facets) before the exact cone of the SOCP.
+  Two-feet balancing on a slippery floor (simulator friction 0.075, controllers told
+  mu = 0.05) with a lateral CoM sinusoid (2 cm, 0.5 Hz). The torque-minimising distribution
+  wants more shear than the cone allows: the SOCP's wrenches reach the exact cone, the QP's
+  stop at its inscribed polygons (12 and 4 facets, their vertices on the sole's axes), and
+  measured wrenches leave K more often for the SOCP. With the earlier mu = 0.1 nothing bound
+  after the first 0.1 s (docs/scenarios.md).
 robot: iCubGazeboV2_5
-contacts: {mu: 0.1, mu_z: 0.0133333333, fz_min: 10.0, cop_margin: 0.01}
-simulation: {timestep: 0.001, duration: 10.0, friction: 0.15, cone: elliptic}
+contacts: {mu: 0.05, mu_z: 0.0133333333, fz_min: 10.0, cop_margin: 0.01}
+simulation: {timestep: 0.001, duration: 10.0, friction: 0.075, cone: elliptic}
 controller:
   rate: 100
   # Measured choice (docs/scenarios.md): with the reference's Kd_CoM = 2 sqrt(Kp)/20 the QP

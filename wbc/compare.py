@@ -205,6 +205,7 @@ def _record(
             result.backend,
             result.outcome,
             result.fall_time,
+            mu=scenario.contacts.mu,
         )
     )
     phase_tables.append(metrics_by_phase(result.log, scenario.name, result.label))

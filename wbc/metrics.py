@@ -16,9 +16,11 @@ Definitions (units are in the column names):
   biased force measurement leaves, docs/scenarios.md; NaN when the log is shorter).
 * Posture error norm RMS and max (rad); minimum CoP margin to the sole edge over the steps a
   foot is in contact (m, negative: outside); maximum friction use ``||f_t|| / (mu f_z)`` of
-  the measured wrenches in contact; number of steps with a measured wrench of a foot in
-  contact outside K; torque RMS and largest torque rate (N m, N m/s); controller step time
-  median, p99 and max (us); number of fallbacks; fell and time of fall.
+  the measured wrenches in contact, and of the commanded ones at the steps without a fallback
+  (``max_cmd_friction_use``: how close to the cone each backend's set lets ``f*`` go);
+  number of steps with a measured wrench of a foot in contact outside K; torque RMS and
+  largest torque rate (N m, N m/s); controller step time median, p99 and max (us); number of
+  fallbacks; fell and time of fall.
 """
 
 from __future__ import annotations
@@ -130,6 +132,21 @@ def com_errors(log: pd.DataFrame) -> dict[str, float]:
     }
 
 
+def max_commanded_friction_use(log: pd.DataFrame, feet: tuple[str, ...], mu: float) -> float:
+    """Largest ``||(f_x, f_y)|| / (mu f_z)`` of the wrenches the backend chose itself: the
+    active feet (NaN rows: the foot was not active) at the steps without a fallback (those are
+    counted apart). At most 1 inside the exact cone, at most the polygon's radius in each
+    direction for the QP's linearised one."""
+    own = ~log["fallback"].to_numpy(dtype=bool)
+    uses = []
+    for foot in feet:
+        fx, fy, fz = (log[f"{foot}_cmd_{c}"].to_numpy(dtype=float) for c in ("fx", "fy", "fz"))
+        commanded = own & (fz > 0.0)
+        uses.append(np.hypot(fx[commanded], fy[commanded]) / (mu * fz[commanded]))
+    joined = np.concatenate(uses)
+    return float(joined.max()) if joined.size else float("nan")
+
+
 def run_metrics(
     log: pd.DataFrame,
     feet: tuple[str, ...],
@@ -138,8 +155,13 @@ def run_metrics(
     backend: str,
     outcome: str,
     fall_time: float | None,
+    mu: float | None = None,
 ) -> dict[str, object]:
-    """Every metric of one run, as one row (dict) of ``metrics.csv``."""
+    """Every metric of one run, as one row (dict) of ``metrics.csv``.
+
+    ``mu`` is the controllers' friction coefficient: with it, ``max_cmd_friction_use`` is
+    the largest ``||f_t|| / (mu f_z)`` of the commanded wrenches (NaN without it).
+    """
     row: dict[str, object] = {
         "scenario": scenario,
         "backend": label,
@@ -168,6 +190,9 @@ def run_metrics(
         metrics["min_cop_margin_m"] = float(np.nanmin(pd.concat(margins))) if margins else np.nan
         uses = [log.loc[in_contact[f], f"{f}_friction_use"] for f in feet]
         metrics["max_friction_use"] = float(np.nanmax(pd.concat(uses)))
+        metrics["max_cmd_friction_use"] = (
+            max_commanded_friction_use(log, feet, mu) if mu is not None else np.nan
+        )
         metrics["steps_meas_outside_K"] = int(
             sum((~log[f"{f}_meas_in_K"].astype(bool)).sum() for f in feet)
         )

@@ -12,6 +12,7 @@ from wbc.metrics import (
     com_errors,
     contact_switch_times,
     continuity,
+    max_commanded_friction_use,
     metrics_by_phase,
     run_metrics,
 )
@@ -110,6 +111,22 @@ def test_com_error_and_end_offset() -> None:
     assert np.isnan(short["com_offset_end_x_m"]) and short["com_error_max_m"] > 0
     row = run_metrics(log, FEET, "s", "b", "b", "completed", None)
     assert row["com_offset_end_x_m"] == pytest.approx(-0.02)
+
+
+def test_commanded_friction_use() -> None:
+    log = synthetic_log()  # f_z = 150 N on both feet
+    log.loc[10, "left_cmd_fx"] = 9.0
+    log.loc[10, "left_cmd_fy"] = 12.0  # |f_t| = 15 N: 15 / (0.2 * 150) = 0.5
+    log.loc[20, "right_cmd_fy"] = -24.0  # 0.8
+    log.loc[30:35, [f"right_cmd_{c}" for c in COMPONENTS]] = np.nan  # not active
+    log.loc[40, "left_cmd_fx"] = 60.0  # a fallback's wrench, outside K: counted apart
+    log.loc[40, "fallback"] = True
+    assert max_commanded_friction_use(log, FEET, 0.2) == pytest.approx(0.8)
+    row = run_metrics(log, FEET, "s", "b", "b", "completed", None, mu=0.2)
+    assert row["max_cmd_friction_use"] == pytest.approx(0.8)
+    assert np.isnan(
+        run_metrics(log, FEET, "s", "b", "b", "completed", None)["max_cmd_friction_use"]
+    )
 
 
 def test_counts_and_extremes() -> None:

@@ -30,6 +30,7 @@ SUMMARY_COLUMNS = (
     "posture_error_rms_rad",
     "min_cop_margin_m",
     "max_friction_use",
+    "max_cmd_friction_use",
     "steps_meas_outside_K",
     "fallbacks",
     "step_time_median_us",
