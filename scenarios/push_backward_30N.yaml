@@ -2,8 +2,8 @@ name: push_backward_30N
 description: >
   One backward push on the chest during two-feet balancing (0.2 s half-sine, 30 N peak): the
   CoM stands 4.5 cm in front of the heel edge of the controllers' CoP rectangle, so backward
-  pushes are the weak side. The jerk withstands 30 N (it falls from 35 N), the QP 25 N (it
-  falls from 30 N): the order of the forward pushes reversed (docs/scenarios.md, push
+  pushes are the weak side. The jerk withstands 34 N (it falls at 35.6 N), the QP 24 N (it
+  falls at 26.3 N): the order of the forward pushes reversed (docs/scenarios.md, push
   tolerance).
 robot: iCubGazeboV2_5
 contacts: {mu: 0.3333333333, mu_z: 0.0133333333, fz_min: 10.0, cop_margin: 0.01}

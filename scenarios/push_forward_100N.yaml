@@ -1,9 +1,9 @@
 name: push_forward_100N
 description: >
   One forward push on the chest during two-feet balancing (0.2 s half-sine, 100 N peak):
-  between the largest single push the jerk withstands here (85 N; it falls from 90 N) and the
-  QP's (110 N; it falls from 115 N). Measured with single pushes in 5-10 N steps
-  (docs/scenarios.md, push tolerance).
+  between the largest single push the jerk withstands here (84 N; it falls at 87.5 N) and
+  the QP's (109 N; it falls at 112.5 N), bisected with wbc limit (docs/scenarios.md, push
+  tolerance).
 robot: iCubGazeboV2_5
 contacts: {mu: 0.3333333333, mu_z: 0.0133333333, fz_min: 10.0, cop_margin: 0.01}
 simulation: {timestep: 0.001, duration: 6.0, friction: 1.0, cone: elliptic}

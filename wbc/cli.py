@@ -71,6 +71,27 @@ def _parser() -> argparse.ArgumentParser:
             "then measured with other runs on the other cores)",
         )
 
+    limit = sub.add_parser(
+        "limit",
+        help="how far one key of a scenario can go before each backend fails (bisection)",
+        description="Bisect one number of a scenario file (a push, an offset, a friction "
+        "coefficient) between a value where the runs complete and one where they fail, per "
+        "backend run: see wbc.sim.limits and docs/scenarios.md.",
+    )
+    limit.add_argument("scenario", type=Path, help="scenario YAML file")
+    limit.add_argument(
+        "--key", required=True, help="dotted path to a number, e.g. disturbances.0.force.0"
+    )
+    limit.add_argument("--safe", type=float, required=True, help="a value where runs complete")
+    limit.add_argument("--unsafe", type=float, required=True, help="a value where they fail")
+    limit.add_argument(
+        "--resolution", type=float, help="width of the answer (default |unsafe - safe| / 32)"
+    )
+    limit.add_argument("--backend", action="append", help="run label or backend name (repeatable)")
+    limit.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    limit.add_argument("--out", type=Path, help="write DIR/limits.csv (made if missing)")
+    limit.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
+
     report = sub.add_parser("report", help="(re)write DIR/index.html from a comparison directory")
     report.add_argument("directory", type=Path, help="output directory of wbc run or compare")
 
@@ -118,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
                 overrides=overrides,
             )
             print(f"report: {out / 'index.html'}")
+        elif args.command == "limit":
+            _limit(args)
         elif args.command == "report":
             from wbc.report.compare import write_compare_report
 
@@ -132,6 +155,39 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wbc: error: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def _limit(args: argparse.Namespace) -> None:
+    from wbc.outputs import make_output_dir, write_atomic
+    from wbc.scenario import parse_override
+    from wbc.sim.limits import LIMIT_COLUMNS, find_limits
+
+    overrides = [parse_override(text) for text in args.overrides]
+    if args.out is not None:
+        make_output_dir(args.out)
+    results = find_limits(
+        args.scenario,
+        args.key,
+        args.safe,
+        args.unsafe,
+        args.resolution,
+        args.backend,
+        overrides,
+        progress=None if args.no_progress else lambda line: print(line, file=sys.stderr),
+    )
+    for r in results:
+        if r.status == "bracketed":
+            found = f"withstands {r.withstood:g}, not {r.failed:g} ({r.failure})"
+        elif r.status == "fails at safe":
+            found = f"already fails at --safe {r.safe:g} ({r.failure})"
+        else:
+            found = f"still completes at --unsafe {r.unsafe:g}"
+        print(f"{r.scenario}/{r.backend}: {r.key} {found}; {r.runs} runs")
+    if args.out is not None:
+        import pandas as pd
+
+        table = pd.DataFrame(results, columns=list(LIMIT_COLUMNS))
+        print(f"wrote {write_atomic(args.out / 'limits.csv', table.to_csv(index=False))}")
 
 
 def _list_backends() -> None:
