@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from wbc.scenario import ScenarioError, load_scenario
+from wbc.scenario import Scenario, ScenarioError, load_scenario
 from wbc.sim.runner import run_backend
 
 __all__ = ["LIMIT_COLUMNS", "Bracket", "LimitResult", "bisect", "find_limits"]
@@ -136,14 +136,14 @@ def find_limits(
     if not (math.isfinite(width) and width > 0.0):
         raise ScenarioError(f"--resolution must be a positive number, got {resolution}")
 
-    def scenario_at(value: float):
+    def scenario_at(value: float) -> Scenario:
         scenario = load_scenario(path, [*overrides, (key, value)])
         return scenario.with_backends(list(backends)) if backends else scenario
 
-    for end in (safe, unsafe):
-        scenario_at(end)  # every error before any run
+    first = scenario_at(safe)
+    scenario_at(unsafe)  # every error before any run
     results = []
-    for run in scenario_at(safe).backends:
+    for run in first.backends:
 
         def failure_at(value: float, label: str = run.label) -> str:
             scenario = scenario_at(value)
@@ -159,7 +159,5 @@ def find_limits(
             return outcome
 
         bracket = bisect(failure_at, safe, unsafe, width)
-        results.append(
-            LimitResult(scenario_at(safe).name, run.label, key, safe, unsafe, width, *bracket)
-        )
+        results.append(LimitResult(first.name, run.label, key, safe, unsafe, width, *bracket))
     return results
