@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from wbc.cli import main
-from wbc.report.compare import write_compare_report
+from wbc.report.compare import FRICTION_FIGURE, write_compare_report
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -74,7 +74,11 @@ def test_metrics_table(comparison: Path) -> None:
 
 def test_report_has_every_figure_and_the_metrics(comparison: Path) -> None:
     html = (comparison / "index.html").read_text()
-    assert html.count("<img") == 5  # left + right wrench norms, momentum, posture, CoP traces
+    metrics = pd.read_csv(comparison / "metrics.csv")
+    near_cone = bool((metrics["max_cmd_friction_use"] > FRICTION_FIGURE).any())
+    # left + right wrench norms, momentum, posture, CoP traces; friction use when near the cone
+    assert html.count("<img") == 5 + near_cone
+    assert ("Commanded friction use" in html) == near_cone
     for caption in ("Fig. 3-like", "Fig. 4-like", "Fig. 5-like", "Measured CoP"):
         assert caption in html
     assert "momentum_linear_rms_kgm_per_s" in html
@@ -141,7 +145,8 @@ def test_report_shows_the_backend_sensitivity(comparison: Path, tmp_path: Path) 
     write_compare_table(copy, table)
     html = write_compare_report(copy).read_text()
     assert "CoP sensitivity per backend" in html
-    assert html.count("<img") == 6
+    metrics = pd.read_csv(copy / "metrics.csv")
+    assert html.count("<img") == 6 + bool((metrics["max_cmd_friction_use"] > FRICTION_FIGURE).any())
 
 
 def test_parallel_runs_give_the_same_results(comparison: Path, tmp_path: Path) -> None:

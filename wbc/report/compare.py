@@ -19,6 +19,10 @@ from wbc.parametrization import reachable_friction_fraction, sampled_coverage
 from wbc.report import figures
 from wbc.report.html import HtmlReport, collect_run_header
 
+FRICTION_FIGURE = 0.9
+"""A scenario gets the figure of the commanded friction use when a run's f* went above this
+fraction of the cone (``max_cmd_friction_use``)."""
+
 SUMMARY_COLUMNS = (
     "scenario",
     "backend",
@@ -233,6 +237,19 @@ def write_compare_report(directory: str | Path) -> Path:
             fig, caption=f"Measured CoP in the sole frames with the contact rectangles, {scenario}"
         )
         plt.close(fig)
+        table = metrics[metrics["scenario"] == scenario]
+        if (
+            "max_cmd_friction_use" in table
+            and (table["max_cmd_friction_use"] > FRICTION_FIGURE).any()
+        ):
+            mu = float((doc.get("contacts") or {}).get("mu", 1.0 / 3.0))
+            fig = figures.commanded_friction_use(logs, feet, mu)
+            report.figure(
+                fig,
+                caption=f"Commanded friction use (a run's f* came within {1 - FRICTION_FIGURE:.0%} "
+                f"of the cone), {scenario}",
+            )
+            plt.close(fig)
 
     sensitivity = directory / "sensitivity.csv"
     if sensitivity.is_file():

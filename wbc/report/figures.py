@@ -136,3 +136,24 @@ def cop_traces(
     axes[0][0].legend(loc="best", fontsize="small")
     fig.tight_layout()
     return fig
+
+
+def commanded_friction_use(logs: Logs, feet: tuple[str, ...], mu: float) -> Figure:
+    """``||(f_x, f_y)|| / (mu f_z)`` of each foot's commanded wrench vs time (1: on the cone),
+    with the steps that fell back left out (they are counted in the metrics)."""
+    fig, axes = plt.subplots(len(feet), 1, figsize=(8, 2.5 * len(feet)), sharex=True, squeeze=False)
+    for ax, foot in zip(axes[:, 0], feet, strict=True):
+        shade_multi_contact(ax, _reference_log(logs))
+        for i, (label, log) in enumerate(logs.items()):
+            fx, fy, fz = (log[f"{foot}_cmd_{c}"].to_numpy(dtype=float) for c in ("fx", "fy", "fz"))
+            use = np.hypot(fx, fy) / (mu * np.where(fz > 0.0, fz, np.nan))
+            use[log["fallback"].to_numpy(dtype=bool)] = np.nan
+            ax.plot(log["time"], use, color=_colour(i), label=label, lw=1)
+        ax.axhline(1.0, color="black", lw=0.8, ls="--")
+        ax.set_ylim(0.0, 1.1)
+        ax.set_ylabel(f"{foot} friction use")
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[0, 0].set_title(f"commanded ||f_t|| / (mu f_z), mu = {mu:g} (dashed: the exact cone)")
+    axes[0, 0].legend(loc="lower right", fontsize="small")
+    fig.tight_layout()
+    return fig
