@@ -111,6 +111,18 @@ def summarize(metrics: pd.DataFrame, stance: dict[str, str]) -> list[str]:
         )
         sentences.append(f"{scenario}: RMS linear momentum error: {lin}.")
         sentences.append(f"{scenario}: RMS angular momentum error: {ang}.")
+        if (
+            "max_cmd_friction_use" in table
+            and (table["max_cmd_friction_use"] > FRICTION_FIGURE).any()
+        ):
+            uses = "; ".join(
+                f"{r.backend} {_fmt(r.max_cmd_friction_use, '')}".rstrip()
+                for r in table.itertuples()
+            )
+            sentences.append(
+                f"{scenario}: largest commanded friction use ||f_t|| / (mu f_z) of the wrenches "
+                f"each backend chose (1: on the exact cone): {uses}."
+            )
         standing = table[~table["fell"].astype(bool)]
         if len(standing) and "com_offset_end_x_m" in table:
             offsets = "; ".join(
