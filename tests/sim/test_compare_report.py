@@ -79,6 +79,8 @@ def test_report_has_every_figure_and_the_metrics(comparison: Path) -> None:
     # left + right wrench norms, momentum, posture, CoP traces; friction use when near the cone
     assert html.count("<img") == 5 + near_cone
     assert ("Commanded friction use" in html) == near_cone
+    uses = "; ".join(f"{r.backend} {r.max_cmd_friction_use:.3f}" for r in metrics.itertuples())
+    assert (f"(1: on the exact cone): {uses}." in html) == near_cone
     for caption in ("Fig. 3-like", "Fig. 4-like", "Fig. 5-like", "Measured CoP"):
         assert caption in html
     assert "momentum_linear_rms_kgm_per_s" in html

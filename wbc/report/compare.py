@@ -116,8 +116,7 @@ def summarize(metrics: pd.DataFrame, stance: dict[str, str]) -> list[str]:
             and (table["max_cmd_friction_use"] > FRICTION_FIGURE).any()
         ):
             uses = "; ".join(
-                f"{r.backend} {_fmt(r.max_cmd_friction_use, '')}".rstrip()
-                for r in table.itertuples()
+                f"{r.backend} {r.max_cmd_friction_use:.3f}" for r in table.itertuples()
             )
             sentences.append(
                 f"{scenario}: largest commanded friction use ||f_t|| / (mu f_z) of the wrenches "
