@@ -354,7 +354,9 @@ def scenario_document(scenario: Scenario) -> str:
     if not scenario.overrides:
         return text
     document = apply_overrides(yaml.safe_load(text), scenario.overrides, scenario.source)
-    changes = ", ".join(f"{key}={json.dumps(value)}" for key, value in scenario.overrides)
+    changes = ", ".join(
+        f"{key}={json.dumps(value, default=str)}" for key, value in scenario.overrides
+    )
     header = f"# {scenario.source} with --set {changes}\n"
     return header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None)
 
