@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from wbc.cli import main
-from wbc.report.compare import FRICTION_FIGURE, write_compare_report
+from wbc.report.compare import near_cone, write_compare_report
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -75,12 +75,12 @@ def test_metrics_table(comparison: Path) -> None:
 def test_report_has_every_figure_and_the_metrics(comparison: Path) -> None:
     html = (comparison / "index.html").read_text()
     metrics = pd.read_csv(comparison / "metrics.csv")
-    near_cone = bool((metrics["max_cmd_friction_use"] > FRICTION_FIGURE).any())
+    near = near_cone(metrics)
     # left + right wrench norms, momentum, posture, CoP traces; friction use when near the cone
-    assert html.count("<img") == 5 + near_cone
-    assert ("Commanded friction use" in html) == near_cone
+    assert html.count("<img") == 5 + near
+    assert ("Commanded friction use" in html) == near
     uses = "; ".join(f"{r.backend} {r.max_cmd_friction_use:.3f}" for r in metrics.itertuples())
-    assert (f"(1: on the exact cone): {uses}." in html) == near_cone
+    assert (f"(1: on the exact cone): {uses}." in html) == near
     for caption in ("Fig. 3-like", "Fig. 4-like", "Fig. 5-like", "Measured CoP"):
         assert caption in html
     assert "momentum_linear_rms_kgm_per_s" in html
@@ -148,7 +148,7 @@ def test_report_shows_the_backend_sensitivity(comparison: Path, tmp_path: Path) 
     html = write_compare_report(copy).read_text()
     assert "CoP sensitivity per backend" in html
     metrics = pd.read_csv(copy / "metrics.csv")
-    assert html.count("<img") == 6 + bool((metrics["max_cmd_friction_use"] > FRICTION_FIGURE).any())
+    assert html.count("<img") == 6 + near_cone(metrics)
 
 
 def test_parallel_runs_give_the_same_results(comparison: Path, tmp_path: Path) -> None:
@@ -214,3 +214,9 @@ def test_set_changes_the_run_and_the_record(tmp_path: Path, capsys) -> None:
     recorded = (out / "scenarios" / "tiny_half.yaml").read_text()
     assert recorded.startswith(f'# {scenario} with --set simulation.duration=0.5, name="tiny_half"')
     assert yaml.safe_load(recorded)["simulation"]["duration"] == 0.5
+
+
+def test_near_cone_is_a_run_within_ten_percent_of_the_cone() -> None:
+    assert near_cone(pd.DataFrame({"max_cmd_friction_use": [0.5, 0.95]}))
+    assert not near_cone(pd.DataFrame({"max_cmd_friction_use": [0.5, 0.9, float("nan")]}))
+    assert not near_cone(pd.DataFrame({"backend": ["qp"]}))  # a table from before the metric

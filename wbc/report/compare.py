@@ -18,6 +18,7 @@ from wbc.exceptions import WbcError
 from wbc.parametrization import reachable_friction_fraction, sampled_coverage
 from wbc.report import figures
 from wbc.report.html import HtmlReport, collect_run_header
+from wbc.scenario import ContactParameters
 
 FRICTION_FIGURE = 0.9
 """A scenario gets the figure of the commanded friction use when a run's f* went above this
@@ -60,6 +61,14 @@ def stance_foot(log: pd.DataFrame, feet: tuple[str, ...]) -> str | None:
 
 def _fmt(value: float, unit: str) -> str:
     return "n/a" if pd.isna(value) else f"{value:.3g} {unit}"
+
+
+def near_cone(table: pd.DataFrame) -> bool:
+    """Whether a run of the metrics rows ``table`` commanded wrenches within
+    ``1 - FRICTION_FIGURE`` of the friction cone (``max_cmd_friction_use``)."""
+    return bool(
+        "max_cmd_friction_use" in table and (table["max_cmd_friction_use"] > FRICTION_FIGURE).any()
+    )
 
 
 def _signed_cm(value_m: float) -> str:
@@ -111,10 +120,7 @@ def summarize(metrics: pd.DataFrame, stance: dict[str, str]) -> list[str]:
         )
         sentences.append(f"{scenario}: RMS linear momentum error: {lin}.")
         sentences.append(f"{scenario}: RMS angular momentum error: {ang}.")
-        if (
-            "max_cmd_friction_use" in table
-            and (table["max_cmd_friction_use"] > FRICTION_FIGURE).any()
-        ):
+        if near_cone(table):
             uses = "; ".join(
                 f"{r.backend} {r.max_cmd_friction_use:.3f}" for r in table.itertuples()
             )
@@ -249,11 +255,8 @@ def write_compare_report(directory: str | Path) -> Path:
         )
         plt.close(fig)
         table = metrics[metrics["scenario"] == scenario]
-        if (
-            "max_cmd_friction_use" in table
-            and (table["max_cmd_friction_use"] > FRICTION_FIGURE).any()
-        ):
-            mu = float((doc.get("contacts") or {}).get("mu", 1.0 / 3.0))
+        if near_cone(table):
+            mu = float((doc.get("contacts") or {}).get("mu", ContactParameters().mu))
             fig = figures.commanded_friction_use(logs, feet, mu)
             report.figure(
                 fig,
