@@ -53,16 +53,7 @@ def _parser() -> argparse.ArgumentParser:
         "--no-sensitivity", action="store_true", help="skip the per-backend CoP sensitivity"
     )
     for command in (run, compare):
-        command.add_argument(
-            "--set",
-            dest="overrides",
-            action="append",
-            default=[],
-            metavar="KEY=VALUE",
-            help="set a key of the scenario file(s) before the run (repeatable): KEY a dotted "
-            "path (backends.2.options.k_e), VALUE read as YAML, e.g. "
-            "--set measurement.offsets.left=[4,0,0,0,0,0] --set name=ft_offset_4N",
-        )
+        _add_set(command)
         command.add_argument(
             "--jobs",
             type=_positive_int,
@@ -88,7 +79,7 @@ def _parser() -> argparse.ArgumentParser:
         "--resolution", type=float, help="width of the answer (default |unsafe - safe| / 32)"
     )
     limit.add_argument("--backend", action="append", help="run label or backend name (repeatable)")
-    limit.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    _add_set(limit)
     limit.add_argument("--out", type=Path, help="write DIR/limits.csv (made if missing)")
     limit.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
 
@@ -102,6 +93,21 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("backends", help="list backends and installed QP solvers")
     return parser
+
+
+def _add_set(command: argparse.ArgumentParser) -> None:
+    """The ``--set KEY=VALUE`` option (``args.overrides``, read by
+    :func:`wbc.scenario.parse_override`)."""
+    command.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="set a key of the scenario file(s) before the run (repeatable): KEY a dotted "
+        "path (backends.2.options.k_e), VALUE read as YAML, e.g. "
+        "--set measurement.offsets.left=[4,0,0,0,0,0] --set name=ft_offset_4N",
+    )
 
 
 def _positive_int(text: str) -> int:

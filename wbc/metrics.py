@@ -132,19 +132,23 @@ def com_errors(log: pd.DataFrame) -> dict[str, float]:
     }
 
 
+def commanded_friction_use(log: pd.DataFrame, foot: str, mu: float) -> np.ndarray:
+    """``||(f_x, f_y)|| / (mu f_z)`` of ``foot``'s commanded wrench at every step, NaN where
+    the backend did not choose it itself: the foot was not active (NaN rows) or the step fell
+    back (fallbacks are counted apart). Shape (steps,)."""
+    fx, fy, fz = (log[f"{foot}_cmd_{c}"].to_numpy(dtype=float) for c in ("fx", "fy", "fz"))
+    own = ~log["fallback"].to_numpy(dtype=bool) & (fz > 0.0)
+    use = np.full(len(log), np.nan)
+    use[own] = np.hypot(fx[own], fy[own]) / (mu * fz[own])
+    return use
+
+
 def max_commanded_friction_use(log: pd.DataFrame, feet: tuple[str, ...], mu: float) -> float:
-    """Largest ``||(f_x, f_y)|| / (mu f_z)`` of the wrenches the backend chose itself: the
-    active feet (NaN rows: the foot was not active) at the steps without a fallback (those are
-    counted apart). At most 1 inside the exact cone, at most the polygon's radius in each
-    direction for the QP's linearised one."""
-    own = ~log["fallback"].to_numpy(dtype=bool)
-    uses = []
-    for foot in feet:
-        fx, fy, fz = (log[f"{foot}_cmd_{c}"].to_numpy(dtype=float) for c in ("fx", "fy", "fz"))
-        commanded = own & (fz > 0.0)
-        uses.append(np.hypot(fx[commanded], fy[commanded]) / (mu * fz[commanded]))
-    joined = np.concatenate(uses)
-    return float(joined.max()) if joined.size else float("nan")
+    """Largest :func:`commanded_friction_use` over the feet and the steps (NaN when the
+    backend chose none): at most 1 inside the exact cone, at most the polygon's radius in
+    each direction for the QP's linearised one."""
+    uses = np.concatenate([commanded_friction_use(log, foot, mu) for foot in feet])
+    return float(np.nanmax(uses)) if np.isfinite(uses).any() else float("nan")
 
 
 def run_metrics(

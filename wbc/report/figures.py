@@ -18,6 +18,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from wbc import metrics
+
 Logs = Mapping[str, pd.DataFrame]
 _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink")
 
@@ -139,15 +141,12 @@ def cop_traces(
 
 
 def commanded_friction_use(logs: Logs, feet: tuple[str, ...], mu: float) -> Figure:
-    """``||(f_x, f_y)|| / (mu f_z)`` of each foot's commanded wrench vs time (1: on the cone),
-    with the steps that fell back left out (they are counted in the metrics)."""
+    """:func:`wbc.metrics.commanded_friction_use` of each foot vs time (1: on the cone)."""
     fig, axes = plt.subplots(len(feet), 1, figsize=(8, 2.5 * len(feet)), sharex=True, squeeze=False)
     for ax, foot in zip(axes[:, 0], feet, strict=True):
         shade_multi_contact(ax, _reference_log(logs))
         for i, (label, log) in enumerate(logs.items()):
-            fx, fy, fz = (log[f"{foot}_cmd_{c}"].to_numpy(dtype=float) for c in ("fx", "fy", "fz"))
-            use = np.hypot(fx, fy) / (mu * np.where(fz > 0.0, fz, np.nan))
-            use[log["fallback"].to_numpy(dtype=bool)] = np.nan
+            use = metrics.commanded_friction_use(log, foot, mu)
             ax.plot(log["time"], use, color=_colour(i), label=label, lw=1)
         ax.axhline(1.0, color="black", lw=0.8, ls="--")
         ax.set_ylim(0.0, 1.1)
