@@ -282,6 +282,18 @@ class Scenario:
         """Simulation steps per control step."""
         return round(self.control_period / self.simulation.timestep)
 
+    def backend_run(self, label: str) -> BackendRun:
+        """The run with this label.
+
+        Raises:
+            ScenarioError: No run has this label (the message lists the labels).
+        """
+        for run in self.backends:
+            if run.label == label:
+                return run
+        available = ", ".join(b.label for b in self.backends)
+        raise ScenarioError(f"{self.source}: no backend run labelled {label!r}; runs: {available}")
+
     def with_backends(self, labels: list[str]) -> Scenario:
         """A copy that runs only the backends with these labels (or backend names)."""
         chosen = tuple(b for b in self.backends if b.label in labels or b.backend in labels)

@@ -31,7 +31,7 @@ def short_scenario(tmp_path: Path, duration: float = 1.5, **changes) -> Path:
 @pytest.mark.parametrize("label", ["qp", "socp", "jerk"])
 def test_backend_keeps_the_robot_standing(tmp_path: Path, label: str) -> None:
     scenario = load_scenario(short_scenario(tmp_path))
-    run = next(r for r in scenario.backends if r.label == label)
+    run = scenario.backend_run(label)
     result = run_backend(scenario, run)
     assert result.outcome == "completed", result.outcome
     log = result.log
@@ -44,7 +44,7 @@ def test_backend_keeps_the_robot_standing(tmp_path: Path, label: str) -> None:
 
 def test_one_kilohertz_control_works(tmp_path: Path) -> None:
     scenario = load_scenario(short_scenario(tmp_path, duration=0.3, controller={"rate": 1000}))
-    run = next(r for r in scenario.backends if r.label == "qp")
+    run = scenario.backend_run("qp")
     result = run_backend(scenario, run)
     assert result.outcome == "completed"
     assert len(result.log) == 300
@@ -59,7 +59,7 @@ def test_same_scenario_same_log(tmp_path: Path) -> None:
             measurement={"noise_std": {"left": [0.5, 0.5, 1.0, 0.01, 0.01, 0.001]}, "seed": 4},
         )
     )
-    run = next(r for r in scenario.backends if r.label == "jerk")
+    run = scenario.backend_run("jerk")
     first, second = run_backend(scenario, run).log, run_backend(scenario, run).log
     numeric = first.select_dtypes("number").columns.drop(
         ["dynamics_time", "build_time", "solve_time", "torque_time", "total_time"]
@@ -78,7 +78,7 @@ def test_push_is_applied_and_measured(tmp_path: Path) -> None:
             ],
         )
     )
-    run = next(r for r in scenario.backends if r.label == "qp")
+    run = scenario.backend_run("qp")
     log = run_backend(scenario, run).log
     lateral = log["left_true_fy"] + log["right_true_fy"]
     before, during = lateral[log["time"] < 0.2].mean(), lateral[log["time"] > 0.4].mean()
@@ -98,7 +98,7 @@ def test_throughput_row_counts_the_whole_control_step(tmp_path: Path) -> None:
     assert row["realtime_factor"] == pytest.approx(row["simulated_s"] / row["wall_s"])
 
     scenario = load_scenario(path)
-    run = next(r for r in scenario.backends if r.label == "qp")
+    run = scenario.backend_run("qp")
     result = run_backend(scenario, run)
     assert (result.log["dynamics_time"] > 0).all() and (result.log["total_time"] > 0).all()
     log = result.log.copy()
@@ -115,7 +115,7 @@ def test_throughput_row_counts_the_whole_control_step(tmp_path: Path) -> None:
 def test_a_push_too_strong_is_a_fall(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     push = {"link": "chest", "force": [0.0, 400.0, 0.0], "start": 0.1, "duration": 0.3}
     scenario = load_scenario(short_scenario(tmp_path, duration=2.0, disturbances=[push]))
-    run = next(r for r in scenario.backends if r.label == "qp")
+    run = scenario.backend_run("qp")
     result = run_backend(scenario, run)
     assert result.outcome == "fell" and result.fell
     assert 0.1 < result.fall_time < 2.0
@@ -147,7 +147,7 @@ def test_a_backend_error_ends_the_run_and_is_reported(
     make = runner.make_backend
     monkeypatch.setattr(runner, "make_backend", lambda *a, **k: FailsAtTheFifthStep(make(*a, **k)))
     scenario = load_scenario(short_scenario(tmp_path, duration=0.5))
-    result = run_backend(scenario, next(r for r in scenario.backends if r.label == "jerk"))
+    result = run_backend(scenario, scenario.backend_run("jerk"))
     assert result.outcome.startswith("error: backend 'fails' returned wrenches")
     assert result.fell and result.fall_time == pytest.approx(4 * scenario.control_period)
     assert len(result.log) == 4  # the steps before
@@ -179,7 +179,7 @@ def test_a_simulation_mujoco_resets_is_diverged_not_a_fall(
     monkeypatch.setattr(runner, "settle", settle_then_arm)
     monkeypatch.chdir(tmp_path)  # MuJoCo appends its warnings to MUJOCO_LOG.TXT here
     scenario = load_scenario(short_scenario(tmp_path, duration=0.5))
-    result = run_backend(scenario, next(r for r in scenario.backends if r.label == "qp"))
+    result = run_backend(scenario, scenario.backend_run("qp"))
     assert result.outcome == "diverged" and result.fell
     assert 0.1 < result.fall_time <= 0.1 + scenario.control_period + 1e-9
     assert any("mjWARN_BADQVEL" in event for event in result.events), result.events

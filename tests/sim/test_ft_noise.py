@@ -18,7 +18,7 @@ SHORT = [("simulation.duration", 3.0), ("simulation.settle_time", 0.3)]
 
 def commands(name: str, label: str):
     scenario = load_scenario(SCENARIOS / f"{name}.yaml", SHORT)
-    result = run_backend(scenario, next(r for r in scenario.backends if r.label == label))
+    result = run_backend(scenario, scenario.backend_run(label))
     assert result.outcome == "completed"
     return result.log
 

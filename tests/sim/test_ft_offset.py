@@ -53,7 +53,7 @@ def test_jerk_settles_where_its_law_predicts(scenario, end_offsets) -> None:
 
     robot = load_robot(scenario.robot)
     for label in ("jerk_ke0", "jerk_ke1"):
-        run = next(r for r in scenario.backends if r.label == label)
+        run = scenario.backend_run(label)
         gains = build_controller(scenario, run, robot).backend.gains
         predicted = -(gains.kd[0] + 1.0) * OFFSET / (gains.kp[0] * robot.model.mass)
         assert predicted == pytest.approx(-0.030, abs=1e-3)  # 3 cm behind, with these gains
@@ -72,7 +72,7 @@ def test_five_newtons_are_past_the_jerk_tolerance(label: str) -> None:
     """ft_offset_5N: the predicted CoM offset (6 cm) is past the heel edge of the CoP
     rectangle (4.5 cm behind the CoM): the jerk runs drift back and fall, the QP stands."""
     scenario = load_scenario(SCENARIOS / "ft_offset_5N.yaml")
-    result = run_backend(scenario, next(r for r in scenario.backends if r.label == label))
+    result = run_backend(scenario, scenario.backend_run(label))
     log = result.log
     drift = (log["com_x"] - log["com_ref_x"]).to_numpy()
     if label == "qp":

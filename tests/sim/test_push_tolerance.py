@@ -26,7 +26,7 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 def test_who_falls(scenario: str, label: str, falls: bool) -> None:
     loaded = load_scenario(SCENARIOS / f"{scenario}.yaml")
     (push,) = loaded.disturbances
-    result = run_backend(loaded, next(r for r in loaded.backends if r.label == label))
+    result = run_backend(loaded, loaded.backend_run(label))
     assert result.outcome == ("fell" if falls else "completed"), result.outcome
     if falls:  # during or soon after the push, not later for another reason
         assert push.start < result.fall_time < push.start + 1.5

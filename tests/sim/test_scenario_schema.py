@@ -238,3 +238,12 @@ def test_the_recorded_document_is_the_file_with_the_overrides(tmp_path: Path) ->
     again = load_scenario(recorded)
     assert again.name == "mini_2s" and again.simulation.duration == 2.0
     assert again.backends == scenario.backends
+
+
+def test_a_backend_run_is_found_by_its_label(tmp_path: Path) -> None:
+    document = dict(MINIMAL, backends=[{"backend": "qp"}, {"backend": "jerk", "label": "law"}])
+    scenario = load_scenario(write(tmp_path, document))
+    assert scenario.backend_run("law").backend == "jerk"
+    assert scenario.backend_run("qp") is scenario.backends[0]
+    with pytest.raises(ScenarioError, match=r"no backend run labelled 'jerk'; runs: qp, law"):
+        scenario.backend_run("jerk")

@@ -147,7 +147,7 @@ def find_limits(
 
         def failure_at(value: float, label: str = run.label) -> str:
             scenario = scenario_at(value)
-            result = run_backend(scenario, next(r for r in scenario.backends if r.label == label))
+            result = run_backend(scenario, scenario.backend_run(label))
             if result.outcome == "completed":
                 outcome = ""
             elif result.fall_time is None:
