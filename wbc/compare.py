@@ -4,7 +4,8 @@ A comparison directory holds::
 
     metrics.csv            one row per scenario x backend (schema: wbc.metrics)
     metrics_by_phase.csv   momentum errors per phase
-    runs.csv               outcome, events, wall time and real-time factor of every run
+    runs.csv               outcome, events, wall time and real-time factor of every run, and
+                           the slowest pole of its law along x (from its gains)
     logs/SCENARIO__LABEL.csv   per-control-step logs
     scenarios/*.yaml       copies of the scenario files that were run
     sensitivity.csv        CoP sensitivity summary per backend (iCub lateral lean)
@@ -38,7 +39,7 @@ from wbc.exceptions import OutputError
 from wbc.metrics import metrics_by_phase, run_metrics
 from wbc.outputs import make_output_dir, make_public
 from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario, scenario_document
-from wbc.sim.runner import RunResult, run_backend
+from wbc.sim.runner import RunResult, closed_loop_poles, run_backend
 
 logger = logging.getLogger("wbc.compare")
 
@@ -222,6 +223,10 @@ def _record(
             if result.wall_time
             else 0.0,
             "control_rate_hz": scenario.control_rate,
+            # from the gains, not measured: no push along x decays faster than this
+            "slowest_pole_x_per_s": float(
+                closed_loop_poles(scenario, scenario.backend_run(result.label))[0].real.max()
+            ),
             "parallel_runs": jobs,
         }
     )

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from wbc import _kernels
+from wbc.linalg import polynomial_roots
 from wbc.robot.model import GRAVITY, RobotState
 
 
@@ -93,6 +94,23 @@ class MomentumGains:
     def __post_init__(self) -> None:
         for name in ("kp_com", "kd_com", "kp_angular", "ki_angular"):
             object.__setattr__(self, name, _diag3(getattr(self, name)))
+
+    def closed_loop_poles(self) -> np.ndarray:
+        """Poles of the momentum error when a backend realises ``H_dot*`` exactly, 1/s.
+
+        Linear axes: the CoM error obeys ``e_ddot + Kd e_dot + Kp e = F / m`` under an external
+        force ``F``, poles of ``s^2 + Kd s + Kp``; angular axes: the PI on ``L~``, poles of
+        ``s^2 + Kp_ang s + Ki_ang``. A QP or SOCP backend realises ``H_dot*`` while its
+        constraints leave it feasible (docs/scenarios.md compares this with a push in MuJoCo).
+
+        Returns:
+            Complex poles, shape (6, 2): x, y, z, then the three angular axes; each row sorted
+            by real part (:func:`wbc.linalg.polynomial_roots`).
+        """
+        ones = np.ones(6)
+        first = np.concatenate([self.kd_com, self.kp_angular])
+        last = np.concatenate([self.kp_com, self.ki_angular])
+        return polynomial_roots(np.column_stack([ones, first, last]))
 
 
 class MomentumCommand(NamedTuple):

@@ -6,12 +6,14 @@ import os
 import stat
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
 
 from wbc.cli import main
 from wbc.report.compare import near_cone, write_compare_report
+from wbc.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -70,6 +72,19 @@ def test_metrics_table(comparison: Path) -> None:
     assert (metrics["switches"] >= 1).all(), "the tiny scenario must reach one-foot support"
     phases = pd.read_csv(comparison / "logs" / "tiny_switching__qp.csv")["phase"].unique()
     assert "one_foot" in phases
+
+
+def test_runs_table_states_each_law_s_slowest_pole(comparison: Path) -> None:
+    """From the gains of the recorded scenario: the QP's and SOCP's momentum task, the jerk's
+    own law with its real pole in (-1, 0) 1/s."""
+    runs = pd.read_csv(comparison / "runs.csv").set_index("backend")
+    scenario = load_scenario(comparison / "scenarios" / "tiny_switching.yaml")
+    kp, kd = (np.asarray(scenario.momentum_gains[k], dtype=float)[0] for k in ("kp_com", "kd_com"))
+    task = np.roots([1.0, kd, kp]).real.max()
+    assert runs.loc["qp", "slowest_pole_x_per_s"] == pytest.approx(task)
+    assert runs.loc["socp", "slowest_pole_x_per_s"] == pytest.approx(task)
+    for label in ("jerk", "jerk_radial"):
+        assert -1.0 < runs.loc[label, "slowest_pole_x_per_s"] < 0.0
 
 
 def test_report_has_every_figure_and_the_metrics(comparison: Path) -> None:

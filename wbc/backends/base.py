@@ -155,6 +155,16 @@ class Backend(abc.ABC):
     def choose(self, request: WrenchRequest) -> WrenchDecision:
         """Choose ``f*`` for the active contacts of ``request``; never return NaN."""
 
+    def closed_loop_poles(self, momentum_gains: MomentumGains) -> np.ndarray:
+        """Poles of the momentum loop this backend closes, 1/s, shape (6, d), rows x, y, z
+        and the angular axes, each sorted by real part.
+
+        A backend that realises the momentum task's ``H_dot*`` (while feasible) has the task's
+        poles, :meth:`MomentumGains.closed_loop_poles`; a backend with its own law overrides
+        this (the jerk's, of eq. 21).
+        """
+        return momentum_gains.closed_loop_poles()
+
 
 class Controller:
     """A momentum-based balancing controller: shared tasks and eq. 23, one backend.
@@ -192,6 +202,11 @@ class Controller:
         self.momentum_task = MomentumTask(momentum_gains)
         self.posture_gains = posture_gains or PostureGains()
         self._gravity = np.array([0.0, 0.0, robot.mass * GRAVITY, 0.0, 0.0, 0.0])
+
+    def closed_loop_poles(self) -> np.ndarray:
+        """Poles of the momentum loop of this controller, 1/s, shape (6, d) (the backend's
+        :meth:`Backend.closed_loop_poles` with this controller's momentum gains)."""
+        return self.backend.closed_loop_poles(self.momentum_task.gains)
 
     def reset(self) -> None:
         """Reset the tasks and the backend (a new run starts)."""

@@ -217,7 +217,14 @@ def write_compare_report(directory: str | Path) -> Path:
     )
     continuity = [c for c in metrics.columns if "switch_jump" in c or "max_force_rate" in c]
     report.table(metrics[["scenario", "backend", *continuity]], caption="Force continuity")
-    report.table(runs, caption="Runs: outcome, events and real-time factor")
+    report.table(
+        runs,
+        caption=(
+            "Runs: outcome, events and real-time factor; slowest_pole_x_per_s is the slowest "
+            "pole of the run's momentum loop along x, from its gains (docs/jerk.md): a push "
+            "decays no faster"
+        ),
+    )
     report.table(by_phase, caption="Momentum error per phase")
 
     for scenario, logs in logs_by_scenario.items():

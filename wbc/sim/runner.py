@@ -128,15 +128,27 @@ def scene_options(scenario: Scenario) -> SceneOptions:
     )
 
 
+def momentum_gains(scenario: Scenario, run: BackendRun) -> MomentumGains:
+    """The momentum-task gains of one run: the scenario's, with the run's overrides."""
+    merged = {**scenario.momentum_gains, **run.momentum_gains}
+    return MomentumGains(**{k: np.asarray(v) for k, v in merged.items()})
+
+
+def closed_loop_poles(scenario: Scenario, run: BackendRun) -> np.ndarray:
+    """The poles of the momentum loop of one run, 1/s, shape (6, d), from its gains alone
+    (:meth:`wbc.backends.Backend.closed_loop_poles`; no robot is loaded)."""
+    backend = make_backend(run.backend, **dict(run.options))
+    return backend.closed_loop_poles(momentum_gains(scenario, run))
+
+
 def build_controller(scenario: Scenario, run: BackendRun, robot: Robot) -> Controller:
     """The controller of one run: the backend with its options and the merged gains."""
-    momentum = {**scenario.momentum_gains, **run.momentum_gains}
     posture = {**scenario.posture_gains, **run.posture_gains}
     return Controller(
         robot.model,
         make_backend(run.backend, **dict(run.options)),
         foot_contacts(scenario, robot),
-        momentum_gains=MomentumGains(**{k: np.asarray(v) for k, v in momentum.items()}),
+        momentum_gains=momentum_gains(scenario, run),
         posture_gains=PostureGains(
             **{k: resolve_joint_gains(v, robot.model.joint_names) for k, v in posture.items()}
         ),
