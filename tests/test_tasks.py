@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wbc.linalg import polynomial_roots
 from wbc.robot import Robot
 from wbc.robot.model import GRAVITY
 from wbc.tasks import MomentumGains, MomentumTask, References
@@ -68,7 +67,7 @@ def test_momentum_task_rejects_a_reference_of_the_wrong_size(icub: Robot) -> Non
         MomentumTask().update(state, reference, 0.01)
 
 
-def test_momentum_gains_closed_loop_poles() -> None:
+def test_momentum_gains_loop_poles() -> None:
     """s^2 + Kd s + Kp on the CoM axes, s^2 + Kp_ang s + Ki_ang on the angular ones."""
     gains = MomentumGains(
         kp_com=np.array([50.0, 20.0, 10.0]),
@@ -76,17 +75,9 @@ def test_momentum_gains_closed_loop_poles() -> None:
         kp_angular=4.5,
         ki_angular=5.0,
     )
-    poles = gains.closed_loop_poles()
+    poles = gains.momentum_loop().poles
     assert poles.shape == (6, 2)
     np.testing.assert_allclose(poles[0], -np.sqrt(50.0), atol=1e-6)  # critically damped
     np.testing.assert_allclose(poles[1], [-1.5 - np.sqrt(17.75) * 1j, -1.5 + np.sqrt(17.75) * 1j])
     np.testing.assert_allclose(poles[2], [-5 - np.sqrt(15), -5 + np.sqrt(15)])
     np.testing.assert_allclose(poles[3:], np.tile([-2.5, -2.0], (3, 1)))
-
-
-def test_polynomial_roots_rejects_what_is_not_a_polynomial_per_row() -> None:
-    np.testing.assert_allclose(polynomial_roots(np.array([[1.0, -3.0, 2.0]])), [[1.0, 2.0]])
-    with pytest.raises(ValueError, match="shape"):
-        polynomial_roots(np.array([1.0, 2.0]))
-    with pytest.raises(ValueError, match="leading coefficient"):
-        polynomial_roots(np.array([[0.0, 1.0, 2.0]]))

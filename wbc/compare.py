@@ -39,7 +39,7 @@ from wbc.exceptions import OutputError
 from wbc.metrics import metrics_by_phase, run_metrics
 from wbc.outputs import make_output_dir, make_public
 from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario, scenario_document
-from wbc.sim.runner import RunResult, closed_loop_poles, run_backend
+from wbc.sim.runner import RunResult, momentum_loop, run_backend
 
 logger = logging.getLogger("wbc.compare")
 
@@ -225,7 +225,7 @@ def _record(
             "control_rate_hz": scenario.control_rate,
             # from the gains, not measured: no push along x decays faster than this
             "slowest_pole_x_per_s": float(
-                closed_loop_poles(scenario, scenario.backend_run(result.label))[0].real.max()
+                momentum_loop(scenario, scenario.backend_run(result.label)).slowest_rate[0]
             ),
             "parallel_runs": jobs,
         }

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
-__all__ = ["RowSpaceQR", "as_float64", "minimum_norm_split", "polynomial_roots", "row_space_qr"]
+__all__ = ["RowSpaceQR", "as_float64", "minimum_norm_split", "row_space_qr"]
 
 _geqrf = scipy.linalg.lapack.dgeqrf
 _orgqr = scipy.linalg.lapack.dorgqr
@@ -101,24 +101,3 @@ def minimum_norm_split(matrix: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray,
         raise ValueError(f"the {rows} x {size} matrix does not have full row rank")
     coefficients, _ = _trtrs(qr.r, rhs, lower=0, trans=1)  # R^T y = b
     return qr.row_basis @ coefficients, qr.null_basis
-
-
-def polynomial_roots(coefficients: np.ndarray) -> np.ndarray:
-    """Roots of one monic-or-not polynomial per row, highest power first (``np.roots`` order).
-
-    Args:
-        coefficients: Shape (m, d + 1), leading coefficients non-zero.
-
-    Returns:
-        Complex roots, shape (m, d), each row sorted by real part (most negative first), then
-        by imaginary part.
-
-    Raises:
-        ValueError: ``coefficients`` is not 2-D or a leading coefficient is zero.
-    """
-    coefficients = np.asarray(coefficients, dtype=float)
-    if coefficients.ndim != 2 or coefficients.shape[1] < 2:
-        raise ValueError(f"expected shape (m, d + 1) with d >= 1, got {coefficients.shape}")
-    if np.any(coefficients[:, 0] == 0.0):
-        raise ValueError("every polynomial needs a non-zero leading coefficient")
-    return np.array([np.sort_complex(np.roots(row).astype(complex)) for row in coefficients])

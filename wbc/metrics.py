@@ -106,6 +106,14 @@ def momentum_errors(log: pd.DataFrame) -> dict[str, float]:
     return out
 
 
+def com_error(log: pd.DataFrame) -> np.ndarray:
+    """CoM minus its reference at every step, m, shape (steps, 3), world axes."""
+    return (
+        log[[f"com_{a}" for a in "xyz"]].to_numpy()
+        - log[[f"com_ref_{a}" for a in "xyz"]].to_numpy()
+    )
+
+
 def com_errors(log: pd.DataFrame) -> dict[str, float]:
     """RMS and max of the CoM error norm, and its mean per axis over the run's last
     :data:`END_WINDOW` (see module doc)."""
@@ -116,10 +124,7 @@ def com_errors(log: pd.DataFrame) -> dict[str, float]:
             "com_error_max_m": nan,
             **{f"com_offset_end_{a}_m": nan for a in "xyz"},
         }
-    error = (
-        log[[f"com_{a}" for a in "xyz"]].to_numpy()
-        - log[[f"com_ref_{a}" for a in "xyz"]].to_numpy()
-    )
+    error = com_error(log)
     norm = np.linalg.norm(error, axis=1)
     t = log["time"].to_numpy()
     end = t >= t[-1] - END_WINDOW + 1e-12

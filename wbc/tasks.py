@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from wbc import _kernels
-from wbc.linalg import polynomial_roots
+from wbc.closed_loop import LinearLoop
 from wbc.robot.model import GRAVITY, RobotState
 
 
@@ -95,22 +95,21 @@ class MomentumGains:
         for name in ("kp_com", "kd_com", "kp_angular", "ki_angular"):
             object.__setattr__(self, name, _diag3(getattr(self, name)))
 
-    def closed_loop_poles(self) -> np.ndarray:
-        """Poles of the momentum error when a backend realises ``H_dot*`` exactly, 1/s.
+    def momentum_loop(self) -> LinearLoop:
+        """The loop of the momentum error when a backend realises ``H_dot*`` exactly.
 
-        Linear axes: the CoM error obeys ``e_ddot + Kd e_dot + Kp e = F / m`` under an external
-        force ``F``, poles of ``s^2 + Kd s + Kp``; angular axes: the PI on ``L~``, poles of
-        ``s^2 + Kp_ang s + Ki_ang``. A QP or SOCP backend realises ``H_dot*`` while its
-        constraints leave it feasible (docs/scenarios.md compares this with a push in MuJoCo).
-
-        Returns:
-            Complex poles, shape (6, 2): x, y, z, then the three angular axes; each row sorted
-            by real part (:func:`wbc.linalg.polynomial_roots`).
+        State ``(I, H~)`` per axis: ``H~_dot = -K_d H~ - K_p I + w`` with ``(K_p, K_d)`` =
+        ``(kp_com, kd_com)`` on the linear axes (the CoM PD, ``I = m (c - c_d)``) and
+        ``(ki_angular, kp_angular)`` on the angular ones (the PI on ``L~``). A QP or SOCP
+        backend realises ``H_dot*`` while its constraints leave it feasible (docs/scenarios.md
+        compares this with pushes in MuJoCo).
         """
-        ones = np.ones(6)
-        first = np.concatenate([self.kd_com, self.kp_angular])
-        last = np.concatenate([self.kp_com, self.ki_angular])
-        return polynomial_roots(np.column_stack([ones, first, last]))
+        position = np.concatenate([self.kp_com, self.ki_angular])
+        velocity = np.concatenate([self.kd_com, self.kp_angular])
+        matrix = np.zeros((6, 2, 2))
+        matrix[:, 0, 1] = 1.0
+        matrix[:, 1, 0], matrix[:, 1, 1] = -position, -velocity
+        return LinearLoop(matrix)
 
 
 class MomentumCommand(NamedTuple):

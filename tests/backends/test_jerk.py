@@ -772,7 +772,7 @@ def test_the_closed_loop_always_has_a_slow_real_pole() -> None:
     for _ in range(50):
         kp, kd, ko = (10.0 ** rng.uniform(-1, 3, 6) for _ in range(3))
         gains = JerkBackend(kp=kp, kd=kd, ko=ko).gains
-        poles = gains.closed_loop_poles()
+        poles = gains.momentum_loop().poles
         assert poles.shape == (6, 3)
         assert np.all(poles.real < 0.0)
         np.testing.assert_allclose(poles.sum(axis=1).real, -(kd + 1.0), rtol=1e-9)
@@ -785,8 +785,8 @@ def test_the_closed_loop_always_has_a_slow_real_pole() -> None:
 def test_a_stiff_zeta_weight_leaves_the_pole_at_minus_one() -> None:
     """K_o -> infinity: p(s) -> (s + 1)(s^2 + Kd s + Kp), the CoM loop and zeta's own rate."""
     gains = JerkBackend(kp=30.0, kd=2.0 * math.sqrt(30.0), ko=1e9).gains
-    poles = gains.closed_loop_poles()
+    poles = gains.momentum_loop().poles
     np.testing.assert_allclose(poles[:, -1], -1.0, atol=1e-6)
     np.testing.assert_allclose(poles[:, :2], -math.sqrt(30.0), atol=1e-3)
-    softer = JerkBackend(kp=30.0, ko=0.1).gains.closed_loop_poles()[0, -1].real
+    softer = JerkBackend(kp=30.0, ko=0.1).gains.momentum_loop().poles[0, -1].real
     assert poles[0, -1].real + 0.2 < softer < 0.0  # a smaller K_o slows it further

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -113,6 +114,50 @@ def test_report_has_every_figure_and_the_metrics(comparison: Path) -> None:
     assert "Wrench parametrisation coverage (Lemma 1)" in html
     assert "Tangential map radial" in html
     assert "http://" not in html and "https://" not in html
+
+
+@pytest.fixture(scope="module")
+def push_comparison(tmp_path_factory) -> Path:
+    """push_recovery cut to one 20 N push at 1 s, qp and jerk."""
+    tmp = tmp_path_factory.mktemp("push")
+    out = tmp / "out"
+    arguments = [
+        "compare",
+        str(SCENARIOS / "push_recovery.yaml"),
+        "--out",
+        str(out),
+        "--no-progress",
+        "--no-sensitivity",
+        "--backend",
+        "qp",
+        "--backend",
+        "jerk",
+        "--set",
+        "simulation.duration=3.0",
+        "--set",
+        "disturbances=[{link: chest, force: [20, 0, 0], start: 1.0, duration: 0.2, "
+        "profile: half_sine}]",
+    ]
+    assert main(arguments) == 0
+    return out
+
+
+def test_a_push_gets_its_linear_loop_sentence_and_figure(push_comparison: Path) -> None:
+    html = (push_comparison / "index.html").read_text()
+    # the five figures of every scenario, plus the push response
+    assert html.count("<img") == 6
+    assert "MuJoCo (solid) and the linear momentum loop of each run" in html
+    found = re.search(
+        r"push_recovery: largest CoM excursion along x that each run.{1,6}s linear momentum "
+        r"loop predicts .*?: qp ([0-9.]+) cm, left by ([0-9]+)%; jerk ([0-9.]+) cm, left by "
+        r"([0-9]+)%\.",
+        html,
+    )
+    assert found, "the push sentence is missing"
+    qp_peak, qp_left, jerk_peak, jerk_left = (float(g) for g in found.groups())
+    # the 20 N push of tests/sim/test_push_response.py: both runs stay on their loops
+    assert qp_peak == pytest.approx(0.38, abs=0.02) and jerk_peak == pytest.approx(1.89, abs=0.05)
+    assert qp_left <= 5 and jerk_left <= 5
 
 
 def test_report_regenerates(comparison: Path) -> None:

@@ -23,6 +23,7 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from wbc import _kernels
+from wbc.closed_loop import LinearLoop
 from wbc.contacts import RectangularContact, stack_margin_constants
 from wbc.exceptions import WbcError
 from wbc.robot.model import GRAVITY, RobotModel, RobotState
@@ -155,15 +156,14 @@ class Backend(abc.ABC):
     def choose(self, request: WrenchRequest) -> WrenchDecision:
         """Choose ``f*`` for the active contacts of ``request``; never return NaN."""
 
-    def closed_loop_poles(self, momentum_gains: MomentumGains) -> np.ndarray:
-        """Poles of the momentum loop this backend closes, 1/s, shape (6, d), rows x, y, z
-        and the angular axes, each sorted by real part.
+    def momentum_loop(self, momentum_gains: MomentumGains) -> LinearLoop:
+        """The linear loop this backend closes on the momentum error, its wrenches realised.
 
-        A backend that realises the momentum task's ``H_dot*`` (while feasible) has the task's
-        poles, :meth:`MomentumGains.closed_loop_poles`; a backend with its own law overrides
-        this (the jerk's, of eq. 21).
+        A backend that realises the momentum task's ``H_dot*`` (while feasible) closes the
+        task's loop, :meth:`MomentumGains.momentum_loop`; a backend with its own law
+        overrides this (the jerk's, of eq. 21).
         """
-        return momentum_gains.closed_loop_poles()
+        return momentum_gains.momentum_loop()
 
 
 class Controller:
@@ -203,10 +203,10 @@ class Controller:
         self.posture_gains = posture_gains or PostureGains()
         self._gravity = np.array([0.0, 0.0, robot.mass * GRAVITY, 0.0, 0.0, 0.0])
 
-    def closed_loop_poles(self) -> np.ndarray:
-        """Poles of the momentum loop of this controller, 1/s, shape (6, d) (the backend's
-        :meth:`Backend.closed_loop_poles` with this controller's momentum gains)."""
-        return self.backend.closed_loop_poles(self.momentum_task.gains)
+    def momentum_loop(self) -> LinearLoop:
+        """The linear momentum loop of this controller (its backend's
+        :meth:`Backend.momentum_loop` with this controller's momentum gains)."""
+        return self.backend.momentum_loop(self.momentum_task.gains)
 
     def reset(self) -> None:
         """Reset the tasks and the backend (a new run starts)."""

@@ -47,8 +47,9 @@ from scipy.linalg import lapack
 
 from wbc import _kernels
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
+from wbc.closed_loop import LinearLoop
 from wbc.contacts import RectangularContact
-from wbc.linalg import minimum_norm_split, polynomial_roots, row_space_qr
+from wbc.linalg import minimum_norm_split, row_space_qr
 from wbc.parametrization import DEFAULT_FZ_FLOOR, TANGENTIAL_MAPS, Parametrization, phi_inv
 from wbc.tasks import MomentumGains
 
@@ -88,29 +89,25 @@ class JerkGains(NamedTuple):
             integral @ (self.kp * integral) + error @ error + zeta @ (self.ko * zeta)
         )
 
-    def closed_loop_poles(self) -> np.ndarray:
-        """Poles of the law's closed loop when ``f = phi(xi)`` is realised exactly, 1/s.
+    def momentum_loop(self) -> LinearLoop:
+        """The law's loop when ``f = phi(xi)`` is realised exactly (eq. 21, Appendix II).
 
-        Per axis, with ``y = A f - m g e3 - H_dot_d`` (the momentum rate the contacts give),
-        the law (eq. 21) sets ``y_dot = -(K_d + 1) y - (K_d + K_o^-1 + K_p) H~ - K_p I``, and
-        ``I_dot = H~``, ``H~_dot = y + F`` under an external wrench ``F`` the contacts do not
-        measure. The characteristic polynomial is
-        ``(s + 1)(s^2 + K_d s + K_p) + s / K_o = s^3 + (K_d + 1) s^2 + (K_d + K_o^-1 + K_p) s
-        + K_p``: it is negative at ``s = -1`` and positive at ``s = 0``, so every axis has a
-        real pole in (-1, 0) whatever the (positive) gains. ``F`` drives ``zeta`` at the rate
-        ``K_d F``, so a push excites that pole: the jerk recovers with a time constant above
-        1 s (docs/jerk.md, "The closed loop of the law").
-
-        Returns:
-            Complex poles, shape (6, 3): x, y, z, then the three angular axes; each row sorted
-            by real part (:func:`wbc.linalg.polynomial_roots`). With ``K_d = 2 sqrt(K_p)`` and
-            ``K_p > 1`` (the defaults, the shipped scenarios) the real pole in (-1, 0) is the
-            last, the slowest; with a small ``K_d`` a complex pair can be slower.
+        State ``(I, H~, y)`` per axis, ``y = A f - m g e3 - H_dot_d`` the momentum rate the
+        contact wrenches give: ``I_dot = H~``, ``H~_dot = y + w`` under an external wrench ``w``
+        the contacts do not measure, and ``y_dot = -(K_d + 1) y - (K_d + K_o^-1 + K_p) H~ -
+        K_p I``. The characteristic polynomial ``(s + 1)(s^2 + K_d s + K_p) + s / K_o`` is
+        negative at ``s = -1`` and positive at ``s = 0``: every axis has a real pole in
+        (-1, 0) 1/s whatever the positive gains, and ``w`` excites it (the zero of
+        ``I / w``, at ``-(K_d + 1)``, cannot cancel it), so the jerk recovers from a push with
+        a time constant above 1 s (docs/jerk.md, "The closed loop of the law").
         """
         kp, kd = self.kp, self.kd
-        return polynomial_roots(
-            np.column_stack([np.ones(6), kd + 1.0, kd + 1.0 / self.ko + kp, kp])
-        )
+        matrix = np.zeros((6, 3, 3))
+        matrix[:, 0, 1] = matrix[:, 1, 2] = 1.0
+        matrix[:, 2, 0] = -kp
+        matrix[:, 2, 1] = -(kd + 1.0 / self.ko + kp)
+        matrix[:, 2, 2] = -(kd + 1.0)
+        return LinearLoop(matrix)
 
 
 class JerkStep(NamedTuple):
@@ -407,10 +404,10 @@ class JerkBackend(Backend):
         self._wrench, self._gradient = self._parametrization(xi)
         return tuple(started), tuple(defaulted)
 
-    def closed_loop_poles(self, momentum_gains: MomentumGains) -> np.ndarray:
-        """The poles of this law (:meth:`JerkGains.closed_loop_poles`), shape (6, 3); the
-        momentum task's gains do not enter it."""
-        return self.gains.closed_loop_poles()
+    def momentum_loop(self, momentum_gains: MomentumGains) -> LinearLoop:
+        """This law's loop (:meth:`JerkGains.momentum_loop`); the momentum task's gains do not
+        enter it."""
+        return self.gains.momentum_loop()
 
     # ------------------------------------------------------------------ the law
     def choose(self, request: WrenchRequest) -> WrenchDecision:

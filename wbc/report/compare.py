@@ -7,7 +7,9 @@ computed from the measured metrics; nothing in them is written in advance.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import NamedTuple
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -15,10 +17,11 @@ import pandas as pd
 import yaml
 
 from wbc.exceptions import WbcError
+from wbc.metrics import com_error
 from wbc.parametrization import reachable_friction_fraction, sampled_coverage
 from wbc.report import figures
 from wbc.report.html import HtmlReport, collect_run_header
-from wbc.scenario import ContactParameters
+from wbc.scenario import ContactParameters, load_scenario
 
 FRICTION_FIGURE = 0.9
 """A scenario gets the figure of the commanded friction use when a run's f* went above this
@@ -143,6 +146,74 @@ def summarize(metrics: pd.DataFrame, stance: dict[str, str]) -> list[str]:
     return sentences
 
 
+class PushPrediction(NamedTuple):
+    """What the runs' linear momentum loops predict for one scenario's pushes.
+
+    Attributes:
+        axes: World axes along which a disturbance pushes (0 x, 1 y, 2 z).
+        start: Start of the first disturbance, s.
+        predicted: Per run label, the predicted CoM error, m, shape (log rows, 3).
+    """
+
+    axes: tuple[int, ...]
+    start: float
+    predicted: dict[str, np.ndarray]
+
+
+def predict_pushes(
+    scenario_file: Path, logs: Mapping[str, pd.DataFrame], masses: dict[str, float]
+) -> PushPrediction | None:
+    """The runs' linear-loop predictions for the pushes of a recorded scenario; None when it
+    pushes nowhere. ``masses`` caches the robots' masses by robot name."""
+    from wbc.robot import build_description, load_robot_config
+    from wbc.robot.model import RobotModel
+    from wbc.sim.linear_model import predicted_com_error, push_axes
+
+    scenario = load_scenario(scenario_file)
+    axes = push_axes(scenario)
+    if not axes:
+        return None
+    if scenario.robot not in masses:
+        description = build_description(load_robot_config(scenario.robot))
+        masses[scenario.robot] = RobotModel(description).mass
+    mass = masses[scenario.robot]
+    predicted = {
+        label: predicted_com_error(
+            scenario, scenario.backend_run(label), mass, log["time"].to_numpy()
+        )
+        for label, log in logs.items()
+    }
+    return PushPrediction(axes, min(d.start for d in scenario.disturbances), predicted)
+
+
+def push_sentence(
+    scenario: str, logs: Mapping[str, pd.DataFrame], push: PushPrediction, fell: set[str]
+) -> str:
+    """The predicted excursion of each run and how far MuJoCo left its prediction (up to the
+    fall for the runs in ``fell``)."""
+    parts = []
+    for label, log in logs.items():
+        after = log["time"].to_numpy() >= push.start
+        if not after.any():
+            continue
+        measured = com_error(log)[after][:, push.axes]
+        predicted = push.predicted[label][after][:, push.axes]
+        peak = float(np.abs(predicted).max())
+        deviation = float(np.abs(measured - measured[0] - predicted).max())
+        ending = " before it fell" if label in fell else ""
+        parts.append(
+            f"{label} {100 * peak:.2f} cm, left by {deviation / max(peak, 1e-12):.0%}{ending}"
+        )
+    names = ", ".join("xyz"[a] for a in push.axes)
+    return (
+        f"{scenario}: largest CoM excursion along {names} that each run's linear momentum loop "
+        "predicts for the pushes (its wrenches realised, its constraints inactive; "
+        "docs/jerk.md), and the largest deviation of MuJoCo's from it as a fraction of it: "
+        + "; ".join(parts)
+        + "."
+    )
+
+
 def write_compare_report(directory: str | Path) -> Path:
     """Write ``directory/index.html`` from the comparison files in it.
 
@@ -196,6 +267,8 @@ def write_compare_report(directory: str | Path) -> Path:
     report.section("Summary")
     stance: dict[str, str] = {}
     logs_by_scenario = {}
+    pushes: dict[str, PushPrediction] = {}
+    masses: dict[str, float] = {}
     for scenario, table in metrics.groupby("scenario", sort=False):
         logs = _load_logs(directory, scenario, list(table["backend"]))
         logs_by_scenario[scenario] = logs
@@ -207,8 +280,18 @@ def write_compare_report(directory: str | Path) -> Path:
         foot = next((stance_foot(log, feet) for log in logs.values() if len(log)), None)
         if foot:
             stance[scenario] = foot
+        scenario_file = directory / "scenarios" / f"{scenario}.yaml"
+        nonempty = {label: log for label, log in logs.items() if len(log)}
+        if scenario_file.is_file() and nonempty:
+            push = predict_pushes(scenario_file, nonempty, masses)
+            if push is not None:
+                pushes[scenario] = push
     for sentence in summarize(metrics, stance):
         report.paragraph(sentence)
+    for scenario, push in pushes.items():
+        table = metrics[metrics["scenario"] == scenario]
+        fell = set(table.loc[table["fell"].astype(bool), "backend"])
+        report.paragraph(push_sentence(scenario, logs_by_scenario[scenario], push, fell))
 
     report.section("Metrics")
     report.table(
@@ -261,6 +344,15 @@ def write_compare_report(directory: str | Path) -> Path:
             fig, caption=f"Measured CoP in the sole frames with the contact rectangles, {scenario}"
         )
         plt.close(fig)
+        push = pushes.get(scenario)
+        if push is not None:
+            fig = figures.push_response(logs, push.predicted, push.axes, push.start)
+            report.figure(
+                fig,
+                caption="CoM error from the first push on: MuJoCo (solid) and the linear "
+                f"momentum loop of each run's law (dashed), {scenario}",
+            )
+            plt.close(fig)
         table = metrics[metrics["scenario"] == scenario]
         if near_cone(table):
             mu = float((doc.get("contacts") or {}).get("mu", ContactParameters().mu))

@@ -156,3 +156,33 @@ def commanded_friction_use(logs: Logs, feet: tuple[str, ...], mu: float) -> Figu
     axes[0, 0].legend(loc="lower right", fontsize="small")
     fig.tight_layout()
     return fig
+
+
+def push_response(
+    logs: Logs, predicted: Mapping[str, np.ndarray], axes: tuple[int, ...], start: float
+) -> Figure:
+    """CoM error along each push axis from the first push on: measured (solid, less its value
+    when the first push starts) and predicted by the run's linear momentum loop (dashed,
+    :func:`wbc.sim.linear_model.predicted_com_error`, rows aligned with the log's)."""
+    fig, panels = plt.subplots(len(axes), 1, figsize=(8, 3 * len(axes)), sharex=True, squeeze=False)
+    for ax, axis in zip(panels[:, 0], axes, strict=True):
+        for i, (label, log) in enumerate(logs.items()):
+            after = log["time"].to_numpy() >= start
+            if not after.any():
+                continue
+            t = log["time"].to_numpy()[after]
+            error = metrics.com_error(log)[after, axis]
+            ax.plot(t, 100 * (error - error[0]), color=_colour(i), lw=1, label=f"{label} (MuJoCo)")
+            ax.plot(
+                t,
+                100 * predicted[label][after, axis],
+                color=_colour(i),
+                lw=1,
+                ls="--",
+                label=f"{label} (linear loop)",
+            )
+        ax.set_ylabel(f"CoM error {'xyz'[axis]} [cm]")
+    panels[-1, 0].set_xlabel("time [s]")
+    panels[0, 0].legend(loc="best", fontsize="small", ncol=2)
+    fig.tight_layout()
+    return fig

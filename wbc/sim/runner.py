@@ -12,6 +12,7 @@ import functools
 import logging
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,6 +22,7 @@ import pandas as pd
 
 from wbc.backends import Controller, make_backend
 from wbc.backends.base import BackendError
+from wbc.closed_loop import LinearLoop
 from wbc.contacts import RectangularContact
 from wbc.robot import FTMeasurementModel, Robot, SceneOptions, load_robot, sole_wrenches
 from wbc.robot.model import GRAVITY, standing_configuration
@@ -134,11 +136,11 @@ def momentum_gains(scenario: Scenario, run: BackendRun) -> MomentumGains:
     return MomentumGains(**{k: np.asarray(v) for k, v in merged.items()})
 
 
-def closed_loop_poles(scenario: Scenario, run: BackendRun) -> np.ndarray:
-    """The poles of the momentum loop of one run, 1/s, shape (6, d), from its gains alone
-    (:meth:`wbc.backends.Backend.closed_loop_poles`; no robot is loaded)."""
+def momentum_loop(scenario: Scenario, run: BackendRun) -> LinearLoop:
+    """The linear momentum loop of one run, from its gains alone
+    (:meth:`wbc.backends.Backend.momentum_loop`; no robot is loaded)."""
     backend = make_backend(run.backend, **dict(run.options))
-    return backend.closed_loop_poles(momentum_gains(scenario, run))
+    return backend.momentum_loop(momentum_gains(scenario, run))
 
 
 def build_controller(scenario: Scenario, run: BackendRun, robot: Robot) -> Controller:
@@ -212,6 +214,20 @@ def _disturbance_wrench(disturbance: Disturbance, t: float) -> np.ndarray | None
     if disturbance.profile == "half_sine":
         scale = float(np.sin(np.pi * elapsed / disturbance.duration))
     return scale * np.concatenate([disturbance.force, disturbance.torque])
+
+
+def external_wrenches(disturbances: Sequence[Disturbance], times: np.ndarray) -> np.ndarray:
+    """The disturbances' wrenches summed at each time, as the runner applies them over the
+    physics step starting there, shape (n, 6): force, N, and torque, N m, world axes (each
+    applied at its link's centre of mass, so the torque is not the moment about the robot's
+    CoM)."""
+    total = np.zeros((len(times), 6))
+    for k, t in enumerate(times):
+        for disturbance in disturbances:
+            wrench = _disturbance_wrench(disturbance, float(t))
+            if wrench is not None:
+                total[k] += wrench
+    return total
 
 
 class _Progress:
