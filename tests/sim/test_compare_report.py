@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import stat
 from pathlib import Path
 
@@ -158,6 +159,19 @@ def test_a_push_gets_its_linear_loop_sentence_and_figure(push_comparison: Path) 
     # the 20 N push of tests/sim/test_push_response.py: both runs stay on their loops
     assert qp_peak == pytest.approx(0.38, abs=0.02) and jerk_peak == pytest.approx(1.89, abs=0.05)
     assert qp_left <= 5 and jerk_left <= 5
+
+
+def test_a_recorded_scenario_this_version_cannot_read_is_named(
+    push_comparison: Path, tmp_path: Path
+) -> None:
+    copy = tmp_path / "copy"
+    shutil.copytree(push_comparison, copy)
+    recorded = copy / "scenarios" / "push_recovery.yaml"
+    recorded.write_text(recorded.read_text().replace("duration:", "duraton:", 1))
+    html = write_compare_report(copy).read_text()
+    assert "push_recovery: no linear-loop prediction of its pushes: " in html
+    assert "key &#x27;simulation.duraton&#x27;: unknown key" in html
+    assert html.count("<img") == 5
 
 
 def test_report_regenerates(comparison: Path) -> None:

@@ -268,6 +268,7 @@ def write_compare_report(directory: str | Path) -> Path:
     stance: dict[str, str] = {}
     logs_by_scenario = {}
     pushes: dict[str, PushPrediction] = {}
+    unpredicted: dict[str, str] = {}
     masses: dict[str, float] = {}
     for scenario, table in metrics.groupby("scenario", sort=False):
         logs = _load_logs(directory, scenario, list(table["backend"]))
@@ -283,7 +284,11 @@ def write_compare_report(directory: str | Path) -> Path:
         scenario_file = directory / "scenarios" / f"{scenario}.yaml"
         nonempty = {label: log for label, log in logs.items() if len(log)}
         if scenario_file.is_file() and nonempty:
-            push = predict_pushes(scenario_file, nonempty, masses)
+            try:
+                push = predict_pushes(scenario_file, nonempty, masses)
+            except WbcError as exc:  # a recorded file this version cannot read: say so
+                unpredicted[scenario] = str(exc)
+                continue
             if push is not None:
                 pushes[scenario] = push
     for sentence in summarize(metrics, stance):
@@ -292,6 +297,8 @@ def write_compare_report(directory: str | Path) -> Path:
         table = metrics[metrics["scenario"] == scenario]
         fell = set(table.loc[table["fell"].astype(bool), "backend"])
         report.paragraph(push_sentence(scenario, logs_by_scenario[scenario], push, fell))
+    for scenario, reason in unpredicted.items():
+        report.paragraph(f"{scenario}: no linear-loop prediction of its pushes: {reason}")
 
     report.section("Metrics")
     report.table(
