@@ -317,4 +317,10 @@ def test_contact_set_stacks_the_feet_in_order_from_any_layout(icub: Robot) -> No
         np.testing.assert_array_equal(a, b)
     broken = state._replace(feet={**state.feet, "left": left._replace(jdot_v=np.zeros(5))})
     with pytest.raises(ValueError, match=r"jdot_v must be a float64 array of shape \(6,\)"):
-        contact_set(broken, ("left",))
+        contact_set(broken, ("left", "right"))
+    # one foot is not copied: its arrays are the FootState's, checked where they are read
+    alone = contact_set(state, ("left",))
+    assert alone.jacobian is left.jacobian and alone.momentum_map is left.wrench_to_momentum
+    reference = References.hold(state.com, state.s)
+    with pytest.raises(ValueError, match=r"jdot_v has 5 elements, expected 6"):
+        torque_map(broken, contact_set(broken, ("left",)), model.v_index, PostureGains(), reference)

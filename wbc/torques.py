@@ -64,8 +64,14 @@ _STACKED_FIELDS = tuple(
 )
 
 
+_JACOBIAN, _JDOT_V, _MAP, _MAP_DOT = _STACKED_FIELDS
+
+
 def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
     """Stack the kinematics of the active feet.
+
+    Two or more feet are copied into new arrays; one foot's are its ``FootState`` arrays
+    themselves (read-only use, as everywhere in a step).
 
     Args:
         state: The step's dynamics snapshot (must contain every foot in ``feet``).
@@ -73,8 +79,15 @@ def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
 
     Raises:
         ValueError: No active foot, or a foot twice.
+        KeyError: A foot of ``feet`` is not in ``state.feet``.
     """
     feet = tuple(feet)
+    if len(feet) == 1:
+        # nothing to stack: ~1 us less than the compiled copy
+        foot = state.feet[feet[0]]
+        return tuple.__new__(
+            ContactSet, (feet, foot[_JACOBIAN], foot[_JDOT_V], foot[_MAP], foot[_MAP_DOT])
+        )
     if not feet:
         raise ValueError("at least one contact must be active")
     if len(set(feet)) != len(feet):

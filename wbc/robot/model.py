@@ -166,6 +166,8 @@ class RobotModel:
                 np.array(columns, dtype=np.int64),
             )
         self._all_frames = tuple(self._frames.items())
+        # the frame sources of each tuple of feet asked for (a handful of subsets; ~0.3 us)
+        self._frame_sets: dict[tuple[str, ...], tuple[tuple[str, _FrameSource], ...]] = {}
         rng = np.random.default_rng(0)
         for _ in range(2):  # two different states: a view that kept the first would show
             q = pin.randomConfiguration(model, -np.ones(self.nq), np.ones(self.nq))
@@ -265,9 +267,15 @@ class RobotModel:
         # getFrameVelocity, getFrameAcceleration, getFrameJacobian in LOCAL) on its joint-level
         # results, with A_k and A_k_dot, as a FootState (the 6 x 6 blocks cost more in calls
         # than in arithmetic).
-        frames = (
-            self._all_frames if feet is None else tuple((name, self._frames[name]) for name in feet)
-        )
+        if feet is None:
+            frames = self._all_frames
+        else:
+            try:
+                frames = self._frame_sets[feet]  # type: ignore[index]
+            except (KeyError, TypeError):  # a first time, or a list
+                frames = tuple((name, self._frames[name]) for name in feet)  # KeyError: no foot
+                if isinstance(feet, tuple):
+                    self._frame_sets[feet] = frames
         mass_matrix, bias, momentum, com, com_velocity, q, v, s, s_dot, foot_states = (
             _kernels.snapshot_terms(
                 self._mass_matrix,
