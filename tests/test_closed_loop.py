@@ -73,3 +73,22 @@ def test_bad_input_is_named() -> None:
     with pytest.raises(ValueError, match="step must be > 0"):
         loop.response(np.zeros((3, 6)), 0.0)
     assert isinstance(loop, LinearLoop)
+
+
+@pytest.mark.parametrize("k_zeta", [0.5, 1.0, 5.0])
+def test_k_zeta_bounds_the_slow_pole_and_sets_the_compliance(k_zeta: float) -> None:
+    """(s + K_zeta)(s^2 + K_d s + K_p) + s / K_o: a real pole in (-K_zeta, 0); a sustained
+    force leaves I = (K_d + K_zeta) F / (K_zeta K_p)."""
+    gains = JerkBackend(kp=30.0, k_zeta=k_zeta).gains
+    loop = gains.momentum_loop()
+    for axis, poles in enumerate(loop.poles):
+        kp, kd, ko = gains.kp[axis], gains.kd[axis], gains.ko[axis]
+        expected = np.roots(np.polyadd(np.polymul([1.0, k_zeta], [1.0, kd, kp]), [1.0 / ko, 0.0]))
+        np.testing.assert_allclose(poles, np.sort_complex(expected), atol=1e-9)
+        real = poles[np.abs(poles.imag) < 1e-9].real
+        assert np.any((real > -k_zeta) & (real < 0.0))
+    wrenches = np.zeros((60001, 6))
+    wrenches[:, 0] = 1.0
+    integral = loop.response(wrenches, 1e-3)[-1, 0, 0]
+    expected = (gains.kd[0] + k_zeta) / (k_zeta * gains.kp[0])
+    assert integral == pytest.approx(expected, rel=1e-6)

@@ -1604,7 +1604,8 @@ static double triangular_condition(const double *T, Py_ssize_t size, double *inv
 
 /* The arguments of the jerk law, the first ones of jerk_rate and of jerk_step, in order. */
 enum { JL_A, JL_AD, JL_FM, JL_GRAV, JL_H, JL_MASS, JL_VD, JL_LD, JL_AD3, JL_LDD, JL_JD3, JL_INT,
-       JL_KP, JL_KD, JL_C1, JL_C2, JL_PHI, JL_ROOT, JL_GAIN, JL_OFF, JL_WR, JL_KTAU, JL_COUNT };
+       JL_KP, JL_KD, JL_C1, JL_C2, JL_C3, JL_PHI, JL_ROOT, JL_GAIN, JL_OFF, JL_WR, JL_KTAU,
+       JL_COUNT };
 
 /* The inputs of one step of the jerk law (see jerk_rate), read by read_jerk_law. */
 typedef struct {
@@ -1620,7 +1621,7 @@ static int read_jerk_law(PyObject *const *args, JerkLaw *law) {
     static const char *names[JL_COUNT] = {
         "momentum_map", "momentum_map_dot", "measured", "gravity", "momentum", "mass",
         "com_velocity", "angular_momentum", "com_acceleration", "angular_momentum_rate",
-        "com_jerk", "integral", "kp", "kd", "c1", "c2", "gradient", "root_damping", "gain",
+        "com_jerk", "integral", "kp", "kd", "c1", "c2", "c3", "gradient", "root_damping", "gain",
         "offset", "wrench", "k_tau"};
     memset(law, 0, sizeof(*law));
     double *scalars[3] = {&law->mass, &law->root_damping, &law->k_tau};
@@ -1666,7 +1667,8 @@ static int jerk_law(const JerkLaw *law, double *error, double *error_rate, doubl
     const double *A = LAW(law, JL_A), *Ad = LAW(law, JL_AD), *fm = LAW(law, JL_FM);
     const double *gravity = LAW(law, JL_GRAV), *H = LAW(law, JL_H);
     const double *integral = LAW(law, JL_INT), *kp = LAW(law, JL_KP), *kd = LAW(law, JL_KD);
-    const double *c1 = LAW(law, JL_C1), *c2 = LAW(law, JL_C2), *Phi = LAW(law, JL_PHI);
+    const double *c1 = LAW(law, JL_C1), *c2 = LAW(law, JL_C2), *c3 = LAW(law, JL_C3);
+    const double *Phi = LAW(law, JL_PHI);
     const double *gain = LAW(law, JL_GAIN), *offset = LAW(law, JL_OFF);
     const double *wrench = LAW(law, JL_WR);
     double momentum_d[6], rate_d[6], jerk_d[6];
@@ -1703,9 +1705,9 @@ static int jerk_law(const JerkLaw *law, double *error, double *error_rate, doubl
             force_rate += Ad[i * k + a] * fm[a];
         }
         error_rate[i] = force - gravity[i] - rate_d[i];
-        const double kp_integral = kp[i] * integral[i];
-        zeta[i] = error_rate[i] + kd[i] * error[i] + kp_integral;
-        rhs[i] = jerk_d[i] - c1[i] * error_rate[i] - c2[i] * error[i] - kp_integral - force_rate;
+        zeta[i] = error_rate[i] + kd[i] * error[i] + kp[i] * integral[i];
+        rhs[i] = jerk_d[i] - c1[i] * error_rate[i] - c2[i] * error[i] - c3[i] * integral[i] -
+                 force_rate;
     }
     /* V = A Phi (row i of A Phi is column i of (A Phi)^T); Phi is block diagonal, so row a
      * of Phi is non-zero only in its contact's block of 6 columns: each block of 6 entries
@@ -1802,14 +1804,14 @@ finish:
 
 /* jerk_rate(momentum_map, momentum_map_dot, measured, gravity, momentum, mass, com_velocity,
  *           angular_momentum, com_acceleration, angular_momentum_rate, com_jerk, integral, kp,
- *           kd, c1, c2, gradient, root_damping, gain, offset, wrench, k_tau)
+ *           kd, c1, c2, c3, gradient, root_damping, gain, offset, wrench, k_tau)
  *     -> (status, error, error_rate, zeta, xi_dot)
  *
  * The linear algebra of one step of wbc.backends.jerk (whose module docstring gives the law):
  *   H_d = (m x_dot_d, L_d), H_dot_d = (m x_ddot_d, L_dot_d), H_ddot_d = (m x_dddot_d, 0)
  *   (wbc.tasks.References.momentum),  H~ = H - H_d,  tau* = Theta f* + theta,
  *   H~_dot = A f_m - m g e3 - H_dot_d,  zeta = H~_dot + K_d H~ + K_p I,
- *   r = H_ddot_d - c1 H~_dot - c2 H~ - K_p I - A_dot f_m,
+ *   r = H_ddot_d - c1 H~_dot - c2 H~ - c3 I - A_dot f_m,
  *   xi_dot = (A Phi)^+ r                                      (damped: see below)
  *   and with more than one contact
  *   xi_dot -= Z lstsq(Theta Phi Z, Theta Phi xi_dot + K_tau tau*),
@@ -1818,7 +1820,7 @@ finish:
  * matrix, as LAPACK's dgels); with one contact R^T is A Phi itself.
  *
  * Shapes (k = 6 nc, n joints): momentum_map, momentum_map_dot (6, k); measured, wrench (k,):
- * f_m and the current f* = phi(xi); gravity, momentum, integral, kp, kd, c1, c2 (6,); the
+ * f_m and the current f* = phi(xi); gravity, momentum, integral, kp, kd, c1, c2, c3 (6,); the
  * five references (3,); gradient (k, k), block diagonal (only its 6 x 6 diagonal blocks are
  * read); gain (n, k), offset (n,): the eq. 23 map; outputs (new arrays) error, error_rate,
  * zeta (6,), xi_dot (k,).
@@ -1950,7 +1952,7 @@ static int minimum_norm_solve(const double *A, Py_ssize_t k, const double *b, do
     return 0;
 }
 
-/* jerk_step(<the 22 arguments of jerk_rate>, xi, xi_dot_bound, dt, constants, radial, k_e,
+/* jerk_step(<the 23 arguments of jerk_rate>, xi, xi_dot_bound, dt, constants, radial, k_e,
  *           margin, fz_floor)
  *     -> None, or (clipped, error, error_rate, zeta, xi_dot, saturated, xi_next,
  *                  integral_next, wrench_next, gradient_next, wrench_out, xi_d)

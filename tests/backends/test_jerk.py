@@ -123,9 +123,10 @@ def synthetic_maps(levers: np.ndarray, lever_rates: np.ndarray) -> tuple[np.ndar
 
 @pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
 @pytest.mark.parametrize(
-    ("seed", "tangential"), [(0, "paper"), (1, "paper"), (2, "paper"), (3, "radial")]
+    ("seed", "tangential", "k_zeta"),
+    [(0, "paper", 1.0), (1, "paper", 1.0), (2, "paper", 4.0), (3, "radial", 1.0)],
 )
-def test_lyapunov_decreases_and_errors_converge(scene, feet, seed, tangential) -> None:
+def test_lyapunov_decreases_and_errors_converge(scene, feet, seed, tangential, k_zeta) -> None:
     """Closed loop on the momentum dynamics alone: ``H_dot = A(t) phi(xi) - m g e3``.
 
     The contacts move relative to the CoM (``A`` varies, ``A_dot`` is exact) and the CoM
@@ -136,12 +137,14 @@ def test_lyapunov_decreases_and_errors_converge(scene, feet, seed, tangential) -
     1e-7 V_0 per step; dropping ``A_dot f`` breaks this) and ``(I, H~, zeta)`` must vanish
     (V decays roughly like exp(-1.6 t) with the default gains). A wrong gain that keeps the
     loop stable can pass here: the exact law is checked by the two tests that follow.
+    ``K_zeta = 4`` (this package's extension) keeps ``V_dot = -H~' K_d H~ - zeta' K_o K_zeta
+    zeta <= 0``.
     """
     rng = np.random.default_rng(seed)
     dt, duration, mass = 2e-3, 5.0, scene.model.mass
     nc = len(feet)
     cones = (CONE,) * nc
-    backend = JerkBackend(tangential=tangential)
+    backend = JerkBackend(tangential=tangential, k_zeta=k_zeta)
     gains = backend.gains
     # Soles 0.5 m below the CoM, the CoM over the support (a single foot's centre).
     feet_y = np.array([0.07, -0.07]) if nc == 2 else np.zeros(1)
@@ -285,6 +288,35 @@ def test_one_foot_rate_inverts_a_phi(scene) -> None:
     np.testing.assert_allclose(backend.last.xi_dot, np.linalg.solve(a_phi, rhs), rtol=1e-9)
 
 
+def test_k_zeta_sets_the_rate_at_which_zeta_is_driven(scene) -> None:
+    """With ``K_zeta`` the law is ``A Phi xi_dot = H_ddot_d - A_dot f - K_d H~_dot -
+    (K_p + K_o^-1) H~ - K_zeta zeta``, which makes ``zeta_dot = -K_zeta zeta - K_o^-1 H~``
+    (Appendix II's derivation with ``-K_zeta zeta`` for ``-zeta``)."""
+    rng = np.random.default_rng(4)
+    request = perturbed_request(scene, ("left",), rng)
+    k_zeta = np.array([3.0, 3.0, 2.0, 5.0, 5.0, 5.0])
+    backend = JerkBackend(damping=0.0, xi_dot_bound=math.inf, k_zeta=k_zeta)
+    backend.choose(request)
+    g = backend.gains
+    xi = phi_inv(request.measured, request.cones, margin=backend.margin)
+    a_phi = request.contacts.momentum_map @ Phi(xi, request.cones)
+    h_d, h_dot_d, h_ddot_d = request.reference.momentum(request.state.mass)
+    error = request.state.momentum - h_d
+    error_rate = request.contacts.momentum_map @ request.measured - request.gravity_wrench - h_dot_d
+    zeta = error_rate + g.kd * error  # I = 0 at the first step
+    rhs = (
+        h_ddot_d
+        - request.contacts.momentum_map_dot @ request.measured
+        - g.kd * error_rate
+        - (g.kp + 1.0 / g.ko) * error
+        - k_zeta * zeta
+    )
+    np.testing.assert_allclose(backend.last.xi_dot, np.linalg.solve(a_phi, rhs), rtol=1e-9)
+    np.testing.assert_allclose(backend.last.zeta, zeta, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="k_zeta must be finite and > 0"):
+        JerkBackend(k_zeta=0.0)
+
+
 def test_regularisation_pulls_xi_toward_min_norm_target(scene) -> None:
     """``k_e`` adds exactly ``-k_e (xi - xi_d)``, ``xi_d = phi^-1(A^+ (H_dot_d + m g e3))``."""
     rng = np.random.default_rng(5)
@@ -404,7 +436,8 @@ def test_compiled_rate_is_the_reference_rate(scene, feet, damping, tangential) -
     """The kernel (Householder in C) and the LAPACK path give the same law on random states,
     along a run (so at integrated xi and a non-zero integral), without declining once."""
     rng = np.random.default_rng(11)
-    backend = JerkBackend(damping=damping, tangential=tangential, k_tau=2.0)
+    k_zeta = 2.5 if tangential == "radial" else 1.0
+    backend = JerkBackend(damping=damping, tangential=tangential, k_tau=2.0, k_zeta=k_zeta)
     counter = CountingReference(backend)
     backend.reference_rate = counter  # type: ignore[method-assign]
     for _ in range(6):
@@ -501,12 +534,12 @@ def test_jerk_step_kernel_rejects_bad_arguments(scene) -> None:
     with_target = list(good)
     with_target[-3] = 1.0
     assert _kernels.jerk_step(*with_target)[-1].shape == (6,)
-    with pytest.raises(TypeError, match="takes 30 arguments"):
+    with pytest.raises(TypeError, match="takes 31 arguments"):
         _kernels.jerk_step(*good[:-1])
     for index, value, message in [
-        (22, np.zeros(5), "xi has 5 elements, expected 6"),
-        (25, np.zeros((2, 11)), "constants has 22 elements, expected 11"),
-        (23, "fast", "must be real number"),
+        (23, np.zeros(5), "xi has 5 elements, expected 6"),
+        (26, np.zeros((2, 11)), "constants has 22 elements, expected 11"),
+        (24, "fast", "must be real number"),
     ]:
         bad = list(good)
         bad[index] = value
@@ -567,7 +600,7 @@ def test_jerk_rate_kernel_rejects_bad_buffers(scene) -> None:
     k, n = 12, scene.model.n
     three = [np.zeros(3) for _ in range(5)]
     good = [np.zeros((6, k)), np.zeros((6, k)), np.zeros(k), np.zeros(6), np.zeros(6), 30.0,
-            *three, *(np.zeros(6) for _ in range(5)), np.eye(k), 1e-3, np.zeros((n, k)),
+            *three, *(np.zeros(6) for _ in range(6)), np.eye(k), 1e-3, np.zeros((n, k)),
             np.zeros(n), np.zeros(k), 1.0]  # fmt: skip
     status, *outputs = _kernels.jerk_rate(*good)
     assert status in (0, _kernels.DECLINED)
@@ -576,15 +609,16 @@ def test_jerk_rate_kernel_rejects_bad_buffers(scene) -> None:
         (0, 60, "momentum_map has 60 elements, expected 72"),
         (2, 10, "measured must have shape"),
         (6, 6, "com_velocity has 6 elements, expected 3"),
-        (16, 60, "gradient has 60 elements, expected 144"),
-        (20, 6, "wrench has 6 elements, expected 12"),
+        (16, 5, "c3 has 5 elements, expected 6"),
+        (17, 60, "gradient has 60 elements, expected 144"),
+        (21, 6, "wrench has 6 elements, expected 12"),
     ]:
         bad = list(good)
         bad[index] = np.zeros(size)
         with pytest.raises(ValueError, match=message):
             _kernels.jerk_rate(*bad)
     bad = list(good)
-    bad[17] = -1.0
+    bad[18] = -1.0
     with pytest.raises(ValueError, match="root_damping and k_tau"):
         _kernels.jerk_rate(*bad)
 

@@ -62,6 +62,29 @@ def test_jerk_settles_where_its_law_predicts(scenario, end_offsets) -> None:
         assert abs(y) < 1e-3 and abs(z) < 1e-3, label  # an f_x offset moves the CoM in x only
 
 
+def test_a_faster_zeta_shrinks_the_offset_as_the_loop_predicts(scenario) -> None:
+    """``K_zeta`` (docs/jerk.md): the offset becomes ``-(K_d + K_zeta) delta / (K_zeta K_p m)``,
+    the static compliance of ``JerkGains.momentum_loop`` under the force ``-delta`` the law
+    believes in; 1.17 cm with ``K_zeta = 3`` against 3.01 cm with the paper's 1."""
+    from wbc.robot import load_robot
+
+    index = [run.label for run in scenario.backends].index("jerk_ke0")
+    faster = load_scenario(scenario.source, [(f"backends.{index}.options.k_zeta", 3.0)])
+    run = faster.backend_run("jerk_ke0")
+    robot = load_robot(faster.robot)
+    gains = build_controller(faster, run, robot).backend.gains
+    kd, kp, kz = gains.kd[0], gains.kp[0], gains.k_zeta[0]
+    predicted = -(kd + kz) * OFFSET / (kz * kp * robot.model.mass)
+    wrenches = np.zeros((20001, 6))
+    wrenches[:, 0] = -OFFSET
+    loop_static = gains.momentum_loop().response(wrenches, 1e-3)[-1, 0, 0] / robot.model.mass
+    assert loop_static == pytest.approx(predicted, rel=1e-4)
+    result = run_backend(faster, run)
+    assert result.outcome == "completed", result.outcome
+    assert com_errors(result.log)["com_offset_end_x_m"] == pytest.approx(predicted, rel=0.02)
+    assert predicted == pytest.approx(-0.0117, abs=5e-4)
+
+
 def test_k_e_does_not_move_the_offset_and_the_qp_ignores_it(end_offsets) -> None:
     np.testing.assert_allclose(end_offsets["jerk_ke1"], end_offsets["jerk_ke0"], atol=1e-4)
     assert np.abs(end_offsets["qp"]).max() < 1e-6

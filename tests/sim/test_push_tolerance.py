@@ -30,3 +30,17 @@ def test_who_falls(scenario: str, label: str, falls: bool) -> None:
     assert result.outcome == ("fell" if falls else "completed"), result.outcome
     if falls:  # during or soon after the push, not later for another reason
         assert push.start < result.fall_time < push.start + 1.5
+
+
+@pytest.mark.parametrize(("k_zeta", "falls"), [(1.0, False), (2.0, True)])
+def test_a_faster_zeta_tolerates_a_smaller_push(k_zeta: float, falls: bool) -> None:
+    """docs/jerk.md, K_zeta: driving zeta faster shrinks the excursion the linear loop predicts
+    but lowers the push the jerk withstands (forward: 84.4 N with K_zeta = 1, 76.9 N with 2)."""
+    loaded = load_scenario(SCENARIOS / "push_forward_100N.yaml")
+    index = [run.label for run in loaded.backends].index("jerk")
+    loaded = load_scenario(
+        loaded.source,
+        [("disturbances.0.force.0", 80.0), (f"backends.{index}.options.k_zeta", k_zeta)],
+    )
+    result = run_backend(loaded, loaded.backend_run("jerk"))
+    assert result.outcome == ("fell" if falls else "completed"), result.outcome

@@ -69,6 +69,10 @@ class JerkGains(NamedTuple):
         ko: ``K_o``, weight of ``zeta`` in the Lyapunov function, shape (6,).
         k_tau: ``K_tau``, rate of the joint-torque decrease of Appendix II, 1/s.
         k_e: ``k_e``, regularisation of ``xi`` toward ``xi_d`` (eq. 24), 1/s.
+        k_zeta: ``K_zeta``, the rate at which the law drives ``zeta`` to zero,
+            ``zeta_dot = -K_zeta zeta - K_o^-1 H~``, 1/s, shape (6,). The paper's law is
+            ``K_zeta = 1``; any positive value keeps Appendix II's proof
+            (``V_dot = -H~' K_d H~ - zeta' K_o K_zeta zeta``). An extension of this package.
     """
 
     kp: np.ndarray
@@ -76,6 +80,7 @@ class JerkGains(NamedTuple):
     ko: np.ndarray
     k_tau: float
     k_e: float
+    k_zeta: np.ndarray
 
     def lyapunov(self, integral: np.ndarray, error: np.ndarray, zeta: np.ndarray) -> float:
         """``V = I^T K_p I / 2 + |H~|^2 / 2 + zeta^T K_o zeta / 2`` of Appendix II.
@@ -89,24 +94,31 @@ class JerkGains(NamedTuple):
             integral @ (self.kp * integral) + error @ error + zeta @ (self.ko * zeta)
         )
 
+    @property
+    def rate_coefficients(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(c1, c2, c3)`` of ``r = H_ddot_d - c1 H~_dot - c2 H~ - c3 I - A_dot f`` (eq. 21):
+        ``K_d + K_zeta``, ``K_zeta K_d + K_o^-1 + K_p`` and ``K_zeta K_p``, shape (6,) each
+        (eq. 21 itself with ``K_zeta = 1``)."""
+        kz = self.k_zeta
+        return self.kd + kz, kz * self.kd + 1.0 / self.ko + self.kp, kz * self.kp
+
     def momentum_loop(self) -> LinearLoop:
         """The law's loop when ``f = phi(xi)`` is realised exactly (eq. 21, Appendix II).
 
         State ``(I, H~, y)`` per axis, ``y = A f - m g e3 - H_dot_d`` the momentum rate the
         contact wrenches give: ``I_dot = H~``, ``H~_dot = y + w`` under an external wrench ``w``
-        the contacts do not measure, and ``y_dot = -(K_d + 1) y - (K_d + K_o^-1 + K_p) H~ -
-        K_p I``. The characteristic polynomial ``(s + 1)(s^2 + K_d s + K_p) + s / K_o`` is
-        negative at ``s = -1`` and positive at ``s = 0``: every axis has a real pole in
-        (-1, 0) 1/s whatever the positive gains, and ``w`` excites it (the zero of
-        ``I / w``, at ``-(K_d + 1)``, cannot cancel it), so the jerk recovers from a push with
-        a time constant above 1 s (docs/jerk.md, "The closed loop of the law").
+        the contacts do not measure, and ``y_dot = r = -c1 y - c2 H~ - c3 I``
+        (:attr:`rate_coefficients`). The characteristic polynomial
+        ``(s + K_zeta)(s^2 + K_d s + K_p) + s / K_o`` is negative at ``s = -K_zeta`` and
+        positive at ``s = 0``: every axis has a real pole in (-K_zeta, 0) whatever the
+        positive gains, and ``w`` excites it (the zero of ``I / w``, at ``-(K_d + K_zeta)``,
+        cannot cancel it). With the paper's ``K_zeta = 1`` the jerk recovers from a push with a
+        time constant above 1 s (docs/jerk.md, "The closed loop of the law").
         """
-        kp, kd = self.kp, self.kd
+        c1, c2, c3 = self.rate_coefficients
         matrix = np.zeros((6, 3, 3))
         matrix[:, 0, 1] = matrix[:, 1, 2] = 1.0
-        matrix[:, 2, 0] = -kp
-        matrix[:, 2, 1] = -(kd + 1.0 / self.ko + kp)
-        matrix[:, 2, 2] = -(kd + 1.0)
+        matrix[:, 2, 0], matrix[:, 2, 1], matrix[:, 2, 2] = -c3, -c2, -c1
         return LinearLoop(matrix)
 
 
@@ -262,6 +274,10 @@ class JerkBackend(Backend):
         k_tau: ``K_tau`` of the null-space torque minimisation (two or more contacts), 1/s.
         k_e: Regularisation gain of eq. 24, 1/s, >= 0 (0: no regularisation, ``xi_d`` is then
             not computed).
+        k_zeta: ``K_zeta``, scalar or shape (6,), 1/s, > 0: the rate of
+            ``zeta_dot = -K_zeta zeta - K_o^-1 H~`` (the paper: 1). It bounds how fast a push
+            decays (a real pole in (-K_zeta, 0)) and multiplies the measured momentum rate
+            in ``r`` (``c1 = K_d + K_zeta``): an extension, docs/jerk.md.
         xi_dot_bound: Component-wise saturation of ``xi_dot``, 1/s (``math.inf``: none).
         damping: Tikhonov damping ``lambda`` of ``(A Phi)^+``, added to ``(A Phi)(A Phi)^T``
             (units of its entries, N^2 per unit xi^2), >= 0 (0: exact pseudo-inverse).
@@ -294,6 +310,7 @@ class JerkBackend(Backend):
         ko: float | Sequence[float] | np.ndarray = 1.0,
         k_tau: float = 1.0,
         k_e: float = 0.0,
+        k_zeta: float | Sequence[float] | np.ndarray = 1.0,
         xi_dot_bound: float = 10.0,
         damping: float = 1e-5,
         tangential: str = "paper",
@@ -309,6 +326,7 @@ class JerkBackend(Backend):
             ko=_diagonal("ko", ko),
             k_tau=_positive("k_tau", k_tau),
             k_e=_positive("k_e", k_e, allow_zero=True),
+            k_zeta=_diagonal("k_zeta", k_zeta),
         )
         self.xi_dot_bound = _positive("xi_dot_bound", xi_dot_bound, allow_inf=True)
         self.damping = _positive("damping", damping, allow_zero=True)
@@ -323,9 +341,8 @@ class JerkBackend(Backend):
         self.touchdown_margin = _positive("touchdown_margin", touchdown_margin)
         self.touchdown_fz = _positive("touchdown_fz", touchdown_fz)
         g = self.gains
-        # Constant coefficients of r = H_ddot_d - c1 H~_dot - c2 H~ - K_p I - A_dot f_m.
-        self._c1 = g.kd + 1.0
-        self._c2 = g.kd + 1.0 / g.ko + g.kp
+        # Constant coefficients of r = H_ddot_d - c1 H~_dot - c2 H~ - c3 I - A_dot f_m.
+        self._c1, self._c2, self._c3 = g.rate_coefficients
         self._root_damping = math.sqrt(self.damping)
         self.reset()
 
@@ -536,6 +553,7 @@ class JerkBackend(Backend):
             g.kd,
             self._c1,
             self._c2,
+            self._c3,
             self._gradient,
             self._root_damping,
             torques.gain,
@@ -574,13 +592,12 @@ class JerkBackend(Backend):
         momentum_d, rate_d, jerk_d = request.reference.momentum(state.mass)
         error = state.momentum - momentum_d
         error_rate = a_map @ measured - request.gravity_wrench - rate_d
-        kp_integral = g.kp * self._integral
-        zeta = error_rate + g.kd * error + kp_integral
+        zeta = error_rate + g.kd * error + g.kp * self._integral
         rhs = (
             jerk_d
             - self._c1 * error_rate
             - self._c2 * error
-            - kp_integral
+            - self._c3 * self._integral
             - contacts.momentum_map_dot @ measured
         )
         root_damping = self._root_damping * np.eye(6) if self._root_damping > 0.0 else None
