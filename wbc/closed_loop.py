@@ -8,7 +8,8 @@ the external wrench ``w`` the contacts do not carry (a push):
   ``H~_dot = -K_d H~ - K_p I + w`` (for the linear axes ``I = m (c - c_d)``: the CoM PD);
 * the jerk law of eq. 21, state ``(I, H~, y)`` with ``y`` the momentum rate the measured
   contact wrenches give: ``I_dot = H~``, ``H~_dot = y + w``,
-  ``y_dot = -(K_d + 1) y - (K_d + K_o^-1 + K_p) H~ - K_p I``.
+  ``y_dot = -(K_d + 1) y - (K_d + K_o^-1 + K_p) H~ - K_p I`` (with this package's
+  ``K_zeta``: ``-(K_d + K_zeta) y - (K_zeta K_d + K_o^-1 + K_p) H~ - K_zeta K_p I``).
 
 ``docs/jerk.md`` ("The closed loop of the law") derives them and compares them with MuJoCo.
 """
