@@ -285,8 +285,9 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     base_body = model.body(robot.scene.base_body).id
     initial_com_z = initial.com[2]
 
-    dt = scenario.control_period
-    n_steps = round(scenario.simulation.duration / scenario.simulation.timestep)
+    dt, substeps = scenario.control_period, scenario.substeps
+    timestep = scenario.simulation.timestep
+    n_steps = round(scenario.simulation.duration / timestep)
     rows: list[dict[str, Any]] = []
     events: list[str] = []
     outcome, fall_time = "completed", None
@@ -295,8 +296,8 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     wall_start = time.perf_counter()
     t = 0.0
     for step in range(n_steps):
-        t = step * scenario.simulation.timestep
-        if step % scenario.substeps == 0:
+        t = step * timestep
+        if step % substeps == 0:
             fault = simulation_fault(data)
             if fault is not None:
                 outcome, fall_time = _fault_outcome(fault, t, events)
