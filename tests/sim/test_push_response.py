@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from wbc.metrics import com_error
@@ -25,9 +27,17 @@ START, DURATION, PEAK = 1.0, 0.2, 20.0  # s, s, N: a forward half-sine on the ch
 END = 3.5  # s
 
 
+class PushRun(NamedTuple):
+    """One backend's run under the push, from the push's start on."""
+
+    times: np.ndarray  # s
+    measured: np.ndarray  # CoM x error less its value at the start, m
+    predicted: np.ndarray  # the linear loop's, m
+    log: pd.DataFrame  # the whole run's log
+
+
 @pytest.fixture(scope="module")
-def runs() -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Per label: time, measured and predicted CoM x error from the push's start (m)."""
+def runs() -> dict[str, PushRun]:
     push = {
         "link": "chest",
         "force": [PEAK, 0.0, 0.0],
@@ -51,20 +61,20 @@ def runs() -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
         measured = com_error(log)[:, 0]
         predicted = predicted_com_error(scenario, run, mass, times)
         assert np.all(predicted[:, 1:] == 0.0)  # the push is along x
-        out[label] = (times, measured - measured[0], predicted[:, 0])
+        out[label] = PushRun(times, measured - measured[0], predicted[:, 0], result.log)
     return out
 
 
 @pytest.mark.parametrize("label", ["qp", "jerk"])
 def test_the_push_response_is_the_linear_loop(runs, label: str) -> None:
-    _, measured, predicted = runs[label]
+    _, measured, predicted, _ = runs[label]
     peak = np.abs(predicted).max()
     assert np.abs(measured - predicted).max() < 0.05 * peak
     assert np.abs(measured).max() == pytest.approx(peak, rel=0.05)
 
 
 def test_the_jerk_is_five_times_softer_against_the_push(runs) -> None:
-    qp, jerk = (np.abs(runs[label][1]).max() for label in ("qp", "jerk"))
+    qp, jerk = (np.abs(runs[label].measured).max() for label in ("qp", "jerk"))
     assert 4.0 < jerk / qp < 6.0
 
 
@@ -74,12 +84,27 @@ def test_the_jerk_recovers_at_its_slow_pole(runs) -> None:
     loop = build_controller(scenario, scenario.backend_run("jerk"), robot).momentum_loop()
     slow = loop.poles[0, -1]
     assert abs(slow.imag) < 1e-12 and -1.0 < slow.real < 0.0
-    times, measured, _ = runs["jerk"]
+    times, measured, _, _ = runs["jerk"]
     late = times > START + 1.5
     rate = np.polyfit(times[late], np.log(np.abs(measured[late])), 1)[0]
     assert rate == pytest.approx(slow.real, rel=0.1)
     # and the QP is back within 1 % of its excursion by then, the jerk not within 30 %
     for label, bound in (("qp", lambda r: r < 0.01), ("jerk", lambda r: r > 0.3)):
-        times, measured, _ = runs[label]
+        times, measured, _, _ = runs[label]
         at = np.searchsorted(times, START + 1.5)
         assert bound(abs(measured[at]) / np.abs(measured).max()), label
+
+
+def test_the_log_records_the_push_and_its_moment_about_the_com(runs) -> None:
+    log = runs["qp"].log
+    t = log.time.to_numpy()
+    elapsed = t - START
+    expected = np.where(
+        (elapsed >= 0.0) & (elapsed < DURATION), PEAK * np.sin(np.pi * elapsed / DURATION), 0.0
+    )
+    np.testing.assert_allclose(log.push_fx, expected, atol=1e-9)
+    assert np.all(log[["push_fy", "push_fz", "push_mx"]].abs().to_numpy() < 1e-9)
+    pushed = expected > 1.0
+    # about the CoM: the chest's CoM stands about a quarter metre above the robot's
+    lever = log.push_my[pushed] / log.push_fx[pushed]
+    assert np.all((lever > 0.15) & (lever < 0.35)), lever.describe()

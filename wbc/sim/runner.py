@@ -230,6 +230,25 @@ def external_wrenches(disturbances: Sequence[Disturbance], times: np.ndarray) ->
     return total
 
 
+#: Log columns of the disturbances' total wrench at a control step: force, N, and its moment
+#: about the CoM, N m, world axes.
+PUSH_COLUMNS = tuple(f"push_{c}" for c in WRENCH_COMPONENTS)
+
+
+def _push_about_com(
+    disturbed: Sequence[tuple[Disturbance, int]], data: mujoco.MjData, com: np.ndarray, t: float
+) -> list[float]:
+    """The disturbances' total force and moment about ``com`` over the physics step at ``t``
+    (each force acts at its body's centre of mass, ``data.xipos``)."""
+    total = np.zeros(6)
+    for disturbance, body in disturbed:
+        wrench = _disturbance_wrench(disturbance, t)
+        if wrench is not None:
+            total[:3] += wrench[:3]
+            total[3:] += np.cross(data.xipos[body] - com, wrench[:3]) + wrench[3:]
+    return total.tolist()
+
+
 class _Progress:
     """A one-line progress indicator on stderr."""
 
@@ -320,19 +339,12 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
             diag = output.diagnostics
             if diag.fallback and not any(e.startswith("first fallback") for e in events):
                 events.append(f"first fallback at {t:.3f} s: {diag.fallback_reason}")
-            rows.append(
-                _log_row(
-                    t,
-                    phase,
-                    state,
-                    true_wrenches,
-                    measured,
-                    output,
-                    contacts,
-                    rmodel,
-                    dynamics_time,
-                )
+            row = _log_row(
+                t, phase, state, true_wrenches, measured, output, contacts, rmodel, dynamics_time
             )
+            push = _push_about_com(disturbed, data, state.com, t)
+            row.update(zip(PUSH_COLUMNS, push, strict=True))
+            rows.append(row)
             meter.update(t)
             base_tilt = np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0))
             if state.com[2] < FALL_COM_HEIGHT_RATIO * initial_com_z or base_tilt > FALL_BASE_TILT:
