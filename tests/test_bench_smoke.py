@@ -236,3 +236,25 @@ def test_the_throughput_table_shows_the_same_backend_per_step() -> None:
     assert "| 108.4 | 41.9 / 37.1 | 184.9 |" in table[2]  # the first model's, not "big"'s
     assert "| 108.4 | 33.9 / - | 184.9 |" in table[3]
     assert "| 108.4 | - | 184.9 |" in table[4]
+
+
+def test_the_ratio_per_round_pairs_each_block_with_the_peer_block_of_its_round() -> None:
+    from wbc.bench.steps import _add_peer
+
+    total = np.array([1.0, 1.1, 0.9, 2.0, 2.1, 1.9]) * 1e-6  # two rounds of 3 timed steps
+    peer = {
+        "solve": [1.5e-6] * 6,
+        "kinematics": [0.5e-6] * 6,
+        "first_step": [3e-6, 3e-6],
+        "failures": 0,
+    }
+    row = {"median_us": float(np.median(total) * 1e6), "controller_median_us": 1.0}
+    row["backend_median_us"] = 0.5
+    _add_peer(row, peer, total, per_block=3)
+    assert row["ratio_to_peer"] == pytest.approx(1.5 / 2.0)
+    # per round 0.5 and 1.0: the 10th and 90th percentiles interpolate between them
+    assert row["ratio_to_peer_p10"] == pytest.approx(0.55)
+    assert row["ratio_to_peer_p90"] == pytest.approx(0.95)
+    empty: dict = {}
+    _add_peer(empty, None, total, per_block=3)
+    assert math.isnan(empty["ratio_to_peer_p10"]) and math.isnan(empty["ratio_to_peer"])

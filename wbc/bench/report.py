@@ -145,6 +145,14 @@ def format_value(value: Any, digits: int = 1) -> str:
     return str(value)
 
 
+def _round_spread(row: Mapping[str, Any]) -> str:
+    """`` (rounds 0.47-0.53x)``: the 10th-90th percentile of the per-round ratios, or ``""``."""
+    low, high = row.get("ratio_to_peer_p10"), row.get("ratio_to_peer_p90")
+    if _nan(low) or _nan(high):
+        return ""
+    return f" (rounds {low:.2f}-{high:.2f}x)"
+
+
 def _ratio_target(
     rows: Sequence[Mapping[str, Any]], backend: str, solver: str, limit: float, name: str
 ) -> Target:
@@ -157,8 +165,9 @@ def _ratio_target(
     if not ratios or any(_nan(x) for _, x in ratios):
         return Target(name, "no peer measurement" if ratios else "not run", "not measured")
     backend_ratios = ", ".join(f"{r['support']} {r['backend_ratio_to_peer']:.2f}x" for r in chosen)
+    spreads = [_round_spread(r) for r in chosen]
     measured = (
-        ", ".join(f"{s} {x:.2f}x" for s, x in ratios)
+        ", ".join(f"{s} {x:.2f}x{spread}" for (s, x), spread in zip(ratios, spreads, strict=True))
         + f" (backend alone vs peer solve(): {backend_ratios})"
     )
     floor = [
@@ -294,7 +303,7 @@ def _step_table(rows: Sequence[Mapping[str, Any]], model: str) -> str:
         "other",
         "peer step",
         "peer solve()",
-        "step / peer",
+        "step / peer (rounds p10-p90)",
         "controller / peer",
         "backend / peer solve()",
         "fallbacks",
@@ -315,7 +324,8 @@ def _step_table(rows: Sequence[Mapping[str, Any]], model: str) -> str:
             r["other_median_us"],
             r.get("peer_median_us", float("nan")),
             r.get("peer_solve_median_us", float("nan")),
-            format_value(r.get("ratio_to_peer", float("nan")), 2),
+            format_value(r.get("ratio_to_peer", float("nan")), 2)
+            + _round_spread(r).replace(" (rounds ", " (").replace("x)", ")"),
             format_value(r.get("controller_ratio_to_peer", float("nan")), 2),
             format_value(r.get("backend_ratio_to_peer", float("nan")), 2),
             r["fallbacks"],
@@ -546,7 +556,10 @@ def render_readme(
         "  *inscribed* in the cone, conservative; socp: the exact cone; jerk: in K by",
         "  construction) and maps them to torques in closed form (eq. 23). *step / peer* compares",
         "  the whole steps, *controller / peer* leaves wbc's dynamics out, *backend / peer",
-        "  solve()* compares wbc's wrench choice alone with PlaCo's whole QP.",
+        "  solve()* compares wbc's wrench choice alone with PlaCo's whole QP. In brackets after",
+        "  *step / peer*: the 10th-90th percentile of the ratio per round (the cell's block",
+        "  median over the peer's block median of the same round), how much the machine's state",
+        "  moved the ratio during the run; the targets are judged on the whole run's medians.",
         "",
         "## Targets (23-joint iCub, both supports, ratios of this run)",
         "",

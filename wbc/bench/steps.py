@@ -90,6 +90,8 @@ COLUMNS = (
     "peer_kinematics_median_us",
     "peer_failures",
     "ratio_to_peer",
+    "ratio_to_peer_p10",
+    "ratio_to_peer_p90",
     "controller_ratio_to_peer",
     "backend_ratio_to_peer",
 )
@@ -306,12 +308,21 @@ def _row(model_name: str, robot: Robot, cell: _Cell) -> dict[str, Any]:
     }
 
 
-def _add_peer(row: dict[str, Any], peer: dict[str, Any] | None) -> None:
-    """The peer's columns (NaN without a peer) and the ratios."""
+def _block_medians(values: np.ndarray, per_block: int) -> np.ndarray:
+    """Median of each block of ``per_block`` consecutive samples (a round's), shape (blocks,)."""
+    blocks = len(values) // per_block
+    return np.median(values[: blocks * per_block].reshape(blocks, per_block), axis=1)
+
+
+def _add_peer(
+    row: dict[str, Any], peer: dict[str, Any] | None, total: np.ndarray, per_block: int
+) -> None:
+    """The peer's columns (NaN without a peer) and the ratios; ``total`` are the cell's
+    timed steps in block order, ``per_block`` of them per round (the peer's likewise)."""
     nan = float("nan")
     if not peer or not peer["solve"]:
         for column in COLUMNS:
-            if column.startswith("peer_") or column.endswith("ratio_to_peer"):
+            if column.startswith("peer_") or "ratio_to_peer" in column:
                 row[column] = nan
         return
     solve = np.asarray(peer["solve"])
@@ -328,6 +339,14 @@ def _add_peer(row: dict[str, Any], peer: dict[str, Any] | None) -> None:
         peer_failures=int(peer["failures"]),
     )
     row["ratio_to_peer"] = row["median_us"] / row["peer_median_us"]
+    # one ratio per round (the cell's block over the peer's block of the same round): how
+    # much the machine's state moved the ratio during the run
+    rounds = _block_medians(total, per_block) / _block_medians(whole, per_block)
+    row["ratio_to_peer_p10"], row["ratio_to_peer_p90"] = (
+        (float(np.percentile(rounds, 10)), float(np.percentile(rounds, 90)))
+        if len(rounds)
+        else (nan, nan)
+    )
     row["controller_ratio_to_peer"] = row["controller_median_us"] / row["peer_median_us"]
     row["backend_ratio_to_peer"] = row["backend_median_us"] / row["peer_solve_median_us"]
 
@@ -460,9 +479,11 @@ class _ModelRun:
     def rows(self) -> list[dict[str, Any]]:
         """Summarise every cell (with the peer's figures of its support)."""
         rows = []
+        per_block = self.settings.block - self.settings.block_warmup
         for cell in self.cells:
             row = _row(self.model_name, self.robot, cell)
-            _add_peer(row, self.peer_samples.get(cell.case.support))
+            total = np.asarray(cell.samples.dynamics) + np.asarray(cell.samples.controller)
+            _add_peer(row, self.peer_samples.get(cell.case.support), total, per_block)
             rows.append(row)
         return rows
 
