@@ -44,3 +44,13 @@ def test_a_faster_zeta_tolerates_a_smaller_push(k_zeta: float, falls: bool) -> N
     )
     result = run_backend(loaded, loaded.backend_run("jerk"))
     assert result.outcome == ("fell" if falls else "completed"), result.outcome
+
+
+@pytest.mark.parametrize(("label", "falls"), [("qp", False), ("jerk", True)])
+def test_a_70_newton_side_push_topples_only_the_jerk(label: str, falls: bool) -> None:
+    """docs/scenarios.md: sideways the QP withstands 84 N, the jerk 56 N (+y)."""
+    loaded = load_scenario(
+        SCENARIOS / "push_forward_100N.yaml", [("disturbances.0.force", [0.0, 70.0, 0.0])]
+    )
+    result = run_backend(loaded, loaded.backend_run(label))
+    assert result.outcome == ("fell" if falls else "completed"), result.outcome
