@@ -238,23 +238,33 @@ def test_the_throughput_table_shows_the_same_backend_per_step() -> None:
     assert "| 108.4 | - | 184.9 |" in table[4]
 
 
-def test_the_ratio_per_round_pairs_each_block_with_the_peer_block_of_its_round() -> None:
-    from wbc.bench.steps import _add_peer
+def test_the_ratio_is_the_median_over_pairs_of_adjacent_blocks() -> None:
+    """Two pairs of blocks of 3 timed steps: the machine was twice as slow during the second
+    peer block; the ratio is the median of the pairs' ratios (0.5 and 0.75), not the ratio of
+    the whole run's medians (2 / 3)."""
+    from wbc.bench.steps import _add_peer, _Samples
 
-    total = np.array([1.0, 1.1, 0.9, 2.0, 2.1, 1.9]) * 1e-6  # two rounds of 3 timed steps
+    us = 1e-6
+    cell = _Samples()
+    for value in (1.0, 1.0, 1.0, 3.0, 3.0, 3.0):
+        cell.dynamics.append(0.25 * value * us)
+        cell.controller.append(0.75 * value * us)
+        cell.build.append(0.1 * value * us)
+        cell.solve.append(0.2 * value * us)
     peer = {
-        "solve": [1.5e-6] * 6,
-        "kinematics": [0.5e-6] * 6,
-        "first_step": [3e-6, 3e-6],
+        "solve": [1.5 * us] * 3 + [3.5 * us] * 3,
+        "kinematics": [0.5 * us] * 6,
+        "first_step": [9 * us, 9 * us],
         "failures": 0,
     }
-    row = {"median_us": float(np.median(total) * 1e6), "controller_median_us": 1.0}
-    row["backend_median_us"] = 0.5
-    _add_peer(row, peer, total, per_block=3)
-    assert row["ratio_to_peer"] == pytest.approx(1.5 / 2.0)
-    # per round 0.5 and 1.0: the 10th and 90th percentiles interpolate between them
-    assert row["ratio_to_peer_p10"] == pytest.approx(0.55)
-    assert row["ratio_to_peer_p90"] == pytest.approx(0.95)
+    row: dict = {}
+    _add_peer(row, peer, cell, per_block=3)
+    assert row["ratio_to_peer"] == pytest.approx(0.625)
+    assert row["ratio_to_peer_p10"] == pytest.approx(0.525)
+    assert row["ratio_to_peer_p90"] == pytest.approx(0.725)
+    assert row["controller_ratio_to_peer"] == pytest.approx(0.75 * 0.625)
+    assert row["backend_ratio_to_peer"] == pytest.approx(np.median([0.3 / 1.5, 0.9 / 3.5]))
+    assert row["peer_median_us"] == pytest.approx(3.0)  # all six steps of the paired blocks
     empty: dict = {}
-    _add_peer(empty, None, total, per_block=3)
+    _add_peer(empty, None, cell, per_block=3)
     assert math.isnan(empty["ratio_to_peer_p10"]) and math.isnan(empty["ratio_to_peer"])

@@ -146,7 +146,8 @@ def format_value(value: Any, digits: int = 1) -> str:
 
 
 def _round_spread(row: Mapping[str, Any]) -> str:
-    """`` (rounds 0.47-0.53x)``: the 10th-90th percentile of the per-round ratios, or ``""``."""
+    """`` (rounds 0.47-0.53x)``: the 10th-90th percentile of the ratios of the pairs of blocks
+    (one pair per round), or ``""``."""
     low, high = row.get("ratio_to_peer_p10"), row.get("ratio_to_peer_p90")
     if _nan(low) or _nan(high):
         return ""
@@ -337,10 +338,12 @@ def _step_table(rows: Sequence[Mapping[str, Any]], model: str) -> str:
 
 
 def _peer_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The peer over all its blocks of each model and support (``peer_overall``; a row of a
+    ``bench.csv`` read back has only its paired blocks' columns)."""
     seen: dict[tuple[str, str], Mapping[str, Any]] = {}
     for r in rows:
         if not _nan(r.get("peer_median_us")):
-            seen.setdefault((r["model"], r["support"]), r)
+            seen.setdefault((r["model"], r["support"]), r.get("peer_overall", r))
     body = [
         [
             model,
@@ -524,9 +527,10 @@ def render_readme(
         f"{s['dt']} s; contact model mu = 1/3, mu_z = 1/75, fz_min = 10 N.",
         f"- Per cell (model x backend x solver x support): {s['warmup']} warm-up steps, then "
         f"{s['rounds']} rounds x {s['block']} steps = {s['rounds'] * s['block']} timed steps.",
-        "  Every round runs one block of every cell and one block of the peer per support, in",
-        "  an order rotated each round (the parent waits while the peer runs: they never share",
-        "  a core). Garbage collection stays enabled (a `gc.collect()` before each block).",
+        "  Every round runs one block of every cell, in an order rotated each round, each right",
+        "  after a block of the peer on the same support (the parent waits while the peer runs:",
+        "  they never share a core); a cell's peer columns and ratios are of the peer blocks",
+        "  paired with it. Garbage collection stays enabled (a `gc.collect()` before each block).",
         f"- The first {_steps(s['block_warmup'])} of every block, wbc's and the peer's, "
         f"{'is' if s['block_warmup'] == 1 else 'are'} kept apart (`first_step_median_us`,",
         "  `peer_first_step_median_us` in `bench.csv`): they follow the `gc.collect()` and the",
@@ -556,10 +560,11 @@ def render_readme(
         "  *inscribed* in the cone, conservative; socp: the exact cone; jerk: in K by",
         "  construction) and maps them to torques in closed form (eq. 23). *step / peer* compares",
         "  the whole steps, *controller / peer* leaves wbc's dynamics out, *backend / peer",
-        "  solve()* compares wbc's wrench choice alone with PlaCo's whole QP. In brackets after",
-        "  *step / peer*: the 10th-90th percentile of the ratio per round (the cell's block",
-        "  median over the peer's block median of the same round), how much the machine's state",
-        "  moved the ratio during the run; the targets are judged on the whole run's medians.",
+        "  solve()* compares wbc's wrench choice alone with PlaCo's whole QP. Each ratio is",
+        "  taken pair by pair: the median over the rounds of the cell block's median over the",
+        "  median of the peer block run just before it (same support); in brackets after",
+        "  *step / peer*, the 10th-90th percentile of those pairs, how much the machine's state",
+        "  moved the ratio during the run.",
         "",
         "## Targets (23-joint iCub, both supports, ratios of this run)",
         "",

@@ -11,9 +11,11 @@ and, from the step's diagnostics, ``build`` and ``solve`` (the backend's problem
 solver call) and ``torque`` (contact stacking, momentum task, the eq. 23 map and the torques).
 
 Cells run in blocks of ``block`` steps, round-robin: each round runs one block of every cell
-of every model and one block of the peer per model and support, in an order rotated every
-round, so that slow phases of a noisy machine hit every cell (and the peer) alike. Warm-up
-steps run first and are discarded.
+of every model, in an order rotated every round, and each cell's block right after a block of
+the peer on the same model and support, so that the two blocks a ratio compares are
+milliseconds apart (a round takes seconds, and this machine's speed drifts within seconds).
+A cell's ``peer_*`` columns and ratios are of the peer blocks paired with it; the README's
+peer table is of all of them. Warm-up steps run first and are discarded.
 
 The first ``block_warmup`` steps of every block (wbc's and the peer's) run on cold caches:
 they follow a ``gc.collect()`` and the blocks of the other cells. Measured on this machine,
@@ -314,41 +316,68 @@ def _block_medians(values: np.ndarray, per_block: int) -> np.ndarray:
     return np.median(values[: blocks * per_block].reshape(blocks, per_block), axis=1)
 
 
+def _new_peer_store() -> dict[str, Any]:
+    return {"solve": [], "kinematics": [], "first_step": [], "failures": 0}
+
+
+def peer_columns(peer: dict[str, Any]) -> dict[str, Any]:
+    """The ``peer_*`` columns of a store of peer samples (which must hold some)."""
+    solve = np.asarray(peer["solve"])
+    whole = solve + np.asarray(peer["kinematics"])
+    return {
+        "peer_first_step_median_us": _us(peer["first_step"], "median"),
+        "peer_median_us": _us(whole, "median"),
+        "peer_p99_us": _us(whole, "p99"),
+        "peer_max_us": _us(whole, "max"),
+        "peer_solve_median_us": _us(solve, "median"),
+        "peer_solve_p99_us": _us(solve, "p99"),
+        "peer_solve_max_us": _us(solve, "max"),
+        "peer_kinematics_median_us": _us(peer["kinematics"], "median"),
+        "peer_failures": int(peer["failures"]),
+    }
+
+
+def _pair_ratios(cell: np.ndarray, peer: np.ndarray, per_block: int) -> np.ndarray:
+    """Per pair of blocks, the cell block's median over the median of the peer block run just
+    before it (both ``per_block`` timed steps, in run order), shape (pairs,)."""
+    return _block_medians(cell, per_block) / _block_medians(peer, per_block)
+
+
 def _add_peer(
-    row: dict[str, Any], peer: dict[str, Any] | None, total: np.ndarray, per_block: int
+    row: dict[str, Any], peer: dict[str, Any] | None, cell: _Samples, per_block: int
 ) -> None:
-    """The peer's columns (NaN without a peer) and the ratios; ``total`` are the cell's
-    timed steps in block order, ``per_block`` of them per round (the peer's likewise)."""
+    """The peer's columns (NaN without a peer) and the ratios; ``cell`` holds the cell's
+    timed steps in block order, ``per_block`` of them per block, and ``peer`` the peer
+    blocks paired with them, in the same order.
+
+    Each ratio is the median over the pairs of blocks of the block medians' ratio: the two
+    blocks of a pair run milliseconds apart, so the machine's slower and faster moments
+    cancel (the ratio of the whole run's medians mixes them: on a loaded machine it moved by
+    up to 0.1 where the pairs agreed to a few hundredths). ``ratio_to_peer_p10`` / ``_p90``
+    are the 10th and 90th percentiles of the same pairs.
+    """
     nan = float("nan")
     if not peer or not peer["solve"]:
         for column in COLUMNS:
             if column.startswith("peer_") or "ratio_to_peer" in column:
                 row[column] = nan
         return
+    row.update(peer_columns(peer))
     solve = np.asarray(peer["solve"])
     whole = solve + np.asarray(peer["kinematics"])
-    row.update(
-        peer_first_step_median_us=_us(peer["first_step"], "median"),
-        peer_median_us=_us(whole, "median"),
-        peer_p99_us=_us(whole, "p99"),
-        peer_max_us=_us(whole, "max"),
-        peer_solve_median_us=_us(solve, "median"),
-        peer_solve_p99_us=_us(solve, "p99"),
-        peer_solve_max_us=_us(solve, "max"),
-        peer_kinematics_median_us=_us(peer["kinematics"], "median"),
-        peer_failures=int(peer["failures"]),
-    )
-    row["ratio_to_peer"] = row["median_us"] / row["peer_median_us"]
-    # one ratio per round (the cell's block over the peer's block of the same round): how
-    # much the machine's state moved the ratio during the run
-    rounds = _block_medians(total, per_block) / _block_medians(whole, per_block)
-    row["ratio_to_peer_p10"], row["ratio_to_peer_p90"] = (
-        (float(np.percentile(rounds, 10)), float(np.percentile(rounds, 90)))
-        if len(rounds)
-        else (nan, nan)
-    )
-    row["controller_ratio_to_peer"] = row["controller_median_us"] / row["peer_median_us"]
-    row["backend_ratio_to_peer"] = row["backend_median_us"] / row["peer_solve_median_us"]
+    dynamics, controller = np.asarray(cell.dynamics), np.asarray(cell.controller)
+    backend = np.asarray(cell.build) + np.asarray(cell.solve)
+    step = _pair_ratios(dynamics + controller, whole, per_block)
+    if not len(step):
+        for column in ("ratio_to_peer", "ratio_to_peer_p10", "ratio_to_peer_p90"):
+            row[column] = nan
+        row["controller_ratio_to_peer"] = row["backend_ratio_to_peer"] = nan
+        return
+    row["ratio_to_peer"] = float(np.median(step))
+    row["ratio_to_peer_p10"] = float(np.percentile(step, 10))
+    row["ratio_to_peer_p90"] = float(np.percentile(step, 90))
+    row["controller_ratio_to_peer"] = float(np.median(_pair_ratios(controller, whole, per_block)))
+    row["backend_ratio_to_peer"] = float(np.median(_pair_ratios(backend, solve, per_block)))
 
 
 def measure_steps(
@@ -428,47 +457,46 @@ class _ModelRun:
                     notes.append(f"{model_name} {spec.label} {support}: not measured ({exc})")
                     continue
                 self.cells.append(_Cell(spec, case, Controller(robot.model, backend, cones)))
+        # the peer blocks paired with each cell, and all of a support's
+        self.paired_peer: list[dict[str, Any]] = [_new_peer_store() for _ in self.cells]
         self.peer_samples: dict[str, dict[str, Any]] = {}
         if peer is not None:
             mu = ContactParameters().mu
             for support, case in self.cases.items():
                 setup = peer.setup(model_name, robot, case, settings.dt, mu)
-                self.peer_samples[support] = {
-                    "solve": [],
-                    "kinematics": [],
-                    "first_step": [],
-                    "failures": 0,
-                }
+                self.peer_samples[support] = _new_peer_store()
                 check = setup.check
                 log.write(
                     f"[bench] peer {setup.key}: first solve success={check['success']}, "
                     f"sum fz {check['fz_sum']:.1f} N for a weight of {check['weight']:.1f} N\n"
                 )
 
-    def _run_peer(self, support: str, n: int, keep: bool) -> None:
+    def _run_peer(self, support: str, n: int, keep: bool, paired: dict[str, Any]) -> None:
         assert self.peer is not None
         reply = self.peer.run(self.model_name, support, n)
         if keep:
-            store, cold = self.peer_samples[support], self.settings.block_warmup
+            cold = self.settings.block_warmup
             solve, kinematics = reply["solve"], reply["kinematics"]
-            store["first_step"].extend(
-                s + k for s, k in zip(solve[:cold], kinematics[:cold], strict=True)
-            )
-            store["solve"].extend(solve[cold:])
-            store["kinematics"].extend(kinematics[cold:])
-            store["failures"] += n - reply["successes"]
+            for store in (self.peer_samples[support], paired):
+                store["first_step"].extend(
+                    s + k for s, k in zip(solve[:cold], kinematics[:cold], strict=True)
+                )
+                store["solve"].extend(solve[cold:])
+                store["kinematics"].extend(kinematics[cold:])
+                store["failures"] += n - reply["successes"]
+
+    def _run_pair(self, index: int, n: int, keep: bool) -> None:
+        """A block of the peer on cell ``index``'s support (without a peer: nothing), then a
+        block of the cell."""
+        cell = self.cells[index]
+        if self.peer is not None:
+            self._run_peer(cell.case.support, n, keep, self.paired_peer[index])
+        cell.run(self.robot, n, self.settings.dt, keep, cold=self.settings.block_warmup)
 
     def jobs(self, n: int) -> list[Callable[[bool], None]]:
-        """One callable per cell and per peer case, each running a block of ``n`` steps
+        """One callable per cell, each running a peer block and a cell block of ``n`` steps
         (recorded when called with True)."""
-        cold = self.settings.block_warmup
-        jobs: list[Callable[[bool], None]] = [
-            functools.partial(cell.run, self.robot, n, self.settings.dt, cold=cold)
-            for cell in self.cells
-        ]
-        if self.peer is not None:
-            jobs += [functools.partial(self._run_peer, support, n) for support in self.cases]
-        return jobs
+        return [functools.partial(self._run_pair, i, n) for i in range(len(self.cells))]
 
     def warm_up(self) -> None:
         """Run (and discard) the warm-up steps of every cell and peer case."""
@@ -480,10 +508,12 @@ class _ModelRun:
         """Summarise every cell (with the peer's figures of its support)."""
         rows = []
         per_block = self.settings.block - self.settings.block_warmup
-        for cell in self.cells:
+        for cell, paired in zip(self.cells, self.paired_peer, strict=True):
             row = _row(self.model_name, self.robot, cell)
-            total = np.asarray(cell.samples.dynamics) + np.asarray(cell.samples.controller)
-            _add_peer(row, self.peer_samples.get(cell.case.support), total, per_block)
+            _add_peer(row, paired if self.peer is not None else None, cell.samples, per_block)
+            overall = self.peer_samples.get(cell.case.support)
+            if overall is not None and overall["solve"]:  # the README's peer table: all blocks
+                row["peer_overall"] = peer_columns(overall)
             rows.append(row)
         return rows
 
