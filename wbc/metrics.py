@@ -114,6 +114,15 @@ def com_error(log: pd.DataFrame) -> np.ndarray:
     )
 
 
+def com_error_since(log: pd.DataFrame, start: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of ``log`` from ``start`` on (bool mask, shape (steps,)) and the CoM error there
+    less its value at the first of them, m, shape (rows, 3): what a push moved, to compare with
+    :func:`wbc.sim.linear_model.predicted_com_error`, which starts from rest."""
+    after = log["time"].to_numpy() >= start
+    error = com_error(log)[after]
+    return after, error - error[0] if len(error) else error
+
+
 def com_errors(log: pd.DataFrame) -> dict[str, float]:
     """RMS and max of the CoM error norm, and its mean per axis over the run's last
     :data:`END_WINDOW` (see module doc)."""

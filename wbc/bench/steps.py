@@ -311,7 +311,8 @@ def _row(model_name: str, robot: Robot, cell: _Cell) -> dict[str, Any]:
 
 
 def _block_medians(values: np.ndarray, per_block: int) -> np.ndarray:
-    """Median of each block of ``per_block`` consecutive samples (a round's), shape (blocks,)."""
+    """Median of each block of ``per_block`` consecutive samples (one per round), shape
+    (blocks,): a cell block's over the peer block's just before it is one pair's ratio."""
     blocks = len(values) // per_block
     return np.median(values[: blocks * per_block].reshape(blocks, per_block), axis=1)
 
@@ -337,12 +338,6 @@ def peer_columns(peer: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _pair_ratios(cell: np.ndarray, peer: np.ndarray, per_block: int) -> np.ndarray:
-    """Per pair of blocks, the cell block's median over the median of the peer block run just
-    before it (both ``per_block`` timed steps, in run order), shape (pairs,)."""
-    return _block_medians(cell, per_block) / _block_medians(peer, per_block)
-
-
 def _add_peer(
     row: dict[str, Any], peer: dict[str, Any] | None, cell: _Samples, per_block: int
 ) -> None:
@@ -364,20 +359,23 @@ def _add_peer(
         return
     row.update(peer_columns(peer))
     solve = np.asarray(peer["solve"])
-    whole = solve + np.asarray(peer["kinematics"])
+    peer_solve = _block_medians(solve, per_block)
+    peer_step = _block_medians(solve + np.asarray(peer["kinematics"]), per_block)
     dynamics, controller = np.asarray(cell.dynamics), np.asarray(cell.controller)
-    backend = np.asarray(cell.build) + np.asarray(cell.solve)
-    step = _pair_ratios(dynamics + controller, whole, per_block)
+    step = _block_medians(dynamics + controller, per_block) / peer_step
     if not len(step):
-        for column in ("ratio_to_peer", "ratio_to_peer_p10", "ratio_to_peer_p90"):
-            row[column] = nan
-        row["controller_ratio_to_peer"] = row["backend_ratio_to_peer"] = nan
+        for column in COLUMNS:
+            if "ratio_to_peer" in column:
+                row[column] = nan
         return
+    backend = np.asarray(cell.build) + np.asarray(cell.solve)
     row["ratio_to_peer"] = float(np.median(step))
     row["ratio_to_peer_p10"] = float(np.percentile(step, 10))
     row["ratio_to_peer_p90"] = float(np.percentile(step, 90))
-    row["controller_ratio_to_peer"] = float(np.median(_pair_ratios(controller, whole, per_block)))
-    row["backend_ratio_to_peer"] = float(np.median(_pair_ratios(backend, solve, per_block)))
+    row["controller_ratio_to_peer"] = float(
+        np.median(_block_medians(controller, per_block) / peer_step)
+    )
+    row["backend_ratio_to_peer"] = float(np.median(_block_medians(backend, per_block) / peer_solve))
 
 
 def measure_steps(
@@ -457,33 +455,30 @@ class _ModelRun:
                     notes.append(f"{model_name} {spec.label} {support}: not measured ({exc})")
                     continue
                 self.cells.append(_Cell(spec, case, Controller(robot.model, backend, cones)))
-        # the peer blocks paired with each cell, and all of a support's
+        # the peer blocks run just before each cell's blocks
         self.paired_peer: list[dict[str, Any]] = [_new_peer_store() for _ in self.cells]
-        self.peer_samples: dict[str, dict[str, Any]] = {}
         if peer is not None:
             mu = ContactParameters().mu
-            for support, case in self.cases.items():
+            for case in self.cases.values():
                 setup = peer.setup(model_name, robot, case, settings.dt, mu)
-                self.peer_samples[support] = _new_peer_store()
                 check = setup.check
                 log.write(
                     f"[bench] peer {setup.key}: first solve success={check['success']}, "
                     f"sum fz {check['fz_sum']:.1f} N for a weight of {check['weight']:.1f} N\n"
                 )
 
-    def _run_peer(self, support: str, n: int, keep: bool, paired: dict[str, Any]) -> None:
+    def _run_peer(self, support: str, n: int, keep: bool, store: dict[str, Any]) -> None:
         assert self.peer is not None
         reply = self.peer.run(self.model_name, support, n)
         if keep:
             cold = self.settings.block_warmup
             solve, kinematics = reply["solve"], reply["kinematics"]
-            for store in (self.peer_samples[support], paired):
-                store["first_step"].extend(
-                    s + k for s, k in zip(solve[:cold], kinematics[:cold], strict=True)
-                )
-                store["solve"].extend(solve[cold:])
-                store["kinematics"].extend(kinematics[cold:])
-                store["failures"] += n - reply["successes"]
+            store["first_step"].extend(
+                s + k for s, k in zip(solve[:cold], kinematics[:cold], strict=True)
+            )
+            store["solve"].extend(solve[cold:])
+            store["kinematics"].extend(kinematics[cold:])
+            store["failures"] += n - reply["successes"]
 
     def _run_pair(self, index: int, n: int, keep: bool) -> None:
         """A block of the peer on cell ``index``'s support (without a peer: nothing), then a
@@ -508,12 +503,17 @@ class _ModelRun:
         """Summarise every cell (with the peer's figures of its support)."""
         rows = []
         per_block = self.settings.block - self.settings.block_warmup
+        overall = {support: _new_peer_store() for support in self.cases}  # every peer block
+        for cell, paired in zip(self.cells, self.paired_peer, strict=True):
+            store = overall[cell.case.support]
+            for key in ("solve", "kinematics", "first_step"):
+                store[key].extend(paired[key])
+            store["failures"] += paired["failures"]
         for cell, paired in zip(self.cells, self.paired_peer, strict=True):
             row = _row(self.model_name, self.robot, cell)
             _add_peer(row, paired if self.peer is not None else None, cell.samples, per_block)
-            overall = self.peer_samples.get(cell.case.support)
-            if overall is not None and overall["solve"]:  # the README's peer table: all blocks
-                row["peer_overall"] = peer_columns(overall)
+            if self.peer is not None and overall[cell.case.support]["solve"]:
+                row["peer_overall"] = peer_columns(overall[cell.case.support])  # the README's
             rows.append(row)
         return rows
 

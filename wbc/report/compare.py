@@ -17,7 +17,7 @@ import pandas as pd
 import yaml
 
 from wbc.exceptions import WbcError
-from wbc.metrics import com_error
+from wbc.metrics import com_error_since
 from wbc.parametrization import reachable_friction_fraction, sampled_coverage
 from wbc.report import figures
 from wbc.report.html import HtmlReport, collect_run_header
@@ -193,13 +193,12 @@ def push_sentence(
     fall for the runs in ``fell``)."""
     parts = []
     for label, log in logs.items():
-        after = log["time"].to_numpy() >= push.start
+        after, measured = com_error_since(log, push.start)
         if not after.any():
             continue
-        measured = com_error(log)[after][:, push.axes]
         predicted = push.predicted[label][after][:, push.axes]
         peak = float(np.abs(predicted).max())
-        deviation = float(np.abs(measured - measured[0] - predicted).max())
+        deviation = float(np.abs(measured[:, push.axes] - predicted).max())
         ending = " before it fell" if label in fell else ""
         parts.append(
             f"{label} {100 * peak:.2f} cm, left by {deviation / max(peak, 1e-12):.0%}{ending}"

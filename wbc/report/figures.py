@@ -165,14 +165,14 @@ def push_response(
     when the first push starts) and predicted by the run's linear momentum loop (dashed,
     :func:`wbc.sim.linear_model.predicted_com_error`, rows aligned with the log's)."""
     fig, panels = plt.subplots(len(axes), 1, figsize=(8, 3 * len(axes)), sharex=True, squeeze=False)
+    measured = {label: metrics.com_error_since(log, start) for label, log in logs.items()}
     for ax, axis in zip(panels[:, 0], axes, strict=True):
         for i, (label, log) in enumerate(logs.items()):
-            after = log["time"].to_numpy() >= start
+            after, error = measured[label]
             if not after.any():
                 continue
             t = log["time"].to_numpy()[after]
-            error = metrics.com_error(log)[after, axis]
-            ax.plot(t, 100 * (error - error[0]), color=_colour(i), lw=1, label=f"{label} (MuJoCo)")
+            ax.plot(t, 100 * error[:, axis], color=_colour(i), lw=1, label=f"{label} (MuJoCo)")
             ax.plot(
                 t,
                 100 * predicted[label][after, axis],

@@ -236,16 +236,14 @@ PUSH_COLUMNS = tuple(f"push_{c}" for c in WRENCH_COMPONENTS)
 
 
 def _push_about_com(
-    disturbed: Sequence[tuple[Disturbance, int]], data: mujoco.MjData, com: np.ndarray, t: float
+    applied: Sequence[tuple[int, np.ndarray]], data: mujoco.MjData, com: np.ndarray
 ) -> list[float]:
-    """The disturbances' total force and moment about ``com`` over the physics step at ``t``
-    (each force acts at its body's centre of mass, ``data.xipos``)."""
+    """The total force and moment about ``com`` of the ``(body, wrench)`` pairs applied over
+    a physics step (each force acts at its body's centre of mass, ``data.xipos``)."""
     total = np.zeros(6)
-    for disturbance, body in disturbed:
-        wrench = _disturbance_wrench(disturbance, t)
-        if wrench is not None:
-            total[:3] += wrench[:3]
-            total[3:] += np.cross(data.xipos[body] - com, wrench[:3]) + wrench[3:]
+    for body, wrench in applied:
+        total[:3] += wrench[:3]
+        total[3:] += np.cross(data.xipos[body] - com, wrench[:3]) + wrench[3:]
     return total.tolist()
 
 
@@ -316,6 +314,11 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     t = 0.0
     for step in range(n_steps):
         t = step * timestep
+        applied = [  # (body, wrench) of the disturbances acting over this physics step
+            (body, wrench)
+            for disturbance, body in disturbed
+            if (wrench := _disturbance_wrench(disturbance, t)) is not None
+        ]
         if step % substeps == 0:
             fault = simulation_fault(data)
             if fault is not None:
@@ -342,7 +345,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
             row = _log_row(
                 t, phase, state, true_wrenches, measured, output, contacts, rmodel, dynamics_time
             )
-            push = _push_about_com(disturbed, data, state.com, t)
+            push = _push_about_com(applied, data, state.com)
             row.update(zip(PUSH_COLUMNS, push, strict=True))
             rows.append(row)
             meter.update(t)
@@ -351,10 +354,8 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 outcome, fall_time = "fell", t
                 break
         data.xfrc_applied[:] = 0.0
-        for disturbance, body in disturbed:
-            wrench = _disturbance_wrench(disturbance, t)
-            if wrench is not None:
-                data.xfrc_applied[body] = wrench
+        for body, wrench in applied:
+            data.xfrc_applied[body] = wrench
         mujoco.mj_step(model, data)
     if outcome == "completed" and (fault := simulation_fault(data)) is not None:
         outcome, fall_time = _fault_outcome(fault, t, events)  # after the last control step
