@@ -108,3 +108,25 @@ def test_the_log_records_the_push_and_its_moment_about_the_com(runs) -> None:
     # about the CoM: the chest's CoM stands about a quarter metre above the robot's
     lever = log.push_my[pushed] / log.push_fx[pushed]
     assert np.all((lever > 0.15) & (lever < 0.35)), lever.describe()
+
+
+def test_two_pushes_on_one_link_at_once_add_up() -> None:
+    """Two overlapping disturbances on the chest act as their sum (as the log, the report's
+    prediction and docs/scenarios.md say): the run equals one push of the summed force."""
+
+    def run(forces: list[float]) -> pd.DataFrame:
+        pushes = [
+            {"link": "chest", "force": [f, 0.0, 0.0], "start": START, "duration": DURATION}
+            for f in forces
+        ]
+        overrides = [
+            parse_override("simulation.duration=1.5"),
+            parse_override("disturbances=" + json.dumps(pushes)),
+        ]
+        scenario = load_scenario(SCENARIOS / "push_recovery.yaml", overrides)
+        return run_backend(scenario, scenario.backend_run("qp")).log
+
+    both, summed = run([15.0, 10.0]), run([25.0])
+    columns = [c for c in summed.columns if not c.endswith("_time")]
+    pd.testing.assert_frame_equal(both[columns], summed[columns])
+    assert both.push_fx.max() == pytest.approx(25.0)

@@ -354,8 +354,8 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 outcome, fall_time = "fell", t
                 break
         data.xfrc_applied[:] = 0.0
-        for body, wrench in applied:
-            data.xfrc_applied[body] = wrench
+        for body, wrench in applied:  # two at once on one link add up
+            data.xfrc_applied[body] += wrench
         mujoco.mj_step(model, data)
     if outcome == "completed" and (fault := simulation_fault(data)) is not None:
         outcome, fall_time = _fault_outcome(fault, t, events)  # after the last control step
