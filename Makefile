@@ -14,8 +14,7 @@ help:
 	@echo "make instructions instructions per step (callgrind; needs valgrind) -> reports/bench/"
 	@echo "make lint         ruff"
 
-# setup.py and the C source too: the editable install compiles wbc._kernels in place.
-$(STAMP): pyproject.toml setup.py wbc/_kernels.c
+$(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
@@ -39,10 +38,10 @@ compare: $(STAMP)
 PEER_VENV := .venv-placo
 
 bench: $(STAMP)
-	$(BIN)/python -m wbc.bench --out reports/bench --peer-venv $(PEER_VENV)
+	$(BIN)/python -m benchmarks --out reports/bench --peer-venv $(PEER_VENV)
 
 instructions: $(STAMP)
-	$(BIN)/python -m wbc.bench.callgrind --out reports/bench --peer-venv $(PEER_VENV)
+	$(BIN)/python -m benchmarks.callgrind --out reports/bench --peer-venv $(PEER_VENV)
 
 sensitivity: $(STAMP)
 	$(BIN)/wbc sensitivity --out reports/sensitivity

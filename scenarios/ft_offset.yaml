@@ -10,6 +10,7 @@ contacts: {mu: 0.3333333333, mu_z: 0.0133333333, fz_min: 10.0, cop_margin: 0.01}
 simulation: {timestep: 0.001, duration: 20.0, friction: 1.0, cone: elliptic}
 controller:
   rate: 100
+  orientation_gain: 2.0  # base attitude task (docs/scenarios.md, "Base attitude"); 0: the paper
   # Measured choice (docs/scenarios.md): with the reference's Kd_CoM = 2 sqrt(Kp)/20 the QP
   # falls at the 40 N push of push_recovery and late in contact_switching; Kd_CoM = 2 sqrt(Kp)
   # balances. Angular PI of 4.5 / 5.
@@ -20,7 +21,6 @@ controller:
     kd: {"*": 6, "torso_*": 11, "*_hip_pitch": 11, "*_hip_roll": 14, "*_hip_yaw": 11, "*_knee": 15, "*_ankle_*": 14}
 state_machine:
   kind: balancing
-  orientation_gain: 2.0
 measurement:
   offsets:
     left: [2.5, 0.0, 0.0, 0.0, 0.0, 0.0]

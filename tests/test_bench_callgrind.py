@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from wbc.bench import callgrind, instructions
-from wbc.bench.callgrind import Cell, InstructionCountError, count_instructions, window_total
+from benchmarks import callgrind, instructions
+from benchmarks.callgrind import Cell, InstructionCountError, count_instructions, window_total
 
 
 def _dump(folder: Path, name: str, total: int | None) -> Path:
@@ -81,7 +81,7 @@ def test_markdown_lists_every_cell_and_marks_a_missing_peer() -> None:
         for support, per_step, peer in (("two_feet", 1.5e6, 1.0e6), ("one_foot", 1.2e6, nan))
     ]
     counts = callgrind.InstructionCounts(rows, "valgrind-3.19.0", {})
-    text = callgrind.render_markdown(counts, "python -m wbc.bench.callgrind", "t0", "t1", 300)
+    text = callgrind.render_markdown(counts, "python -m benchmarks.callgrind", "t0", "t1", 300)
     assert "| iCubGazeboV2_5 | two_feet | qp | 1500000 | 1000000 | 1.50 |" in text
     assert "| iCubGazeboV2_5 | one_foot | qp | 1200000 | n/a | n/a |" in text
     assert "Peer environment: not run" in text and "valgrind-3.19.0" in text

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wbc.bench.files import write_csv
-from wbc.bench.report import evaluate_targets
-from wbc.bench.steps import COLUMNS, BackendSpec, StepSettings, measure_steps, profile_cell
+from benchmarks.files import write_csv
+from benchmarks.report import evaluate_targets
+from benchmarks.steps import COLUMNS, BackendSpec, StepSettings, measure_steps, profile_cell
 
 REQUIRED = {
     "backend",
@@ -130,7 +130,7 @@ def test_p99_target_needs_the_bench_and_the_closed_loop_at_1_khz() -> None:
 
 
 def test_instruction_workload_runs_every_backend() -> None:
-    from wbc.bench.instructions import main
+    from benchmarks.instructions import main
 
     for backend in ("qp", "socp", "jerk"):
         assert main(["--backend", backend, "--support", "one_foot", "--steps", "1"]) == 0
@@ -139,12 +139,13 @@ def test_instruction_workload_runs_every_backend() -> None:
 def test_floor_applies_the_measured_wrenches_through_the_shared_path() -> None:
     """The floor's step is the shared path: its f* is the (in-K) measurement, its torques
     those of the eq. 23 map at that f*."""
+    from benchmarks.cases import make_case
+    from benchmarks.floor import SharedPathFloor
+    from benchmarks.steps import foot_cones
     from wbc.backends import Controller
-    from wbc.bench.cases import make_case
-    from wbc.bench.floor import SharedPathFloor
-    from wbc.bench.steps import foot_cones
+    from wbc.contacts import contact_set
     from wbc.robot import load_robot
-    from wbc.torques import contact_set, torque_map
+    from wbc.torques import contact_dynamics
 
     robot = load_robot("iCubGazeboV2_5")
     cones = foot_cones(robot)
@@ -156,19 +157,18 @@ def test_floor_applies_the_measured_wrenches_through_the_shared_path() -> None:
         for foot in case.active:
             np.testing.assert_array_equal(output.wrenches[foot], case.measured[foot])
         assert output.diagnostics.k_violation == 0.0
-        contacts = contact_set(state, case.active)
-        expected = torque_map(
-            state, contacts, robot.model.v_index, controller.posture_gains, case.reference
-        ).torques(np.concatenate([case.measured[f] for f in case.active]))
-        np.testing.assert_allclose(output.tau, expected, rtol=1e-12, atol=1e-9)
+        contacts = contact_set(state, cones, case.active)
+        realised = contact_dynamics(state, contacts, robot.model.v_index, output.tau)
+        measured = np.concatenate([case.measured[f] for f in case.active])
+        np.testing.assert_allclose(realised.wrenches, measured, rtol=1e-8, atol=1e-6)
 
 
 def test_bench_cells_feed_each_f_star_back_as_the_next_measurement() -> None:
     """A cell's measured wrenches are its previous f* (the static split at the first step):
     the jerk cell then stays out of saturation, as in a closed loop."""
+    from benchmarks.cases import make_case
+    from benchmarks.steps import _Cell, foot_cones
     from wbc.backends import Controller, make_backend
-    from wbc.bench.cases import make_case
-    from wbc.bench.steps import _Cell, foot_cones
     from wbc.robot import load_robot
 
     robot = load_robot("iCubGazeboV2_5")
@@ -190,7 +190,7 @@ def test_bench_cells_feed_each_f_star_back_as_the_next_measurement() -> None:
 
 
 def test_the_throughput_table_shows_the_same_backend_per_step() -> None:
-    from wbc.bench.report import _throughput_table
+    from benchmarks.report import _throughput_table
 
     cells = [
         {
@@ -242,7 +242,7 @@ def test_the_ratio_is_the_median_over_pairs_of_adjacent_blocks() -> None:
     """Two pairs of blocks of 3 timed steps: the machine was twice as slow during the second
     peer block; the ratio is the median of the pairs' ratios (0.5 and 0.75), not the ratio of
     the whole run's medians (2 / 3)."""
-    from wbc.bench.steps import _add_peer, _Samples
+    from benchmarks.steps import _add_peer, _Samples
 
     us = 1e-6
     cell = _Samples()

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from wbc.bench.files import write_csv
+from benchmarks.files import write_csv
 from wbc.cli import main
 from wbc.exceptions import OutputError, WbcError
 from wbc.outputs import make_output_dir, make_public, write_atomic
@@ -74,7 +74,7 @@ def test_the_commands_refuse_an_output_they_cannot_make(
 def test_the_bench_refuses_bad_names_and_outputs_before_measuring(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from wbc.bench.__main__ import main as bench
+    from benchmarks.__main__ import main as bench
 
     quick = ["--no-peer", "--no-throughput", "--no-profile", "--quick"]
     assert bench(["--out", str(tmp_path / "o"), "--models", "iCubV9", *quick]) == 2
@@ -90,7 +90,7 @@ def test_the_bench_refuses_bad_names_and_outputs_before_measuring(
 def test_the_instruction_count_refuses_a_bad_output_before_counting(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from wbc.bench.callgrind import main as count
+    from benchmarks.callgrind import main as count
 
     (tmp_path / "file").write_text("x")
     assert count(["--out", str(tmp_path / "file" / "o"), "--no-peer", "--steps", "1"]) == 2

@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from wbc.contacts import RectangularContact
+from wbc.contacts import PointContact, RectangularContact
 from wbc.exceptions import InvalidContactError
 from wbc.parametrization import (
     PAPER_MIN_FRACTION,
     PAPER_MIN_THETA,
     TANGENTIAL_MAPS,
-    Parametrization,
     Phi,
+    StackedParametrization,
     det_Phi_closed_form,
     phi,
     phi_and_Phi,
@@ -181,9 +181,8 @@ def test_phi_and_Phi_is_phi_and_Phi(tangential, contacts):
         f, gradient = phi_and_Phi(x, contacts, tangential)
         np.testing.assert_array_equal(f, phi(x, contacts, tangential))
         np.testing.assert_array_equal(gradient, Phi(x, contacts, tangential))
-    # One xi takes the compiled kernel, a batch the numpy formulas: two implementations of the
-    # same operations, the same numbers to round-off, also at r = 0 and on both sides of the
-    # radial series' switch.
+    # A batch, and one xi, give the same numbers row by row (broadcasting never mixes the
+    # rows), also at r = 0 and on both sides of the radial series' switch.
     f_batch, gradient_batch = phi_and_Phi(xi, contacts, tangential)
     for k, x in enumerate(xi):
         f, gradient = phi_and_Phi(x, contacts, tangential)
@@ -192,44 +191,57 @@ def test_phi_and_Phi_is_phi_and_Phi(tangential, contacts):
 
 
 @MAPS
-def test_parametrization_of_a_stack_is_phi_and_Phi(tangential):
-    """The per-step Parametrization gives phi_and_Phi's numbers and checks what it is given."""
+def test_per_step_parametrization_is_phi_and_Phi(tangential):
+    """The per-contact objects of a stack (the formulas on floats, what a control step
+    evaluates) give the batch functions' numbers (on numpy arrays) to round-off, and check
+    what they are given."""
     contacts = (FOOT, ICUB)
-    stack = Parametrization(contacts, tangential)
+    stack = StackedParametrization(contacts, tangential)
     rng = np.random.default_rng(20)
-    for x in rand_xi(rng, 5, 3.0, nc=2):
+    xi = rand_xi(rng, 30, 3.0, nc=2)
+    xi[:5, 0::6] = 0.0  # radial map: r = 0 and both sides of the series' switch
+    xi[:5, 1::6] = rng.choice([0.0, 1e-9, 0.049, 0.051, 2.0], (5, 2))
+    xi[5:10] *= 10.0  # deep in the tanh tails
+    for x in xi:
         f, gradient = stack(x)
         f_ref, gradient_ref = phi_and_Phi(x, contacts, tangential)
-        np.testing.assert_array_equal(f, f_ref)
-        np.testing.assert_array_equal(gradient, gradient_ref)
-    assert Parametrization(FOOT, tangential).size == 6
+        np.testing.assert_allclose(f, f_ref, rtol=1e-14, atol=1e-12)
+        np.testing.assert_allclose(gradient, gradient_ref, rtol=1e-13, atol=1e-12)
+        w = f + rng.normal(0.0, 20.0, 12)  # also outside the image: saturated
+        np.testing.assert_allclose(
+            stack.inverse(w, 1e-3), phi_inv(w, contacts, tangential, 1e-3), rtol=1e-13, atol=1e-12
+        )
+    assert StackedParametrization((FOOT,), tangential).size == 6
     with pytest.raises(ValueError, match=r"shape \(12,\)"):
         stack(np.zeros(6))
     with pytest.raises(ValueError, match="paper, radial"):
-        Parametrization(contacts, "sqrt")
+        StackedParametrization(contacts, "sqrt")
     with pytest.raises(ValueError, match="at least one contact"):
-        Parametrization((), tangential)
+        StackedParametrization((), tangential)
 
 
-def test_contact_wrenches_kernel_rejects_bad_buffers():
-    """The kernel names the argument whose size, dtype or layout is wrong."""
-    from wbc import _kernels
-
-    packed = np.zeros((1, 11))
-    with pytest.raises(ValueError, match="xi must have shape"):
-        _kernels.contact_wrenches(np.zeros(5), packed, False, False)
-    with pytest.raises(ValueError, match="constants has 22 elements, expected 11"):
-        _kernels.contact_wrenches(np.zeros(6), np.zeros((2, 11)), False, True)
-    with pytest.raises(ValueError, match="xi must be a float64 array or convertible"):
-        _kernels.contact_wrenches([1.0, "x"], packed, False, False)
-    wrench, gradient = _kernels.contact_wrenches(np.zeros(12), np.zeros((2, 11)), False, False)
-    assert wrench.shape == (12,) and gradient is None
+@MAPS
+def test_point_contact_parametrization_is_the_rectangles_force_part(tangential):
+    """A point contact's phi is the first three rows of a rectangle's with the same mu and
+    fz_min; it is in K, one-to-one (phi^-1 inverts it) and its gradient is phi's."""
+    point = PointContact(mu=FOOT.mu, fz_min=FOOT.fz_min)
+    parametrization = point.parametrization(tangential)
+    rng = np.random.default_rng(21)
+    for x in rand_xi(rng, 20, 3.0):
+        f, gradient = parametrization(x[:3])
+        f_rect, gradient_rect = phi_and_Phi(x, FOOT, tangential)
+        np.testing.assert_allclose(f, f_rect[:3], rtol=1e-14, atol=1e-12)
+        np.testing.assert_allclose(gradient, gradient_rect[:3, :3], rtol=1e-13, atol=1e-12)
+        assert point.worst_margin(f) >= 0.0
+        np.testing.assert_allclose(parametrization.inverse(f), x[:3], atol=1e-8)
+        numeric = fd_jacobian(lambda y: parametrization(y)[0], x[:3])
+        np.testing.assert_allclose(gradient, numeric, rtol=1e-6, atol=1e-6)
 
 
 @MAPS
 def test_phi_inv_of_one_f_is_the_batched_one(tangential):
-    """One f is inverted in float arithmetic, a batch with numpy: the same to round-off, inside
-    the image of phi and where it saturates (outside R or the disc, f_z <= 0, f = 0)."""
+    """One f and a batch are inverted to the same numbers, inside the image of phi and where
+    it saturates (outside R or the disc, f_z <= 0, f = 0)."""
     rng = np.random.default_rng(19)
     contacts = (FOOT, ICUB)
     xi = rand_xi(rng, 40, 3.0, nc=2)

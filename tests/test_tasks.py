@@ -6,8 +6,13 @@ import numpy as np
 import pytest
 
 from wbc.robot import Robot
-from wbc.robot.model import GRAVITY
-from wbc.tasks import MomentumGains, MomentumTask, References
+from wbc.tasks import MomentumGains, MomentumTask, References, TaskContext
+
+
+def step(task: MomentumTask, state, reference: References, dt: float):
+    """The task's reference and command of one step, as a controller with only this task."""
+    momentum = task.reference(state, reference)
+    return momentum, task.command(TaskContext(state, reference, momentum, None, dt))
 
 
 def test_momentum_task_is_the_pd_and_pi_law(icub: Robot) -> None:
@@ -35,7 +40,17 @@ def test_momentum_task_is_the_pd_and_pi_law(icub: Robot) -> None:
     task = MomentumTask(gains)
     dt, integral = 0.01, np.zeros(3)
     for _ in range(3):
-        command = task.update(state, reference, dt)
+        momentum, command = step(task, state, reference, dt)
+        np.testing.assert_allclose(
+            momentum.rate,
+            np.concatenate(
+                [state.mass * reference.com_acceleration, reference.angular_momentum_rate]
+            ),
+            rtol=1e-15,
+        )
+        np.testing.assert_allclose(
+            momentum.jerk, np.concatenate([state.mass * reference.com_jerk, np.zeros(3)]), rtol=0
+        )
         error = state.momentum - np.concatenate(
             [state.mass * reference.com_velocity, reference.angular_momentum]
         )
@@ -50,11 +65,13 @@ def test_momentum_task_is_the_pd_and_pi_law(icub: Robot) -> None:
             - gains.kp_angular * error[3:]
             - gains.ki_angular * integral
         )
-        np.testing.assert_allclose(command.error, error, rtol=1e-14, atol=1e-12)
-        np.testing.assert_allclose(command.rate, np.concatenate([linear, angular]), rtol=1e-13)
+        np.testing.assert_allclose(
+            state.momentum - momentum.momentum, error, rtol=1e-14, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            command.momentum_rate, np.concatenate([linear, angular]), rtol=1e-13
+        )
         np.testing.assert_allclose(task.angular_integral, integral, rtol=1e-14)
-        weight = np.array([0.0, 0.0, state.mass * GRAVITY, 0.0, 0.0, 0.0])
-        np.testing.assert_array_equal(command.wrench, command.rate + weight)
     task.reset()
     np.testing.assert_array_equal(task.angular_integral, 0.0)
 
@@ -63,8 +80,8 @@ def test_momentum_task_rejects_a_reference_of_the_wrong_size(icub: Robot) -> Non
     model = icub.model
     state = model.snapshot(model.home_configuration(), np.zeros(model.nv))
     reference = References.hold(state.com, state.s)._replace(com_velocity=np.zeros(2))
-    with pytest.raises(ValueError, match="com_velocity_ref has 2 elements, expected 3"):
-        MomentumTask().update(state, reference, 0.01)
+    with pytest.raises(ValueError, match=r"references.com_velocity has shape \(2,\)"):
+        step(MomentumTask(), state, reference, 0.01)
 
 
 def test_momentum_gains_loop_poles() -> None:

@@ -5,9 +5,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.helpers import posture_torque_map
+from wbc.contacts import ContactSet, PointContact, RectangularContact
+from wbc.contacts import contact_set as stack_contacts
 from wbc.robot import Robot
+from wbc.robot.model import RobotState
 from wbc.tasks import PostureGains, References
-from wbc.torques import contact_set, torque_map
+from wbc.torques import contact_dynamics
+
+SOLES = {"left": RectangularContact(), "right": RectangularContact()}
+
+
+def contact_set(state: RobotState, feet: tuple[str, ...]) -> ContactSet:
+    return stack_contacts(state, SOLES, feet)
+
+
+torque_map = posture_torque_map
 
 
 def literal_eq23(state, contacts, v_index, gains: PostureGains, reference: References):
@@ -94,6 +107,7 @@ def test_rank_deficient_lambda_gets_the_svd_pseudo_inverse(icub: Robot) -> None:
         feet=("left", "left again"),
         jacobian=np.vstack([single.jacobian, single.jacobian]),
         jdot_v=np.concatenate([single.jdot_v, single.jdot_v]),
+        offsets=(0, 6, 12),
     )
     reference = References.hold(state.com, state.s + 0.1 * rng.standard_normal(model.n))
     gains = PostureGains(kp=20.0, kd=3.0)
@@ -103,73 +117,8 @@ def test_rank_deficient_lambda_gets_the_svd_pseudo_inverse(icub: Robot) -> None:
     assert_is_literal_eq23(result, state, doubled, model.v_index, gains, reference, rng)
 
 
-def test_kernel_rejects_buffers_of_the_wrong_kind_by_name(icub: Robot) -> None:
-    """The compiled map checks every array before reading it: size, and the dtype of the
-    indices; other inputs are converted; its outputs are new arrays."""
-    from wbc import _kernels
-
-    model = icub.model
-    state = model.snapshot(model.home_configuration(), np.zeros(model.nv))
-    contacts = contact_set(state, ("left",))
-    n, k = model.n, contacts.size
-    good = [
-        state.mass_matrix,
-        model.v_index,
-        contacts.jacobian,
-        state.bias,
-        contacts.jdot_v,
-        state.s,
-        state.s,
-        state.s_dot,
-        state.s_dot,
-        np.ones(1),
-        np.ones(n),
-        None,
-    ]
-    status, *outputs = _kernels.torque_map(*good)
-    assert status == 0
-    assert [a.shape for a in outputs] == [(k, n), (n, k), (n,)]
-    converted = {
-        2: contacts.jacobian.astype(np.float32),
-        5: np.repeat(state.s, 2)[::2],
-        6: np.asfortranarray(np.stack([state.s, state.s]))[0],
-        9: 1.0,
-        10: list(np.ones(n)),
-        3: state.bias.astype(">f8"),  # big-endian: read as its values, not its bytes
-    }
-    for index, value in converted.items():
-        arguments = list(good)
-        arguments[index] = value
-        reference = list(good)
-        reference[index] = np.asarray(value, dtype=float).reshape(-1)
-        got, want = _kernels.torque_map(*arguments), _kernels.torque_map(*reference)
-        assert got[0] == want[0] == 0
-        for a, b in zip(got[1:], want[1:], strict=True):
-            np.testing.assert_array_equal(a, b)
-    cases = {
-        1: (good[1].astype(np.int32), "joint_v_index must be an array of int64"),
-        0: (state.mass_matrix[:-1], "mass_matrix has 812 elements, expected 841"),
-        2: ("abc", r"jacobian must be a float64 array or convertible to one \(could not"),
-        3: (state.bias[:-1], "bias has 28 elements, expected 29"),
-        5: (np.ones(2 * n)[::2][:-1], "s has 22 elements, expected 23"),
-        10: (np.ones(3), "kp and kd must have 1 or n elements"),
-        11: (np.empty((n, k + 1)), "lambda_pinv has 161 elements, expected 138"),
-    }
-    for index, (value, message) in cases.items():
-        arguments = list(good)
-        arguments[index] = value
-        with pytest.raises(ValueError, match=message):
-            _kernels.torque_map(*arguments)
-    for joints in (np.r_[model.v_index[:-1], 3], np.r_[model.v_index[:-1], model.nv]):
-        arguments = list(good)
-        arguments[1] = joints  # a base column, or past the last one
-        with pytest.raises(ValueError, match=r"joint_v_index has an index out of \[6, nv\)"):
-            _kernels.torque_map(*arguments)
-
-
 def test_torque_map_with_a_third_contact_is_eq23(icub: Robot) -> None:
-    """Any number of contacts (k = 6 nc): both feet and the left hand, against the literal
-    formulas."""
+    """Any number of contacts: both feet and the left hand, against the literal formulas."""
     import pinocchio as pin
 
     model = icub.model
@@ -187,6 +136,7 @@ def test_torque_map_with_a_third_contact_is_eq23(icub: Robot) -> None:
         feet=(*feet.feet, "l_hand"),
         jacobian=np.vstack([feet.jacobian, hand_jacobian]),
         jdot_v=np.concatenate([feet.jdot_v, hand_drift]),
+        offsets=(0, 6, 12, 18),
     )
     reference = References.hold(state.com, state.s + 0.1 * rng.standard_normal(model.n))
     gains = PostureGains(kp=rng.uniform(1.0, 50.0, model.n), kd=3.0)
@@ -199,8 +149,7 @@ def test_torque_map_with_a_third_contact_is_eq23(icub: Robot) -> None:
 
 def test_ill_conditioned_lambda_between_the_certificate_and_the_eigenvalues(icub: Robot) -> None:
     """``lambda_min / lambda_max`` of ``Lambda Lambda^T`` near 3e-10: the cheap Cholesky
-    certificate fails but the eigenvalues show full row rank, so ``Lambda^+`` comes from the
-    normal equations (an F-ordered array, which the kernel must still accept)."""
+    certificate fails though the rank is full, and the SVD pseudo-inverse is still eq. 23's."""
     model = icub.model
     rng = np.random.default_rng(7)
     state = perturbed_state(model, rng)
@@ -214,6 +163,7 @@ def test_ill_conditioned_lambda_between_the_certificate_and_the_eigenvalues(icub
             feet=("left", "left nearby"),
             jacobian=np.vstack([single.jacobian, single.jacobian + delta * direction]),
             jdot_v=np.concatenate([single.jdot_v, single.jdot_v]),
+            offsets=(0, 6, 12),
         )
 
     def eigen_ratio(delta: float) -> float:
@@ -233,30 +183,9 @@ def test_ill_conditioned_lambda_between_the_certificate_and_the_eigenvalues(icub
     )
 
 
-def test_torque_map_reads_any_array_layout(icub: Robot) -> None:
-    """Fortran-ordered and strided inputs give the same map as the snapshot's own arrays."""
-    model = icub.model
-    rng = np.random.default_rng(8)
-    state = model.snapshot(model.home_configuration(), rng.standard_normal(model.nv))
-    contacts = contact_set(state, ("left", "right"))
-    reference = References.hold(state.com, state.s + 0.05)
-    expected = torque_map(state, contacts, model.v_index, PostureGains(), reference)
-    wide = np.zeros((2, model.n))
-    wide[0] = reference.posture
-    layouts = torque_map(
-        state._replace(mass_matrix=np.asfortranarray(state.mass_matrix)),
-        contacts._replace(jacobian=np.asfortranarray(contacts.jacobian)),
-        model.v_index,
-        PostureGains(kp=[10.0] * model.n),
-        reference._replace(posture=np.asfortranarray(wide)[0]),
-    )
-    np.testing.assert_array_equal(layouts.gain, expected.gain)
-    np.testing.assert_array_equal(layouts.offset, expected.offset)
-
-
 def test_scalar_gains_of_any_kind_give_the_same_map(icub: Robot) -> None:
-    """A float gain (read in place by the kernel), a numpy float, an int, a 1-element array
-    and the per-joint array of the same value give the same map, bit for bit."""
+    """A float gain, a numpy float, an int, a 1-element array and the per-joint array of the
+    same value give the same map; another value another map."""
     model = icub.model
     rng = np.random.default_rng(9)
     state = model.snapshot(model.home_configuration(), rng.standard_normal(model.nv))
@@ -273,54 +202,59 @@ def test_scalar_gains_of_any_kind_give_the_same_map(icub: Robot) -> None:
         np.testing.assert_array_equal(result.gain, expected.gain)
         np.testing.assert_array_equal(result.offset, expected.offset)
     other = torque_map(state, contacts, model.v_index, PostureGains(13.0, 3.5), reference)
-    assert not np.array_equal(other.offset, expected.offset)  # the float is really read
+    assert not np.array_equal(other.offset, expected.offset)
 
 
-def test_contact_set_stacks_the_feet_in_order_from_any_layout(icub: Robot) -> None:
-    """The compiled stacking is np.concatenate's, bit for bit, also for Fortran-ordered and
-    strided foot arrays; a foot array of the wrong shape is named."""
+def test_contact_set_stacks_the_feet_in_order(icub: Robot) -> None:
+    """The stacked kinematics are the feet's, in the order asked for."""
     model = icub.model
     rng = np.random.default_rng(9)
     state = model.snapshot(model.home_configuration(), rng.standard_normal(model.nv))
     for feet in [("left", "right"), ("right", "left"), ("left",)]:
         contacts = contact_set(state, feet)
         kinematics = [state.feet[foot] for foot in feet]
-        assert contacts.feet == feet
+        assert contacts.feet == feet and contacts.offsets == tuple(range(0, 6 * len(feet) + 1, 6))
+        for field, name, axis in (
+            ("jacobian", "jacobian", 0),
+            ("jdot_v", "jdot_v", 0),
+            ("momentum_map", "wrench_to_momentum", 1),
+            ("momentum_map_dot", "wrench_to_momentum_dot", 1),
+        ):
+            np.testing.assert_array_equal(
+                getattr(contacts, field),
+                np.concatenate([getattr(k, name) for k in kinematics], axis=axis),
+            )
+    with pytest.raises(ValueError, match="listed twice"):
+        contact_set(state, ("left", "left"))
+    with pytest.raises(ValueError, match="at least one"):
+        contact_set(state, ())
+
+
+def test_point_contacts_are_their_generators_rows(icub: Robot) -> None:
+    """A point contact's force variables see its frame through the generator ``[1; 0]``: the
+    first three rows of the Jacobian and of ``J_dot v``, the first three columns of ``A``;
+    and the eq. 23 torques of point forces realise them under rigid point contacts."""
+    model = icub.model
+    rng = np.random.default_rng(10)
+    state = perturbed_state(model, rng)
+    points = {"left": PointContact(), "right": PointContact(mu=0.5)}
+    contacts = stack_contacts(state, points, ("left", "right"))
+    assert contacts.size == 6 and contacts.offsets == (0, 3, 6)
+    for k, foot in enumerate(("left", "right")):
+        frame = state.feet[foot]
+        rows = slice(3 * k, 3 * k + 3)
+        np.testing.assert_array_equal(contacts.jacobian[rows], frame.jacobian[:3])
+        np.testing.assert_array_equal(contacts.jdot_v[rows], frame.jdot_v[:3])
         np.testing.assert_array_equal(
-            contacts.jacobian, np.concatenate([k.jacobian for k in kinematics])
+            contacts.momentum_map[:, rows], frame.wrench_to_momentum[:, :3]
         )
-        np.testing.assert_array_equal(
-            contacts.jdot_v, np.concatenate([k.jdot_v for k in kinematics])
-        )
-        np.testing.assert_array_equal(
-            contacts.momentum_map,
-            np.concatenate([k.wrench_to_momentum for k in kinematics], axis=1),
-        )
-        np.testing.assert_array_equal(
-            contacts.momentum_map_dot,
-            np.concatenate([k.wrench_to_momentum_dot for k in kinematics], axis=1),
-        )
-    left = state.feet["left"]
-    padded = np.zeros((12, 2))
-    padded[::2, 0] = left.jdot_v
-    odd = left._replace(
-        jacobian=np.asfortranarray(left.jacobian),
-        jdot_v=padded[::2, 0],
-        wrench_to_momentum=np.ascontiguousarray(left.wrench_to_momentum.T).T,
-    )
-    odd_state = state._replace(feet={**state.feet, "left": odd})
-    strided, plain = (
-        contact_set(odd_state, ("left", "right")),
-        contact_set(state, ("left", "right")),
-    )
-    for a, b in zip(strided[1:], plain[1:], strict=True):
-        np.testing.assert_array_equal(a, b)
-    broken = state._replace(feet={**state.feet, "left": left._replace(jdot_v=np.zeros(5))})
-    with pytest.raises(ValueError, match=r"jdot_v must be a float64 array of shape \(6,\)"):
-        contact_set(broken, ("left", "right"))
-    # one foot is not copied: its arrays are the FootState's, checked where they are read
-    alone = contact_set(state, ("left",))
-    assert alone.jacobian is left.jacobian and alone.momentum_map is left.wrench_to_momentum
-    reference = References.hold(state.com, state.s)
-    with pytest.raises(ValueError, match=r"jdot_v has 5 elements, expected 6"):
-        torque_map(broken, contact_set(broken, ("left",)), model.v_index, PostureGains(), reference)
+    gains = PostureGains(kp=20.0, kd=3.0)
+    reference = References.hold(state.com, state.s + 0.1 * rng.standard_normal(model.n))
+    result = torque_map(state, contacts, model.v_index, gains, reference)
+    assert_is_literal_eq23(result, state, contacts, model.v_index, gains, reference, rng)
+    forces = np.array([5.0, -3.0, 150.0, 2.0, 4.0, 170.0])
+    realised = contact_dynamics(state, contacts, model.v_index, result.torques(forces))
+    np.testing.assert_allclose(realised.wrenches, forces, rtol=1e-8, atol=1e-6)
+    np.testing.assert_allclose(realised.contact_acceleration, 0.0, atol=1e-8)
+    wrenches = contacts.split(forces)
+    np.testing.assert_array_equal(wrenches["right"], [2.0, 4.0, 170.0, 0.0, 0.0, 0.0])

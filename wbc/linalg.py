@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
-__all__ = ["RowSpaceQR", "as_float64", "minimum_norm_split", "row_space_qr"]
+__all__ = ["RowSpaceQR", "minimum_norm_split", "row_space_qr"]
 
 _geqrf = scipy.linalg.lapack.dgeqrf
 _orgqr = scipy.linalg.lapack.dorgqr
@@ -21,17 +21,6 @@ _trtrs = scipy.linalg.lapack.dtrtrs
 #: Relative size of the smallest diagonal entry of ``R`` below which a matrix counts as rank
 #: deficient (about 100 ulp).
 RANK_TOL = 1e-14
-
-
-def as_float64(array: np.ndarray) -> np.ndarray:
-    """``array`` as C-contiguous float64 (the layout the compiled kernels read).
-
-    No copy when it already is (the usual case: ~0.2 us); any other layout or dtype is
-    converted, so callers may pass views, Fortran-ordered arrays or sequences. The kernels of
-    ``wbc._kernels`` convert their read-only inputs the same way themselves; this is for
-    arrays that are kept (a constraint matrix cached across steps) or checked in Python.
-    """
-    return np.ascontiguousarray(array, dtype=float)
 
 
 class RowSpaceQR(NamedTuple):

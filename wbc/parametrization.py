@@ -32,19 +32,23 @@ The inverse :func:`phi_inv` is exact on the image of ``phi`` (up to the saturati
 saturates anything else (noise, sensor offsets, wrenches outside K) into the image: it is
 finite for every finite input.
 
+A :class:`~wbc.contacts.PointContact` has the first three components:
+``(f_x, f_y, f_z) = (mu F T(xi_1, xi_2), F)``.
+
 Several contacts: pass a sequence of contacts; ``xi`` and ``f`` are then stacked per contact,
-shape ``(6 nc,)``, and ``Phi`` is block diagonal ``(6 nc, 6 nc)``. All functions also accept
+shape ``(6 nc,)``, and ``Phi`` is block diagonal ``(6 nc, 6 nc)``. The module functions accept
 leading batch axes: ``xi`` of shape ``(..., 6 nc)``. The formulas are written once
-(:func:`_contact_terms`, :func:`_inverse_terms`) on numpy arrays for batches. A single ``xi``
-(what a control step evaluates: 6-12 numbers, where numpy's per-call cost would dominate) runs
-the compiled ``wbc._kernels.contact_wrenches``, which repeats the formulas of
-:func:`_contact_terms` operation for operation (tested against it); a single ``f`` runs
-:func:`_inverse_terms` contact by contact on Python floats. :class:`Parametrization` checks a
-contact stack once, for the per-step calls of the jerk backend.
+(:func:`_tangential_terms`, :func:`_rectangle_terms`, :func:`_tangential_inverse`,
+:func:`_rectangle_inverse`), generic in the functions they call: numpy's on arrays for batches,
+the ``math`` module's on floats for the one ``xi`` of a control step (6-12 numbers, where
+numpy's per-call cost would dominate). :meth:`wbc.contacts.Contact.parametrization` gives the
+per-contact object the jerk backend evaluates at every step (:class:`ContactParametrization`),
+and :class:`StackedParametrization` stacks them.
 """
 
 from __future__ import annotations
 
+import abc
 import functools
 import math
 from collections.abc import Sequence
@@ -52,8 +56,7 @@ from typing import Any, NamedTuple, cast
 
 import numpy as np
 
-from wbc import _kernels
-from wbc.contacts import RectangularContact
+from wbc.contacts import Contact, PointContact, RectangularContact
 from wbc.exceptions import InvalidContactError
 
 __all__ = [
@@ -62,13 +65,18 @@ __all__ = [
     "PAPER_MIN_FRACTION",
     "PAPER_MIN_THETA",
     "TANGENTIAL_MAPS",
-    "Parametrization",
+    "ContactParametrization",
+    "Coverage",
     "Phi",
+    "PointParametrization",
+    "RectangularParametrization",
+    "StackedParametrization",
     "det_Phi_closed_form",
     "phi",
     "phi_and_Phi",
     "phi_inv",
     "reachable_friction_fraction",
+    "sampled_coverage",
 ]
 
 #: Names accepted by the ``tangential`` argument.
@@ -96,15 +104,45 @@ _TINY = 1e-300
 _HUGE = 1e100
 
 
-class _Params(NamedTuple):
-    """Per-contact constants: each of shape ``(nc,)`` here, and floats in :attr:`per_contact`.
+class _ArrayMath:
+    """The functions the formulas call, on numpy arrays (any shape, broadcast)."""
 
-    Attributes:
-        per_contact: The same constants contact by contact, as floats (``_Params`` whose
-            ``per_contact`` is empty).
-        packed: The eleven constants above as the rows of one ``(nc, 11)`` float64 array, the
-            layout ``wbc._kernels.contact_wrenches`` reads.
-    """
+    tanh = staticmethod(np.tanh)
+    atanh = staticmethod(np.arctanh)
+    exp = staticmethod(np.exp)
+    log = staticmethod(np.log)
+    sqrt = staticmethod(np.sqrt)
+    hypot = staticmethod(np.hypot)
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+    where = staticmethod(np.where)
+    any = staticmethod(np.any)
+    all = staticmethod(np.all)
+
+
+def _select(condition: bool, a: float, b: float) -> float:
+    return a if condition else b
+
+
+class _FloatMath:
+    """The same functions on Python floats: one contact of one ``xi`` costs no numpy call."""
+
+    tanh = staticmethod(math.tanh)
+    atanh = staticmethod(math.atanh)
+    exp = staticmethod(math.exp)
+    log = staticmethod(math.log)
+    sqrt = staticmethod(math.sqrt)
+    hypot = staticmethod(math.hypot)
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+    where = staticmethod(_select)
+    any = staticmethod(bool)
+    all = staticmethod(bool)
+
+
+class _Rectangle(NamedTuple):
+    """The constants of :class:`~wbc.contacts.RectangularContact` that ``phi`` reads: floats
+    for one contact, arrays of shape ``(nc,)`` for a stack."""
 
     mu: Any
     mu_z: Any
@@ -117,96 +155,407 @@ class _Params(NamedTuple):
     xmax: Any
     ymin: Any
     ymax: Any
-    per_contact: tuple[_Params, ...] = ()
-    packed: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, contact: RectangularContact) -> _Rectangle:
+        """The constants of one contact, as floats.
+
+        Raises:
+            InvalidContactError: ``mu_z == 0`` (phi would not be one-to-one).
+        """
+        if contact.mu_z <= 0.0:
+            raise InvalidContactError(
+                "RectangularContact.mu_z must be > 0 for the parametrisation (phi would not be "
+                f"one-to-one), got {contact.mu_z}"
+            )
+        c = contact
+        return cls(c.mu, c.mu_z, c.fz_min, c.delta_x, c.delta_x0, c.delta_y, c.delta_y0, *c.x, *c.y)
 
 
-#: ``(row, column)`` of the entries of a contact's 6x6 gradient block that can be non-zero,
-#: in the order :func:`_contact_terms` returns them.
+@functools.lru_cache(maxsize=128)
+def _stacked_constants(contacts: tuple[RectangularContact, ...]) -> _Rectangle:
+    """The constants of a stack as read-only arrays of shape ``(nc,)``."""
+    for k, c in enumerate(contacts):
+        if not isinstance(c, RectangularContact):
+            raise TypeError(f"contact {k}: expected RectangularContact, got {type(c).__name__}")
+    per_contact = []
+    for k, c in enumerate(contacts):
+        try:
+            per_contact.append(_Rectangle.of(c))
+        except InvalidContactError as exc:
+            raise InvalidContactError(f"contact {k}: {exc}") from None
+    arrays = []
+    for values in zip(*per_contact, strict=True):
+        a = np.array(values, dtype=float)
+        a.setflags(write=False)
+        arrays.append(a)
+    return _Rectangle(*arrays)
+
+
+#: ``(row, column)`` of the entries of a rectangle's 6x6 gradient block that can be non-zero,
+#: in the order :func:`_rectangle_terms` returns them.
 _GRADIENT_PATTERN: tuple[tuple[int, int], ...] = (
     (0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2), (2, 2),
     (3, 2), (3, 3), (4, 2), (4, 4), (5, 2), (5, 5),
 )  # fmt: skip
+_ROWS, _COLUMNS = (np.array(index) for index in zip(*_GRADIENT_PATTERN, strict=True))
+#: The entries of :data:`_GRADIENT_PATTERN` that a point contact has (its 3x3 block).
+_POINT_ENTRIES = 7
 
 
-@functools.lru_cache(maxsize=128)
-def _params(contacts: tuple[RectangularContact, ...]) -> _Params:
-    for k, c in enumerate(contacts):
-        if not isinstance(c, RectangularContact):
-            raise TypeError(f"contact {k}: expected RectangularContact, got {type(c).__name__}")
-        if c.mu_z <= 0.0:
-            raise InvalidContactError(
-                f"contact {k}: RectangularContact.mu_z must be > 0 for the parametrisation "
-                f"(phi would not be one-to-one), got {c.mu_z}"
-            )
-    per_contact = tuple(
-        _Params(
-            float(c.mu),
-            float(c.mu_z),
-            float(c.fz_min),
-            float(c.delta_x),
-            float(c.delta_x0),
-            float(c.delta_y),
-            float(c.delta_y0),
-            float(c.x[0]),
-            float(c.x[1]),
-            float(c.y[0]),
-            float(c.y[1]),
-        )
-        for c in contacts
+def _clamp(x: Any, lim: float, m: Any) -> Any:
+    """``x`` clamped to ``[-lim, lim]`` (cheaper than ``np.clip`` on tiny arrays)."""
+    return m.minimum(m.maximum(x, -lim), lim)
+
+
+def _sech2(x: Any, m: Any = _ArrayMath) -> Any:
+    """``sech^2(x) = 1 - tanh^2(x)`` without cancellation or overflow for large ``|x|``."""
+    e = m.exp(-2.0 * abs(x))
+    return 4.0 * e / (1.0 + e) ** 2
+
+
+def _radial_g(r: Any, m: Any = _ArrayMath) -> Any:
+    """``tanh(r) / r`` (-> 1 at 0). No cancellation: only ``r = 0`` itself needs a guard."""
+    rs = m.maximum(r, _TINY)
+    return m.tanh(rs) / rs
+
+
+def _radial_h(r: Any, m: Any = _ArrayMath) -> Any:
+    """``g'(r) / r = (r sech^2 r - tanh r) / r^3`` with ``g = tanh(r)/r``; series near 0."""
+    r2 = r * r
+    series = -2.0 / 3.0 + r2 * (
+        8.0 / 15.0 + r2 * (-34.0 / 105.0 + r2 * (496.0 / 2835.0 - r2 * 2764.0 / 31185.0))
     )
-    arrays = []
-    for values in zip(*(q[:11] for q in per_contact), strict=True):
-        a = np.array(values, dtype=float)
-        a.setflags(write=False)
-        arrays.append(a)
-    packed = np.array([q[:11] for q in per_contact], dtype=float)
-    packed.setflags(write=False)
-    return _Params(*arrays, per_contact=per_contact, packed=packed)
+    rs = m.maximum(r, _SMALL_R)
+    direct = (rs * _sech2(rs, m) - m.tanh(rs)) / (rs * rs * rs)
+    return m.where(r < _SMALL_R, series, direct)
 
 
-class _ArrayMath:
-    """The functions :func:`_contact_terms` and :func:`_inverse_terms` use, on numpy arrays
-    (any shape, broadcast)."""
+def _radial_block(x1: Any, x2: Any, r: Any, g: Any, m: Any) -> tuple[Any, Any, Any]:
+    """Entries ``(J11, J12, J22)`` of ``d T / d (xi_1, xi_2)`` for the radial map.
 
-    tanh = staticmethod(np.tanh)
-    atanh = staticmethod(np.arctanh)
-    exp = staticmethod(np.exp)
-    log = staticmethod(np.log)
-    sqrt = staticmethod(np.sqrt)
-    hypot = staticmethod(np.hypot)
-    minimum = staticmethod(np.minimum)
-    maximum = staticmethod(np.maximum)
-    any = staticmethod(np.any)
-
-
-class _FloatMath:
-    """The functions :func:`_inverse_terms` uses, on Python floats: one contact of one ``f``
-    costs no numpy call."""
-
-    atanh = staticmethod(math.atanh)
-    log = staticmethod(math.log)
-    sqrt = staticmethod(math.sqrt)
-    hypot = staticmethod(math.hypot)
-    minimum = staticmethod(min)
-    maximum = staticmethod(max)
-    any = staticmethod(bool)
+    ``J = g (I - n n^T) + sech^2(r) n n^T`` with ``n = u / r`` (eigenvalues ``g = tanh(r)/r``
+    and ``sech^2 r``), evaluated in this projector form for ``r >= _SMALL_R`` (no cancellation
+    when ``sech^2 r << g``) and as ``g I + h u u^T`` with the series of ``h`` below.
+    """
+    small = r < _SMALL_R
+    if not m.any(small):
+        s = _sech2(r, m)
+        n1, n2 = x1 / r, x2 / r
+        return g * n2 * n2 + s * n1 * n1, (s - g) * n1 * n2, g * n1 * n1 + s * n2 * n2
+    h = _radial_h(r, m)
+    near = g + h * x1 * x1, h * x1 * x2, g + h * x2 * x2
+    if m.all(small):
+        return near
+    rs = np.maximum(r, _SMALL_R)
+    s = _sech2(rs)
+    n1, n2 = x1 / rs, x2 / rs
+    far = g * n2 * n2 + s * n1 * n1, (s - g) * n1 * n2, g * n1 * n1 + s * n2 * n2
+    return tuple(np.where(small, a, b) for a, b in zip(near, far, strict=True))  # type: ignore
 
 
+def _tangential_terms(
+    x1: Any, x2: Any, e3: Any, F: Any, mu: Any, tangential: str, gradient: bool, m: Any
+) -> tuple[tuple[Any, Any], tuple[Any, ...]]:
+    """``(f_x, f_y) = mu F T(xi_1, xi_2)`` and, when ``gradient``, the six entries
+    ``d(f_x, f_y) / d(xi_1, xi_2, xi_3)`` row by row (``F = exp(xi_3) + fz_min``,
+    ``e3 = exp(xi_3)``)."""
+    muF = mu * F
+    if tangential == "paper":
+        a, b = m.tanh(x1), m.tanh(x2)
+        P = 1.0 + a * a  # 1 + tanh^2(xi_1)
+        Q = 1.0 + b * b  # 1 + tanh^2(xi_2)
+        rP, rQ = 1.0 / m.sqrt(P), 1.0 / m.sqrt(Q)
+        force = (muF * a * rQ, muF * b * rP)
+        if not gradient:
+            return force, ()
+        s1, s2 = _sech2(x1, m), _sech2(x2, m)
+        # F_ij = d phi_i / d xi_j. NB: the Appendix prints F_12 and F_21 with their
+        # expressions swapped; the product F_12 F_21 (hence the determinant) is unaffected.
+        return force, (
+            muF * s1 * rQ,
+            -muF * a * b * s2 * rQ / Q,
+            mu * e3 * a * rQ,
+            -muF * a * b * s1 * rP / P,
+            muF * s2 * rP,
+            mu * e3 * b * rP,
+        )
+    r = m.hypot(x1, x2)
+    g = _radial_g(r, m)
+    force = (muF * g * x1, muF * g * x2)
+    if not gradient:
+        return force, ()
+    j11, j12, j22 = _radial_block(x1, x2, r, g, m)
+    return force, (muF * j11, muF * j12, mu * e3 * g * x1, muF * j12, muF * j22, mu * e3 * g * x2)
+
+
+def _rectangle_terms(
+    x: Sequence[Any], c: _Rectangle, tangential: str, gradient: bool, m: Any = _ArrayMath
+) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """``phi`` and the non-zeros of ``Phi`` of a rectangle (floats) or of a stack (arrays).
+
+    Args:
+        x: ``(xi_1, ..., xi_6)``.
+        c: The contacts' constants.
+        tangential: Tangential map, one of :data:`TANGENTIAL_MAPS`.
+        gradient: Also compute the gradient.
+        m: :class:`_ArrayMath` or :class:`_FloatMath`.
+
+    Returns:
+        ``(f, b)``: the six wrench components and the 13 entries of :data:`_GRADIENT_PATTERN`
+        (empty unless ``gradient``).
+    """
+    x1, x2, x3, x4, x5, x6 = x
+    e3 = m.exp(x3)
+    F = e3 + c.fz_min
+    t4, t5, t6 = m.tanh(x4), m.tanh(x5), m.tanh(x6)
+    # CoP clipped so that float round-off of delta*t + delta0 never leaves [min, max].
+    cop_y = m.minimum(m.maximum(c.dy * t4 + c.dy0, c.ymin), c.ymax)
+    cop_x = m.minimum(m.maximum(c.dx * t5 + c.dx0, c.xmin), c.xmax)
+    (fx, fy), tangential_rows = _tangential_terms(x1, x2, e3, F, c.mu, tangential, gradient, m)
+    f = (fx, fy, F, cop_y * F, -cop_x * F, c.mu_z * t6 * F)
+    if not gradient:
+        return f, ()
+    return f, (
+        *tangential_rows,
+        e3,
+        cop_y * e3,
+        c.dy * _sech2(x4, m) * F,
+        -cop_x * e3,
+        -c.dx * _sech2(x5, m) * F,
+        c.mu_z * t6 * e3,
+        c.mu_z * _sech2(x6, m) * F,
+    )
+
+
+def _tangential_inverse(
+    w1: Any, w2: Any, muF: Any, tangential: str, lim: float, m: Any
+) -> tuple[Any, Any]:
+    """``(xi_1, xi_2)`` of the tangential force ``(w1, w2)`` at ``mu F = muF`` (see
+    :func:`phi_inv`, step 2)."""
+    # Tangential force in units of mu F; clamped so that absurd inputs cannot give inf / NaN.
+    u = _clamp(w1 / muF, _HUGE, m)
+    v = _clamp(w2 / muF, _HUGE, m)
+    if tangential == "radial":
+        rho = m.hypot(u, v)
+        q = m.atanh(m.minimum(rho, lim)) / m.maximum(rho, _TINY)
+        return q * u, q * v
+    u2, v2 = u * u, v * v
+    uv2 = u2 * v2
+    if m.any(m.maximum(u2, v2) + 2.0 * uv2 > 1.0):  # (u, v) outside R: saturate
+        # A no-op for the (u, v) of a batch that are inside R.
+        sc = 1.0 / m.maximum(m.hypot(u, v), 1.0)  # outside the disc: onto the circle first
+        u2, v2 = u2 * sc * sc, v2 * sc * sc
+        # Largest k^2 <= 1 with (k u, k v) in the closure of R: positive roots of
+        # 2 u^2 v^2 K^2 + u^2 K - 1 = 0 (and u <-> v), written without cancellation.
+        uv8 = 8.0 * u2 * v2
+        k1 = 2.0 / m.maximum(u2 + m.sqrt(u2 * u2 + uv8), _TINY)
+        k2 = 2.0 / m.maximum(v2 + m.sqrt(v2 * v2 + uv8), _TINY)
+        k = sc * m.sqrt(m.minimum(1.0, m.minimum(k1, k2)))
+        u, v = u * k, v * k
+        u2, v2 = u * u, v * v
+        uv2 = u2 * v2
+    den = 1.0 - uv2  # >= 3/4 on R
+    return (
+        m.atanh(_clamp(u * m.sqrt((1.0 + v2) / den), lim, m)),
+        m.atanh(_clamp(v * m.sqrt((1.0 + u2) / den), lim, m)),
+    )
+
+
+def _rectangle_inverse(
+    w: Sequence[Any], c: _Rectangle, tangential: str, lim: float, fz_floor: float, m: Any
+) -> tuple[Any, ...]:
+    """The six components of ``phi^-1`` (see :func:`phi_inv`) for one rectangle (floats) or
+    a stack (arrays)."""
+    w1, w2, w3, w4, w5, w6 = w
+    F = m.maximum(w3, c.fz_min + fz_floor)
+    xi1, xi2 = _tangential_inverse(w1, w2, c.mu * F, tangential, lim, m)
+    return (
+        xi1,
+        xi2,
+        m.log(F - c.fz_min),
+        m.atanh(_clamp((w4 / F - c.dy0) / c.dy, lim, m)),
+        m.atanh(_clamp((-w5 / F - c.dx0) / c.dx, lim, m)),
+        m.atanh(_clamp(w6 / (c.mu_z * F), lim, m)),
+    )
+
+
+def _check_inverse_options(margin: float, fz_floor: float) -> None:
+    if not 0.0 < margin < 1.0:
+        raise ValueError(f"margin must be in (0, 1), got {margin}")
+    if not (fz_floor > 0.0 and math.isfinite(fz_floor)):
+        raise ValueError(f"fz_floor must be a finite positive force in N, got {fz_floor}")
+
+
+def _check_tangential(tangential: str) -> None:
+    if tangential not in TANGENTIAL_MAPS:
+        raise ValueError(
+            f"unknown tangential map {tangential!r}; allowed: {', '.join(TANGENTIAL_MAPS)}"
+        )
+
+
+# --------------------------------------------------------------------------- per contact
+class ContactParametrization(abc.ABC):
+    """``f = phi(xi)`` of one contact: ``R^size`` onto the interior of its K, one-to-one.
+
+    What the jerk backend evaluates at every control step, for one ``xi`` (floats).
+
+    Attributes:
+        contact: The contact.
+        tangential: Tangential map, one of :data:`TANGENTIAL_MAPS`.
+        size: Number of parameters (= the contact's force variables).
+    """
+
+    def __init__(self, contact: Contact, tangential: str) -> None:
+        _check_tangential(tangential)
+        self.contact = contact
+        self.tangential = tangential
+        self.size = contact.size
+
+    @abc.abstractmethod
+    def __call__(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(phi(xi), Phi(xi))``, shapes ``(size,)`` and ``(size, size)``."""
+
+    @abc.abstractmethod
+    def inverse(
+        self, f: np.ndarray, margin: float = DEFAULT_MARGIN, fz_floor: float = DEFAULT_FZ_FLOOR
+    ) -> np.ndarray:
+        """``phi^-1(f)``, saturated into the image of ``phi`` (:func:`phi_inv`), ``(size,)``."""
+
+
+class RectangularParametrization(ContactParametrization):
+    """Lemma 1's ``phi`` of a :class:`~wbc.contacts.RectangularContact` (module docstring).
+
+    Raises:
+        ValueError: Unknown ``tangential`` name.
+        InvalidContactError: ``mu_z == 0``.
+    """
+
+    def __init__(self, contact: RectangularContact, tangential: str = "paper") -> None:
+        super().__init__(contact, tangential)
+        self.constants = _Rectangle.of(contact)
+
+    def __call__(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        f, entries = _rectangle_terms(
+            np.asarray(xi, dtype=float).tolist(), self.constants, self.tangential, True, _FloatMath
+        )
+        gradient = np.zeros((6, 6))
+        gradient[_ROWS, _COLUMNS] = entries
+        return np.array(f), gradient
+
+    def inverse(
+        self, f: np.ndarray, margin: float = DEFAULT_MARGIN, fz_floor: float = DEFAULT_FZ_FLOOR
+    ) -> np.ndarray:
+        _check_inverse_options(margin, fz_floor)
+        values = np.asarray(f, dtype=float).tolist()
+        return np.array(
+            _rectangle_inverse(
+                values, self.constants, self.tangential, 1.0 - margin, fz_floor, _FloatMath
+            )
+        )
+
+
+class PointParametrization(ContactParametrization):
+    """``(f_x, f_y, f_z) = (mu F T(xi_1, xi_2), F)``, ``F = exp(xi_3) + fz_min``, of a
+    :class:`~wbc.contacts.PointContact` (the first three rows of the rectangle's ``phi``).
+
+    Raises:
+        ValueError: Unknown ``tangential`` name.
+    """
+
+    def __init__(self, contact: PointContact, tangential: str = "paper") -> None:
+        super().__init__(contact, tangential)
+        self.mu, self.fz_min = contact.mu, contact.fz_min
+
+    def __call__(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x1, x2, x3 = np.asarray(xi, dtype=float).tolist()
+        e3 = math.exp(x3)
+        F = e3 + self.fz_min
+        force, rows = _tangential_terms(x1, x2, e3, F, self.mu, self.tangential, True, _FloatMath)
+        gradient = np.zeros((3, 3))
+        gradient[_ROWS[:_POINT_ENTRIES], _COLUMNS[:_POINT_ENTRIES]] = (*rows, e3)
+        return np.array((*force, F)), gradient
+
+    def inverse(
+        self, f: np.ndarray, margin: float = DEFAULT_MARGIN, fz_floor: float = DEFAULT_FZ_FLOOR
+    ) -> np.ndarray:
+        _check_inverse_options(margin, fz_floor)
+        w1, w2, w3 = np.asarray(f, dtype=float).tolist()
+        F = max(w3, self.fz_min + fz_floor)
+        xi1, xi2 = _tangential_inverse(
+            w1, w2, self.mu * F, self.tangential, 1.0 - margin, _FloatMath
+        )
+        return np.array((xi1, xi2, math.log(F - self.fz_min)))
+
+
+class StackedParametrization:
+    """The parametrisations of a stack of contacts: ``xi`` and ``f`` stacked per contact,
+    ``Phi`` block diagonal.
+
+    Args:
+        contacts: The contacts, in stacking order.
+        tangential: Tangential map of every contact.
+
+    Attributes:
+        parts: Each contact's :class:`ContactParametrization`.
+        size: Total number of parameters.
+
+    Raises:
+        ValueError: Unknown ``tangential`` name or no contact.
+        InvalidContactError: A contact cannot be parametrised with these options.
+        NotImplementedError: A contact shape has no parametrisation.
+    """
+
+    def __init__(self, contacts: Sequence[Contact], tangential: str = "paper") -> None:
+        if not contacts:
+            raise ValueError("at least one contact is needed")
+        self.parts = tuple(contact.parametrization(tangential) for contact in contacts)
+        self.offsets = np.cumsum([0] + [p.size for p in self.parts]).tolist()
+        self.size = self.offsets[-1]
+
+    def _blocks(self, values: np.ndarray) -> list[np.ndarray]:
+        return [values[a:b] for a, b in zip(self.offsets, self.offsets[1:], strict=False)]
+
+    def __call__(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(phi(xi), Phi(xi))`` for ``xi`` of shape (size,).
+
+        Raises:
+            ValueError: ``xi`` does not have ``size`` entries.
+        """
+        if np.shape(xi) != (self.size,):
+            raise ValueError(f"xi must have shape ({self.size},), got {np.shape(xi)}")
+        if len(self.parts) == 1:
+            return self.parts[0](xi)
+        f = np.empty(self.size)
+        gradient = np.zeros((self.size, self.size))
+        for part, a, b in zip(self.parts, self.offsets, self.offsets[1:], strict=False):
+            f[a:b], gradient[a:b, a:b] = part(xi[a:b])
+        return f, gradient
+
+    def inverse(
+        self, f: np.ndarray, margin: float = DEFAULT_MARGIN, fz_floor: float = DEFAULT_FZ_FLOOR
+    ) -> np.ndarray:
+        """``phi^-1`` of each contact's block, stacked."""
+        return np.concatenate(
+            [
+                part.inverse(block, margin, fz_floor)
+                for part, block in zip(self.parts, self._blocks(f), strict=True)
+            ]
+        )
+
+
+# --------------------------------------------------------------------------- batches
 def _setup(
     values: np.ndarray | Sequence[float],
     contact: RectangularContact | Sequence[RectangularContact],
     tangential: str,
     what: str,
-) -> tuple[np.ndarray, _Params, int]:
-    if tangential not in TANGENTIAL_MAPS:
-        raise ValueError(
-            f"unknown tangential map {tangential!r}; allowed: {', '.join(TANGENTIAL_MAPS)}"
-        )
+) -> tuple[np.ndarray, _Rectangle, int]:
+    _check_tangential(tangential)
     contacts = (contact,) if isinstance(contact, RectangularContact) else tuple(contact)
     if not contacts:
         raise ValueError("at least one contact is needed")
-    p = _params(contacts)
+    p = _stacked_constants(contacts)
     nc = len(contacts)
     arr = np.asarray(values, dtype=float)
     if arr.ndim == 0 or arr.shape[-1] != 6 * nc:
@@ -216,132 +565,8 @@ def _setup(
     return arr.reshape((*arr.shape[:-1], nc, 6)), p, nc
 
 
-def _clamp(x: Any, lim: float, m: Any = _ArrayMath) -> Any:
-    """``x`` clamped to ``[-lim, lim]`` (cheaper than ``np.clip`` on tiny arrays)."""
-    return m.minimum(m.maximum(x, -lim), lim)
-
-
-def _sech2(x: Any) -> Any:
-    """``sech^2(x) = 1 - tanh^2(x)`` without cancellation or overflow for large ``|x|``."""
-    e = np.exp(-2.0 * abs(x))
-    return 4.0 * e / (1.0 + e) ** 2
-
-
-def _radial_g(r: Any) -> Any:
-    """``tanh(r) / r`` (-> 1 at 0). No cancellation: only ``r = 0`` itself needs a guard."""
-    rs = np.maximum(r, _TINY)
-    return np.tanh(rs) / rs
-
-
-def _radial_h(r: Any) -> Any:
-    """``g'(r) / r = (r sech^2 r - tanh r) / r^3`` with ``g = tanh(r)/r``; series near 0."""
-    r2 = r * r
-    series = -2.0 / 3.0 + r2 * (
-        8.0 / 15.0 + r2 * (-34.0 / 105.0 + r2 * (496.0 / 2835.0 - r2 * 2764.0 / 31185.0))
-    )
-    rs = np.maximum(r, _SMALL_R)
-    direct = (rs * _sech2(rs) - np.tanh(rs)) / (rs * rs * rs)
-    return np.where(r < _SMALL_R, series, direct)
-
-
-def _radial_block(x1: Any, x2: Any, r: Any, g: Any) -> tuple[Any, Any, Any]:
-    """Entries ``(J11, J12, J22)`` of ``d T / d (xi_1, xi_2)`` for the radial map.
-
-    ``J = g (I - n n^T) + sech^2(r) n n^T`` with ``n = u / r`` (eigenvalues ``g = tanh(r)/r``
-    and ``sech^2 r``), evaluated in this projector form for ``r >= _SMALL_R`` (no cancellation
-    when ``sech^2 r << g``) and as ``g I + h u u^T`` with the series of ``h`` below.
-    """
-    small = r < _SMALL_R
-    if not np.any(small):
-        s = _sech2(r)
-        n1, n2 = x1 / r, x2 / r
-        return g * n2 * n2 + s * n1 * n1, (s - g) * n1 * n2, g * n1 * n1 + s * n2 * n2
-    h = _radial_h(r)
-    near = g + h * x1 * x1, h * x1 * x2, g + h * x2 * x2
-    if np.all(small):
-        return near
-    rs = np.maximum(r, _SMALL_R)
-    s = _sech2(rs)
-    n1, n2 = x1 / rs, x2 / rs
-    far = g * n2 * n2 + s * n1 * n1, (s - g) * n1 * n2, g * n1 * n1 + s * n2 * n2
-    return tuple(np.where(small, a, b) for a, b in zip(near, far, strict=True))  # type: ignore
-
-
-def _contact_terms(
-    x: Sequence[np.ndarray], c: _Params, tangential: str, gradient: bool
-) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
-    """``phi`` and the non-zeros of ``Phi`` for arrays of contacts (``x[i]`` of shape
-    ``(..., nc)``). ``wbc._kernels.contact_wrenches`` computes the same for one ``xi``, in the
-    same order of operations: a change here must be made there too (the tests compare them).
-
-    Args:
-        x: ``(xi_1, ..., xi_6)``.
-        c: The contacts' constants (arrays of shape ``(nc,)``).
-        tangential: Tangential map, one of :data:`TANGENTIAL_MAPS`.
-        gradient: Also compute the gradient.
-
-    Returns:
-        ``(f, b)``: the six wrench components and the 13 entries of :data:`_GRADIENT_PATTERN`
-        (empty unless ``gradient``).
-    """
-    m = _ArrayMath
-    x1, x2, x3, x4, x5, x6 = x
-    e3 = m.exp(x3)
-    F = e3 + c.fz_min
-    muF = c.mu * F
-    t4, t5, t6 = m.tanh(x4), m.tanh(x5), m.tanh(x6)
-    # CoP clipped so that float round-off of delta*t + delta0 never leaves [min, max].
-    cop_y = m.minimum(m.maximum(c.dy * t4 + c.dy0, c.ymin), c.ymax)
-    cop_x = m.minimum(m.maximum(c.dx * t5 + c.dx0, c.xmin), c.xmax)
-    if tangential == "paper":
-        a, b = m.tanh(x1), m.tanh(x2)
-        P = 1.0 + a * a  # 1 + tanh^2(xi_1)
-        Q = 1.0 + b * b  # 1 + tanh^2(xi_2)
-        rP, rQ = 1.0 / m.sqrt(P), 1.0 / m.sqrt(Q)
-        fx, fy = muF * a * rQ, muF * b * rP
-    else:
-        r = m.hypot(x1, x2)
-        g = _radial_g(r)
-        fx, fy = muF * g * x1, muF * g * x2
-    f = (fx, fy, F, cop_y * F, -cop_x * F, c.mu_z * t6 * F)
-    if not gradient:
-        return f, ()
-    s1, s2 = _sech2(x1), _sech2(x2)
-    if tangential == "paper":
-        # F_ij = d phi_i / d xi_j. NB: the Appendix prints F_12 and F_21 with their
-        # expressions swapped; the product F_12 F_21 (hence the determinant) is unaffected.
-        tangential_rows = (
-            muF * s1 * rQ,
-            -muF * a * b * s2 * rQ / Q,
-            c.mu * e3 * a * rQ,
-            -muF * a * b * s1 * rP / P,
-            muF * s2 * rP,
-            c.mu * e3 * b * rP,
-        )
-    else:
-        j11, j12, j22 = _radial_block(x1, x2, r, g)
-        tangential_rows = (
-            muF * j11,
-            muF * j12,
-            c.mu * e3 * g * x1,
-            muF * j12,
-            muF * j22,
-            c.mu * e3 * g * x2,
-        )
-    return f, (
-        *tangential_rows,
-        e3,
-        cop_y * e3,
-        c.dy * _sech2(x4) * F,
-        -cop_x * e3,
-        -c.dx * _sech2(x5) * F,
-        c.mu_z * t6 * e3,
-        c.mu_z * _sech2(x6) * F,
-    )
-
-
 def _evaluate(
-    x: np.ndarray, p: _Params, tangential: str, gradient: bool
+    x: np.ndarray, p: _Rectangle, tangential: str, gradient: bool
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """``phi`` and, when ``gradient``, its gradient, from one evaluation of tanh and exp.
 
@@ -353,14 +578,11 @@ def _evaluate(
 
     Returns:
         ``(f, Phi)``: wrenches, shape ``(..., 6 nc)``, and the block-diagonal gradient,
-        shape ``(..., 6 nc, 6 nc)`` (None unless ``gradient``). A single ``xi`` (``x`` of
-        shape ``(nc, 6)``) is evaluated by the compiled kernel, a batch with numpy.
+        shape ``(..., 6 nc, 6 nc)`` (None unless ``gradient``).
     """
     nc = x.shape[-2]
-    if x.ndim == 2:
-        return _evaluate_one(x.reshape(-1), p.packed, tangential == "radial", gradient)
     columns = [x[..., i] for i in range(6)]
-    fk, bk = _contact_terms(columns, p, tangential, gradient)
+    fk, bk = _rectangle_terms(columns, p, tangential, gradient)
     f_batch = np.stack(fk, axis=-1).reshape((*x.shape[:-2], 6 * nc))
     if not gradient:
         return f_batch, None
@@ -368,62 +590,6 @@ def _evaluate(
     for (i, j), value in zip(_GRADIENT_PATTERN, bk, strict=True):
         B[..., i, j] = value
     return f_batch, _block_diagonal(B)
-
-
-def _evaluate_one(
-    xi: np.ndarray, packed: np.ndarray, radial: bool, gradient: bool
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """``phi`` and ``Phi`` of one stacked ``xi`` (6 nc,) by ``wbc._kernels.contact_wrenches``
-    (new arrays)."""
-    return _kernels.contact_wrenches(xi, packed, radial, gradient)
-
-
-class Parametrization:
-    """``phi`` and ``Phi`` of one fixed stack of contacts, checked once.
-
-    The per-step form of :func:`phi_and_Phi` (the jerk backend evaluates it at every control
-    step): the contacts and the map are validated here, and a call only checks the shape of
-    ``xi``. The same numbers as :func:`phi_and_Phi`.
-
-    Args:
-        contacts: One contact or a sequence of ``nc`` contacts.
-        tangential: Tangential map, one of :data:`TANGENTIAL_MAPS`.
-
-    Attributes:
-        size: ``6 nc``.
-        constants: The contacts' constants as ``wbc._kernels`` reads them, shape (nc, 11),
-            read-only.
-        radial: Whether the tangential map is ``"radial"``.
-
-    Raises:
-        ValueError: Unknown ``tangential`` name or no contact.
-        InvalidContactError: A contact has ``mu_z == 0``.
-    """
-
-    def __init__(
-        self,
-        contacts: RectangularContact | Sequence[RectangularContact],
-        tangential: str = "paper",
-    ) -> None:
-        stack = (contacts,) if isinstance(contacts, RectangularContact) else tuple(contacts)
-        _, p, nc = _setup(np.zeros(6 * len(stack)), stack, tangential, "xi")
-        self.size = 6 * nc
-        self.constants = p.packed
-        self.radial = tangential == "radial"
-
-    def __call__(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(phi(xi), Phi(xi))`` for ``xi`` of shape (6 nc,).
-
-        Raises:
-            ValueError: ``xi`` does not have 6 nc entries.
-        """
-        # xi.shape first: np.shape's dispatch costs ~0.5 us per step
-        shape = xi.shape if isinstance(xi, np.ndarray) else np.shape(xi)
-        if shape != (self.size,):
-            raise ValueError(f"xi must have shape ({self.size},), got {shape}")
-        return cast(
-            tuple[np.ndarray, np.ndarray], _evaluate_one(xi, self.constants, self.radial, True)
-        )
 
 
 def _block_diagonal(B: np.ndarray) -> np.ndarray:
@@ -581,68 +747,13 @@ def phi_inv(
         ValueError: On a wrong shape, non-finite ``f``, bad ``margin`` / ``fz_floor`` or an
             unknown ``tangential`` name.
     """
-    if not 0.0 < margin < 1.0:
-        raise ValueError(f"margin must be in (0, 1), got {margin}")
-    if not (fz_floor > 0.0 and math.isfinite(fz_floor)):
-        raise ValueError(f"fz_floor must be a finite positive force in N, got {fz_floor}")
+    _check_inverse_options(margin, fz_floor)
     w, p, nc = _setup(f, contact, tangential, "f")
     if not np.isfinite(w).all():
         raise ValueError("f must be finite (got inf or NaN)")
-    lim = 1.0 - margin
-    if w.ndim == 2:  # one f: contact by contact in float arithmetic (see _evaluate)
-        values = w.ravel().tolist()
-        xi: list[float] = []
-        for k, constants in enumerate(p.per_contact):
-            block = values[6 * k : 6 * k + 6]
-            xi += _inverse_terms(block, constants, tangential, lim, fz_floor, _FloatMath)
-        return np.array(xi)
     columns = [w[..., i] for i in range(6)]
-    terms = _inverse_terms(columns, p, tangential, lim, fz_floor, _ArrayMath)
+    terms = _rectangle_inverse(columns, p, tangential, 1.0 - margin, fz_floor, _ArrayMath)
     return np.stack(terms, axis=-1).reshape((*w.shape[:-2], 6 * nc))
-
-
-def _inverse_terms(
-    w: Sequence[Any], c: _Params, tangential: str, lim: float, fz_floor: float, m: Any
-) -> tuple[Any, ...]:
-    """The six components of ``phi^-1`` (see :func:`phi_inv`) for one contact (floats) or
-    arrays of contacts, as :func:`_contact_terms` does for ``phi``."""
-    w1, w2, w3, w4, w5, w6 = w
-    F = m.maximum(w3, c.fz_min + fz_floor)
-    muF = c.mu * F
-    # Tangential force in units of mu F; clamped so that absurd inputs cannot give inf / NaN.
-    u = _clamp(w1 / muF, _HUGE, m)
-    v = _clamp(w2 / muF, _HUGE, m)
-    if tangential == "paper":
-        u2, v2 = u * u, v * v
-        uv2 = u2 * v2
-        if m.any(m.maximum(u2, v2) + 2.0 * uv2 > 1.0):  # (u, v) outside R: saturate
-            # A no-op for the (u, v) of a batch that are inside R.
-            sc = 1.0 / m.maximum(m.hypot(u, v), 1.0)  # outside the disc: onto the circle first
-            u2, v2 = u2 * sc * sc, v2 * sc * sc
-            # Largest k^2 <= 1 with (k u, k v) in the closure of R: positive roots of
-            # 2 u^2 v^2 K^2 + u^2 K - 1 = 0 (and u <-> v), written without cancellation.
-            uv8 = 8.0 * u2 * v2
-            k1 = 2.0 / m.maximum(u2 + m.sqrt(u2 * u2 + uv8), _TINY)
-            k2 = 2.0 / m.maximum(v2 + m.sqrt(v2 * v2 + uv8), _TINY)
-            k = sc * m.sqrt(m.minimum(1.0, m.minimum(k1, k2)))
-            u, v = u * k, v * k
-            u2, v2 = u * u, v * v
-            uv2 = u2 * v2
-        den = 1.0 - uv2  # >= 3/4 on R
-        xi1 = m.atanh(_clamp(u * m.sqrt((1.0 + v2) / den), lim, m))
-        xi2 = m.atanh(_clamp(v * m.sqrt((1.0 + u2) / den), lim, m))
-    else:
-        rho = m.hypot(u, v)
-        q = m.atanh(m.minimum(rho, lim)) / m.maximum(rho, _TINY)
-        xi1, xi2 = q * u, q * v
-    return (
-        xi1,
-        xi2,
-        m.log(F - c.fz_min),
-        m.atanh(_clamp((w4 / F - c.dy0) / c.dy, lim, m)),
-        m.atanh(_clamp((-w5 / F - c.dx0) / c.dx, lim, m)),
-        m.atanh(_clamp(w6 / (c.mu_z * F), lim, m)),
-    )
 
 
 def reachable_friction_fraction(
@@ -666,10 +777,7 @@ def reachable_friction_fraction(
     Returns:
         Fraction in ``(0, 1]``, same shape as ``theta`` (float for a scalar).
     """
-    if tangential not in TANGENTIAL_MAPS:
-        raise ValueError(
-            f"unknown tangential map {tangential!r}; allowed: {', '.join(TANGENTIAL_MAPS)}"
-        )
+    _check_tangential(tangential)
     th = np.asarray(theta, dtype=float)
     if tangential == "radial":
         out = np.ones_like(th)

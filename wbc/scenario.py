@@ -247,6 +247,8 @@ class Scenario:
         contacts: Contact model of the controllers.
         simulation: Plant settings.
         control_rate: Controller rate, Hz (the simulation step must divide its period).
+        orientation_gain: Gain of the base-orientation task, 1/s (0: no such task, the
+            paper; :class:`wbc.tasks.BaseOrientationTask`).
         momentum_gains: Momentum-task gains (``kp_com``, ``kd_com``, ``kp_angular``,
             ``ki_angular``) shared by every run unless overridden.
         posture_gains: Postural gains (``kp``, ``kd``) shared by every run unless overridden.
@@ -264,6 +266,7 @@ class Scenario:
     contacts: ContactParameters
     simulation: SimulationParameters
     control_rate: float
+    orientation_gain: float
     momentum_gains: Mapping[str, Any]
     posture_gains: Mapping[str, Any]
     state_machine: StateMachineParameters
@@ -434,6 +437,7 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
 
     sec = top.section("controller")
     control_rate = sec.number("rate", 100.0, low=1.0, high=10000.0)
+    orientation_gain = sec.number("orientation_gain", 0.0, low=0.0)
     momentum_gains = _gains(sec.section("momentum_gains"), _MOMENTUM_GAIN_KEYS)
     posture_gains = _posture_gains(sec.section("posture_gains"))
     sec.done()
@@ -446,6 +450,10 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
         )
 
     sec = top.section("state_machine")
+    if "orientation_gain" in sec.raw:
+        raise sec.error(
+            "orientation_gain", "moved to controller.orientation_gain (the base-orientation task)"
+        )
     kind = sec.text("kind", "balancing", allowed=tuple(sorted(STATE_MACHINES)))
     settings = STATE_MACHINES[kind].validate(sec)
     sec.done()
@@ -513,6 +521,7 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
         contacts=contacts,
         simulation=simulation,
         control_rate=control_rate,
+        orientation_gain=orientation_gain,
         momentum_gains=momentum_gains,
         posture_gains=posture_gains,
         state_machine=state_machine,

@@ -1,142 +1,64 @@
-"""The active contact set and the joint torques of eq. 23, shared by every backend.
+"""The joint torques of eq. 23, shared by every backend.
 
-Backends only choose the contact wrenches ``f*``; the torques that realise them always come
-from :func:`torque_map`, with the same postural ``tau_0``::
+Backends only choose the contact forces ``f*``; the torques that realise them always come
+from one :class:`TorqueMap`, with the same postural ``tau_0``::
 
     tau = Lambda^+ (J M^-1 (h - J^T f*) - J_dot v) + N_Lambda tau_0(f*)            (eq. 23)
     tau_0 = h_s - J_s^T f - M_sB M_B^-1 (h_B - J_B^T f) + u_0
-    u_0 = -Kp N_Lambda M_bar_s (s - s_d) - Kd N_Lambda M_bar_s (s_dot - s_dot_d)
-    Lambda = J M^-1 B,  M_bar_s = M_s - M_sB M_B^-1 M_Bs
+    Lambda = J M^-1 B,  N_Lambda = 1 - Lambda^+ Lambda,  M_bar_s = M_s - M_sB M_B^-1 M_Bs
 
-Both terms are affine in ``f``, so the map is returned as ``tau = gain @ f + offset``
-(``Theta`` and ``theta`` of eq. 31, with ``tau_0``'s dependence on ``f`` included). Joint
-quantities are in the config's joint order.
+``J`` is the active contacts' constrained motion (:class:`wbc.contacts.ContactSet`), ``u_0``
+the tasks' null-space torque (the postural task's
+``-Kp N_Lambda M_bar_s (s - s_d) - Kd N_Lambda M_bar_s (s_dot - s_dot_d)``). Both terms are
+affine in ``f``, so the map is ``tau = gain @ f + offset`` (``Theta`` and ``theta`` of
+eq. 31, with ``tau_0``'s dependence on ``f`` included). Joint quantities are in the config's
+joint order.
+
+:class:`Eq23` holds the factorisations of one step, computed once and shared by the tasks
+(:meth:`Eq23.nullspace_inertia`) and the map (:meth:`Eq23.torque_map`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+from scipy.linalg import lapack
 
-from wbc import _kernels
-from wbc.robot.model import FootState, RobotState
-from wbc.tasks import PostureGains, References
+if TYPE_CHECKING:
+    from wbc.contacts import ContactSet
+    from wbc.robot.model import RobotState
 
-
-class ContactSet(NamedTuple):
-    """The active contacts of one step, stacked in a fixed order.
-
-    Attributes:
-        feet: Active foot names, in stacking order.
-        jacobian: ``J``, sole-frame Jacobians stacked, shape (6 nc, nv).
-        jdot_v: ``J_dot v`` stacked, shape (6 nc,).
-        momentum_map: ``A`` of eq. 16, sole-frame wrenches to momentum rate, shape (6, 6 nc).
-        momentum_map_dot: ``A_dot`` of eq. 17, shape (6, 6 nc).
-    """
-
-    feet: tuple[str, ...]
-    jacobian: np.ndarray
-    jdot_v: np.ndarray
-    momentum_map: np.ndarray
-    momentum_map_dot: np.ndarray
-
-    @property
-    def size(self) -> int:
-        """Number of wrench variables, ``6 nc``."""
-        return 6 * len(self.feet)
-
-    def split(self, wrenches: np.ndarray) -> dict[str, np.ndarray]:
-        """Stacked wrenches (6 nc,) to a dict of (6,) arrays per foot (new arrays; compiled:
-        the dict comprehension of slices and copies cost ~1.4 us with two feet).
-
-        Raises:
-            ValueError: ``wrenches`` does not have ``6 nc`` entries.
-        """
-        return _kernels.split_wrenches(wrenches, self.feet)
-
-
-#: Positions in :class:`~wbc.robot.model.FootState` of what :func:`contact_set` stacks.
-_STACKED_FIELDS = tuple(
-    FootState._fields.index(name)
-    for name in ("jacobian", "jdot_v", "wrench_to_momentum", "wrench_to_momentum_dot")
-)
-
-
-_JACOBIAN, _JDOT_V, _MAP, _MAP_DOT = _STACKED_FIELDS
-
-
-def contact_set(state: RobotState, feet: Sequence[str]) -> ContactSet:
-    """Stack the kinematics of the active feet.
-
-    Two or more feet are copied into new arrays; one foot's are its ``FootState`` arrays
-    themselves (read-only use, as everywhere in a step).
-
-    Args:
-        state: The step's dynamics snapshot (must contain every foot in ``feet``).
-        feet: Active feet, at least one.
-
-    Raises:
-        ValueError: No active foot, or a foot twice.
-        KeyError: A foot of ``feet`` is not in ``state.feet``.
-    """
-    feet = tuple(feet)
-    if len(feet) == 1:
-        # nothing to stack: ~1 us less than the compiled copy
-        foot = state.feet[feet[0]]
-        return tuple.__new__(
-            ContactSet, (feet, foot[_JACOBIAN], foot[_JDOT_V], foot[_MAP], foot[_MAP_DOT])
-        )
-    if not feet:
-        raise ValueError("at least one contact must be active")
-    if len(set(feet)) != len(feet):
-        raise ValueError(f"a foot is listed twice in the active contacts {feet}")
-    # np.concatenate four times cost ~5 us (axis 1 most); one compiled copy ~1 us.
-    stacked = _kernels.stack_contacts(state.feet, feet, *_STACKED_FIELDS, state.v.size)
-    # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
-    return tuple.__new__(ContactSet, (feet, *stacked))
+__all__ = ["ContactDynamics", "Eq23", "TorqueMap", "contact_dynamics", "right_pseudo_inverse"]
 
 
 class TorqueMap(NamedTuple):
     """Eq. 23 as an affine map ``tau = gain @ f + offset`` (config joint order).
 
     Attributes:
-        gain: ``d tau / d f``, shape (n, 6 nc), m (for forces) or 1 (for moments).
+        gain: ``d tau / d f``, shape (n, n_f), m (for forces) or 1 (for moments).
         offset: Torques at ``f = 0``, N m, shape (n,).
-        lambda_matrix: ``Lambda = J M^-1 B``, shape (6 nc, n).
+        lambda_matrix: ``Lambda = J M^-1 B``, shape (n_f, n).
+        lambda_pinv: ``Lambda^+``, shape (n, n_f) (:func:`right_pseudo_inverse`).
     """
 
     gain: np.ndarray
     offset: np.ndarray
     lambda_matrix: np.ndarray
-
-    @property
-    def lambda_pinv(self) -> np.ndarray:
-        """``Lambda^+``, shape (n, 6 nc), the one the map was built with (formed on demand:
-        the map itself never needs it)."""
-        return right_pseudo_inverse(self.lambda_matrix)
+    lambda_pinv: np.ndarray
 
     @property
     def nullspace(self) -> np.ndarray:
         """``N_Lambda = 1 - Lambda^+ Lambda``, shape (n, n) (formed on demand)."""
-        nullspace = -(self.lambda_pinv @ self.lambda_matrix)
-        nullspace.flat[:: nullspace.shape[0] + 1] += 1.0
-        return nullspace
+        return np.eye(self.lambda_matrix.shape[1]) - self.lambda_pinv @ self.lambda_matrix
 
     def torques(self, wrenches: np.ndarray) -> np.ndarray:
-        """Joint torques realising the stacked wrenches, N m, shape (n,)."""
+        """Joint torques realising the stacked force variables, N m, shape (n,)."""
         return self.gain @ wrenches + self.offset
 
 
-def torque_map(
-    state: RobotState,
-    contacts: ContactSet,
-    joint_v_index: np.ndarray,
-    posture_gains: PostureGains,
-    reference: References,
-) -> TorqueMap:
-    """Build the eq. 23 torque map for one step.
+class Eq23:
+    """The factorisations of eq. 23 at one step.
 
     Every term comes from one Cholesky factor of ``M`` with the base first and the joints in
     config order, ``M = L L^T``, ``L = [[L_B, 0], [L_sB, L_s]]``, and
@@ -151,62 +73,75 @@ def torque_map(
       formed, and with ``X = W_J^T W``, ``Y = L_s W_s``: ``X - Lambda Y = W_BJ^T W_B`` (the
       joint rows cancel).
 
-    ``Lambda^+`` is :func:`right_pseudo_inverse`'s. The arithmetic runs in the compiled
-    ``wbc._kernels.torque_map``: the matrices are tiny, so numpy's per-call overhead, not
-    arithmetic, dominated it.
-
     Args:
         state: Dynamics snapshot.
         contacts: Active contacts.
-        joint_v_index: Velocity index of each controlled joint (config order), int64, shape
-            (n,) (``RobotModel.v_index``).
-        posture_gains: Gains of ``u_0``.
-        reference: Posture reference (``posture``, ``posture_velocity``).
-
-    Returns:
-        The affine map and ``Lambda``.
+        joint_v_index: Velocity index of each controlled joint (config order), shape (n,)
+            (``RobotModel.v_index``).
 
     Raises:
         ValueError: ``M`` is not positive definite (not finite, or not a valid model).
     """
-    arguments = (
-        state.mass_matrix,
-        joint_v_index,
-        contacts.jacobian,
-        state.bias,
-        contacts.jdot_v,
-        state.s,
-        reference.posture,
-        state.s_dot,
-        reference.posture_velocity,
-        posture_gains.kp,
-        posture_gains.kd,
-    )
-    status, lambda_matrix, gain, offset = _kernels.torque_map(*arguments, None)
-    if status == _kernels.NOT_CERTIFIED:
-        status, lambda_matrix, gain, offset = _kernels.torque_map(
-            *arguments, right_pseudo_inverse(lambda_matrix)
+
+    def __init__(self, state: RobotState, contacts: ContactSet, joint_v_index: np.ndarray) -> None:
+        order = np.concatenate((np.arange(6), joint_v_index))
+        mass_matrix = state.mass_matrix[np.ix_(order, order)]
+        factor, info = lapack.dpotrf(mass_matrix, lower=1, clean=1)
+        if info != 0 or not np.isfinite(factor.diagonal()).all():
+            raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
+        k = contacts.size
+        # [J^T, h] reordered, and W = L^-1 [J^T, h]
+        columns = np.empty((order.size, k + 1))
+        columns[:, :k] = contacts.jacobian.T[order]
+        columns[:, k] = state.bias[order]
+        w, _ = lapack.dtrtrs(factor, columns, lower=1)
+        base_w, joint_factor = w[:6], factor[6:, 6:]
+        #: ``L_s W_s = [J_s^T, h_s] - L_sB W_B``: tau_0 without u_0 is ``posture_terms [-f; 1]``
+        self.posture_terms = columns[6:] - factor[6:, :6] @ base_w
+        lambda_t, _ = lapack.dtrtrs(joint_factor, w[6:, :k], lower=1, trans=1)
+        self.lambda_matrix = np.ascontiguousarray(lambda_t.T)
+        self.lambda_pinv = right_pseudo_inverse(self.lambda_matrix)
+        #: ``W_BJ^T W_B``: ``J M^-1 [J^T, h] - Lambda tau_0`` without ``u_0``
+        self.task_terms = base_w[:, :k].T @ base_w
+        self.joint_factor = joint_factor
+        self.jdot_v = contacts.jdot_v
+
+    def nullspace_inertia(self, x: np.ndarray) -> np.ndarray:
+        """``N_Lambda M_bar_s x`` for joint vectors ``x``, shape (n,) or (n, m)."""
+        z = self.joint_factor @ (self.joint_factor.T @ x)
+        return z - self.lambda_pinv @ (self.lambda_matrix @ z)
+
+    def torque_map(self, nullspace_torque: np.ndarray) -> TorqueMap:
+        """The map of eq. 23 with the tasks' ``u_0`` (N m, shape (n,))."""
+        k = self.lambda_matrix.shape[0]
+        tau_0 = self.posture_terms.copy()
+        tau_0[:, k] += nullspace_torque
+        remainder = self.task_terms.copy()
+        remainder[:, k] -= self.jdot_v + self.lambda_matrix @ nullspace_torque
+        combined = tau_0 + self.lambda_pinv @ remainder  # [-gain, offset]
+        return TorqueMap(
+            gain=-combined[:, :k],
+            offset=combined[:, k],
+            lambda_matrix=self.lambda_matrix,
+            lambda_pinv=self.lambda_pinv,
         )
-    if status == _kernels.NOT_POSITIVE_DEFINITE:
-        raise ValueError("the mass matrix is not positive definite (a non-finite state?)")
-    # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
-    return tuple.__new__(TorqueMap, (gain, offset, lambda_matrix))
 
 
 def right_pseudo_inverse(matrix: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
     """Moore-Penrose pseudo-inverse of a wide matrix, as the eq. 23 map uses it.
 
-    ``A^T (A A^T)^-1`` when ``A`` has full row rank, ``lambda_min(A A^T) > rcond
+    ``A^T (A A^T)^-1`` when ``A`` has full row rank with ``lambda_min(A A^T) > rcond
     lambda_max(A A^T)`` (the usual case: ``Lambda`` is rank deficient only at kinematic
-    singularities); the SVD-based ``np.linalg.pinv`` otherwise. Both give the same matrix.
-    The compiled map certifies full row rank cheaply with a Cholesky factor ``L`` of the Gram
-    matrix (``lambda_min >= 1 / ||L^-1||_F^2``, ``lambda_max <= trace``) and calls this
-    function only when that certificate fails; here the eigenvalues of ``A A^T`` decide.
+    singularities), from the Cholesky factor ``L`` of ``A A^T``; that bound is certified by
+    ``lambda_min >= 1 / ||L^-1||_F^2`` and ``lambda_max <= trace``. The SVD-based
+    ``np.linalg.pinv`` otherwise. Both give the same matrix where both apply.
     """
     gram = matrix @ matrix.T
-    eigenvalues = np.linalg.eigvalsh(gram)
-    if eigenvalues[0] > rcond * eigenvalues[-1]:
-        return np.linalg.solve(gram, matrix).T
+    factor, info = lapack.dpotrf(gram, lower=1, clean=1)
+    if info == 0:
+        inverse, info = lapack.dtrtri(factor, lower=1)
+        if info == 0 and np.sum(inverse * inverse) * rcond * np.trace(gram) < 1.0:
+            return (inverse @ matrix).T @ inverse
     return np.linalg.pinv(matrix)
 
 
@@ -215,8 +150,8 @@ class ContactDynamics(NamedTuple):
 
     Attributes:
         acceleration: ``nu_dot``, shape (nv,).
-        wrenches: Contact wrenches, stacked, shape (6 nc,).
-        contact_acceleration: ``J nu_dot + J_dot nu`` (zero up to round-off), shape (6 nc,).
+        wrenches: Contact force variables, stacked, shape (n_f,).
+        contact_acceleration: ``J nu_dot + J_dot nu`` (zero up to round-off), shape (n_f,).
     """
 
     acceleration: np.ndarray

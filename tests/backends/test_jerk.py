@@ -7,16 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from wbc.backends import Controller, make_backend
+from tests.helpers import momentum_reference, posture_torque_map, wrench_to_momentum_maps
+from wbc.backends import Controller, MomentumCommand, make_backend
 from wbc.backends.base import WrenchRequest
 from wbc.backends.jerk import JerkBackend
-from wbc.contacts import RectangularContact
+from wbc.contacts import ContactSet, RectangularContact, contact_set
 from wbc.linalg import minimum_norm_split
 from wbc.parametrization import TANGENTIAL_MAPS, Phi, phi, phi_inv
 from wbc.robot import Robot
-from wbc.robot.model import GRAVITY, RobotState, standing_configuration, wrench_to_momentum_maps
-from wbc.tasks import MomentumCommand, PostureGains, References
-from wbc.torques import ContactSet, TorqueMap, contact_set, torque_map
+from wbc.robot.model import GRAVITY, RobotState, standing_configuration
+from wbc.tasks import PostureGains, References
+from wbc.torques import TorqueMap
 
 CONE = RectangularContact()  # iCub: mu 1/3, mu_z 1/75, fz_min 10 N, x [-0.07, 0.12] m
 TWO_FEET = ("left", "right")
@@ -31,9 +32,12 @@ class Scene:
         self.state = model.snapshot(standing_configuration(model), np.zeros(model.nv))
         self.gravity = np.array([0.0, 0.0, model.mass * GRAVITY, 0.0, 0.0, 0.0])
         self.reference = References.hold(self.state.com, self.state.s)
-        self.contacts = {feet: contact_set(self.state, feet) for feet in (TWO_FEET, ("left",))}
+        soles = {foot: CONE for foot in TWO_FEET}
+        self.contacts = {
+            feet: contact_set(self.state, soles, feet) for feet in (TWO_FEET, ("left",))
+        }
         self.torques = {
-            feet: torque_map(self.state, cs, model.v_index, PostureGains(), self.reference)
+            feet: posture_torque_map(self.state, cs, model.v_index, PostureGains(), self.reference)
             for feet, cs in self.contacts.items()
         }
 
@@ -49,7 +53,6 @@ class Scene:
         return make_request(
             state,
             self.contacts[feet] if contacts is None else contacts,
-            (CONE,) * len(feet),
             self.torques[feet],
             self.reference,
             self.gravity,
@@ -66,7 +69,6 @@ class Scene:
 def make_request(
     state: RobotState,
     contacts: ContactSet,
-    cones: tuple[RectangularContact, ...],
     torques: TorqueMap,
     reference: References,
     gravity: np.ndarray,
@@ -74,30 +76,18 @@ def make_request(
     dt: float,
     time_s: float = 0.0,
 ) -> WrenchRequest:
+    zero = np.zeros(6)  # the law reads only the momentum reference
     return WrenchRequest(
         state=state,
         contacts=contacts,
-        cones=cones,
-        momentum=MomentumCommand(np.zeros(6), np.zeros(6), np.zeros(6)),  # the law ignores it
-        reference=reference,
+        momentum=MomentumCommand(momentum_reference(reference, state.mass), zero, zero, zero),
+        references=reference,
         gravity_wrench=gravity,
         torques=torques,
         measured=measured,
         dt=dt,
         time=time_s,
     )
-
-
-class CountingReference:
-    """Wraps ``JerkBackend.reference_rate`` to count the steps the kernel declined."""
-
-    def __init__(self, backend: JerkBackend) -> None:
-        self.calls = 0
-        self._reference = backend.reference_rate
-
-    def __call__(self, *args, **kwargs):
-        self.calls += 1
-        return self._reference(*args, **kwargs)
 
 
 @pytest.fixture(scope="module")
@@ -171,10 +161,10 @@ def test_lyapunov_decreases_and_errors_converge(scene, feet, seed, tangential, k
 
     a0 = contacts(0.0).momentum_map
     ref0 = reference(0.0)
-    _, rate_d0, _ = ref0.momentum(mass)
+    _, rate_d0, _ = momentum_reference(ref0, mass)
     balance = a0.T @ np.linalg.solve(a0 @ a0.T, scene.gravity + rate_d0)
     measured = phi(phi_inv(balance, cones) + rng.normal(0.0, 0.1, 6 * nc), cones)
-    momentum = ref0.momentum(mass)[0] + np.concatenate(
+    momentum = momentum_reference(ref0, mass)[0] + np.concatenate(
         [rng.normal(0.0, 1.0, 3), rng.normal(0.0, 0.2, 3)]
     )
     integral = np.zeros(6)
@@ -182,11 +172,10 @@ def test_lyapunov_decreases_and_errors_converge(scene, feet, seed, tangential, k
     for k in range(int(duration / dt)):
         t = k * dt
         ref, cs = reference(t), contacts(t)
-        h_d, h_dot_d, _ = ref.momentum(mass)
+        h_d, h_dot_d, _ = momentum_reference(ref, mass)
         request = make_request(
             scene.state._replace(momentum=momentum),
             cs,
-            cones,
             scene.torques[feet],
             ref,
             scene.gravity,
@@ -220,7 +209,7 @@ def test_lyapunov_decreases_and_errors_converge(scene, feet, seed, tangential, k
 def law_rhs(backend: JerkBackend, request: WrenchRequest, integral: np.ndarray) -> np.ndarray:
     """``r`` of eq. 21 from the request and the momentum-error integral ``I``."""
     g = backend.gains
-    h_d, h_dot_d, h_ddot_d = request.reference.momentum(request.state.mass)
+    h_d, h_dot_d, h_ddot_d = request.momentum.reference
     cs = request.contacts
     error = request.state.momentum - h_d
     error_rate = cs.momentum_map @ request.measured - request.gravity_wrench - h_dot_d
@@ -235,9 +224,9 @@ def law_rhs(backend: JerkBackend, request: WrenchRequest, integral: np.ndarray) 
 
 def law_terms(backend: JerkBackend, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray]:
     """``(A Phi, r)`` of eq. 21 at the first step (``I = 0``, ``xi = phi^-1(f_m)``)."""
-    xi = phi_inv(request.measured, request.cones, margin=backend.margin)
+    xi = phi_inv(request.measured, request.contacts.contacts, margin=backend.margin)
     rhs = law_rhs(backend, request, np.zeros(6))
-    return request.contacts.momentum_map @ Phi(xi, request.cones), rhs
+    return request.contacts.momentum_map @ Phi(xi, request.contacts.contacts), rhs
 
 
 def perturbed_request(
@@ -266,8 +255,8 @@ def test_two_feet_rate_matches_paper_formula(scene) -> None:
     pinv = np.linalg.pinv(a_phi)
     null = np.eye(12) - pinv @ a_phi
     xi = backend.last.xi
-    theta_phi = request.torques.gain @ Phi(xi, request.cones)
-    tau = request.torques.torques(phi(xi, request.cones))
+    theta_phi = request.torques.gain @ Phi(xi, request.contacts.contacts)
+    tau = request.torques.torques(phi(xi, request.contacts.contacts))
     xi_dot_1 = pinv @ rhs
     # rank(Theta Phi N) = 6: the other singular values are round-off, cut them.
     xi_dot_0 = -np.linalg.pinv(theta_phi @ null, rcond=1e-10) @ (theta_phi @ xi_dot_1 + tau)
@@ -298,9 +287,9 @@ def test_k_zeta_sets_the_rate_at_which_zeta_is_driven(scene) -> None:
     backend = JerkBackend(damping=0.0, xi_dot_bound=math.inf, k_zeta=k_zeta)
     backend.choose(request)
     g = backend.gains
-    xi = phi_inv(request.measured, request.cones, margin=backend.margin)
-    a_phi = request.contacts.momentum_map @ Phi(xi, request.cones)
-    h_d, h_dot_d, h_ddot_d = request.reference.momentum(request.state.mass)
+    xi = phi_inv(request.measured, request.contacts.contacts, margin=backend.margin)
+    a_phi = request.contacts.momentum_map @ Phi(xi, request.contacts.contacts)
+    h_d, h_dot_d, h_ddot_d = request.momentum.reference
     error = request.state.momentum - h_d
     error_rate = request.contacts.momentum_map @ request.measured - request.gravity_wrench - h_dot_d
     zeta = error_rate + g.kd * error  # I = 0 at the first step
@@ -322,7 +311,7 @@ def test_regularisation_pulls_xi_toward_min_norm_target(scene) -> None:
     rng = np.random.default_rng(5)
     request = perturbed_request(scene, TWO_FEET, rng)
     a = request.contacts.momentum_map
-    xi_d = phi_inv(np.linalg.pinv(a) @ scene.gravity, request.cones, margin=1e-3)
+    xi_d = phi_inv(np.linalg.pinv(a) @ scene.gravity, request.contacts.contacts, margin=1e-3)
     plain = JerkBackend(xi_dot_bound=math.inf)
     regularised = JerkBackend(k_e=2.0, xi_dot_bound=math.inf)
     plain.choose(request)
@@ -341,15 +330,15 @@ def paper_rate(backend: JerkBackend, request: WrenchRequest) -> np.ndarray:
     g, last = backend.gains, backend.last
     cs = request.contacts
     rhs = law_rhs(backend, request, last.integral)
-    grad = Phi(last.xi, request.cones)
+    grad = Phi(last.xi, request.contacts.contacts)
     a_phi = cs.momentum_map @ grad
     u, s, vt = np.linalg.svd(a_phi)
     xi_dot_1 = vt[:6].T @ (s / (s * s + backend.damping) * (u.T @ rhs))
-    if len(request.cones) == 1:
+    if len(request.contacts.contacts) == 1:
         return xi_dot_1
     null = np.eye(a_phi.shape[1]) - np.linalg.pinv(a_phi) @ a_phi
     theta_phi = request.torques.gain @ grad
-    tau = request.torques.torques(phi(last.xi, request.cones))
+    tau = request.torques.torques(phi(last.xi, request.contacts.contacts))
     # The round-off singular values of Theta Phi N (rank <= 6) are cut.
     xi_dot_0 = -np.linalg.pinv(theta_phi @ null, rcond=1e-10) @ (
         theta_phi @ xi_dot_1 + g.k_tau * tau
@@ -368,9 +357,12 @@ def test_rate_matches_paper_formula_along_a_run_with_switches(scene, damping) ->
         decision = backend.choose(request)
         last = backend.last
         np.testing.assert_allclose(last.xi_dot, paper_rate(backend, request), rtol=1e-7, atol=1e-9)
-        # f* = phi(xi + dt xi_dot), bit for bit.
-        np.testing.assert_array_equal(
-            decision.wrenches, phi(last.xi + dt * last.xi_dot, request.cones)
+        # f* = phi(xi + dt xi_dot) (the batch function: the same formulas on arrays)
+        np.testing.assert_allclose(
+            decision.wrenches,
+            phi(last.xi + dt * last.xi_dot, request.contacts.contacts),
+            rtol=1e-14,
+            atol=1e-12,
         )
         started.append(last.started)
     assert started == [TWO_FEET] + [()] * 7 + [("right",)] + [()] * 3
@@ -384,14 +376,10 @@ def test_rank_deficient_torque_map_gets_the_minimum_norm_null_space_term(scene) 
     gain = rng.normal(0.0, 0.1, (torques.gain.shape[0], 3)) @ rng.normal(0.0, 1.0, (3, 12))
     request = request._replace(torques=torques._replace(gain=gain))
     backend = JerkBackend(xi_dot_bound=math.inf)
-    counter = CountingReference(backend)
-    backend.reference_rate = counter  # type: ignore[method-assign]
     backend.choose(request)
     np.testing.assert_allclose(
         backend.last.xi_dot, paper_rate(backend, request), rtol=1e-7, atol=1e-9
     )
-    # The compiled kernel cannot certify full rank: the rank-revealing path decided.
-    assert counter.calls == 1
 
 
 @pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
@@ -428,72 +416,13 @@ def test_damped_rate_is_accurate_when_a_phi_is_ill_conditioned(scene) -> None:
     np.testing.assert_allclose(backend.last.xi_dot, paper_rate(backend, request), rtol=1e-10)
 
 
-# --------------------------------------------------------------------------- compiled law
-@pytest.mark.parametrize("tangential", TANGENTIAL_MAPS)
-@pytest.mark.parametrize("damping", [1e-5, 0.0])
-@pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
-def test_compiled_rate_is_the_reference_rate(scene, feet, damping, tangential) -> None:
-    """The kernel (Householder in C) and the LAPACK path give the same law on random states,
-    along a run (so at integrated xi and a non-zero integral), without declining once."""
-    rng = np.random.default_rng(11)
-    k_zeta = 2.5 if tangential == "radial" else 1.0
-    backend = JerkBackend(damping=damping, tangential=tangential, k_tau=2.0, k_zeta=k_zeta)
-    counter = CountingReference(backend)
-    backend.reference_rate = counter  # type: ignore[method-assign]
-    for _ in range(6):
-        request = perturbed_request(scene, feet, rng)
-        backend.choose(request)
-        compiled = backend.rate(request)
-        reference = counter._reference(request)
-        names = ("error", "error_rate", "zeta", "xi_dot")
-        for name, a, b in zip(names, compiled, reference, strict=True):
-            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-10, err_msg=name)
-    assert counter.calls == 0
-
-
-@pytest.mark.parametrize("k_e", [0.0, 1.0])
 @pytest.mark.parametrize("tangential", TANGENTIAL_MAPS)
 @pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
-def test_one_call_step_is_the_step_in_parts(scene, feet, tangential, k_e, monkeypatch) -> None:
-    """The compiled whole step (rate, regularisation, saturation, integration, phi and Phi)
-    gives what the separate kernels and numpy give along a run that saturates at some steps:
-    to the bit without regularisation; with it to round-off (the kernel's Householder QR of
-    A^T against LAPACK's in A^+)."""
-    from wbc import _kernels
-
-    def run() -> list[np.ndarray]:
-        rng = np.random.default_rng(12)
-        backend = JerkBackend(tangential=tangential, xi_dot_bound=2.0, k_e=k_e)
-        out = []
-        for _ in range(8):
-            decision = backend.choose(perturbed_request(scene, feet, rng))
-            last = backend.last
-            out += [decision.wrenches, last.xi_dot, last.saturated, last.zeta]
-            out += [backend._xi, backend._integral, backend._gradient]
-            out.append(np.zeros(0) if last.xi_d is None else last.xi_d)
-        out.append(np.array([backend.saturation_events]))
-        return out
-
-    fused = run()
-    monkeypatch.setattr(_kernels, "jerk_step", lambda *args: None)  # always "declines"
-    in_parts = run()
-    assert fused[-1][0] > 0  # some steps were clipped
-    for a, b in zip(fused, in_parts, strict=True):
-        if k_e == 0.0:
-            np.testing.assert_array_equal(a, b)
-        else:
-            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
-    assert (fused[7].size > 0) == (k_e > 0.0)  # xi_d only with regularisation
-
-
-@pytest.mark.parametrize("tangential", TANGENTIAL_MAPS)
-@pytest.mark.parametrize("feet", [TWO_FEET, ("left",)], ids=["two_feet", "one_foot"])
-def test_one_call_regularisation_target_is_phi_inv_of_the_min_norm_split(
-    scene, feet, tangential
-) -> None:
-    """xi_d of the compiled step is phi^-1(A^+ (H_dot_d + m g e3)) also when the target leaves
-    K (large horizontal CoM accelerations and angular-momentum rates: the tangential force
-    outside the friction pyramid, the CoP outside the sole), where phi^-1 saturates."""
+def test_regularisation_target_is_phi_inv_of_the_min_norm_split(scene, feet, tangential) -> None:
+    """xi_d is phi^-1(A^+ (H_dot_d + m g e3)) (A^+ from the QR of A^T here) also when the
+    target leaves K (large horizontal CoM accelerations and angular-momentum rates: the
+    tangential force outside the friction pyramid, the CoP outside the sole), where phi^-1
+    saturates."""
     rng = np.random.default_rng(16)
     backend = JerkBackend(tangential=tangential, k_e=1.0)
     cones = (CONE,) * len(feet)
@@ -504,13 +433,16 @@ def test_one_call_regularisation_target_is_phi_inv_of_the_min_norm_split(
         ((-30.0, -30.0, 2.0), (40.0, -60.0, 30.0)),
     ]:
         request = perturbed_request(scene, feet, rng)
-        reference = request.reference._replace(
+        reference = request.references._replace(
             com_acceleration=np.array(acceleration),
             angular_momentum_rate=np.array(angular_rate),
         )
-        request = request._replace(reference=reference)
+        target = momentum_reference(reference, scene.state.mass)
+        request = request._replace(
+            references=reference, momentum=request.momentum._replace(reference=target)
+        )
         backend.choose(request)
-        _, rate_d, _ = reference.momentum(scene.state.mass)
+        rate_d = target.rate
         wrench_d, _ = minimum_norm_split(
             request.contacts.momentum_map, rate_d + request.gravity_wrench
         )
@@ -518,109 +450,40 @@ def test_one_call_regularisation_target_is_phi_inv_of_the_min_norm_split(
         np.testing.assert_allclose(backend.last.xi_d, expected, rtol=1e-9, atol=1e-9)
 
 
-def test_jerk_step_kernel_rejects_bad_arguments(scene) -> None:
-    from wbc import _kernels
-
-    request = perturbed_request(scene, ("left",), np.random.default_rng(15))
-    backend = JerkBackend()
-    backend.choose(request)
-    law = backend._law_arguments(request)
-    constants = backend._parametrization.constants
-    good = [*law, backend._xi, 10.0, 0.01, constants, False, 0.0, 1e-3, 1e-6]
-    clipped, *outputs, xi_d = _kernels.jerk_step(*good)
-    assert clipped == int(outputs[4].sum())  # the saturated components
-    assert [a.shape for a in outputs] == [(6,)] * 3 + [(6,)] * 3 + [(6,), (6,), (6, 6), (6,)]
-    assert xi_d is None  # k_e = 0
-    with_target = list(good)
-    with_target[-3] = 1.0
-    assert _kernels.jerk_step(*with_target)[-1].shape == (6,)
-    with pytest.raises(TypeError, match="takes 31 arguments"):
-        _kernels.jerk_step(*good[:-1])
-    for index, value, message in [
-        (23, np.zeros(5), "xi has 5 elements, expected 6"),
-        (26, np.zeros((2, 11)), "constants has 22 elements, expected 11"),
-        (24, "fast", "must be real number"),
-    ]:
-        bad = list(good)
-        bad[index] = value
-        with pytest.raises((ValueError, TypeError), match=message):
-            _kernels.jerk_step(*bad)
-
-
-def test_kernel_declines_a_singular_undamped_a_phi(scene) -> None:
-    rng = np.random.default_rng(13)
-    request = perturbed_request(scene, ("left",), rng)
-    a_map = request.contacts.momentum_map.copy()
-    a_map[5] = 0.0
-    request = request._replace(contacts=request.contacts._replace(momentum_map=a_map))
-    undamped, damped = JerkBackend(damping=0.0), JerkBackend()
-    counters = []
-    for backend in (undamped, damped):
-        counters.append(CountingReference(backend))
-        backend.reference_rate = counters[-1]  # type: ignore[method-assign]
-        backend.choose(request)
-    assert [c.calls for c in counters] == [1, 0]  # the damped problem is never singular
-
-
-@pytest.mark.parametrize(("nc", "declines"), [(3, 0), (4, 1)])
-def test_more_contacts_are_computed_or_declined_by_the_kernel(scene, nc, declines) -> None:
-    """Three contacts run in the kernel and match the reference path; four exceed its buffer
-    and are declined to the reference path (synthetic flat contacts around the CoM)."""
+@pytest.mark.parametrize("nc", [3, 4])
+def test_more_contacts_follow_the_papers_law(scene, nc) -> None:
+    """Three or four contacts (synthetic flat contacts around the CoM): the rate is the
+    paper's formula (projector and pseudo-inverses written out)."""
     rng = np.random.default_rng(14)
     n = scene.model.n
     levers = np.column_stack([rng.uniform(-0.2, 0.2, (nc, 2)), np.full(nc, -0.5)])
     a_map, a_map_dot = synthetic_maps(levers, rng.normal(0.0, 0.05, (nc, 3)))
     feet = tuple(f"c{i}" for i in range(nc))
     contacts = ContactSet(
-        feet, np.zeros((6 * nc, scene.model.nv)), np.zeros(6 * nc), a_map, a_map_dot
+        feet=feet,
+        contacts=(CONE,) * nc,
+        jacobian=np.zeros((6 * nc, scene.model.nv)),
+        jdot_v=np.zeros(6 * nc),
+        momentum_map=a_map,
+        momentum_map_dot=a_map_dot,
+        offsets=tuple(range(0, 6 * nc + 1, 6)),
     )
     torques = TorqueMap(
-        rng.normal(0.0, 0.1, (n, 6 * nc)), rng.normal(0.0, 1.0, n), np.zeros((6 * nc, n))
+        rng.normal(0.0, 0.1, (n, 6 * nc)),
+        rng.normal(0.0, 1.0, n),
+        np.zeros((6 * nc, n)),
+        np.zeros((n, 6 * nc)),
     )
     centre = np.tile([0.0, 0.0, math.log(scene.gravity[2] / nc - CONE.fz_min), 0, 0, 0], nc)
-    cones = (CONE,) * nc
-    measured = phi(centre + rng.normal(0.0, 0.2, centre.size), cones)
+    measured = phi(centre + rng.normal(0.0, 0.2, centre.size), (CONE,) * nc)
     request = make_request(
-        scene.state, contacts, cones, torques, scene.reference, scene.gravity, measured, 1e-3
+        scene.state, contacts, torques, scene.reference, scene.gravity, measured, 1e-3
     )
     backend = JerkBackend(xi_dot_bound=math.inf)
-    counter = CountingReference(backend)
-    backend.reference_rate = counter  # type: ignore[method-assign]
     backend.choose(request)
-    assert counter.calls == declines
-    compiled = backend.rate(request)
-    for a, b in zip(compiled, counter._reference(request), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-10)
-    assert counter.calls == 2 * declines
-
-
-def test_jerk_rate_kernel_rejects_bad_buffers(scene) -> None:
-    from wbc import _kernels
-
-    k, n = 12, scene.model.n
-    three = [np.zeros(3) for _ in range(5)]
-    good = [np.zeros((6, k)), np.zeros((6, k)), np.zeros(k), np.zeros(6), np.zeros(6), 30.0,
-            *three, *(np.zeros(6) for _ in range(6)), np.eye(k), 1e-3, np.zeros((n, k)),
-            np.zeros(n), np.zeros(k), 1.0]  # fmt: skip
-    status, *outputs = _kernels.jerk_rate(*good)
-    assert status in (0, _kernels.DECLINED)
-    assert [a.shape for a in outputs] == [(6,), (6,), (6,), (k,)]
-    for index, size, message in [
-        (0, 60, "momentum_map has 60 elements, expected 72"),
-        (2, 10, "measured must have shape"),
-        (6, 6, "com_velocity has 6 elements, expected 3"),
-        (16, 5, "c3 has 5 elements, expected 6"),
-        (17, 60, "gradient has 60 elements, expected 144"),
-        (21, 6, "wrench has 6 elements, expected 12"),
-    ]:
-        bad = list(good)
-        bad[index] = np.zeros(size)
-        with pytest.raises(ValueError, match=message):
-            _kernels.jerk_rate(*bad)
-    bad = list(good)
-    bad[18] = -1.0
-    with pytest.raises(ValueError, match="root_damping and k_tau"):
-        _kernels.jerk_rate(*bad)
+    np.testing.assert_allclose(
+        backend.last.xi_dot, paper_rate(backend, request), rtol=1e-7, atol=1e-9
+    )
 
 
 # --------------------------------------------------------------------------- switching

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from wbc.backends import Controller, WrenchRequest, make_backend
+from tests.helpers import posture_torque_map
+from wbc.backends import Controller, MomentumCommand, WrenchRequest, make_backend
 from wbc.backends.fallback import FALLBACK_POLICIES
 from wbc.backends.qp import DEFAULT_SOLVER, QPBackend
 from wbc.backends.socp import SOCPBackend
@@ -25,13 +26,13 @@ from wbc.backends.wrench_problem import (
     build_wrench_problem,
     restrict,
 )
-from wbc.contacts import RectangularContact, stack_exact, stack_linearized
+from wbc.contacts import RectangularContact, contact_set, stack_exact, stack_linearized
 from wbc.exceptions import BackendNotFoundError
 from wbc.linalg import minimum_norm_split
 from wbc.robot import Robot, standing_configuration
 from wbc.robot.model import GRAVITY
-from wbc.tasks import MomentumCommand, PostureGains, References
-from wbc.torques import contact_dynamics, contact_set, torque_map
+from wbc.tasks import MomentumReference, PostureGains, References
+from wbc.torques import contact_dynamics
 
 TWO = ("left", "right")
 ONE = ("left",)
@@ -98,8 +99,8 @@ def make_request(
     velocity[6:] = velocity_scale * rng.standard_normal(model.nv - 6)
     state = model.snapshot(standing_configuration(model), velocity)
     reference = References.hold(state.com, state.s)
-    contacts = contact_set(state, feet)
-    torques = torque_map(state, contacts, model.v_index, PostureGains(), reference)
+    contacts = contact_set(state, cones, feet)
+    torques = posture_torque_map(state, contacts, model.v_index, PostureGains(), reference)
     weight = state.mass * GRAVITY
     gravity = np.array([0.0, 0.0, weight, 0.0, 0.0, 0.0])
     if target is None:
@@ -118,9 +119,13 @@ def make_request(
     return WrenchRequest(
         state=state,
         contacts=contacts,
-        cones=tuple(cones[foot] for foot in feet),
-        momentum=MomentumCommand(rate=target - gravity, error=np.zeros(6), wrench=target),
-        reference=reference,
+        momentum=MomentumCommand(
+            reference=MomentumReference.zero(),
+            rate=target - gravity,
+            error=np.zeros(6),
+            wrench=target,
+        ),
+        references=reference,
         gravity_wrench=gravity,
         torques=torques,
         measured=np.zeros(contacts.size),
@@ -135,7 +140,7 @@ def target_of(request: WrenchRequest) -> np.ndarray:
 
 def polygon_violation(request: WrenchRequest, wrenches: np.ndarray) -> float:
     """Largest ``C f - d`` of the stacked inscribed polygons (<= 0 inside)."""
-    rows = stack_linearized(request.cones, N_FACETS)
+    rows = stack_linearized(request.contacts.contacts, N_FACETS)
     return float(np.max(rows.C @ wrenches - rows.b))
 
 
@@ -205,14 +210,15 @@ def reference_problem(momentum_map, target, torques, eps, reg):
 @pytest.mark.parametrize("feet", [TWO, ONE], ids=["two_feet", "one_foot"])
 @pytest.mark.parametrize("rows", ["polygons", "exact"])
 def test_solver_problem_matches_the_numpy_formulas(icub: Robot, cones, feet, rows) -> None:
-    """The compiled build: the same problem, ``(H, g)`` and constraint rows as numpy gives."""
+    """The build: the same problem, ``(H, g)`` and constraint rows as the formulas written
+    out with general least-squares solves give."""
     rng = np.random.default_rng(11)
     request = make_request(icub, feet, cones, rng)
     if rows == "polygons":
-        constraints = stack_linearized(request.cones, N_FACETS)
+        constraints = stack_linearized(request.contacts.contacts, N_FACETS)
         matrix, bound = constraints.C, constraints.b
     else:
-        exact = stack_exact(request.cones)
+        exact = stack_exact(request.contacts.contacts)
         matrix, bound = np.vstack([exact.G, exact.A_soc]), np.concatenate([exact.h, exact.b_soc])
     args = (request.contacts.momentum_map, target_of(request), request.torques, 1e-7, 1e-9)
     problem, data = build_solver_problem(*args, np.ascontiguousarray(matrix), bound)
@@ -237,7 +243,7 @@ def test_solver_problem_with_singular_normal_equations_is_minimum_norm(icub, con
     rng = np.random.default_rng(12)
     request = make_request(icub, TWO, cones, rng)
     torques = request.torques._replace(gain=np.zeros_like(request.torques.gain))
-    constraints = stack_linearized(request.cones, N_FACETS)
+    constraints = stack_linearized(request.contacts.contacts, N_FACETS)
     problem, data = build_solver_problem(
         request.contacts.momentum_map, target_of(request), torques, 0.0, 0.0, *constraints
     )
@@ -270,7 +276,7 @@ def test_qp_wrenches_in_linearized_set(icub: Robot, cones, feet, spread) -> None
         decision = backend.choose(request)
         assert decision.status == "solved" and not decision.fallback
         assert polygon_violation(request, decision.wrenches) <= TOL * scale(decision.wrenches)
-        for k, cone in enumerate(request.cones):  # inscribed: also in the exact K
+        for k, cone in enumerate(request.contacts.contacts):  # inscribed: also in the exact K
             assert cone.contains(decision.wrenches[6 * k : 6 * k + 6], tol=TOL)
 
 
@@ -282,7 +288,7 @@ def test_socp_wrenches_in_exact_set(icub: Robot, slippery, feet) -> None:
         request = make_request(icub, feet, slippery, rng, spread=0.99)
         decision = backend.choose(request)
         assert decision.status == "solved" and not decision.fallback
-        for k, cone in enumerate(request.cones):
+        for k, cone in enumerate(request.contacts.contacts):
             assert cone.contains(decision.wrenches[6 * k : 6 * k + 6], tol=TOL)
 
 
@@ -296,7 +302,7 @@ def test_one_foot_unreachable_target_lands_on_the_boundary(icub: Robot, cones, b
     request = make_request(icub, ONE, cones, rng, wrenches=wrench)
     decision = backend.choose(request)
     assert not decision.fallback
-    cone = request.cones[0]
+    cone = request.contacts.contacts[0]
     assert cone.contains(decision.wrenches, tol=TOL)
     assert abs(cone.margins(decision.wrenches).friction) <= 1e-3 * scale(decision.wrenches)
 
@@ -344,9 +350,12 @@ def test_exact_cone_cost_no_worse_than_polygon(icub: Robot, slippery) -> None:
         f_qp, f_socp = qp.choose(request).wrenches, socp.choose(request).wrenches
         cost_qp, cost_socp = cost_of(qp, request, f_qp), cost_of(qp, request, f_socp)
         assert cost_socp <= cost_qp + 1e-7 * cost_qp
-        rows = stack_linearized(request.cones, N_FACETS)
+        rows = stack_linearized(request.contacts.contacts, N_FACETS)
         friction_rows = np.concatenate(
-            [np.arange(N_FACETS) + k * (N_FACETS + 7) for k in range(len(request.cones))]
+            [
+                np.arange(N_FACETS) + k * (N_FACETS + 7)
+                for k in range(len(request.contacts.contacts))
+            ]
         )
         slack = rows.b[friction_rows] - rows.C[friction_rows] @ f_qp
         binding += bool(np.min(slack) <= 1e-6 * scale(f_qp))
@@ -487,7 +496,8 @@ def test_non_finite_request_never_returns_nan(icub: Robot, cones, backend) -> No
     assert decision.status == "invalid request" and decision.fallback
     weight = icub.model.mass * GRAVITY
     np.testing.assert_allclose(decision.wrenches[2::6], [weight / 2, weight / 2])
-    assert np.all(decision.wrenches[np.arange(12) % 6 != 2] == 0.0)
+    assert np.all(decision.wrenches[np.arange(12) % 6 < 2] == 0.0)  # no friction, ...
+    assert broken.contacts.violation(decision.wrenches) == 0.0  # ... CoP at the centres: in K
     valid = backend.choose(make_request(icub, TWO, cones, rng))
     decision = backend.choose(broken)  # last valid kept
     np.testing.assert_array_equal(decision.wrenches, valid.wrenches)
@@ -724,7 +734,7 @@ def test_stationarity_is_the_relative_kkt_residual() -> None:
 
 
 def test_solver_problem_with_three_contacts(icub: Robot, cones) -> None:
-    """The kernel is written for any number of contacts (k = 6 nc): nc = 3 against numpy."""
+    """Any number of force variables: three contacts' worth against the formulas."""
     rng = np.random.default_rng(15)
     request = make_request(icub, TWO, cones, rng)
     momentum_map = np.hstack([request.contacts.momentum_map, request.contacts.momentum_map[:, :6]])
@@ -742,36 +752,6 @@ def test_solver_problem_with_three_contacts(icub: Robot, cones) -> None:
     expected_rows, expected_bound = restrict(matrix, bound, problem)
     np.testing.assert_allclose(data.rows, expected_rows, atol=1e-12)
     np.testing.assert_allclose(data.bound, expected_bound, rtol=1e-12, atol=1e-9)
-
-
-def test_solution_check_kernels_are_the_numpy_formulas() -> None:
-    """f = f_u + Z x with ||f||_inf, and max(0, max(C f - d)), against numpy; a non-finite x
-    gives NaN and no f; a non-finite row gives NaN."""
-    from wbc import _kernels
-
-    rng = np.random.default_rng(15)
-    for size, nx in ((6, 6), (12, 6), (18, 12)):
-        offset, basis, x = (
-            rng.standard_normal(size),
-            rng.standard_normal((size, nx)),
-            rng.standard_normal(nx),
-        )
-        largest, wrenches = _kernels.affine_wrenches(x, offset, basis)
-        np.testing.assert_allclose(wrenches, offset + basis @ x, rtol=1e-14, atol=1e-14)
-        assert largest == np.abs(wrenches).max()
-        matrix, bound = rng.standard_normal((19, size)), rng.standard_normal(19)
-        expected = max(0.0, float((matrix @ wrenches - bound).max()))
-        assert _kernels.linear_violation(matrix, bound, wrenches) == pytest.approx(
-            expected, rel=1e-13
-        )
-        assert _kernels.linear_violation(matrix, bound + 1e3, wrenches) == 0.0
-        for bad in (np.nan, np.inf):
-            x_bad = x.copy()
-            x_bad[-1] = bad
-            largest, none = _kernels.affine_wrenches(x_bad, offset, basis)
-            assert math.isnan(largest) and none is None
-        bound[0] = np.nan
-        assert math.isnan(_kernels.linear_violation(matrix, bound, wrenches))
 
 
 def test_non_finite_solver_x_falls_back(icub: Robot, cones) -> None:
@@ -792,14 +772,13 @@ def test_non_finite_solver_x_falls_back(icub: Robot, cones) -> None:
 
 
 def test_socp_violation_is_that_of_its_exact_constraints() -> None:
-    """The compiled check of the SOCP answer is the violation of ``G f <= h`` and of the
-    second-order cones of :func:`stack_exact`, also for contacts that differ."""
-    from wbc import _kernels
-    from wbc.contacts import stack_margin_constants
+    """The check of the SOCP answer (the contacts' margins) is the violation of ``G f <= h``
+    and of the second-order cones of :func:`stack_exact`, also for contacts that differ."""
+    from wbc.contacts import stacked_violation
 
     rng = np.random.default_rng(17)
     cones = (RectangularContact(), RectangularContact(mu=0.2, mu_z=0.02, x=(-0.1, 0.05)))
-    exact, constants = stack_exact(cones), stack_margin_constants(cones)
+    exact = stack_exact(cones)
     outside = 0
     for _ in range(300):
         wrenches = np.tile([0.0, 0.0, 150.0, 0.0, 0.0, 0.0], 2) + rng.normal(
@@ -809,10 +788,6 @@ def test_socp_violation_is_that_of_its_exact_constraints() -> None:
         slack = (exact.b_soc - exact.A_soc @ wrenches).reshape(-1, 3)
         cone = float((np.hypot(slack[:, 1], slack[:, 2]) - slack[:, 0]).max())
         expected = max(0.0, linear, cone)
-        assert _kernels.k_violation(wrenches, constants) == pytest.approx(expected, abs=1e-11)
+        assert stacked_violation(cones, wrenches) == pytest.approx(expected, abs=1e-11)
         outside += expected > 0.0
     assert 30 < outside < 300
-    wrenches[4] = np.nan
-    assert math.isnan(_kernels.k_violation(wrenches, constants))
-    with pytest.raises(ValueError, match="constants has 7 elements, expected 14"):
-        _kernels.k_violation(wrenches, constants[:1])

@@ -90,7 +90,7 @@ def test_throughput_row_counts_the_whole_control_step(tmp_path: Path) -> None:
     ``step_share`` their sum over the wall time, the factor simulated over wall time."""
     import dataclasses
 
-    from wbc.bench.throughput import _throughput_row, measure_throughput
+    from benchmarks.throughput import _throughput_row, measure_throughput
 
     path = short_scenario(tmp_path, duration=0.2)
     (row,) = measure_throughput(path, rates=(100.0,), duration=0.2, labels=["qp"], repeats=1)

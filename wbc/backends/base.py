@@ -2,19 +2,20 @@
 
 One control step (:meth:`Controller.step`):
 
-1. stack the active contacts (:func:`wbc.torques.contact_set`);
-2. the momentum task gives ``H_dot*`` (:class:`wbc.tasks.MomentumTask`);
-3. the eq. 23 torque map is built once (:func:`wbc.torques.torque_map`);
-4. the backend chooses the wrenches ``f*`` (:meth:`Backend.choose`): this is the only
+1. stack the active contacts (:func:`wbc.contacts.contact_set`);
+2. every task contributes to the desired centroidal momentum (:meth:`wbc.tasks.Task.reference`);
+3. the eq. 23 factorisations (:class:`wbc.torques.Eq23`);
+4. every task contributes its commands: the momentum rate ``H_dot*`` and the null-space
+   torque ``u_0`` (:meth:`wbc.tasks.Task.command`); the torque map is built with ``u_0``;
+5. the backend chooses the force variables ``f*`` (:meth:`Backend.choose`): this is the only
    place where backends differ;
-5. ``tau = torque_map(f*)``; ``f*`` is checked against the exact set K of each contact and
+6. ``tau = torque_map(f*)``; ``f*`` is checked against the exact set K of each contact and
    everything is reported in :class:`StepDiagnostics`.
 """
 
 from __future__ import annotations
 
 import abc
-import math
 import time
 from collections.abc import Mapping, Sequence
 from types import MappingProxyType
@@ -22,36 +23,70 @@ from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from wbc import _kernels
 from wbc.closed_loop import LinearLoop
-from wbc.contacts import RectangularContact, stack_margin_constants
+from wbc.contacts import Contact, ContactSet, contact_set
 from wbc.exceptions import WbcError
 from wbc.robot.model import GRAVITY, RobotModel, RobotState
-from wbc.tasks import MomentumCommand, MomentumGains, MomentumTask, PostureGains, References
-from wbc.torques import ContactSet, TorqueMap, contact_set, torque_map
+from wbc.tasks import (
+    MomentumGains,
+    MomentumReference,
+    MomentumTask,
+    PostureTask,
+    References,
+    Task,
+    TaskContext,
+)
+from wbc.torques import Eq23, TorqueMap
+
+__all__ = [
+    "Backend",
+    "BackendError",
+    "ControlOutput",
+    "Controller",
+    "MomentumCommand",
+    "StepDiagnostics",
+    "WrenchDecision",
+    "WrenchRequest",
+]
+
+
+class MomentumCommand(NamedTuple):
+    """What the tasks ask of the momentum at one step.
+
+    Attributes:
+        reference: The desired momentum and its derivatives (every task's part).
+        rate: Desired momentum rate ``H_dot*`` (every task's part), N and N m, shape (6,).
+        error: Momentum error ``H - H_d``, kg m/s and kg m^2/s, shape (6,).
+        wrench: ``H_dot* + m g e_3``: the total contact wrench (force, moment about the CoM,
+            world axes) that gives the rate, the ``b`` of ``A f = b`` (eq. 16), shape (6,).
+    """
+
+    reference: MomentumReference
+    rate: np.ndarray
+    error: np.ndarray
+    wrench: np.ndarray
 
 
 class WrenchRequest(NamedTuple):
-    """Everything a backend may use to choose the wrenches of one step.
+    """Everything a backend may use to choose the force variables of one step.
 
     Attributes:
         state: Dynamics snapshot.
-        contacts: Active contacts (stacking order of every wrench vector here).
-        cones: Contact-stability set K of each active contact, same order.
-        momentum: ``H_dot*`` and the momentum error from the momentum task.
-        reference: The step's references.
+        contacts: Active contacts: their sets K and kinematics (stacking order of every
+            force vector here).
+        momentum: The tasks' momentum reference and rate.
+        references: The step's references.
         gravity_wrench: ``m g e_3``, shape (6,).
         torques: The eq. 23 map ``tau = gain f + offset``.
-        measured: Measured wrenches of the active contacts, stacked, shape (6 nc,).
+        measured: Measured force variables of the active contacts, stacked, shape (n_f,).
         dt: Control period, s.
         time: Controller time, s.
     """
 
     state: RobotState
     contacts: ContactSet
-    cones: tuple[RectangularContact, ...]
     momentum: MomentumCommand
-    reference: References
+    references: References
     gravity_wrench: np.ndarray
     torques: TorqueMap
     measured: np.ndarray
@@ -63,7 +98,7 @@ class WrenchDecision(NamedTuple):
     """What a backend decided.
 
     Attributes:
-        wrenches: ``f*`` of the active contacts, stacked, shape (6 nc,), always finite.
+        wrenches: ``f*`` of the active contacts, stacked, shape (n_f,), always finite.
         status: Solver status in the backend's words (``"solved"`` when all went well).
         iterations: Solver iterations (0 when not applicable).
         build_time: Time spent building the problem, s.
@@ -73,9 +108,9 @@ class WrenchDecision(NamedTuple):
 
     wrenches: np.ndarray
     status: str
-    iterations: int
-    build_time: float
-    solve_time: float
+    iterations: int = 0
+    build_time: float = 0.0
+    solve_time: float = 0.0
     fallback: str = ""
 
 
@@ -116,21 +151,15 @@ class ControlOutput(NamedTuple):
 
     Attributes:
         tau: Joint torques, config order, N m, shape (n,).
-        wrenches: Commanded wrench ``f*`` per active foot, sole frame, shape (6,) each.
-        momentum_rate: Desired momentum rate of the momentum task, shape (6,).
-        momentum_error: ``H - H_d``, shape (6,).
+        wrenches: Commanded wrench ``G_k f*_k`` per active foot, contact frame, shape (6,).
+        momentum: The tasks' momentum reference, rate ``H_dot*`` and error.
         diagnostics: Step diagnostics.
     """
 
     tau: np.ndarray
     wrenches: dict[str, np.ndarray]
-    momentum_rate: np.ndarray
-    momentum_error: np.ndarray
+    momentum: MomentumCommand
     diagnostics: StepDiagnostics
-
-
-#: The sets K of some active feet, and their :func:`wbc.contacts.stack_margin_constants`.
-_ActiveCones = tuple[tuple[RectangularContact, ...], np.ndarray]
 
 
 class BackendError(WbcError, RuntimeError):
@@ -138,12 +167,13 @@ class BackendError(WbcError, RuntimeError):
 
 
 class Backend(abc.ABC):
-    """Chooses the contact wrenches; everything else is shared.
+    """Chooses the contact force variables; everything else is shared.
 
     Subclasses set :attr:`name`, validate their options in ``__init__`` (raising ``ValueError``
     or :class:`wbc.exceptions.BackendNotFoundError` before any step), and implement
     :meth:`choose`. A backend keeps its own state (warm starts, integrators, last valid
-    wrenches); :meth:`reset` clears it.
+    wrenches); :meth:`reset` clears it. :mod:`wbc.testing` holds the contract every backend
+    must pass; docs/backends.md, "Adding a backend".
     """
 
     name: ClassVar[str]
@@ -156,6 +186,10 @@ class Backend(abc.ABC):
     def choose(self, request: WrenchRequest) -> WrenchDecision:
         """Choose ``f*`` for the active contacts of ``request``; never return NaN."""
 
+    def check_contacts(self, contacts: Mapping[str, Contact], weight: float) -> None:  # noqa: B027
+        """Raise ValueError, naming the option, if this backend cannot work with these
+        contacts for a robot of this weight (N); called before any run. Accepts by default."""
+
     def momentum_loop(self, momentum_gains: MomentumGains) -> LinearLoop:
         """The linear loop this backend closes on the momentum error, its wrenches realised.
 
@@ -167,14 +201,15 @@ class Backend(abc.ABC):
 
 
 class Controller:
-    """A momentum-based balancing controller: shared tasks and eq. 23, one backend.
+    """A momentum-based balancing controller: the tasks, eq. 23 and one backend.
 
     Args:
         robot: The controller's pinocchio model.
-        backend: The backend choosing the wrenches.
-        contacts: Contact-stability set K of every foot that may touch the ground.
-        momentum_gains: Gains of the momentum task.
-        posture_gains: Gains of the postural task.
+        backend: The backend choosing the force variables.
+        contacts: The contact (and its set K) of every foot that may touch the ground.
+        tasks: The tasks, in the order they are evaluated; by default a
+            :class:`~wbc.tasks.MomentumTask` and a :class:`~wbc.tasks.PostureTask` with
+            their default gains.
 
     Raises:
         ValueError: A foot of ``contacts`` is not a foot of the robot.
@@ -184,9 +219,8 @@ class Controller:
         self,
         robot: RobotModel,
         backend: Backend,
-        contacts: Mapping[str, RectangularContact],
-        momentum_gains: MomentumGains | None = None,
-        posture_gains: PostureGains | None = None,
+        contacts: Mapping[str, Contact],
+        tasks: Sequence[Task] | None = None,
     ) -> None:
         unknown = set(contacts) - set(robot.foot_names)
         if unknown:
@@ -196,36 +230,34 @@ class Controller:
             )
         self.robot = robot
         self.backend = backend
-        self.contacts: Mapping[str, RectangularContact] = MappingProxyType(dict(contacts))
-        # per active-feet tuple: their sets K and the constants of their margins
-        self._active_cones: dict[tuple[str, ...], _ActiveCones] = {}
-        self.momentum_task = MomentumTask(momentum_gains)
-        self.posture_gains = posture_gains or PostureGains()
+        self.contacts: Mapping[str, Contact] = MappingProxyType(dict(contacts))
+        self.tasks: tuple[Task, ...] = (
+            (MomentumTask(), PostureTask()) if tasks is None else tuple(tasks)
+        )
         self._gravity = np.array([0.0, 0.0, robot.mass * GRAVITY, 0.0, 0.0, 0.0])
 
+    @property
+    def momentum_task(self) -> MomentumTask | None:
+        """The first :class:`~wbc.tasks.MomentumTask` of :attr:`tasks` (None if there is none)."""
+        return next((t for t in self.tasks if isinstance(t, MomentumTask)), None)
+
     def momentum_loop(self) -> LinearLoop:
-        """The linear momentum loop of this controller (its backend's
-        :meth:`Backend.momentum_loop` with this controller's momentum gains)."""
-        return self.backend.momentum_loop(self.momentum_task.gains)
+        """The linear momentum loop of this controller: its backend's
+        :meth:`Backend.momentum_loop` with the gains of its momentum task."""
+        task = self.momentum_task
+        return self.backend.momentum_loop(task.gains if task else MomentumGains())
 
     def reset(self) -> None:
         """Reset the tasks and the backend (a new run starts)."""
-        self.momentum_task.reset()
+        for task in self.tasks:
+            task.reset()
         self.backend.reset()
-
-    def _cones(self, feet: tuple[str, ...]) -> _ActiveCones:
-        """The sets K of the active feet and their margin constants (built once per feet)."""
-        entry = self._active_cones.get(feet)
-        if entry is None:
-            cones = tuple(self.contacts[foot] for foot in feet)
-            entry = self._active_cones[feet] = (cones, stack_margin_constants(cones))
-        return entry
 
     def step(
         self,
         state: RobotState,
         measured: Mapping[str, np.ndarray],
-        reference: References,
+        references: References,
         active: Sequence[str],
         dt: float,
         time_s: float = 0.0,
@@ -234,73 +266,74 @@ class Controller:
 
         Args:
             state: Dynamics snapshot of the robot.
-            measured: Measured sole wrench of every foot, shape (6,) each.
-            reference: CoM and posture references.
-            active: Feet in contact (whose wrenches the controller chooses).
+            measured: Measured contact-frame wrench of every active foot, shape (6,) each.
+            references: CoM and posture references.
+            active: Feet in contact (whose force variables the controller chooses).
             dt: Control period, s.
             time_s: Controller time, s.
 
         Raises:
-            BackendError: The backend returned a non-finite wrench (a bug).
+            BackendError: The backend returned non-finite or wrongly shaped force variables
+                (a bug).
         """
         start = time.perf_counter()
-        contacts = contact_set(state, active)
-        cones, margin_constants = self._cones(contacts.feet)
-        momentum = self.momentum_task.update(state, reference, dt)
-        torques = torque_map(state, contacts, self.robot.v_index, self.posture_gains, reference)
+        contacts = contact_set(state, self.contacts, active)
+        reference = MomentumReference.zero()
+        for task in self.tasks:
+            part = task.reference(state, references)
+            if part is not None:
+                reference = reference + part
+        eq23 = Eq23(state, contacts, self.robot.v_index)
+        context = TaskContext(state, references, reference, eq23, dt)
+        rate, nullspace_torque = np.zeros(6), np.zeros(self.robot.n)
+        for task in self.tasks:
+            command = task.command(context)
+            if command is None:
+                continue
+            if command.momentum_rate is not None:
+                rate = rate + command.momentum_rate
+            if command.nullspace_torque is not None:
+                nullspace_torque = nullspace_torque + command.nullspace_torque
+        torques = eq23.torque_map(nullspace_torque)
+        momentum = MomentumCommand(
+            reference=reference,
+            rate=rate,
+            error=state.momentum - reference.momentum,
+            wrench=rate + self._gravity,
+        )
+        request = WrenchRequest(
+            state=state,
+            contacts=contacts,
+            momentum=momentum,
+            references=references,
+            gravity_wrench=self._gravity,
+            torques=torques,
+            measured=contacts.stack(measured),
+            dt=dt,
+            time=time_s,
+        )
         torque_time = time.perf_counter() - start
-        # np.concatenate([measured[foot] for foot in contacts.feet]), compiled (~1 us less)
-        measured_wrenches = _kernels.stack_wrenches(measured, contacts.feet)
-        # The per-step NamedTuples are built with tuple.__new__ (their fields in order; the
-        # names match them), which skips their Python-level __new__: ~0.5 us less per object
-        # than with keywords, a dozen objects per step (docs/bench.md).
-        request = tuple.__new__(
-            WrenchRequest,
-            (
-                state,
-                contacts,
-                cones,
-                momentum,
-                reference,
-                self._gravity,
-                torques,
-                measured_wrenches,
-                dt,
-                time_s,
-            ),
-        )
         decision = self.backend.choose(request)
-        torque_start = time.perf_counter()
-        wrenches, status, iterations, build_time, solve_time, fallback = decision
-        # tau = torques.torques(f*) and max(0, -worst_margin) over the contacts, in one call;
-        # NaN when f* is not finite or not of shape (6 nc,)
-        k_violation, tau = _kernels.torques_and_violation(
-            torques.gain, torques.offset, wrenches, margin_constants
-        )
-        if math.isnan(k_violation):
+        check_start = time.perf_counter()
+        wrenches = np.asarray(decision.wrenches, dtype=float)
+        if wrenches.shape != (contacts.size,) or not np.isfinite(wrenches).all():
             raise BackendError(
                 f"backend {self.backend.name!r} returned wrenches {wrenches!r} "
-                f"for contacts {contacts.feet}"
+                f"for contacts {contacts.feet} ({contacts.size} finite values expected)"
             )
-        torque_time += time.perf_counter() - torque_start
-        backend = self.backend
-        diagnostics = tuple.__new__(
-            StepDiagnostics,
-            (
-                backend.name,
-                backend.solver,
-                status,
-                bool(fallback),
-                fallback,
-                iterations,
-                build_time,
-                solve_time,
-                torque_time,
-                time.perf_counter() - start,  # total_time
-                k_violation,
-            ),
+        tau = torques.torques(wrenches)
+        k_violation = contacts.violation(wrenches)
+        diagnostics = StepDiagnostics(
+            backend=self.backend.name,
+            solver=self.backend.solver,
+            status=decision.status,
+            fallback=bool(decision.fallback),
+            fallback_reason=decision.fallback,
+            iterations=decision.iterations,
+            build_time=decision.build_time,
+            solve_time=decision.solve_time,
+            torque_time=torque_time + time.perf_counter() - check_start,
+            total_time=time.perf_counter() - start,
+            k_violation=k_violation,
         )
-        return tuple.__new__(
-            ControlOutput,
-            (tau, contacts.split(wrenches), momentum.rate, momentum.error, diagnostics),
-        )
+        return ControlOutput(tau, contacts.split(wrenches), momentum, diagnostics)

@@ -11,8 +11,8 @@ they fail. The policy is explicit and chosen at construction (``fallback=...``):
 
 When the request itself holds NaN or inf (no problem can be built, so there is no
 unconstrained solution) and there is no last valid ``f*`` to keep, the weight ``m g`` is shared
-equally between the feet at their sole origins (inside K whenever the sole rectangle contains
-its origin and ``m g / nc >= fz_min``, as on iCub), so that no NaN ever reaches the robot.
+equally between the contacts at their centres (:meth:`wbc.contacts.ContactSet.nominal`:
+inside K whenever ``m g / nc >= fz_min``, as on iCub), so that no NaN ever reaches the robot.
 
 Every fallback is counted (:attr:`FailurePolicy.count`), returned with a non-empty reason (it
 becomes :attr:`wbc.backends.base.WrenchDecision.fallback`) and logged on the
@@ -23,8 +23,12 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Hashable
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from wbc.contacts import ContactSet
 
 __all__ = ["FALLBACK_POLICIES", "FailurePolicy"]
 
@@ -59,18 +63,18 @@ class FailurePolicy:
         self._last_valid.clear()
 
     def remember(self, key: Hashable, wrenches: np.ndarray) -> None:
-        """Record the accepted ``wrenches`` (6 nc,) of contact set ``key``."""
+        """Record the accepted ``wrenches`` (n_f,) of contact set ``key``."""
         self._last_valid[key] = wrenches.copy()
 
     def last_valid(self, key: Hashable) -> np.ndarray | None:
-        """The last accepted wrenches of contact set ``key`` (None if none), shape (6 nc,)."""
+        """The last accepted wrenches of contact set ``key`` (None if none), shape (n_f,)."""
         return self._last_valid.get(key)
 
     def recover(
         self,
         key: Hashable,
         unconstrained: np.ndarray | None,
-        size: int,
+        contacts: ContactSet,
         weight: float,
         why: str,
     ) -> tuple[np.ndarray, str]:
@@ -78,14 +82,15 @@ class FailurePolicy:
 
         Args:
             key: The active contact set.
-            unconstrained: The unconstrained solution ``f_u`` (6 nc,), None when the request
+            unconstrained: The unconstrained solution ``f_u`` (n_f,), None when the request
                 was not finite (no problem could be built).
-            size: ``6 nc``.
+            contacts: The active contacts.
             weight: ``m g``, N (for the last-resort equal share).
             why: Why the solver's answer was rejected.
 
         Returns:
-            ``(wrenches, reason)``: finite wrenches of shape (6 nc,) and a non-empty reason.
+            ``(wrenches, reason)``: finite force variables of shape (n_f,) and a non-empty
+            reason.
         """
         self.count += 1
         last = self._last_valid.get(key) if self.policy == "last_valid" else None
@@ -96,8 +101,7 @@ class FailurePolicy:
             if self.policy == "last_valid":
                 used += " (no valid wrenches yet for this contact set)"
         else:
-            wrenches = np.zeros(size)
-            wrenches[2::6] = weight / (size // 6) if np.isfinite(weight) else 0.0
+            wrenches = contacts.nominal(weight if np.isfinite(weight) else 0.0)
             used = "shared the weight equally between the feet"
         reason = f"{why}; {used}"
         if self.count == 1:

@@ -24,33 +24,26 @@ the paper's ``N (Theta Phi N)^+ (...)`` for every orthonormal ``Z`` (``N = Z Z^T
 and ``Phi`` are evaluated together, once per step, at the integrated ``xi``. See
 ``docs/jerk.md`` for every choice where the paper is silent.
 
-A whole step (the law, ``xi_d`` when ``k_e > 0``, the saturation, the integration, ``phi``
-and ``Phi`` at the new ``xi``) is one call of the compiled ``wbc._kernels.jerk_step`` (the
-same Householder factorisations, no LAPACK call). Its arithmetic from ``H~`` to ``xi_dot``
-is also ``wbc._kernels.jerk_rate``. The rate kernel declines, and
-:meth:`JerkBackend.reference_rate` (scipy's LAPACK, the formulas above written out) decides
-instead, when ``lambda = 0`` and ``A Phi`` is singular or when ``Theta Phi Z`` is too
-ill-conditioned (1-norm condition number above 1e10) to be certainly of full column rank:
-that solve must then be the rank-revealing minimum-norm one. A declined step is computed in
-parts (the separate kernels, ``reference_rate``, numpy for ``xi_d``).
+With ``n_f <= 6`` force variables (one foot) ``A Phi`` is not wide: ``(A Phi)^+ r`` is then
+the damped least-squares solution itself and there is no null space.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import ClassVar, NamedTuple
 
 import numpy as np
 from scipy.linalg import lapack
 
-from wbc import _kernels
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.closed_loop import LinearLoop
-from wbc.contacts import RectangularContact
-from wbc.linalg import minimum_norm_split, row_space_qr
-from wbc.parametrization import DEFAULT_FZ_FLOOR, TANGENTIAL_MAPS, Parametrization, phi_inv
+from wbc.contacts import Contact, ContactSet
+from wbc.exceptions import InvalidContactError
+from wbc.linalg import row_space_qr
+from wbc.parametrization import TANGENTIAL_MAPS, StackedParametrization
 from wbc.tasks import MomentumGains
 
 __all__ = ["JerkBackend", "JerkGains", "JerkStep"]
@@ -128,10 +121,10 @@ class JerkStep(NamedTuple):
     Attributes:
         feet: Active contacts, stacking order of every array below.
         xi: Parameters the law was evaluated at (after switching, before integration),
-            shape (6 nc,).
-        xi_dot: Applied rate (after saturation), 1/s, shape (6 nc,).
-        saturated: Components of ``xi_dot`` clipped at the bound, bool, shape (6 nc,).
-        xi_d: Regularisation target (eq. 24), shape (6 nc,); None when ``k_e == 0``.
+            shape (n_f,).
+        xi_dot: Applied rate (after saturation), 1/s, shape (n_f,).
+        saturated: Components of ``xi_dot`` clipped at the bound, bool, shape (n_f,).
+        xi_d: Regularisation target (eq. 24), shape (n_f,); None when ``k_e == 0``.
         integral: ``I`` used by the law, kg m and kg m^2 (momentum times s), shape (6,).
         error: ``H~ = H - H_d``, shape (6,).
         error_rate: ``H~_dot`` from the measured wrenches (eq. 16), N and N m, shape (6,).
@@ -175,11 +168,6 @@ def _positive(name: str, value: float, allow_zero: bool = False, allow_inf: bool
 
 
 _EPS = float(np.finfo(float).eps)
-#: Basis of the null space of an invertible 6x6 matrix.
-_NO_BASIS = np.zeros((6, 0))
-_ZERO6 = np.zeros(6)
-for _constant in (_NO_BASIS, _ZERO6):
-    _constant.setflags(write=False)
 
 
 def _damped_least_squares(
@@ -187,8 +175,10 @@ def _damped_least_squares(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``x = M^T (M M^T + lambda 1)^-1 rhs`` and an orthonormal basis of ``ker(M)``.
 
-    ``M`` (6, n), n >= 6, of full row rank; ``x`` minimises ``|M x - rhs|^2 + lambda |x|^2``.
-    A wide ``M`` is first reduced with ``M^T = Q [R; 0]`` (:func:`wbc.linalg.row_space_qr`):
+    ``M`` (6, n); ``x`` minimises ``|M x - rhs|^2 + lambda |x|^2``. For ``n <= 6`` that is the
+    least-squares problem ``[M; sqrt(lambda) 1] x = [rhs; 0]`` and ``ker(M)`` is taken as
+    empty (``M`` of full column rank, as ``A Phi`` of one contact). A wide ``M`` is first
+    reduced with ``M^T = Q [R; 0]`` (:func:`wbc.linalg.row_space_qr`):
     ``x = Q_1 z`` where ``z`` minimises ``|R^T z - rhs|^2 + lambda |z|^2``, and ``Q_2``
     spans ``ker(M)``. The 6-variable problem is the least-squares problem
     ``[R^T; sqrt(lambda) 1] z = [rhs; 0]``, solved by QR (LAPACK ``gels``). As accurate as the
@@ -201,26 +191,30 @@ def _damped_least_squares(
     Args:
         matrix: ``M``, shape (6, n).
         rhs: Shape (6,).
-        root_damping: ``sqrt(lambda) 1_6``, or None for ``lambda = 0``.
+        root_damping: ``sqrt(lambda)``, 0 for ``lambda = 0``.
 
     Returns:
-        ``x``, shape (n,), and the basis, shape (n, n - 6).
+        ``x``, shape (n,), and the basis, shape (n, max(n - 6, 0)).
     """
-    if matrix.shape[1] == 6:
+    size = matrix.shape[1]
+    if size <= 6:
         reduced, qr = matrix, None
     else:
         qr = row_space_qr(matrix)
         reduced = qr.r.T
-    if root_damping is None:
+    columns = reduced.shape[1]
+    if root_damping == 0.0:
         _, solution, info = lapack.dgels(reduced, rhs)
     else:
         _, solution, info = lapack.dgels(
-            np.concatenate((reduced, root_damping)), np.concatenate((rhs, _ZERO6))
+            np.vstack((reduced, root_damping * np.eye(columns))),
+            np.concatenate((rhs, np.zeros(columns))),
         )
-    basis = _NO_BASIS if qr is None else qr.null_basis
+    basis = np.zeros((size, 0)) if qr is None else qr.null_basis
     if info != 0:  # lambda = 0 and M exactly rank deficient
         return np.linalg.lstsq(matrix, rhs, rcond=None)[0], basis
-    return (solution[:6] if qr is None else qr.row_basis @ solution[:6]), basis
+    x = solution[:columns]
+    return (x if qr is None else qr.row_basis @ x), basis
 
 
 def _least_squares(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -349,8 +343,8 @@ class JerkBackend(Backend):
     def reset(self) -> None:
         """Forget ``xi``, the integral and the contact history (the next step restarts)."""
         self._feet: tuple[str, ...] | None = None
-        self._cones: tuple[RectangularContact, ...] = ()
-        self._parametrization: Parametrization | None = None
+        self._contacts: tuple[Contact, ...] = ()
+        self._parametrization: StackedParametrization | None = None
         self._xi = np.zeros(0)
         self._wrench = np.zeros(0)  # phi(xi)
         self._gradient = np.zeros((0, 0))  # Phi(xi)
@@ -358,36 +352,55 @@ class JerkBackend(Backend):
         self.saturation_events = 0
         self.last: JerkStep | None = None
 
+    def check_contacts(self, contacts: Mapping[str, Contact], weight: float) -> None:
+        """Each contact must have a parametrisation with this backend's map, and the default
+        start forces (``touchdown_fz``; ``weight / nc`` at the first step) must reach
+        ``fz_min + touchdown_margin`` of every contact.
+
+        Raises:
+            ValueError: The message names the option and the contact.
+        """
+        first = weight / max(len(contacts), 1)
+        for foot, contact in contacts.items():
+            try:
+                contact.parametrization(self.tangential)
+            except (InvalidContactError, NotImplementedError) as exc:
+                raise ValueError(f"contact {foot!r}: {exc}") from None
+            threshold = contact.fz_min + self.touchdown_margin
+            for option, force in (("touchdown_fz", self.touchdown_fz), ("m g / nc", first)):
+                if force < threshold:
+                    raise ValueError(
+                        f"{option} ({force:g} N), a default start force, must be >= fz_min + "
+                        f"touchdown_margin ({contact.fz_min:g} + {self.touchdown_margin:g} N) "
+                        f"of contact {foot!r}"
+                    )
+
     # ------------------------------------------------------------------ contact switching
     def _start(
-        self, cone: RectangularContact, measured: np.ndarray, default_fz: float
+        self, contact: Contact, measured: np.ndarray, default_fz: float, tangential: str
     ) -> tuple[np.ndarray, bool]:
         """Initial ``xi`` of a contact that becomes active, and whether it was defaulted.
 
         Args:
-            cone: The contact's K.
-            measured: Its measured wrench, shape (6,).
+            contact: The contact.
+            measured: Its measured force variables, shape (size,).
             default_fz: Normal force of the default wrench, N.
+            tangential: The tangential map.
         """
-        threshold = cone.fz_min + self.touchdown_margin
-        if measured[2] >= threshold:
-            return phi_inv(measured, cone, self.tangential, self.margin), False
+        parametrization = contact.parametrization(tangential)
+        threshold = contact.fz_min + self.touchdown_margin
+        if contact.normal_force(measured) >= threshold:
+            return parametrization.inverse(measured, self.margin), False
         if default_fz < threshold:
             raise ValueError(
                 f"the default start force ({default_fz} N: touchdown_fz, or m g / nc at the "
-                f"first step) must be >= fz_min + touchdown_margin ({cone.fz_min} + "
+                f"first step) must be >= fz_min + touchdown_margin ({contact.fz_min} + "
                 f"{self.touchdown_margin} N) of the contact"
             )
-        xi = np.zeros(6)
-        xi[2] = math.log(default_fz - cone.fz_min)
-        return xi, True
+        return parametrization.inverse(contact.nominal(default_fz), self.margin), True
 
     def _align(
-        self,
-        feet: tuple[str, ...],
-        cones: tuple[RectangularContact, ...],
-        measured: np.ndarray,
-        gravity_wrench: np.ndarray,
+        self, contacts: ContactSet, measured: np.ndarray, gravity_wrench: np.ndarray
     ) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """Re-stack ``xi`` and ``f*`` for a new contact set; returns (started, defaulted).
 
@@ -397,29 +410,40 @@ class JerkBackend(Backend):
         (``m g / nc``, ``m g = gravity_wrench[2]``) at the first step after a reset.
         ``phi(xi)`` and ``Phi(xi)`` are re-evaluated for the new stack.
         """
-        if feet == self._feet and cones == self._cones:
+        feet, active = contacts.feet, contacts.contacts
+        if feet == self._feet and active == self._contacts:
             return (), ()
         if self._feet is None:
             old, default_fz = {}, float(gravity_wrench[2]) / len(feet)
         else:
-            old = {foot: k for k, foot in enumerate(self._feet)}
+            old = dict(
+                zip(
+                    self._feet,
+                    zip(self._contacts, self._blocks(self._xi), strict=True),
+                    strict=True,
+                )
+            )
             default_fz = self.touchdown_fz
-        xi = np.empty(6 * len(feet))
-        started, defaulted = [], []
-        for k, (foot, cone) in enumerate(zip(feet, cones, strict=True)):
-            block = slice(6 * k, 6 * k + 6)
-            j = old.get(foot)
-            if j is not None and self._cones[j] == cone:
-                xi[block] = self._xi[6 * j : 6 * j + 6]
+        blocks, started, defaulted = [], [], []
+        for foot, contact, block in zip(feet, active, contacts.blocks(measured), strict=True):
+            kept = old.get(foot)
+            if kept is not None and kept[0] == contact:
+                blocks.append(kept[1])
                 continue
-            xi[block], is_default = self._start(cone, measured[block], default_fz)
+            xi, is_default = self._start(contact, block, default_fz, self.tangential)
+            blocks.append(xi)
             started.append(foot)
             if is_default:
                 defaulted.append(foot)
-        self._feet, self._cones, self._xi = feet, cones, xi
-        self._parametrization = Parametrization(cones, self.tangential)
-        self._wrench, self._gradient = self._parametrization(xi)
+        self._feet, self._contacts, self._xi = feet, active, np.concatenate(blocks)
+        self._offsets = contacts.offsets
+        self._parametrization = StackedParametrization(active, self.tangential)
+        self._wrench, self._gradient = self._parametrization(self._xi)
         return tuple(started), tuple(defaulted)
+
+    def _blocks(self, values: np.ndarray) -> list[np.ndarray]:
+        """The blocks of the current contacts in stacked ``values``."""
+        return [values[a:b] for a, b in zip(self._offsets, self._offsets[1:], strict=False)]
 
     def momentum_loop(self, momentum_gains: MomentumGains) -> LinearLoop:
         """This law's loop (:meth:`JerkGains.momentum_loop`); the momentum task's gains do not
@@ -439,170 +463,73 @@ class JerkBackend(Backend):
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"the jerk backend needs a positive finite dt, got {dt!r}")
         measured = request.measured
-        if not _kernels.all_finite(measured):  # np.isfinite(measured).all(), ~1 us less
+        if not np.isfinite(measured).all():
             raise ValueError(f"measured wrenches must be finite, got {measured!r}")
-        contacts = request.contacts
-        started, defaulted = self._align(
-            contacts.feet, request.cones, measured, request.gravity_wrench
-        )
+        started, defaulted = self._align(request.contacts, measured, request.gravity_wrench)
+        assert self._parametrization is not None  # set by _align
         xi, integral = self._xi, self._integral
-
         build_time = time.perf_counter() - start
 
-        law = self._law_arguments(request)
-        assert self._parametrization is not None  # set by _align
-        # The whole step (rate, regularisation, saturation, integration, phi and Phi at the new
-        # xi) in one compiled call; None when the kernel declines.
-        step = _kernels.jerk_step(
-            *law,
-            xi,
-            self.xi_dot_bound,
-            dt,
-            self._parametrization.constants,
-            self._parametrization.radial,
-            self.gains.k_e,
-            self.margin,
-            DEFAULT_FZ_FLOOR,
-        )
-        if step is None:
-            step = self._step_in_parts(request, law)
-        (
-            clipped,
-            error,
-            error_rate,
-            zeta,
-            xi_dot,
-            saturated,
-            self._xi,
-            self._integral,
-            self._wrench,
-            self._gradient,
-            wrenches,
-            xi_d,
-        ) = step
-        any_saturated = clipped > 0
-        self.saturation_events += any_saturated
-        # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
-        self.last = tuple.__new__(
-            JerkStep,
-            (
-                contacts.feet,
-                xi,
-                xi_dot,
-                saturated,
-                xi_d,
-                integral,
-                error,
-                error_rate,
-                zeta,
-                started,
-                defaulted,
-                self.gains,
-            ),
-        )
-        status = "saturated" if any_saturated else "solved"
-        solve_time = time.perf_counter() - start - build_time
-        return tuple.__new__(WrenchDecision, (wrenches, status, 0, build_time, solve_time, ""))
-
-    def _step_in_parts(self, request: WrenchRequest, law: tuple[object, ...]) -> tuple[object, ...]:
-        """What ``_kernels.jerk_step`` returns, computed in parts: the rate (compiled, or
-        :meth:`reference_rate` when the kernel declines), the regularisation of eq. 24 when
-        ``k_e > 0`` (numpy and LAPACK), then the saturation, the integration and ``phi``,
-        ``Phi`` at the new ``xi``. The path of the steps the one-call kernel declines, and its
-        reference in the tests: where it declined for the rate, the rate kernel declines too
-        and :meth:`reference_rate` decides; where ``A`` is rank deficient (``k_e > 0``),
-        ``minimum_norm_split`` raises."""
-        g, xi = self.gains, self._xi
-        error, error_rate, zeta, xi_dot = self._rate(request, law)
+        error, error_rate, zeta, xi_dot = self.rate(request)
+        g = self.gains
         xi_d = None
         if g.k_e > 0.0:
             # Minimum-norm f_d = A^+ (H_dot_d + m g e3), as in the QP and SOCP problems.
-            _, rate_d, _ = request.reference.momentum(request.state.mass)
-            wrench_d, _ = minimum_norm_split(
-                request.contacts.momentum_map, rate_d + request.gravity_wrench
-            )
-            xi_d = phi_inv(wrench_d, request.cones, self.tangential, self.margin)
+            target = request.momentum.reference.rate + request.gravity_wrench
+            wrench_d = np.linalg.lstsq(request.contacts.momentum_map, target, rcond=None)[0]
+            xi_d = self._parametrization.inverse(wrench_d, self.margin)
             xi_dot -= g.k_e * (xi - xi_d)
-        # xi_dot clipped to the bound in place, xi and I integrated (explicit Euler)
-        clipped, xi_next, integral_next, saturated = _kernels.jerk_integrate(
-            xi, xi_dot, self.xi_dot_bound, request.dt, self._integral, error
+        saturated = np.abs(xi_dot) > self.xi_dot_bound
+        xi_dot = np.clip(xi_dot, -self.xi_dot_bound, self.xi_dot_bound)
+        self._xi = xi + dt * xi_dot
+        self._integral = integral + dt * error
+        self._wrench, self._gradient = self._parametrization(self._xi)
+        any_saturated = bool(saturated.any())
+        self.saturation_events += any_saturated
+        self.last = JerkStep(
+            feet=request.contacts.feet,
+            xi=xi,
+            xi_dot=xi_dot,
+            saturated=saturated,
+            xi_d=xi_d,
+            integral=integral,
+            error=error,
+            error_rate=error_rate,
+            zeta=zeta,
+            started=started,
+            defaulted=defaulted,
+            gains=g,
         )
-        assert self._parametrization is not None  # set by _align
-        wrench, gradient = self._parametrization(xi_next)
-        step = (clipped, error, error_rate, zeta, xi_dot, saturated, xi_next, integral_next)
-        return (*step, wrench, gradient, wrench.copy(), xi_d)
-
-    def _law_arguments(self, request: WrenchRequest) -> tuple[object, ...]:
-        """The arguments of ``_kernels.jerk_rate`` (the first ones of ``jerk_step``)."""
-        contacts, torques, g, state = request.contacts, request.torques, self.gains, request.state
-        reference = request.reference
-        return (
-            contacts.momentum_map,
-            contacts.momentum_map_dot,
-            request.measured,
-            request.gravity_wrench,
-            state.momentum,
-            float(state.mass),
-            reference.com_velocity,
-            reference.angular_momentum,
-            reference.com_acceleration,
-            reference.angular_momentum_rate,
-            reference.com_jerk,
-            self._integral,
-            g.kp,
-            g.kd,
-            self._c1,
-            self._c2,
-            self._c3,
-            self._gradient,
-            self._root_damping,
-            torques.gain,
-            torques.offset,
-            self._wrench,
-            g.k_tau,
+        return WrenchDecision(
+            wrenches=self._wrench.copy(),
+            status="saturated" if any_saturated else "solved",
+            build_time=build_time,
+            solve_time=time.perf_counter() - start - build_time,
         )
 
     def rate(self, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(H~, H~_dot, zeta, xi_dot)`` of the law at the current ``xi`` and ``I`` (before
-        ``k_e`` and the saturation): the compiled kernel, or :meth:`reference_rate` when it
-        declines.
+        """``(H~, H~_dot, zeta, xi_dot)`` of the law (eq. 21, 31-33) at the current ``xi`` and
+        ``I``, before ``k_e`` and the saturation.
 
         Args:
-            request: The step's request (state, references, contacts, measured wrenches,
-                torque map).
+            request: The step's request (state, momentum reference, contacts, measured
+                wrenches, torque map).
         """
-        return self._rate(request, self._law_arguments(request))
-
-    def _rate(
-        self, request: WrenchRequest, law: tuple[object, ...]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        status, error, error_rate, zeta, xi_dot = _kernels.jerk_rate(*law)
-        if status == _kernels.DECLINED:
-            return self.reference_rate(request)
-        return error, error_rate, zeta, xi_dot
-
-    def reference_rate(
-        self, request: WrenchRequest
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """What :meth:`rate` computes, written out with numpy and LAPACK (``dgels``,
-        ``dgelsy``): the path for the cases the kernel declines, and its reference in the
-        tests. Same argument and returns as :meth:`rate`."""
         contacts, g, state = request.contacts, self.gains, request.state
         measured, a_map = request.measured, contacts.momentum_map
-        momentum_d, rate_d, jerk_d = request.reference.momentum(state.mass)
-        error = state.momentum - momentum_d
-        error_rate = a_map @ measured - request.gravity_wrench - rate_d
+        reference = request.momentum.reference
+        error = state.momentum - reference.momentum
+        error_rate = a_map @ measured - request.gravity_wrench - reference.rate
         zeta = error_rate + g.kd * error + g.kp * self._integral
         rhs = (
-            jerk_d
+            reference.jerk
             - self._c1 * error_rate
             - self._c2 * error
             - self._c3 * self._integral
             - contacts.momentum_map_dot @ measured
         )
-        root_damping = self._root_damping * np.eye(6) if self._root_damping > 0.0 else None
-        xi_dot, null_basis = _damped_least_squares(a_map @ self._gradient, rhs, root_damping)
-        if contacts.size > 6:
+        xi_dot, null_basis = _damped_least_squares(a_map @ self._gradient, rhs, self._root_damping)
+        if null_basis.shape[1]:
             theta_phi = request.torques.gain @ self._gradient
             torque_rate = theta_phi @ xi_dot + g.k_tau * request.torques.torques(self._wrench)
             # w = lstsq(Theta Phi Z, -torque_rate): the sign is moved out of the solve.

@@ -10,11 +10,11 @@ the reference implementation's 12 facets). With ``(H, g)`` of
     minimise 0.5 x^T H x + g^T x   subject to   (C Z) x <= d - C f_u     (6 variables, 1-2 feet)
 
 The default solver, DAQP (dual active set), was chosen by measurement on 1200 iCub problems
-(``python -m wbc.bench.wrench_backends``, ``docs/backends.md``): with quadprog it is exact (f* equal
-to ~1e-16, every infeasible problem reported, no silent error) and the fastest (solver alone
-~5 us vs ~9 us for quadprog); interior-point and ADMM solvers are 5-25x slower. Unlike
-quadprog it also accepts a semidefinite Hessian (``eps = nullspace_reg = 0`` at a singular
-configuration).
+(``python -m benchmarks.wrench_backends``, ``docs/backends.md``): with quadprog it is exact
+(f* equal to ~1e-16, every infeasible problem reported, no silent error) and the fastest
+(solver alone ~5 us vs ~9 us for quadprog); interior-point and ADMM solvers are 5-25x slower.
+Unlike quadprog it also accepts a semidefinite Hessian (``eps = nullspace_reg = 0`` at a
+singular configuration).
 
 DAQP is called directly (``daqp.solve``, with its constant arrays built once per contact set),
 not through qpsolvers, whose problem conversion and checks cost ~25 us more per step
@@ -35,7 +35,6 @@ import numpy as np
 import qpsolvers
 import scipy.sparse as sp
 
-from wbc import _kernels
 from wbc.backends.wrench_problem import (
     ConeSolution,
     SolverData,
@@ -45,9 +44,8 @@ from wbc.backends.wrench_problem import (
     stationarity,
     with_warnings,
 )
-from wbc.contacts import LinearConstraints, RectangularContact, stack_linearized
+from wbc.contacts import Contact, LinearConstraints, stack_linearized
 from wbc.exceptions import BackendNotFoundError
-from wbc.linalg import as_float64
 
 __all__ = ["ACCURATE_SETTINGS", "DEFAULT_SOLVER", "DIRECT_SOLVERS", "QPBackend"]
 
@@ -93,7 +91,7 @@ class _Structure:
     """The linearised K of one contact set and the constant arrays of a direct DAQP call."""
 
     def __init__(self, constraints: LinearConstraints) -> None:
-        self.constraints = LinearConstraints(as_float64(constraints.C), constraints.b)
+        self.constraints = LinearConstraints(np.ascontiguousarray(constraints.C), constraints.b)
         rows = constraints.b.size
         self.lower = np.full(rows, _DAQP_NO_BOUND)
         self.sense = np.zeros(rows, dtype=ctypes.c_int)  # 0: an inequality row
@@ -186,12 +184,12 @@ class QPBackend(WrenchBackend[_Structure]):
                 f"solver {self.solver!r} rejected the options {self.settings}: {exc}"
             ) from exc
 
-    def _structure(self, cones: tuple[RectangularContact, ...]) -> _Structure:
+    def _structure(self, cones: tuple[Contact, ...]) -> _Structure:
         return _Structure(stack_linearized(cones, self.n_facets))
 
     def _violation(self, structure: _Structure, wrenches: np.ndarray) -> float:
-        # max(0, max(C f - d)), compiled
-        return _kernels.linear_violation(*structure.constraints, wrenches)
+        rows, bound = structure.constraints
+        return max(0.0, float(np.max(rows @ wrenches - bound)))
 
     def _constraints(self, structure: _Structure) -> tuple[np.ndarray, np.ndarray]:
         return structure.constraints.C, structure.constraints.b
@@ -267,17 +265,13 @@ class QPBackend(WrenchBackend[_Structure]):
             **self.settings,
         )
         found = exitflag > 0
-        # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
-        return tuple.__new__(
-            ConeSolution,
-            (
-                x if found else None,
-                _DAQP_EXIT_FLAGS.get(exitflag, f"exit flag {exitflag}"),
-                found,
-                int(info["iterations"]),
-                stationarity(hessian, gradient, rows, x, info["lam"]) if found else np.nan,
-                setup_time,
-            ),
+        return ConeSolution(
+            x=x if found else None,
+            status=_DAQP_EXIT_FLAGS.get(exitflag, f"exit flag {exitflag}"),
+            solved=found,
+            iterations=int(info["iterations"]),
+            stationarity=stationarity(hessian, gradient, rows, x, info["lam"]) if found else np.nan,
+            setup_time=setup_time,
         )
 
 

@@ -33,7 +33,6 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from wbc import _kernels
 from wbc.backends.base import BackendError
 from wbc.backends.wrench_problem import (
     ConeSolution,
@@ -44,12 +43,7 @@ from wbc.backends.wrench_problem import (
     stationarity,
     with_warnings,
 )
-from wbc.contacts import (
-    ExactConstraints,
-    RectangularContact,
-    stack_exact,
-    stack_margin_constants,
-)
+from wbc.contacts import Contact, ExactConstraints, stack_exact, stacked_violation
 from wbc.exceptions import BackendNotFoundError
 
 __all__ = ["SOCP_SOLVERS", "SOCPBackend"]
@@ -68,17 +62,16 @@ class _Structure:
 
     Attributes:
         exact: The exact constraints on the stacked wrenches.
-        matrix: ``M = [G; A_soc]``, shape (10 nc, 6 nc).
-        bound: ``r = [h; b_soc]``, shape (10 nc,).
-        margin_constants: :func:`wbc.contacts.stack_margin_constants` of the contacts (the
-            check of ``f*`` against the same K).
+        matrix: ``M = [G; A_soc]``, shape (m, n_f).
+        bound: ``r = [h; b_soc]``, shape (m,).
+        contacts: The contacts (the check of ``f*`` against the same K).
         solver: ``clarabel.DefaultSolver`` or ``_CvxpyProblem`` (None before the first step).
     """
 
     exact: ExactConstraints
     matrix: np.ndarray
     bound: np.ndarray
-    margin_constants: np.ndarray
+    contacts: tuple[Contact, ...]
     solver: Any = field(default=None)
 
 
@@ -132,18 +125,18 @@ class SOCPBackend(WrenchBackend[_Structure]):
         if solver == "cvxpy":
             self._cvxpy = _import_cvxpy()
 
-    def _structure(self, cones: tuple[RectangularContact, ...]) -> _Structure:
+    def _structure(self, cones: tuple[Contact, ...]) -> _Structure:
         exact = stack_exact(cones)
         return _Structure(
             exact=exact,
             matrix=np.vstack([exact.G, exact.A_soc]),
             bound=np.concatenate([exact.h, exact.b_soc]),
-            margin_constants=stack_margin_constants(cones),
+            contacts=cones,
         )
 
     def _violation(self, structure: _Structure, wrenches: np.ndarray) -> float:
-        # K's rows G f <= h and cones (mu f_z, f_x, f_y) in SOC(3) are its margins: compiled
-        return _kernels.k_violation(wrenches, structure.margin_constants)
+        # the rows G f <= h and the cones are K's constraints, whose margins the contacts give
+        return stacked_violation(structure.contacts, wrenches)
 
     def _constraints(self, structure: _Structure) -> tuple[np.ndarray, np.ndarray]:
         return structure.matrix, structure.bound
@@ -213,9 +206,8 @@ class _ClarabelProblem:
 
     ``p_rows, p_cols`` (``a_rows, a_cols``) index the dense ``H`` (``M Z``) in the order of the
     CSC values of ``P`` (``A``), so ``H[p_rows, p_cols]`` is a full data update. With one
-    contact ``Z = 1_6`` at every step (:mod:`~wbc.backends.wrench_problem`), so ``A = M`` is
-    fixed (``fixed_rows``) and only ``P``, ``q`` and ``b`` are updated (updating ``A`` as well
-    cost ~3 us more per step).
+    foot ``Z = 1`` at every step (:mod:`~wbc.backends.wrench_problem`), so ``A = M`` is
+    fixed (``fixed_rows``) and only ``P``, ``q`` and ``b`` are updated.
     """
 
     def __init__(
@@ -226,15 +218,15 @@ class _ClarabelProblem:
         settings: clarabel.DefaultSettings,
     ) -> None:
         nx = hessian.shape[0]
-        n_contacts = structure.exact.A_soc.shape[0] // 3
+        size = structure.matrix.shape[1]
         self.p_rows, self.p_cols = _csc_order(np.triu(np.ones((nx, nx), dtype=bool)))
-        pattern = (structure.matrix != 0) @ basis_pattern(n_contacts)
+        pattern = (structure.matrix != 0) @ basis_pattern(size)
         self.a_rows, self.a_cols = _csc_order(pattern)
         p_matrix = _csc(hessian, self.p_rows, self.p_cols)
         a_matrix = _csc(rows, self.a_rows, self.a_cols)
-        self.fixed_rows = n_contacts == 1
+        self.fixed_rows = size <= 6
         cones = [clarabel.NonnegativeConeT(structure.exact.G.shape[0])]
-        cones += [clarabel.SecondOrderConeT(3)] * n_contacts
+        cones += [clarabel.SecondOrderConeT(d) for d in structure.exact.cone_sizes]
         self.solver = clarabel.DefaultSolver(
             p_matrix, np.zeros(nx), a_matrix, np.zeros(rows.shape[0]), cones, settings
         )
@@ -255,9 +247,10 @@ class _CvxpyProblem:
         wrenches = self.offset + self.basis @ self.x
         slack = exact.b_soc - exact.A_soc @ wrenches
         constraints = [exact.G @ wrenches <= exact.h]
-        constraints += [
-            cp.SOC(slack[3 * k], slack[3 * k + 1 : 3 * k + 3]) for k in range(size // 6)
-        ]
+        start = 0
+        for dimension in exact.cone_sizes:
+            constraints.append(cp.SOC(slack[start], slack[start + 1 : start + dimension]))
+            start += dimension
         objective = cp.sum_squares(self.cost_matrix @ self.x + self.cost_vector)
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         if not self.problem.is_dpp():

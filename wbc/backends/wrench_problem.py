@@ -1,29 +1,30 @@
 """The momentum-QP wrench problems, written once for the QP and SOCP backends.
 
 The paper's momentum-QP baseline (Gazar et al., section VI-C; reference implementation
-``floating-base-balancing-torque-control``) chooses the stacked sole wrenches ``f`` (6 nc,)
-from ``A`` (``request.contacts.momentum_map``, 6 x 6 nc) and the target momentum rate
+``floating-base-balancing-torque-control``) chooses the stacked force variables ``f`` (n_f,)
+of the active contacts (the sole wrenches: 6 per foot) from ``A``
+(``request.contacts.momentum_map``, 6 x n_f) and the target momentum rate
 ``b = H_dot* + m g e_3`` (``request.momentum.wrench``):
 
-* one foot (nc = 1): ``min ||A f - b||^2 + eps ||f||^2`` s.t. ``f in K``;
-* two or more feet: ``f = A^+ b + N_A f_0``, ``min over f_0 of ||tau(f)||^2`` s.t. ``f in K``,
-  with ``tau(f) = Theta f + theta`` the eq. 23 torque map (:class:`wbc.torques.TorqueMap`,
-  postural ``tau_0`` included).
+* one foot (n_f <= 6): ``min ||A f - b||^2 + eps ||f||^2`` s.t. ``f in K``;
+* two or more feet (n_f > 6): ``f = A^+ b + N_A f_0``, ``min over f_0 of ||tau(f)||^2`` s.t.
+  ``f in K``, with ``tau(f) = Theta f + theta`` the eq. 23 torque map
+  (:class:`wbc.torques.TorqueMap`, postural ``tau_0`` included).
 
-Both are written here as one least-squares problem in a reduced variable ``x`` (6,)::
+Both are written here as one least-squares problem in a reduced variable ``x``::
 
     f = f_u + Z x,     minimise  ||L x + l||^2     subject to  f in K,
 
 where ``Z`` has orthonormal columns and ``x = 0`` is the unconstrained minimiser (``f_u``):
 
-* One foot: ``Z = 1_6`` and, before centring, ``f = x``, ``L = [A; sqrt(eps) 1_6]``,
+* One foot: ``Z = 1`` and, before centring, ``f = x``, ``L = [A; sqrt(eps) 1]``,
   ``l = [-b; 0]`` (``eps = 1e-7`` as in the paper, dimensionless).
 * Two feet: ``A^T = [Q_1 Q_2] [R; 0]`` (complete QR,
   :func:`wbc.linalg.minimum_norm_split`),
   ``f_p = Q_1 R^-T b = A^+ b`` and ``Z = Q_2``, an orthonormal basis of the null space of
-  ``A`` (6 nc x (6 nc - 6)). ``f_p + Z x`` spans exactly
-  the set ``A^+ b + N_A f_0`` (``N_A = Z Z^T``), but with ``6 nc - 6`` coordinates instead of
-  ``6 nc``, and the Hessian ``Z^T Theta^T Theta Z`` is definite where the projector form's is
+  ``A`` (n_f x (n_f - 6)). ``f_p + Z x`` spans exactly
+  the set ``A^+ b + N_A f_0`` (``N_A = Z Z^T``), but with ``n_f - 6`` coordinates instead of
+  ``n_f``, and the Hessian ``Z^T Theta^T Theta Z`` is definite where the projector form's is
   singular (``f_0`` has 6 directions that ``N_A`` annihilates). Before centring,
   ``L = [Theta Z; sqrt(nullspace_reg) 1]`` and ``l = [Theta f_p + theta; 0]``: the tiny
   Tikhonov term ``nullspace_reg ||N_A f||^2`` (default 1e-9 m^2) keeps the problem strictly
@@ -56,11 +57,12 @@ import warnings
 from typing import Generic, NamedTuple, TypeVar
 
 import numpy as np
+from scipy.linalg import lapack
 
-from wbc import _kernels
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.backends.fallback import FailurePolicy
-from wbc.contacts import RectangularContact
+from wbc.contacts import Contact
+from wbc.linalg import minimum_norm_split
 from wbc.torques import TorqueMap
 
 __all__ = [
@@ -80,7 +82,7 @@ __all__ = [
 
 #: The active contacts of a step (feet and their sets K): everything that is constant per
 #: structure (constraint matrices, sparsity patterns, compiled solvers) is cached under it.
-StructureKey = tuple[tuple[str, ...], tuple[RectangularContact, ...]]
+StructureKey = tuple[tuple[str, ...], tuple[Contact, ...]]
 
 
 class WrenchProblem(NamedTuple):
@@ -88,11 +90,11 @@ class WrenchProblem(NamedTuple):
     without the cones).
 
     Attributes:
-        offset: ``f_u``, the unconstrained optimum, N and N m, shape (6 nc,).
-        basis: ``Z``, orthonormal columns, shape (6 nc, nx) (nx = 6 for one foot, 6 nc - 6
+        offset: ``f_u``, the unconstrained optimum, N and N m, shape (n_f,).
+        basis: ``Z``, orthonormal columns, shape (n_f, nx) (nx = n_f for one foot, n_f - 6
             otherwise).
-        cost_matrix: ``L``, shape (12, 6) for one foot, (n + nx, nx) otherwise.
-        cost_vector: ``l``, shape (12,) (N) or (n + nx,) (N m); ``L^T l ~ 0``.
+        cost_matrix: ``L``, shape (6 + nx, nx) for one foot, (n + nx, nx) otherwise.
+        cost_vector: ``l``, shape (6 + nx,) (N) or (n + nx,) (N m); ``L^T l ~ 0``.
     """
 
     offset: np.ndarray
@@ -101,7 +103,7 @@ class WrenchProblem(NamedTuple):
     cost_vector: np.ndarray
 
     def wrenches(self, x: np.ndarray) -> np.ndarray:
-        """``f = f_u + Z x``, shape (6 nc,)."""
+        """``f = f_u + Z x``, shape (n_f,)."""
         return self.offset + self.basis @ x
 
     def coordinates(self, wrenches: np.ndarray) -> np.ndarray:
@@ -155,7 +157,7 @@ def build_wrench_problem(
     """Write the step's problem in the shared least-squares form (see the module docstring).
 
     Args:
-        momentum_map: ``A``, sole-frame wrenches to momentum rate, shape (6, 6 nc).
+        momentum_map: ``A``, force variables to momentum rate, shape (6, n_f).
         target: ``b = H_dot* + m g e_3``, N and N m, shape (6,).
         torques: The eq. 23 map ``tau = Theta f + theta``.
         eps: One-foot weight of ``||f||^2`` (>= 0).
@@ -166,12 +168,34 @@ def build_wrench_problem(
 
     Raises:
         NonFiniteProblemError: The data is not finite.
-        ValueError: ``A`` does not have full row rank.
+        ValueError: ``A`` does not have full row rank (several feet).
     """
-    no_rows = np.empty((0, momentum_map.shape[1]))
-    return build_solver_problem(
-        momentum_map, target, torques, eps, nullspace_reg, no_rows, np.empty(0)
-    )[0]
+    data = (momentum_map, target, torques.gain, torques.offset)
+    if not all(np.isfinite(a).all() for a in data):
+        raise NonFiniteProblemError("the wrench problem's data (A, b, Theta, theta) is not finite")
+    size = momentum_map.shape[1]
+    if size <= 6:
+        basis, particular = np.eye(size), np.zeros(size)
+        cost_matrix = np.vstack((momentum_map, np.sqrt(eps) * np.eye(size)))
+        cost_vector = np.concatenate((-target, np.zeros(size)))
+    else:
+        particular, basis = minimum_norm_split(momentum_map, target)
+        nx = basis.shape[1]
+        cost_matrix = np.vstack((torques.gain @ basis, np.sqrt(nullspace_reg) * np.eye(nx)))
+        cost_vector = np.concatenate((torques.gain @ particular + torques.offset, np.zeros(nx)))
+    # Centre on the unconstrained minimiser x_u: normal equations, or a minimum-norm
+    # least-squares solution when they are singular (both regularisers 0 at a singularity).
+    factor, info = lapack.dpotrf(cost_matrix.T @ cost_matrix, lower=1)
+    if info == 0:
+        x_u, _ = lapack.dpotrs(factor, -(cost_matrix.T @ cost_vector), lower=1)
+    else:
+        x_u = np.linalg.lstsq(cost_matrix, -cost_vector, rcond=None)[0]
+    return WrenchProblem(
+        offset=particular + basis @ x_u,
+        basis=basis,
+        cost_matrix=cost_matrix,
+        cost_vector=cost_vector + cost_matrix @ x_u,
+    )
 
 
 def build_solver_problem(
@@ -185,53 +209,32 @@ def build_solver_problem(
 ) -> tuple[WrenchProblem, SolverData]:
     """:func:`build_wrench_problem` and the solver's data for the constraints ``M f <= r``.
 
-    One call of the compiled ``wbc._kernels.wrench_problem``: the QR of ``A^T``, ``L``, ``l``,
-    the centring (Cholesky normal equations; ``L`` has full column rank whenever a regulariser
-    is > 0), ``(H, g)`` and :func:`restrict`'s rows, the same numbers as those functions give
-    (to round-off). When the normal equations are singular (both regularisers 0 at a singular
-    configuration), the centring is a minimum-norm ``lstsq`` instead.
-
     Args:
         momentum_map, target, torques, eps, nullspace_reg: As :func:`build_wrench_problem`.
-        matrix: ``M``, shape (m, 6 nc).
+        matrix: ``M``, shape (m, n_f).
         bound: ``r``, shape (m,).
 
     Raises:
         NonFiniteProblemError: The data is not finite.
         ValueError: ``A`` does not have full row rank.
     """
-    status, *arrays = _kernels.wrench_problem(
-        momentum_map, target, torques.gain, torques.offset, eps, nullspace_reg, matrix, bound
-    )
-    # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
-    problem = tuple.__new__(WrenchProblem, arrays[:4])
-    data = tuple.__new__(SolverData, arrays[4:])
-    if status == _kernels.NOT_FINITE:
-        raise NonFiniteProblemError("the wrench problem's data (A, b, Theta, theta) is not finite")
-    if status == _kernels.RANK_DEFICIENT:
-        raise ValueError(f"the 6 x {problem.offset.size} momentum map does not have full row rank")
-    if status == _kernels.SINGULAR:
-        x_u = np.linalg.lstsq(problem.cost_matrix, -problem.cost_vector, rcond=None)[0]
-        problem = problem._replace(
-            offset=problem.offset + problem.basis @ x_u,
-            cost_vector=problem.cost_vector + problem.cost_matrix @ x_u,
-        )
-        data = SolverData(*problem.quadratic(), *restrict(matrix, bound, problem))
-    return problem, data
+    problem = build_wrench_problem(momentum_map, target, torques, eps, nullspace_reg)
+    return problem, SolverData(*problem.quadratic(), *restrict(matrix, bound, problem))
 
 
-def basis_pattern(n_contacts: int) -> np.ndarray:
-    """Structural nonzeros of ``Z`` for ``n_contacts`` feet (identity for one, dense otherwise).
+def basis_pattern(size: int) -> np.ndarray:
+    """Structural nonzeros of ``Z`` for ``size`` force variables (the identity for one foot,
+    ``size <= 6``; dense otherwise).
 
     Solvers that keep a fixed sparsity pattern across steps use it: the pattern of ``C Z`` is
-    ``(C != 0) @ basis_pattern(nc)``, whatever the values of ``Z`` at a given step.
+    ``(C != 0) @ basis_pattern(n_f)``, whatever the values of ``Z`` at a given step.
 
     Returns:
-        Boolean array, shape (6 nc, nx).
+        Boolean array, shape (n_f, nx).
     """
-    if n_contacts == 1:
-        return np.eye(6, dtype=bool)
-    return np.ones((6 * n_contacts, 6 * n_contacts - 6), dtype=bool)
+    if size <= 6:
+        return np.eye(size, dtype=bool)
+    return np.ones((size, size - 6), dtype=bool)
 
 
 def restrict(
@@ -242,7 +245,7 @@ def restrict(
     Also valid for cone slacks ``s = r - M f``, which become ``s = (r - M f_u) - (M Z) x``.
 
     Args:
-        matrix: ``M``, shape (m, 6 nc).
+        matrix: ``M``, shape (m, n_f).
         bound: ``r``, shape (m,).
         problem: The step's problem.
 
@@ -267,7 +270,11 @@ def stationarity(
     Returns:
         ``||H x + g + rows^T z||_inf / max(1, ||H x||_inf, ||rows^T z||_inf)``.
     """
-    return _kernels.stationarity(hessian, gradient, rows, x, duals)
+    dual_term = rows.T @ duals
+    primal_term = hessian @ x
+    residual = np.abs(primal_term + gradient + dual_term).max(initial=0.0)
+    scale = max(1.0, np.abs(primal_term).max(initial=0.0), np.abs(dual_term).max(initial=0.0))
+    return float(residual / scale)
 
 
 def with_warnings(status: str, caught: list[warnings.WarningMessage]) -> str:
@@ -389,11 +396,11 @@ class WrenchBackend(Backend, Generic[StructureT]):
     def choose(self, request: WrenchRequest) -> WrenchDecision:
         """Solve the step's problem; fall back (never NaN) when the answer cannot be trusted."""
         start = time.perf_counter()
-        key: StructureKey = (request.contacts.feet, request.cones)
+        key: StructureKey = (request.contacts.feet, request.contacts.contacts)
         entry = self._structures.get(key)
         if entry is None:
             # The failure policy files wrenches under a small int: hashing the key's
-            # RectangularContact dataclasses once per step is enough.
+            # contact dataclasses once per step is enough.
             entry = self._structures[key] = (len(self._structures), self._structure(key[1]))
         slot, structure = entry
         try:
@@ -404,7 +411,7 @@ class WrenchBackend(Backend, Generic[StructureT]):
             wrenches, reason = self.failure_policy.recover(
                 slot,
                 None,
-                request.contacts.size,
+                request.contacts,
                 float(request.gravity_wrench[2]),
                 "non-finite request data",
             )
@@ -421,23 +428,19 @@ class WrenchBackend(Backend, Generic[StructureT]):
         if wrenches is None or reason:
             weight = float(request.gravity_wrench[2])
             wrenches, reason = self.failure_policy.recover(
-                slot, problem.offset, problem.offset.size, weight, reason
+                slot, problem.offset, request.contacts, weight, reason
             )
             status = solution.status if not solution.solved else "inaccurate"
         else:
             self.failure_policy.remember(slot, wrenches)
             status = "solved"
-        # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
-        return tuple.__new__(
-            WrenchDecision,
-            (
-                wrenches,
-                status,
-                solution.iterations,
-                build_time + solution.setup_time,
-                solve_time,
-                reason,
-            ),
+        return WrenchDecision(
+            wrenches=wrenches,
+            status=status,
+            iterations=solution.iterations,
+            build_time=build_time + solution.setup_time,
+            solve_time=solve_time,
+            fallback=reason,
         )
 
     def _check(
@@ -447,10 +450,10 @@ class WrenchBackend(Backend, Generic[StructureT]):
         ("" when they can)."""
         if not solution.solved or solution.x is None:
             return None, f"solver status {solution.status!r}"
-        # f = f_u + Z x (problem.wrenches) and ||f||_inf in one call; NaN: x is not finite
-        largest, wrenches = _kernels.affine_wrenches(solution.x, problem.offset, problem.basis)
-        if math.isnan(largest):
+        if not np.isfinite(solution.x).all():
             return None, f"solver returned a non-finite x (status {solution.status!r})"
+        wrenches = problem.wrenches(solution.x)
+        largest = float(np.abs(wrenches).max())
         violation = self._violation(structure, wrenches)
         allowed = self.feasibility_tol * max(1.0, largest)
         if not violation <= allowed:
@@ -463,14 +466,13 @@ class WrenchBackend(Backend, Generic[StructureT]):
         return wrenches, ""
 
     @abc.abstractmethod
-    def _structure(self, cones: tuple[RectangularContact, ...]) -> StructureT:
+    def _structure(self, cones: tuple[Contact, ...]) -> StructureT:
         """Everything that depends only on the active contacts (built once per structure)."""
 
     @abc.abstractmethod
     def _constraints(self, structure: StructureT) -> tuple[np.ndarray, np.ndarray]:
         """The rows ``(M, r)`` of the backend's constraints ``M f <= r`` (or cone slacks
-        ``r - M f``) on the stacked wrenches, ``M`` of shape (m, 6 nc) (C-contiguous saves
-        a copy per step)."""
+        ``r - M f``) on the stacked force variables, ``M`` of shape (m, n_f)."""
 
     @abc.abstractmethod
     def _solve(

@@ -14,13 +14,10 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from wbc import _kernels
 from wbc.robot.description import RobotDescription
 
 GRAVITY = 9.81
 """Gravity acceleration magnitude used by both models, m/s^2."""
-
-_WORLD = pin.Convention.WORLD  # read once: two attribute lookups less per snapshot
 
 
 class FootState(NamedTuple):
@@ -77,21 +74,6 @@ class RobotState(NamedTuple):
     feet: Mapping[str, FootState]
 
 
-class _FrameSource(NamedTuple):
-    """Where a sole frame's kinematics come from: live views of its parent joint's results in
-    the model's ``pin.Data`` (updated in place by :meth:`RobotModel.compute_terms`), the joint
-    Jacobians (a view too) and constants, in the order ``_kernels.snapshot_terms`` reads them."""
-
-    joint_rotation: np.ndarray
-    joint_translation: np.ndarray
-    joint_velocity: np.ndarray
-    joint_acceleration_gf: np.ndarray  # with the base accelerated upwards by gravity
-    gravity: float  # m/s^2, the magnitude of the model's gravity (along -z)
-    joint_jacobians: np.ndarray
-    placement: np.ndarray  # (12,): the frame's rotation in the joint (row-major), translation
-    columns: np.ndarray  # int64: velocity indices of the joints supporting the frame
-
-
 class RobotModel:
     """Pinocchio model of the reduced robot plus the index maps wbc needs.
 
@@ -127,89 +109,6 @@ class RobotModel:
         }
         self.mass = float(pin.computeTotalMass(self.model))
         self._zero_v = np.zeros(self.nv)
-        self._bind_data_views()
-
-    def _bind_data_views(self) -> None:
-        """Keep numpy views of what :meth:`snapshot` reads of ``self.data`` (eigenpy exposes
-        the Eigen members of ``pin.Data`` as views without copying; ``self.data`` is never
-        replaced, so they stay valid), and check once that they follow :meth:`compute_terms`:
-        each pinocchio attribute access costs ~0.3-1 us, the views nothing.
-
-        Raises:
-            RuntimeError: A view does not follow the data (this pinocchio returns copies).
-        """
-        model = self.model
-        joints = {name: model.frames[fid].parentJoint for name, fid in self.foot_frame_ids.items()}
-        views = self._data_members(joints)
-        (
-            self._mass_matrix,
-            self._bias,
-            self._momentum,
-            self._com,
-            self._com_velocity,
-            self._joint_jacobians,
-        ) = views[:6]
-        self._frames: dict[str, _FrameSource] = {}
-        for k, (name, joint) in enumerate(joints.items()):
-            placement = model.frames[self.foot_frame_ids[name]].placement
-            columns = [
-                v
-                for j in model.supports[joint]
-                if j > 0
-                for v in range(model.joints[j].idx_v, model.joints[j].idx_v + model.joints[j].nv)
-            ]
-            self._frames[name] = _FrameSource(
-                *views[6 + 4 * k : 10 + 4 * k],
-                GRAVITY,
-                self._joint_jacobians,
-                np.concatenate([placement.rotation.reshape(-1), placement.translation]),
-                np.array(columns, dtype=np.int64),
-            )
-        self._all_frames = tuple(self._frames.items())
-        # the frame sources of each tuple of feet asked for (a handful of subsets; ~0.3 us)
-        self._frame_sets: dict[tuple[str, ...], tuple[tuple[str, _FrameSource], ...]] = {}
-        rng = np.random.default_rng(0)
-        for _ in range(2):  # two different states: a view that kept the first would show
-            q = pin.randomConfiguration(model, -np.ones(self.nq), np.ones(self.nq))
-            self.compute_terms(q, rng.standard_normal(self.nv))
-            fresh = self._data_members(joints)
-            if not all(np.array_equal(a, b) for a, b in zip(views, fresh, strict=True)):
-                raise RuntimeError(
-                    "this pinocchio/eigenpy returns copies of pin.Data members, not views: "
-                    "RobotModel.snapshot cannot read them in place"
-                )
-
-    def _data_members(self, joints: Mapping[str, int]) -> list[np.ndarray]:
-        """What the snapshot reads of ``self.data``, as pinocchio returns it: ``M``, ``h``, the
-        centroidal momentum, CoM, CoM velocity, the joint Jacobians, then per foot its parent
-        joint's rotation, translation, velocity and acceleration (``a_gf``, gravity included)."""
-        data = self.data
-        members = [data.M, data.nle, data.hg.vector, data.com[0], data.vcom[0], data.J]
-        for joint in joints.values():
-            placement = data.oMi[joint]
-            members += [
-                placement.rotation,
-                placement.translation,
-                data.v[joint].vector,
-                data.a_gf[joint].vector,
-            ]
-        return members
-
-    def compute_terms(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Run the pinocchio algorithms whose results :meth:`snapshot` reads, into ``self.data``.
-
-        ``crba`` in WORLD convention gives ``M`` (upper triangle), the joint placements
-        ``oMi`` and the world joint Jacobians ``J``; ``nonLinearEffects`` gives ``h`` and the
-        joint velocities and accelerations at zero joint acceleration (``v``, ``a_gf``:
-        gravity included); ``computeCentroidalMomentum`` on those gives the CoM, its velocity
-        and the centroidal momentum ``hg``. The same terms as ``computeAllTerms`` (to
-        round-off, tested), ~2 us less: it also computes the Jacobians' time variation, the
-        CoM Jacobian, the centroidal map and its derivative, and the energies.
-        """
-        model, data = self.model, self.data
-        pin.crba(model, data, q, _WORLD)
-        pin.nonLinearEffects(model, data, q, v)
-        pin.computeCentroidalMomentum(model, data)
 
     def configuration(
         self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, s: np.ndarray
@@ -247,7 +146,12 @@ class RobotModel:
     def snapshot(
         self, q: np.ndarray, v: np.ndarray, feet: Sequence[str] | None = None
     ) -> RobotState:
-        """Compute every dynamics term of one control step.
+        """Compute every dynamics term of one control step, with pinocchio's functions.
+
+        ``computeAllTerms`` gives ``M``, ``h``, the joint Jacobians, the CoM, its velocity and
+        the centroidal momentum; ``forwardKinematics`` with zero joint acceleration gives the
+        joint accelerations ``J_dot v``; the frame functions give each sole's placement,
+        LOCAL Jacobian, twist and ``J_dot v`` (:meth:`foot_state`).
 
         Args:
             q: Configuration, shape (nq,).
@@ -256,57 +160,57 @@ class RobotModel:
 
         Returns:
             The snapshot; arrays are fresh copies.
+
+        Raises:
+            KeyError: A foot of ``feet`` is not a foot of the robot.
         """
-        # M, h, the joint Jacobians, CoM and its velocity, the centroidal momentum and the
-        # joint velocities and accelerations at zero joint acceleration (whence J_dot v); the
-        # views bound at construction read them in place.
-        self.compute_terms(q, v)
-        # One compiled call: M from its upper triangle (all pinocchio fills), copies of h, the
-        # momentum ((linear, angular about the CoM), world axes), the CoM terms, q and v, and
-        # s, s_dot; and per foot the frame functions of pinocchio (updateFramePlacement,
-        # getFrameVelocity, getFrameAcceleration, getFrameJacobian in LOCAL) on its joint-level
-        # results, with A_k and A_k_dot, as a FootState (the 6 x 6 blocks cost more in calls
-        # than in arithmetic).
-        if feet is None:
-            frames = self._all_frames
-        else:
-            try:
-                frames = self._frame_sets[feet]  # type: ignore[index]
-            except (KeyError, TypeError):  # a first time, or a list
-                frames = tuple((name, self._frames[name]) for name in feet)  # KeyError: no foot
-                if isinstance(feet, tuple):
-                    self._frame_sets[feet] = frames
-        mass_matrix, bias, momentum, com, com_velocity, q, v, s, s_dot, foot_states = (
-            _kernels.snapshot_terms(
-                self._mass_matrix,
-                self._bias,
-                self._momentum,
-                self._com,
-                self._com_velocity,
-                q,
-                v,
-                self.q_index,
-                self.v_index,
-                frames,
-                FootState,
-            )
+        model, data = self.model, self.data
+        pin.computeAllTerms(model, data, q, v)
+        pin.forwardKinematics(model, data, q, v, self._zero_v)
+        com = data.com[0].copy()
+        com_velocity = data.vcom[0].copy()
+        names = self.foot_names if feet is None else feet
+        return RobotState(
+            q=np.array(q, dtype=float),
+            v=np.array(v, dtype=float),
+            s=q[self.q_index],
+            s_dot=v[self.v_index],
+            mass_matrix=data.M.copy(),
+            bias=data.nle.copy(),
+            mass=self.mass,
+            com=com,
+            com_velocity=com_velocity,
+            momentum=data.hg.vector.copy(),
+            feet={name: self.foot_state(name, com, com_velocity) for name in names},
         )
-        # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
-        return tuple.__new__(
-            RobotState,
-            (
-                q,
-                v,
-                s,
-                s_dot,
-                mass_matrix,
-                bias,
-                self.mass,
-                com,
-                com_velocity,
-                momentum,
-                foot_states,
-            ),
+
+    def foot_state(self, foot: str, com: np.ndarray, com_velocity: np.ndarray) -> FootState:
+        """One sole's kinematics from the results of the last :meth:`snapshot` in ``data``.
+
+        ``A_k`` is the dual action matrix of the sole's pose seen from a world-aligned frame
+        at the CoM, ``(R, p - c)``: it maps a sole wrench to the wrench about the CoM, world
+        axes. Its time derivative is ``A_k`` times the dual action of the sole's twist
+        relative to that (translating) frame, in sole axes: ``(v - R^T c_dot, omega)``.
+
+        Args:
+            foot: Foot name.
+            com: CoM, world, m, shape (3,).
+            com_velocity: CoM velocity, world, m/s, shape (3,).
+        """
+        model, data, frame = self.model, self.data, self.foot_frame_ids[foot]
+        placement = pin.updateFramePlacement(model, data, frame)
+        rotation, position = placement.rotation.copy(), placement.translation.copy()
+        twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL)
+        a_k = pin.SE3(rotation, position - com).toDualActionMatrix()
+        relative = pin.Motion(twist.linear - rotation.T @ com_velocity, twist.angular)
+        return FootState(
+            rotation=rotation,
+            position=position,
+            jacobian=pin.getFrameJacobian(model, data, frame, pin.LOCAL),
+            jdot_v=pin.getFrameAcceleration(model, data, frame, pin.LOCAL).vector,
+            twist=twist.vector,
+            wrench_to_momentum=a_k,
+            wrench_to_momentum_dot=a_k @ relative.dualAction,
         )
 
 
@@ -314,40 +218,6 @@ def base_rotation(q: np.ndarray) -> np.ndarray:
     """World orientation of the base of configuration ``q`` (pinocchio order), shape (3, 3)."""
     x, y, z, w = q[3:7]
     return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
-
-
-def skew(x: np.ndarray) -> np.ndarray:
-    """``S(x)`` with ``S(x) y = x cross y``, shape (3, 3)."""
-    return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
-
-
-def wrench_to_momentum_maps(
-    rotation: np.ndarray, lever: np.ndarray, omega: np.ndarray, lever_rate: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """``A_k`` of eq. 16 and its time derivative, for a wrench in a rotated contact frame.
-
-    A wrench ``(f, M)`` in the contact frame (moment about the contact origin) becomes
-    ``(R f, S(p - c) R f + R M)`` at the CoM in world axes.
-
-    Args:
-        rotation: Contact frame orientation ``R``, shape (3, 3).
-        lever: ``p_contact - p_com``, world, m, shape (3,).
-        omega: Angular velocity of the contact frame, world, rad/s, shape (3,).
-        lever_rate: ``p_contact_dot - p_com_dot``, world, m/s, shape (3,).
-
-    Returns:
-        ``(A_k, A_k_dot)``, each shape (6, 6).
-    """
-    rotation_rate = skew(omega) @ rotation
-    a_k = np.zeros((6, 6))
-    a_k[:3, :3] = rotation
-    a_k[3:, :3] = skew(lever) @ rotation
-    a_k[3:, 3:] = rotation
-    a_k_dot = np.zeros((6, 6))
-    a_k_dot[:3, :3] = rotation_rate
-    a_k_dot[3:, :3] = skew(lever_rate) @ rotation + skew(lever) @ rotation_rate
-    a_k_dot[3:, 3:] = rotation_rate
-    return a_k, a_k_dot
 
 
 def standing_configuration(robot: RobotModel, posture: np.ndarray | None = None) -> np.ndarray:

@@ -89,6 +89,8 @@ class MujocoScene:
         base_body: Name of the body carrying the free joint.
         geom_feet: The foot of each sole geom, by geom id.
         site_ids: Site id per foot.
+        foot_of_geom: Per geom id, the index of its foot in ``sole_geoms`` (-1: not a sole),
+            shape (ngeom,).
     """
 
     model: mujoco.MjModel
@@ -99,6 +101,7 @@ class MujocoScene:
     base_body: str
     geom_feet: dict[int, str]
     site_ids: dict[str, int]
+    foot_of_geom: np.ndarray
 
 
 def build_mujoco_scene(
@@ -173,6 +176,10 @@ def build_mujoco_scene(
             ctrllimited=True,
         )
     model = spec.compile()
+    foot_of_geom = np.full(model.ngeom, -1, dtype=int)
+    for k, geom in enumerate(sole_geoms.values()):
+        foot_of_geom[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, geom)] = k
+    foot_of_geom.setflags(write=False)
     return MujocoScene(
         model=model,
         options=options,
@@ -188,11 +195,16 @@ def build_mujoco_scene(
             name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
             for name, site in sole_sites.items()
         },
+        foot_of_geom=foot_of_geom,
     )
 
 
 def sole_wrenches(scene: MujocoScene, data: mujoco.MjData) -> dict[str, np.ndarray]:
     """Contact wrench that the ground exerts on each sole, from MuJoCo's contact forces.
+
+    Each contact's force in its contact frame (``mj_contactForce``) is turned into world axes
+    (the rows of ``contact.frame`` are the frame's axes), summed per sole with its moment
+    about the sole origin, and expressed in the sole frame.
 
     Args:
         scene: The scene.
@@ -202,52 +214,31 @@ def sole_wrenches(scene: MujocoScene, data: mujoco.MjData) -> dict[str, np.ndarr
         Per foot, ``(f, M)`` in the sole frame with ``M`` about the sole origin, shape (6,);
         zero for a foot not in contact.
     """
-    model = scene.model
     totals = {name: np.zeros(6) for name in scene.sole_geoms}
     ncon = data.ncon
     if ncon == 0:
         return totals
-    geom_to_foot = scene.geom_feet
     contacts = data.contact
-    geom1, geom2 = contacts.geom1.tolist(), contacts.geom2.tolist()
-    frames, positions = contacts.frame.tolist(), contacts.pos.tolist()
-    # Per foot, in world axes: sum of forces, sum of (torques + pos x force).
-    sums: dict[str, list[float]] = {}
-    contact_force = np.zeros(6)
-    for i in range(ncon):
-        if geom1[i] in geom_to_foot:
-            foot, sign = geom_to_foot[geom1[i]], -1.0
-        elif geom2[i] in geom_to_foot:
-            foot, sign = geom_to_foot[geom2[i]], 1.0
-        else:
+    foot_of_geom = scene.foot_of_geom
+    first, second = foot_of_geom[contacts.geom1], foot_of_geom[contacts.geom2]
+    foot = np.where(first >= 0, first, second)
+    # the force on geom1 is minus the force of the contact frame (its normal points 1 -> 2)
+    sign = np.where(first >= 0, -1.0, 1.0)
+    local = np.zeros((ncon, 6))
+    for i in np.flatnonzero(foot >= 0):
+        mujoco.mj_contactForce(scene.model, data, int(i), local[i])
+    axes = contacts.frame.reshape(ncon, 3, 3)
+    force = sign[:, None] * np.einsum("nij,ni->nj", axes, local[:, :3])
+    torque = sign[:, None] * np.einsum("nij,ni->nj", axes, local[:, 3:])
+    for k, name in enumerate(scene.sole_geoms):
+        mine = foot == k
+        if not mine.any():
             continue
-        mujoco.mj_contactForce(model, data, i, contact_force)
-        f0, f1, f2, t0, t1, t2 = contact_force.tolist()
-        # The rows of the contact frame are its axes in world coordinates: world = frame^T local.
-        a0, a1, a2, b0, b1, b2, c0, c1, c2 = frames[i]
-        fx = sign * (a0 * f0 + b0 * f1 + c0 * f2)
-        fy = sign * (a1 * f0 + b1 * f1 + c1 * f2)
-        fz = sign * (a2 * f0 + b2 * f1 + c2 * f2)
-        px, py, pz = positions[i]
-        acc = sums.setdefault(foot, [0.0] * 6)
-        acc[0] += fx
-        acc[1] += fy
-        acc[2] += fz
-        acc[3] += sign * (a0 * t0 + b0 * t1 + c0 * t2) + py * fz - pz * fy
-        acc[4] += sign * (a1 * t0 + b1 * t1 + c1 * t2) + pz * fx - px * fz
-        acc[5] += sign * (a2 * t0 + b2 * t1 + c2 * t2) + px * fy - py * fx
-    for foot, acc in sums.items():
-        sid = scene.site_ids[foot]
-        rotation_t = data.site_xmat[sid].reshape(3, 3).T
-        fx, fy, fz = acc[:3]
-        ox, oy, oz = data.site_xpos[sid].tolist()
-        # Moment about the sole origin: sum (pos - origin) x f + torques.
-        moment = (
-            acc[3] - (oy * fz - oz * fy),
-            acc[4] - (oz * fx - ox * fz),
-            acc[5] - (ox * fy - oy * fx),
-        )
-        total = totals[foot]
-        total[:3] = rotation_t @ acc[:3]
-        total[3:] = rotation_t @ moment
+        site = scene.site_ids[name]
+        origin = data.site_xpos[site]
+        total_force = force[mine].sum(axis=0)
+        moment = (torque[mine] + np.cross(contacts.pos[mine] - origin, force[mine])).sum(axis=0)
+        rotation_t = data.site_xmat[site].reshape(3, 3).T
+        totals[name][:3] = rotation_t @ total_force
+        totals[name][3:] = rotation_t @ moment
     return totals

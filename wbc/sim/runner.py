@@ -8,13 +8,10 @@ a fall, a NaN, a backend error) are logged and counted, never hidden.
 
 from __future__ import annotations
 
-import functools
 import logging
 import sys
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import mujoco
 import numpy as np
@@ -23,17 +20,40 @@ import pandas as pd
 from wbc.backends import Controller, make_backend
 from wbc.backends.base import BackendError
 from wbc.closed_loop import LinearLoop
-from wbc.contacts import RectangularContact
+from wbc.contacts import RectangularContact, contact_set
 from wbc.robot import FTMeasurementModel, Robot, SceneOptions, load_robot, sole_wrenches
 from wbc.robot.model import GRAVITY, standing_configuration
-from wbc.scenario import BackendRun, Disturbance, Scenario, resolve_joint_gains
+from wbc.scenario import BackendRun, Scenario, resolve_joint_gains
+from wbc.sim.disturbances import external_wrenches, link_schedule
+from wbc.sim.log import PUSH_COLUMNS, WRENCH_COMPONENTS, StepLog
 from wbc.sim.state_machine import STATE_MACHINES
-from wbc.tasks import MomentumGains, PostureGains, References
-from wbc.torques import contact_set, torque_map
+from wbc.tasks import (
+    BaseOrientationTask,
+    MomentumGains,
+    MomentumTask,
+    PostureGains,
+    PostureTask,
+    Task,
+)
+from wbc.torques import Eq23
+
+__all__ = [
+    "PUSH_COLUMNS",
+    "WRENCH_COMPONENTS",
+    "RunResult",
+    "build_controller",
+    "external_wrenches",
+    "foot_contacts",
+    "momentum_gains",
+    "momentum_loop",
+    "run_backend",
+    "scene_options",
+    "settle",
+    "simulation_fault",
+]
 
 logger = logging.getLogger("wbc.sim")
 
-WRENCH_COMPONENTS = ("fx", "fy", "fz", "mx", "my", "mz")
 FALL_COM_HEIGHT_RATIO = 0.7
 """A run has fallen when the CoM drops below this fraction of its initial height ..."""
 FALL_BASE_TILT = 0.8
@@ -144,16 +164,21 @@ def momentum_loop(scenario: Scenario, run: BackendRun) -> LinearLoop:
 
 
 def build_controller(scenario: Scenario, run: BackendRun, robot: Robot) -> Controller:
-    """The controller of one run: the backend with its options and the merged gains."""
+    """The controller of one run: the backend with its options, and its tasks: the momentum
+    and postural tasks with the merged gains, and the base-orientation task when the
+    scenario's ``controller.orientation_gain`` is positive."""
     posture = {**scenario.posture_gains, **run.posture_gains}
+    posture_gains = PostureGains(
+        **{k: resolve_joint_gains(v, robot.model.joint_names) for k, v in posture.items()}
+    )
+    tasks: list[Task] = [MomentumTask(momentum_gains(scenario, run)), PostureTask(posture_gains)]
+    if scenario.orientation_gain > 0.0:
+        tasks.append(BaseOrientationTask(robot.model, scenario.orientation_gain))
     return Controller(
         robot.model,
         make_backend(run.backend, **dict(run.options)),
         foot_contacts(scenario, robot),
-        momentum_gains=momentum_gains(scenario, run),
-        posture_gains=PostureGains(
-            **{k: resolve_joint_gains(v, robot.model.joint_names) for k, v in posture.items()}
-        ),
+        tasks,
     )
 
 
@@ -182,10 +207,10 @@ def settle(robot: Robot, data: mujoco.MjData, seconds: float) -> None:
     v0 = np.zeros(model.nv)
     data.qpos[:], data.qvel[:] = robot.bridge.to_mujoco(q0, v0)
     state = model.snapshot(q0, v0)
-    contacts = contact_set(state, model.foot_names)
+    soles = {foot: RectangularContact() for foot in model.foot_names}  # only their frames count
+    contacts = contact_set(state, soles, model.foot_names)
     s_ref = model.joint_positions(q0)
-    hold = References.hold(state.com, s_ref)
-    static = torque_map(state, contacts, model.v_index, PostureGains(kp=0.0, kd=0.0), hold)
+    static = Eq23(state, contacts, model.v_index).torque_map(np.zeros(model.n))
     gravity = np.array([0.0, 0.0, state.mass * GRAVITY, 0.0, 0.0, 0.0])
     tau_static = static.torques(np.linalg.pinv(contacts.momentum_map) @ gravity)
     for _ in range(round(seconds / robot.scene.model.opt.timestep)):
@@ -206,45 +231,12 @@ def _fault_outcome(fault: tuple[str, str], t: float, events: list[str]) -> tuple
     return (outcome if outcome == "diverged" else f"{outcome}: {reason}"), t
 
 
-def _disturbance_wrench(disturbance: Disturbance, t: float) -> np.ndarray | None:
-    elapsed = t - disturbance.start
-    if not 0.0 <= elapsed < disturbance.duration:
-        return None
-    scale = 1.0
-    if disturbance.profile == "half_sine":
-        scale = float(np.sin(np.pi * elapsed / disturbance.duration))
-    return scale * np.concatenate([disturbance.force, disturbance.torque])
-
-
-def external_wrenches(disturbances: Sequence[Disturbance], times: np.ndarray) -> np.ndarray:
-    """The disturbances' wrenches summed at each time, as the runner applies them over the
-    physics step starting there, shape (n, 6): force, N, and torque, N m, world axes (each
-    applied at its link's centre of mass, so the torque is not the moment about the robot's
-    CoM)."""
-    total = np.zeros((len(times), 6))
-    for k, t in enumerate(times):
-        for disturbance in disturbances:
-            wrench = _disturbance_wrench(disturbance, float(t))
-            if wrench is not None:
-                total[k] += wrench
-    return total
-
-
-#: Log columns of the disturbances' total wrench at a control step: force, N, and its moment
-#: about the CoM, N m, world axes.
-PUSH_COLUMNS = tuple(f"push_{c}" for c in WRENCH_COMPONENTS)
-
-
-def _push_about_com(
-    applied: Sequence[tuple[int, np.ndarray]], data: mujoco.MjData, com: np.ndarray
-) -> list[float]:
-    """The total force and moment about ``com`` of the ``(body, wrench)`` pairs applied over
-    a physics step (each force acts at its body's centre of mass, ``data.xipos``)."""
-    total = np.zeros(6)
-    for body, wrench in applied:
-        total[:3] += wrench[:3]
-        total[3:] += np.cross(data.xipos[body] - com, wrench[:3]) + wrench[3:]
-    return total.tolist()
+def _push_about_com(wrenches: np.ndarray, positions: np.ndarray, com: np.ndarray) -> np.ndarray:
+    """The total force and moment about ``com`` of wrenches (links, 6) applied at the links'
+    centres of mass ``positions`` (links, 3), shape (6,)."""
+    force = wrenches[:, :3].sum(axis=0)
+    moment = (np.cross(positions - com, wrenches[:, :3]) + wrenches[:, 3:]).sum(axis=0)
+    return np.concatenate([force, moment])
 
 
 class _Progress:
@@ -285,7 +277,6 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     robot = load_robot(scenario.robot, scene_options(scenario))
     model, bridge, rmodel = robot.scene.model, robot.bridge, robot.model
     controller = build_controller(scenario, run, robot)
-    contacts = controller.contacts
     feet = rmodel.foot_names
     measurement = FTMeasurementModel(
         feet,
@@ -298,27 +289,24 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     initial = rmodel.snapshot(*bridge.to_pinocchio(data.qpos, data.qvel))
     machine_class = STATE_MACHINES[scenario.state_machine.kind]
     machine = machine_class(scenario.state_machine.settings, rmodel, initial)
-    disturbed = [(d, model.body(d.link).id) for d in scenario.disturbances]
     base_body = model.body(robot.scene.base_body).id
     initial_com_z = initial.com[2]
 
     dt, substeps = scenario.control_period, scenario.substeps
     timestep = scenario.simulation.timestep
     n_steps = round(scenario.simulation.duration / timestep)
-    rows: list[dict[str, Any]] = []
+    # the disturbances' wrenches per link and physics step, applied at the links' CoM
+    links, schedule = link_schedule(scenario.disturbances, timestep * np.arange(n_steps))
+    link_ids = np.array([model.body(link).id for link in links], dtype=int)
+    log = StepLog(feet, controller.contacts, rmodel.joint_names, -(-n_steps // substeps))
     events: list[str] = []
     outcome, fall_time = "completed", None
-    tau = np.zeros(rmodel.n)
     meter = _Progress(f"{scenario.name}/{run.label}", scenario.simulation.duration, progress)
     wall_start = time.perf_counter()
     t = 0.0
     for step in range(n_steps):
         t = step * timestep
-        applied = [  # (body, wrench) of the disturbances acting over this physics step
-            (body, wrench)
-            for disturbance, body in disturbed
-            if (wrench := _disturbance_wrench(disturbance, t)) is not None
-        ]
+        applied = schedule[:, step]
         if step % substeps == 0:
             fault = simulation_fault(data)
             if fault is not None:
@@ -337,25 +325,18 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 outcome, fall_time = f"error: {exc}", t
                 logger.error("%s/%s: %s", scenario.name, run.label, exc)
                 break
-            tau = output.tau
-            bridge.write_torques(data, tau)
+            bridge.write_torques(data, output.tau)
             diag = output.diagnostics
             if diag.fallback and not any(e.startswith("first fallback") for e in events):
                 events.append(f"first fallback at {t:.3f} s: {diag.fallback_reason}")
-            row = _log_row(
-                t, phase, state, true_wrenches, measured, output, contacts, rmodel, dynamics_time
-            )
-            push = _push_about_com(applied, data, state.com)
-            row.update(zip(PUSH_COLUMNS, push, strict=True))
-            rows.append(row)
+            push = _push_about_com(applied, data.xipos[link_ids], state.com)
+            log.record(t, phase, state, true_wrenches, measured, output, dynamics_time, push)
             meter.update(t)
             base_tilt = np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0))
             if state.com[2] < FALL_COM_HEIGHT_RATIO * initial_com_z or base_tilt > FALL_BASE_TILT:
                 outcome, fall_time = "fell", t
                 break
-        data.xfrc_applied[:] = 0.0
-        for body, wrench in applied:  # two at once on one link add up
-            data.xfrc_applied[body] += wrench
+        data.xfrc_applied[link_ids] = applied
         mujoco.mj_step(model, data)
     if outcome == "completed" and (fault := simulation_fault(data)) is not None:
         outcome, fall_time = _fault_outcome(fault, t, events)  # after the last control step
@@ -369,7 +350,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
         scenario=scenario.name,
         label=run.label,
         backend=run.backend,
-        log=pd.DataFrame(rows),
+        log=log.frame(),
         fell=outcome != "completed",
         fall_time=fall_time,
         outcome=outcome,
@@ -377,81 +358,3 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
         wall_time=time.perf_counter() - wall_start,
         simulated_time=t,
     )
-
-
-@functools.cache
-def _foot_columns(foot: str) -> tuple[tuple[str, str, str], ...]:
-    """``({foot}_cmd_c, {foot}_meas_c, {foot}_true_c)`` per wrench component."""
-    return tuple(
-        (f"{foot}_cmd_{c}", f"{foot}_meas_{c}", f"{foot}_true_{c}") for c in WRENCH_COMPONENTS
-    )
-
-
-_MOMENTUM_COLUMNS = tuple(
-    (f"H_{c}", f"H_ref_{c}", f"H_err_{c}") for c in ("lx", "ly", "lz", "ax", "ay", "az")
-)
-_COM_COLUMNS = tuple((f"com_{c}", f"com_ref_{c}") for c in "xyz")
-_NO_WRENCH = (np.nan,) * 6
-
-
-@functools.cache
-def _torque_columns(joints: tuple[str, ...]) -> tuple[str, ...]:
-    return tuple(f"tau_{joint}" for joint in joints)
-
-
-def _log_row(
-    t, phase, state, true_wrenches, measured, output, contacts, rmodel, dynamics_time
-) -> dict[str, Any]:
-    diag = output.diagnostics
-    row: dict[str, Any] = {
-        "time": t,
-        "phase": phase.name,
-        "active": "+".join(phase.active),
-    }
-    for foot in rmodel.foot_names:
-        commanded = output.wrenches.get(foot)
-        wrench, contact = measured[foot], contacts[foot]
-        values = zip(
-            _foot_columns(foot),
-            _NO_WRENCH if commanded is None else commanded.tolist(),
-            wrench.tolist(),
-            true_wrenches[foot].tolist(),
-            strict=True,
-        )
-        for (cmd_column, meas_column, true_column), cmd, meas, true in values:
-            row[cmd_column], row[meas_column], row[true_column] = cmd, meas, true
-        fz = float(wrench[2])
-        loaded = fz > 1.0
-        cop_x = -float(wrench[4]) / fz if loaded else np.nan
-        cop_y = float(wrench[3]) / fz if loaded else np.nan
-        row[f"{foot}_cop_x"] = cop_x
-        row[f"{foot}_cop_y"] = cop_y
-        row[f"{foot}_meas_in_K"] = bool(contact.contains(wrench)) if foot in phase.active else True
-        row[f"{foot}_friction_use"] = float(contact.friction_use(wrench)) if loaded else np.nan
-        (x_min, x_max), (y_min, y_max) = contact.x, contact.y
-        row[f"{foot}_cop_margin"] = (  # distance to the nearest sole edge, m (< 0 outside)
-            min(cop_x - x_min, x_max - cop_x, cop_y - y_min, y_max - cop_y) if loaded else np.nan
-        )
-    momentum_ref, _, _ = phase.references.momentum(state.mass)
-    momentum = zip(_MOMENTUM_COLUMNS, state.momentum.tolist(), momentum_ref.tolist(), strict=True)
-    for (column, ref_column, err_column), value, ref in momentum:
-        row[column], row[ref_column], row[err_column] = value, ref, value - ref
-    com = zip(_COM_COLUMNS, state.com.tolist(), phase.references.com.tolist(), strict=True)
-    for (column, ref_column), value, ref in com:
-        row[column], row[ref_column] = value, ref
-    row["posture_error_norm"] = float(np.linalg.norm(state.s - phase.references.posture))
-    row["base_z"] = state.q[2]
-    row.update(zip(_torque_columns(rmodel.joint_names), output.tau.tolist(), strict=True))
-    row.update(
-        status=diag.status,
-        fallback=diag.fallback,
-        fallback_reason=diag.fallback_reason,
-        iterations=diag.iterations,
-        k_violation=diag.k_violation,
-        build_time=diag.build_time,
-        solve_time=diag.solve_time,
-        torque_time=diag.torque_time,
-        total_time=diag.total_time,
-        dynamics_time=dynamics_time,
-    )
-    return row

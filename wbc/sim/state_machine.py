@@ -18,9 +18,8 @@ from collections.abc import Mapping
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
-import pinocchio as pin
 
-from wbc.robot.model import RobotModel, RobotState, base_rotation
+from wbc.robot.model import RobotModel, RobotState
 from wbc.sim.references import MinimumJerk
 from wbc.tasks import References
 
@@ -57,34 +56,6 @@ class StateMachine(abc.ABC):
             [robot.description.config.home_posture[j] for j in robot.joint_names]
         )
         self.initial_com = initial.com.copy()
-        self.initial_base_rotation = base_rotation(initial.q)
-        self.orientation_gain = float(self.settings.get("orientation_gain", 0.0))
-        self.centroidal_inertia = robot.centroidal_inertia(initial.q)
-
-    def angular_momentum_reference(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
-        """``L_d = -k_R I_c log(R_base R_base,0^T)``: steer the base back to its initial attitude.
-
-        Zero with ``orientation_gain = 0`` (the paper). Momentum-based control regulates the
-        angular momentum, which is not integrable: internal motions can rotate the base with
-        zero net angular momentum, and the postural task of eq. 23 cannot act on those
-        directions (they lie in the range of ``Lambda^T``). This reference closes that loop
-        for every backend alike.
-
-        Returns:
-            ``L_d`` and its time derivative (small-error approximation
-            ``d/dt log(R R_0^T) ~ omega_base``, world axes), kg m^2/s and N m, shape (3,) each.
-        """
-        rotation = base_rotation(state.q)
-        error = pin.log3(rotation @ self.initial_base_rotation.T)
-        omega_world = rotation @ state.v[3:6]
-        gain = -self.orientation_gain * self.centroidal_inertia
-        return gain @ error, gain @ omega_world
-
-    def _with_orientation(self, references: References, state: RobotState) -> References:
-        if self.orientation_gain == 0.0:
-            return references
-        momentum, rate = self.angular_momentum_reference(state)
-        return references._replace(angular_momentum=momentum, angular_momentum_rate=rate)
 
     @staticmethod
     @abc.abstractmethod
@@ -116,7 +87,6 @@ class Balancing(StateMachine):
         return {
             "com_amplitude": np.array(section.vector("com_amplitude", 3, (0.0, 0.0, 0.0))),
             "com_frequency": section.number("com_frequency", 0.25, low=0.0),
-            "orientation_gain": section.number("orientation_gain", 0.0, low=0.0),
         }
 
     def update(self, t: float, state: RobotState, measured: Mapping[str, np.ndarray]) -> Phase:
@@ -131,9 +101,7 @@ class Balancing(StateMachine):
             self.home_posture,
             np.zeros_like(self.home_posture),
         )
-        return Phase(
-            "two_feet", tuple(self.robot.foot_names), self._with_orientation(references, state)
-        )
+        return Phase("two_feet", tuple(self.robot.foot_names), references)
 
 
 class ContactSwitching(StateMachine):
@@ -199,7 +167,6 @@ class ContactSwitching(StateMachine):
             "touchdown_force": section.number("touchdown_force", 50.0, low=0.0, strict_low=True),
             "final_shift_time": section.number("final_shift_time", 2.0, low=0.0, strict_low=True),
             "phase_timeout": section.number("phase_timeout", 3.0, low=0.0, strict_low=True),
-            "orientation_gain": section.number("orientation_gain", 0.0, low=0.0),
         }
         movements = section.value("movements", ContactSwitching.DEFAULT_MOVEMENTS)
         if not isinstance(movements, list) or not all(
@@ -331,8 +298,7 @@ class ContactSwitching(StateMachine):
                 self._go("two_feet_final", t)
         two_feet = self.phase in ("two_feet", "shift", "two_feet_final")
         active = (self.support, self.swing) if two_feet else (self.support,)
-        references = self._with_orientation(_references(self.com, self.posture, t), state)
-        return Phase(self.phase, active, references)
+        return Phase(self.phase, active, _references(self.com, self.posture, t))
 
     def _start_movement(self, t: float) -> None:
         s = self.settings

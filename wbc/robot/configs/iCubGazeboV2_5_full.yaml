@@ -1,6 +1,6 @@
 # iCub 2.5 (Gazebo model of icub-models) with every movable joint controlled: the 23 joints of
 # iCubGazeboV2_5 plus the neck (3) and the wrists (2x3), 32 joints, nothing locked. Used by the
-# benchmark (wbc.bench) to see how the per-step cost grows with the model; the balancing
+# benchmark (benchmarks) to see how the per-step cost grows with the model; the balancing
 # experiments use iCubGazeboV2_5.
 robot: iCubGazeboV2_5
 base_link: root_link

@@ -12,7 +12,8 @@ SOCP), and its reported failures (fallbacks) are counted.
 
 Run::
 
-    .venv/bin/python -m wbc.bench.wrench_backends [--steps 500] [--states 100] [--out reports/bench]
+    .venv/bin/python -m benchmarks.wrench_backends [--steps 500] [--states 100] \\
+        [--out reports/bench]
 
 Writes ``wrench_backends.csv`` and ``wrench_qp_solvers.csv`` into ``--out`` and prints the
 tables. The machine is noisy: compare
@@ -35,11 +36,11 @@ import numpy as np
 import qpsolvers
 import scipy.sparse as sp
 
+from benchmarks.files import write_csv
 from wbc.backends import Backend, Controller, WrenchDecision, WrenchRequest
 from wbc.backends.qp import ACCURATE_SETTINGS, QPBackend
 from wbc.backends.socp import SOCPBackend
 from wbc.backends.wrench_problem import restrict
-from wbc.bench.files import write_csv
 from wbc.contacts import RectangularContact, stack_linearized
 from wbc.robot import Robot, RobotState, load_robot, standing_configuration
 from wbc.tasks import References
@@ -167,7 +168,7 @@ def friction_active(request: WrenchRequest, wrenches: np.ndarray, polygon: bool)
     """Whether a friction constraint is active at ``wrenches`` (a polygon facet for the QP,
     the exact cone for the SOCP), within 1e-6 per N."""
     tol = 1e-6 * max(1.0, float(np.max(np.abs(wrenches))))
-    for k, cone in enumerate(request.cones):
+    for k, cone in enumerate(request.contacts.contacts):
         wrench = wrenches[6 * k : 6 * k + 6]
         if polygon:
             rows = cone.linearized()
@@ -192,7 +193,7 @@ def raw_solver_times(requests: list[WrenchRequest], solvers: list[str]) -> dict[
     for request in requests:
         problem = QPBackend().problem(request)
         hessian, gradient = problem.quadratic()
-        polygon = stack_linearized(request.cones)
+        polygon = stack_linearized(request.contacts.contacts)
         rows, bound = restrict(polygon.C, polygon.b, problem)
         qps.append((hessian, gradient, rows, bound))
     times: dict[str, list[float]] = {solver: [] for solver in solvers}
@@ -248,7 +249,7 @@ def head_to_head(
         for request, mine, ref in pairs:
             if mine.fallback:
                 continue
-            rows_k = stack_linearized(request.cones)
+            rows_k = stack_linearized(request.contacts.contacts)
             scale = max(1.0, float(np.max(np.abs(mine.wrenches))))
             violation = float(np.max(rows_k.C @ mine.wrenches - rows_k.b)) / scale
             deviation = (

@@ -2,7 +2,7 @@
 
 One *cell* is one model x one backend configuration x one support. Every cell has its own
 :class:`wbc.backends.Controller` (its own backend state: warm starts, integrators) and cycles
-through the states of its :class:`~wbc.bench.cases.BenchCase`. A timed step is::
+through the states of its :class:`~benchmarks.cases.BenchCase`. A timed step is::
 
     t0; state = RobotModel.snapshot(q, v); t1; Controller.step(state, ...); t2
 
@@ -38,10 +38,10 @@ from typing import IO, Any
 
 import numpy as np
 
+from benchmarks.cases import SUPPORTS, BenchCase, make_case
+from benchmarks.floor import FLOOR, SharedPathFloor
+from benchmarks.peer import PlacoPeer
 from wbc.backends import Backend, Controller, make_backend
-from wbc.bench.cases import SUPPORTS, BenchCase, make_case
-from wbc.bench.floor import FLOOR, SharedPathFloor
-from wbc.bench.peer import PlacoPeer
 from wbc.contacts import RectangularContact
 from wbc.exceptions import BackendNotFoundError
 from wbc.robot import Robot, load_robot
@@ -125,7 +125,7 @@ class BackendSpec:
 def default_specs() -> list[BackendSpec]:
     """qp with every installed qpsolvers solver (the default one first; a solver that the
     backend calls directly also through qpsolvers, as ``SOLVER-qpsolvers``), socp (clarabel
-    direct and through cvxpy), jerk, and the shared-path floor (:mod:`wbc.bench.floor`)."""
+    direct and through cvxpy), jerk, and the shared-path floor (:mod:`benchmarks.floor`)."""
     import qpsolvers
 
     from wbc.backends.qp import DEFAULT_SOLVER, DIRECT_SOLVERS
@@ -145,7 +145,7 @@ def default_specs() -> list[BackendSpec]:
 
 
 def make_cell_backend(spec: BackendSpec) -> Backend:
-    """The backend of a spec: a registered one, or the bench's :data:`~wbc.bench.floor.FLOOR`."""
+    """The backend of a spec: a registered one, or the bench's :data:`~benchmarks.floor.FLOOR`."""
     if spec.backend == FLOOR:
         return SharedPathFloor()
     return make_backend(spec.backend, **spec.options)

@@ -1,10 +1,10 @@
-"""``python -m wbc.bench``: run the whole benchmark and write ``reports/bench/``.
+"""``python -m benchmarks``: run the whole benchmark and write ``reports/bench/``.
 
 Examples::
 
-    python -m wbc.bench --out reports/bench            # everything (~5 min on 2 cores)
-    python -m wbc.bench --quick --out /tmp/bench       # tiny counts, to try it out
-    python -m wbc.bench --backends qp/daqp jerk --no-throughput --models iCubGazeboV2_5
+    python -m benchmarks --out reports/bench            # everything (~5 min on 2 cores)
+    python -m benchmarks --quick --out /tmp/bench       # tiny counts, to try it out
+    python -m benchmarks --backends qp/daqp jerk --no-throughput --models iCubGazeboV2_5
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
-from wbc.bench.files import write_csv
-from wbc.bench.peer import PeerError, PlacoPeer, ensure_peer_venv
-from wbc.bench.report import (
+from benchmarks.files import write_csv
+from benchmarks.peer import PeerError, PlacoPeer, ensure_peer_venv
+from benchmarks.report import (
     RunInfo,
     command_line,
     evaluate_targets,
@@ -31,8 +31,8 @@ from wbc.bench.report import (
     package_versions,
     render_readme,
 )
-from wbc.bench.scaling import SCALING_COLUMNS, scaling_rows
-from wbc.bench.steps import (
+from benchmarks.scaling import SCALING_COLUMNS, scaling_rows
+from benchmarks.steps import (
     COLUMNS,
     DEFAULT_MODELS,
     BackendSpec,
@@ -41,7 +41,7 @@ from wbc.bench.steps import (
     measure_steps,
     profile_cell,
 )
-from wbc.bench.throughput import (
+from benchmarks.throughput import (
     THROUGHPUT_COLUMNS,
     default_scenario_path,
     measure_throughput,
@@ -54,7 +54,7 @@ from wbc.scenario import load_scenario
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m wbc.bench", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("reports/bench"), help="output folder")
     p.add_argument("--quick", action="store_true", help="tiny counts (a try, not a measurement)")
     p.add_argument("--warmup", type=int, default=None, help="warm-up steps per cell (200)")

@@ -38,7 +38,7 @@ def scaling_rows(rows: Sequence[Mapping[str, Any]], small: str, large: str) -> l
     """Pair the rows of two models by backend, solver and support.
 
     Args:
-        rows: Rows of :func:`wbc.bench.steps.measure_steps`.
+        rows: Rows of :func:`benchmarks.steps.measure_steps`.
         small: The smaller model's name.
         large: The larger model's name.
 

@@ -2,7 +2,7 @@
 
 PlaCo pins pinocchio 3.x, so it lives in its own virtual environment (``.venv-placo`` by
 default, made by :func:`ensure_peer_venv` or by the Makefile) and runs
-:mod:`wbc.bench.placo_peer` as a subprocess. :class:`PlacoPeer` sends it one block of steps at
+:mod:`benchmarks.placo_peer` as a subprocess. :class:`PlacoPeer` sends it one block of steps at
 a time, between the blocks of wbc measurements, so that both see the same machine noise (the
 parent waits while the peer runs: they never compete for a core).
 
@@ -26,7 +26,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from wbc.bench.cases import BenchCase
+from benchmarks.cases import BenchCase
 from wbc.robot import Robot
 from wbc.tasks import MomentumGains, PostureGains
 

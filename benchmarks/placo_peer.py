@@ -2,7 +2,7 @@
 
 PlaCo (PyPI ``placo``) pins pinocchio 3.x while wbc uses pinocchio 4, so this file imports
 nothing from wbc and runs under ``.venv-placo/bin/python`` as a subprocess of
-:mod:`wbc.bench.peer`. It talks JSON, one object per line, on stdin/stdout:
+:mod:`benchmarks.peer`. It talks JSON, one object per line, on stdin/stdout:
 
 * ``{"cmd": "setup", "key": ..., "urdf": PATH, "states": NPZ, "joint_order": [...],
   "contacts": {foot: {"frame", "length", "width"}}, "active": [...], "mu": ..,
@@ -13,7 +13,7 @@ nothing from wbc and runs under ``.venv-placo/bin/python`` as a subprocess of
   successful solves; with ``"times": false``, the number of successful solves only);
 * ``{"cmd": "mark", "collect": bool}``: call ``gc.collect()`` (when asked) then
   ``os.sched_yield()``, where an instruction count under
-  ``valgrind --tool=callgrind --dump-before=sched_yield`` cuts (:mod:`wbc.bench.callgrind`);
+  ``valgrind --tool=callgrind --dump-before=sched_yield`` cuts (:mod:`benchmarks.callgrind`);
 * ``{"cmd": "quit"}``.
 
 The problem is PlaCo's whole-body inverse dynamics QP over joint accelerations, contact

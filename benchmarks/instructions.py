@@ -1,12 +1,12 @@
 """A fixed amount of controller work, for instruction counts under valgrind.
 
-``python -m wbc.bench.instructions --backend qp --support two_feet --steps N`` builds the
-23-joint iCub and one bench case (:mod:`wbc.bench.cases`), runs 50 warm-up steps, then ``N``
+``python -m benchmarks.instructions --backend qp --support two_feet --steps N`` builds the
+23-joint iCub and one bench case (:mod:`benchmarks.cases`), runs 50 warm-up steps, then ``N``
 bench-like steps (``RobotModel.snapshot`` + ``Controller.step``, cycling through the case's 64
 states). It calls ``gc.collect()`` and ``os.sched_yield()`` right before the ``N`` steps
 and ``os.sched_yield()`` right after them: under
 ``valgrind --tool=callgrind --dump-before=sched_yield`` the second dump holds exactly those
-steps (:mod:`wbc.bench.callgrind` runs it so). Unlike wall time, an instruction count does
+steps (:mod:`benchmarks.callgrind` runs it so). Unlike wall time, an instruction count does
 not depend on what else the machine is doing.
 """
 
@@ -17,9 +17,9 @@ import gc
 import os
 import sys
 
+from benchmarks.cases import SUPPORTS, make_case
+from benchmarks.steps import NO_SOLVER, BackendSpec, foot_cones, make_cell_backend
 from wbc.backends import Controller
-from wbc.bench.cases import SUPPORTS, make_case
-from wbc.bench.steps import NO_SOLVER, BackendSpec, foot_cones, make_cell_backend
 from wbc.robot import load_robot
 
 WARMUP_STEPS = 50
@@ -35,7 +35,7 @@ def run(model_name: str, backend: str, support: str, steps: int) -> None:
     measured = dict(case.measured)
 
     def steps_from(first: int, count: int) -> None:
-        # measured wrenches = the previous f*, as in the timed bench (wbc.bench.steps)
+        # measured wrenches = the previous f*, as in the timed bench (benchmarks.steps)
         for i in range(first, first + count):
             k = i % case.n_states
             state = snapshot(case.qs[k], case.vs[k])
@@ -52,10 +52,10 @@ def run(model_name: str, backend: str, support: str, steps: int) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(prog="python -m wbc.bench.instructions", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.instructions", description=__doc__)
     parser.add_argument("--model", default="iCubGazeboV2_5")
     parser.add_argument(
-        "--backend", default="qp", help="a registered backend name, or floor (wbc.bench.floor)"
+        "--backend", default="qp", help="a registered backend name, or floor (benchmarks.floor)"
     )
     parser.add_argument("--support", default="two_feet", choices=sorted(SUPPORTS))
     parser.add_argument("--steps", type=int, default=500, help="steps after the warm-up")

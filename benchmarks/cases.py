@@ -4,7 +4,7 @@ A :class:`BenchCase` is one robot model in one support (``two_feet`` or ``one_fo
 configuration, a fixed-seed set of small random joint velocities about it, references that
 hold the CoM and the posture, and measured wrenches equal to a feasible static distribution of
 the weight: the first step's measurement (the bench then feeds each step's ``f*`` back as the
-next one's, see :mod:`wbc.bench.steps`).
+next one's, see :mod:`benchmarks.steps`).
 
 * ``two_feet``: :func:`wbc.robot.model.standing_configuration`; measured wrenches
   ``A^+ m g e3`` (the minimum-norm split, inside K for the standing posture).
@@ -22,10 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from wbc.contacts import RectangularContact
+from wbc.contacts import RectangularContact, contact_set
 from wbc.robot.model import GRAVITY, RobotModel, standing_configuration
 from wbc.tasks import References
-from wbc.torques import contact_set
 
 __all__ = [
     "SUPPORTS",
@@ -138,7 +137,8 @@ def static_wrenches(
     Feet not in ``active`` get a zero wrench.
     """
     state = robot.snapshot(q, np.zeros(robot.nv))
-    contacts = contact_set(state, active)
+    soles = {foot: RectangularContact() for foot in active}  # only the frames count
+    contacts = contact_set(state, soles, active)
     weight = np.array([0.0, 0.0, robot.mass * GRAVITY, 0.0, 0.0, 0.0])
     split = contacts.split(np.linalg.pinv(contacts.momentum_map) @ weight)
     return {foot: split.get(foot, np.zeros(6)) for foot in robot.foot_names}

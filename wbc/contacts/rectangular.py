@@ -33,27 +33,27 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import numpy as np
 
+from wbc.contacts.base import (
+    Contact,
+    ExactConstraints,
+    LinearConstraints,
+    finite_coefficient,
+    friction_cone_rows,
+    friction_polygon_rows,
+)
 from wbc.exceptions import InvalidContactError
 
-__all__ = [
-    "MARGIN_CONSTANTS",
-    "N_LINEAR_ROWS_EXTRA",
-    "ExactConstraints",
-    "LinearConstraints",
-    "RectangularContact",
-    "WrenchMargins",
-    "stack_exact",
-    "stack_linearized",
-    "stack_margin_constants",
-]
+if TYPE_CHECKING:
+    from wbc.parametrization import ContactParametrization
 
-#: Columns of :func:`stack_margin_constants`: what :meth:`RectangularContact.worst_margin`
-#: reads of a contact.
-MARGIN_CONSTANTS = ("fz_min", "mu", "x_min", "x_max", "y_min", "y_max", "mu_z")
+__all__ = ["N_LINEAR_ROWS_EXTRA", "RectangularContact", "WrenchMargins"]
+
+_IDENTITY6 = np.eye(6)
+_IDENTITY6.setflags(write=False)
 
 #: Rows of :meth:`RectangularContact.linearized` besides the friction facets:
 #: 1 normal, 4 CoP, 2 torsion.
@@ -94,55 +94,11 @@ class WrenchMargins(NamedTuple):
         return np.min(self.as_array(), axis=-1)
 
 
-class LinearConstraints(NamedTuple):
-    """Polytope ``C w <= b``.
-
-    Attributes:
-        C: Constraint matrix, shape ``(m, 6 n_c)``.
-        b: Right-hand side, shape ``(m,)``.
-    """
-
-    C: np.ndarray
-    b: np.ndarray
-
-
-class ExactConstraints(NamedTuple):
-    """Exact K as linear rows plus second-order cones (Clarabel convention ``s = b - A w``).
-
-    A wrench is in K iff ``G w <= h`` and, for each contact ``k``, the slack
-    ``s_k = b_soc[3k:3k+3] - A_soc[3k:3k+3] @ w`` lies in the second-order cone
-    ``s_k[0] >= ||s_k[1:]||``. For one contact ``s = (mu f_z, f_x, f_y)``, i.e. the cone row is
-    ``||(f_x, f_y)|| <= mu f_z``. With Clarabel: ``A = vstack(G, A_soc)``, ``b = hstack(h,
-    b_soc)``, cones ``[NonnegativeConeT(len(h))] + [SecondOrderConeT(3)] * n_c``.
-
-    Attributes:
-        G: Linear rows (normal, 4 CoP, 2 torsion per contact), shape ``(7 n_c, 6 n_c)``.
-        h: Right-hand side of the linear rows, shape ``(7 n_c,)``.
-        A_soc: Cone rows, shape ``(3 n_c, 6 n_c)``.
-        b_soc: Cone offsets (zeros), shape ``(3 n_c,)``.
-    """
-
-    G: np.ndarray
-    h: np.ndarray
-    A_soc: np.ndarray
-    b_soc: np.ndarray
-
-
 def _as_wrench(w: np.ndarray | Sequence[float]) -> np.ndarray:
     arr = np.asarray(w, dtype=float)
     if arr.ndim not in (1, 2) or arr.shape[-1] != 6:
         raise ValueError(f"a wrench must have shape (6,) or (N, 6), got {arr.shape}")
     return arr
-
-
-def _finite_float(owner: str, name: str, value: object) -> float:
-    try:
-        out = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InvalidContactError(f"{owner}.{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(out):
-        raise InvalidContactError(f"{owner}.{name} must be finite, got {out}")
-    return out
 
 
 def _interval(owner: str, name: str, value: object) -> tuple[float, float]:
@@ -152,8 +108,8 @@ def _interval(owner: str, name: str, value: object) -> tuple[float, float]:
         raise InvalidContactError(
             f"{owner}.{name} must be a pair ({name}_min, {name}_max), got {value!r}"
         ) from None
-    lo = _finite_float(owner, f"{name}[0] ({name}_min)", lo_raw)
-    hi = _finite_float(owner, f"{name}[1] ({name}_max)", hi_raw)
+    lo = finite_coefficient(owner, f"{name}[0] ({name}_min)", lo_raw)
+    hi = finite_coefficient(owner, f"{name}[1] ({name}_max)", hi_raw)
     if not lo < hi:
         raise InvalidContactError(
             f"{owner}.{name}: {name}_min must be < {name}_max, got ({lo}, {hi})"
@@ -162,8 +118,11 @@ def _interval(owner: str, name: str, value: object) -> tuple[float, float]:
 
 
 @dataclass(frozen=True, kw_only=True)
-class RectangularContact:
+class RectangularContact(Contact):
     """A flat rectangular contact (foot sole) and its contact-stability set K.
+
+    Its force variables are the whole wrench ``(f_x, f_y, f_z, M_x, M_y, M_z)`` in the sole
+    frame (:attr:`generator` is the identity).
 
     Defaults are those of the iCub reference implementation (iCubGazeboV2_5).
 
@@ -179,6 +138,7 @@ class RectangularContact:
             impossible; the message names the field.
     """
 
+    size: ClassVar[int] = 6
     mu: float = 1.0 / 3.0
     mu_z: float = 1.0 / 75.0
     fz_min: float = 10.0
@@ -187,13 +147,13 @@ class RectangularContact:
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
-        mu = _finite_float(owner, "mu", self.mu)
+        mu = finite_coefficient(owner, "mu", self.mu)
         if mu <= 0.0:
             raise InvalidContactError(f"{owner}.mu must be > 0, got {mu}")
-        mu_z = _finite_float(owner, "mu_z", self.mu_z)
+        mu_z = finite_coefficient(owner, "mu_z", self.mu_z)
         if mu_z < 0.0:
             raise InvalidContactError(f"{owner}.mu_z must be >= 0, got {mu_z}")
-        fz_min = _finite_float(owner, "fz_min", self.fz_min)
+        fz_min = finite_coefficient(owner, "fz_min", self.fz_min)
         if fz_min < 0.0:
             raise InvalidContactError(f"{owner}.fz_min must be >= 0, got {fz_min}")
         object.__setattr__(self, "mu", mu)
@@ -201,11 +161,38 @@ class RectangularContact:
         object.__setattr__(self, "fz_min", fz_min)
         object.__setattr__(self, "x", _interval(owner, "x", self.x))
         object.__setattr__(self, "y", _interval(owner, "y", self.y))
-        # backends key their per-contact-set caches on contacts: hash once, not per step
-        object.__setattr__(self, "_hash", hash((self.mu, self.mu_z, self.fz_min, self.x, self.y)))
 
-    def __hash__(self) -> int:
-        return self._hash
+    # ------------------------------------------------------------------ the Contact interface
+    @property
+    def generator(self) -> np.ndarray:
+        """The identity: the force variables are the sole wrench, shape (6, 6)."""
+        return _IDENTITY6
+
+    def from_wrench(self, wrench: np.ndarray) -> np.ndarray:
+        """The wrench itself (as float64), shape (6,)."""
+        return np.asarray(wrench, dtype=float)
+
+    def restrict(
+        self, jacobian: np.ndarray, jdot_v: np.ndarray, a_k: np.ndarray, a_k_dot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The frame's kinematics unchanged (the generator is the identity)."""
+        return jacobian, jdot_v, a_k, a_k_dot
+
+    def normal_force(self, f: np.ndarray) -> float:
+        """``f_z``, N."""
+        return float(f[2])
+
+    def nominal(self, fz: float) -> np.ndarray:
+        """``fz`` (N) at the centre of the rectangle: ``(0, 0, fz, delta_y0 fz,
+        -delta_x0 fz, 0)``."""
+        return np.array([0.0, 0.0, fz, self.delta_y0 * fz, -self.delta_x0 * fz, 0.0])
+
+    def parametrization(self, tangential: str = "paper") -> ContactParametrization:
+        """``phi`` of Lemma 1 onto this K
+        (:class:`wbc.parametrization.RectangularParametrization`)."""
+        from wbc.parametrization import RectangularParametrization
+
+        return RectangularParametrization(self, tangential)
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -381,18 +368,13 @@ class RectangularContact:
         Raises:
             ValueError: If ``n_facets`` is not an integer >= 3.
         """
-        if isinstance(n_facets, bool) or not isinstance(n_facets, int | np.integer):
-            raise ValueError(f"n_facets must be an integer >= 3, got {n_facets!r}")
-        if n_facets < 3:
-            raise ValueError(f"n_facets must be an integer >= 3, got {n_facets}")
-        n = int(n_facets)
-        angles = (2.0 * np.arange(n) + 1.0) * np.pi / n
-        friction = np.zeros((n, 6))
-        friction[:, 0] = np.cos(angles)
-        friction[:, 1] = np.sin(angles)
-        friction[:, 2] = -self.mu * np.cos(np.pi / n)
+        polygon = friction_polygon_rows(self.mu, n_facets)
+        friction = np.zeros((n_facets, 6))
+        friction[:, :3] = polygon
         G, h = self._extra_rows()
-        return LinearConstraints(C=np.vstack((friction, G)), b=np.concatenate((np.zeros(n), h)))
+        return LinearConstraints(
+            C=np.vstack((friction, G)), b=np.concatenate((np.zeros(n_facets), h))
+        )
 
     def exact(self) -> ExactConstraints:
         """K as 7 linear rows plus one second-order cone (see :class:`ExactConstraints`).
@@ -408,90 +390,5 @@ class RectangularContact:
         """
         G, h = self._extra_rows()
         A_soc = np.zeros((3, 6))
-        A_soc[0, 2] = -self.mu
-        A_soc[1, 0] = -1.0
-        A_soc[2, 1] = -1.0
-        return ExactConstraints(G=G, h=h, A_soc=A_soc, b_soc=np.zeros(3))
-
-
-def _block_diag(blocks: Sequence[np.ndarray]) -> np.ndarray:
-    rows = sum(b.shape[0] for b in blocks)
-    cols = sum(b.shape[1] for b in blocks)
-    out = np.zeros((rows, cols))
-    r = c = 0
-    for blk in blocks:
-        out[r : r + blk.shape[0], c : c + blk.shape[1]] = blk
-        r += blk.shape[0]
-        c += blk.shape[1]
-    return out
-
-
-def _contact_tuple(contacts: Sequence[RectangularContact]) -> tuple[RectangularContact, ...]:
-    if isinstance(contacts, RectangularContact):
-        return (contacts,)
-    out = tuple(contacts)
-    if not out:
-        raise ValueError("at least one contact is needed")
-    for c in out:
-        if not isinstance(c, RectangularContact):
-            raise TypeError(f"expected RectangularContact, got {type(c).__name__}")
-    return out
-
-
-def stack_linearized(
-    contacts: Sequence[RectangularContact], n_facets: int = 12
-) -> LinearConstraints:
-    """Block-diagonal inscribed polytope for the stacked wrench ``(w_1, ..., w_nc)``.
-
-    Args:
-        contacts: The active contacts, in the order of the stacked wrench.
-        n_facets: Friction-polygon sides per contact (>= 3).
-
-    Returns:
-        :class:`LinearConstraints` with ``C`` of shape ``(nc (n_facets + 7), 6 nc)``; the rows
-        of contact ``k`` are ``k (n_facets + 7) ... (k + 1)(n_facets + 7) - 1``, in the order of
-        :meth:`RectangularContact.linearized`.
-    """
-    parts = [c.linearized(n_facets) for c in _contact_tuple(contacts)]
-    return LinearConstraints(
-        C=_block_diag([p.C for p in parts]), b=np.concatenate([p.b for p in parts])
-    )
-
-
-def stack_exact(contacts: Sequence[RectangularContact]) -> ExactConstraints:
-    """Block-diagonal exact constraints for the stacked wrench ``(w_1, ..., w_nc)``.
-
-    Args:
-        contacts: The active contacts, in the order of the stacked wrench.
-
-    Returns:
-        :class:`ExactConstraints` with ``G`` (7 nc, 6 nc), ``h`` (7 nc,), ``A_soc``
-        (3 nc, 6 nc), ``b_soc`` (3 nc,); cone ``k`` is rows ``3k .. 3k + 2`` of ``A_soc``.
-    """
-    parts = [c.exact() for c in _contact_tuple(contacts)]
-    return ExactConstraints(
-        G=_block_diag([p.G for p in parts]),
-        h=np.concatenate([p.h for p in parts]),
-        A_soc=_block_diag([p.A_soc for p in parts]),
-        b_soc=np.concatenate([p.b_soc for p in parts]),
-    )
-
-
-def stack_margin_constants(contacts: Sequence[RectangularContact]) -> np.ndarray:
-    """The constants of :meth:`RectangularContact.worst_margin` of every contact, one row each.
-
-    The compiled tail of a control step (``wbc._kernels.torques_and_violation``) evaluates the
-    margins of all active contacts from this array, with the formulas of ``worst_margin``.
-
-    Args:
-        contacts: The active contacts, in the order of the stacked wrench.
-
-    Returns:
-        Read-only float64 array of shape ``(nc, 7)``, columns :data:`MARGIN_CONSTANTS`.
-    """
-    rows = [
-        (c.fz_min, c.mu, c.x[0], c.x[1], c.y[0], c.y[1], c.mu_z) for c in _contact_tuple(contacts)
-    ]
-    constants = np.array(rows, dtype=float)
-    constants.setflags(write=False)
-    return constants
+        A_soc[:, :3] = friction_cone_rows(self.mu)
+        return ExactConstraints(G=G, h=h, A_soc=A_soc, b_soc=np.zeros(3), cone_sizes=(3,))

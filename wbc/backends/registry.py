@@ -1,0 +1,122 @@
+"""Where backends are found: by name, or by ``module:Class``.
+
+Three sources, in this order:
+
+1. the built-in backends (``qp``, ``socp``, ``jerk``) and any backend registered in this
+   process with :func:`register_backend`;
+2. installed packages that declare an entry point in the group ``wbc.backends``
+   (``[project.entry-points."wbc.backends"] mine = "my_package.backend:MyBackend"``, see
+   ``examples/wbc-example-backend``);
+3. a ``module:Class`` path (``backend: my_package.backend:MyBackend`` in a scenario), imported
+   on demand.
+
+A backend module is imported only when its backend is asked for, so a backend whose
+dependencies are missing does not stop the others; asking for it raises
+:class:`~wbc.exceptions.BackendNotFoundError` with what is installed and how to install the
+rest.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import re
+from typing import Any
+
+from wbc.backends.base import Backend
+from wbc.exceptions import BackendNotFoundError
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "backend_names",
+    "get_backend_class",
+    "make_backend",
+    "register_backend",
+]
+
+#: The entry-point group installed packages declare their backends in.
+ENTRY_POINT_GROUP = "wbc.backends"
+
+_BUILT_IN: dict[str, str] = {
+    "qp": "wbc.backends.qp:QPBackend",
+    "socp": "wbc.backends.socp:SOCPBackend",
+    "jerk": "wbc.backends.jerk:JerkBackend",
+}
+_REGISTERED: dict[str, str | type[Backend]] = {}
+_PATH = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
+
+
+def register_backend(name: str, backend: str | type[Backend]) -> None:
+    """Make a backend known under ``name`` in this process.
+
+    Args:
+        name: The name scenarios and :func:`make_backend` use.
+        backend: The :class:`~wbc.backends.Backend` subclass, or its ``module:Class`` path.
+
+    Raises:
+        ValueError: ``name`` is empty or already taken by another backend.
+    """
+    if not name or ":" in name:
+        raise ValueError(f"a backend name must be non-empty and without ':', got {name!r}")
+    known = _known()
+    if name in known and known[name] != backend:
+        raise ValueError(f"backend name {name!r} is taken by {known[name]!r}")
+    _REGISTERED[name] = backend
+
+
+def _entry_points() -> dict[str, str]:
+    return {ep.name: ep.value for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def _known() -> dict[str, str | type[Backend]]:
+    return {**_entry_points(), **_BUILT_IN, **_REGISTERED}
+
+
+def backend_names() -> list[str]:
+    """Names of every backend known by name (built in, registered, or an installed entry
+    point), sorted; ``module:Class`` paths are accepted too."""
+    return sorted(_known())
+
+
+def _load(target: str, what: str) -> type[Backend]:
+    module_name, _, class_name = target.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise BackendNotFoundError(
+            f"{what} cannot be loaded ({exc}); install its package (the built-in backends' "
+            "dependencies come with `pip install -e .`)"
+        ) from exc
+    cls = getattr(module, class_name, None)
+    if cls is None:
+        raise BackendNotFoundError(f"{what}: module {module_name!r} has no {class_name!r}")
+    return cls
+
+
+def get_backend_class(name: str) -> type[Backend]:
+    """The backend class known under ``name``, or at the ``module:Class`` path ``name``.
+
+    Raises:
+        BackendNotFoundError: Unknown name, a module that cannot be imported, or a class that
+            is not a :class:`~wbc.backends.Backend`.
+    """
+    known = _known()
+    if name in known:
+        target = known[name]
+        cls = target if isinstance(target, type) else _load(target, f"backend {name!r}")
+    elif _PATH.match(name):
+        cls = _load(name, f"backend {name!r}")
+    else:
+        raise BackendNotFoundError(
+            f"unknown backend {name!r}; available backends: {', '.join(backend_names())} "
+            "(or a module:Class path)"
+        )
+    if not (isinstance(cls, type) and issubclass(cls, Backend)):
+        raise BackendNotFoundError(f"backend {name!r} is {cls!r}, not a wbc.backends.Backend")
+    return cls
+
+
+def make_backend(name: str, **options: Any) -> Backend:
+    """Instantiate a backend by name (or ``module:Class``) with its options (validated by the
+    backend's constructor)."""
+    return get_backend_class(name)(**options)

@@ -1,0 +1,185 @@
+"""The per-control-step log of a run, preallocated as arrays and turned into one table.
+
+Columns (units in docs/scenarios.md, "Per-step log"), in this order: ``time``, ``phase``,
+``active``; per foot and wrench component ``c`` the commanded, measured and true values
+(``{foot}_cmd_c``, ``{foot}_meas_c``, ``{foot}_true_c``), then the foot's measured CoP,
+whether the measured wrench is in K, the friction use and the CoP margin; per momentum
+component ``H_c``, ``H_ref_c``, ``H_err_c``; ``com_*``, ``com_ref_*``;
+``posture_error_norm``, ``base_z``; ``tau_<joint>``; the controller's diagnostics; the
+disturbances' total wrench ``push_*`` (force, and its moment about the CoM).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from wbc.backends import ControlOutput
+from wbc.contacts import RectangularContact
+from wbc.robot.model import RobotState
+from wbc.sim.state_machine import Phase
+
+__all__ = ["LOADED_FZ", "PUSH_COLUMNS", "WRENCH_COMPONENTS", "StepLog"]
+
+WRENCH_COMPONENTS = ("fx", "fy", "fz", "mx", "my", "mz")
+MOMENTUM_COMPONENTS = ("lx", "ly", "lz", "ax", "ay", "az")
+
+#: Log columns of the disturbances' total wrench at a control step: force, N, and its moment
+#: about the CoM, N m, world axes.
+PUSH_COLUMNS = tuple(f"push_{c}" for c in WRENCH_COMPONENTS)
+
+#: A foot's measured normal force above which its CoP and friction use are logged, N.
+LOADED_FZ = 1.0
+
+_DIAGNOSTICS = ("k_violation", "build_time", "solve_time", "torque_time", "total_time")
+
+
+class StepLog:
+    """The log of one run, one row per control step.
+
+    Args:
+        feet: Every foot, in the robot's order.
+        contacts: The controllers' contact of every foot (for the measured-wrench columns).
+        joints: Controlled joints, config order.
+        capacity: Largest number of rows.
+    """
+
+    def __init__(
+        self,
+        feet: Sequence[str],
+        contacts: Mapping[str, RectangularContact],
+        joints: Sequence[str],
+        capacity: int,
+    ) -> None:
+        self.feet, self.joints = tuple(feet), tuple(joints)
+        self.contacts = contacts
+        self.rows = 0
+        n, nf = capacity, len(self.feet)
+        self.time = np.empty(n)
+        self.text: dict[str, list[str]] = {"phase": [], "active": [], "status": []}
+        self.fallback_reason: list[str] = []
+        self.wrenches = np.full((n, nf, 6, 3), np.nan)  # commanded, measured, true
+        self.feet_values = np.empty((n, nf, 4))  # cop_x, cop_y, friction_use, cop_margin
+        self.in_k = np.empty((n, nf), dtype=bool)
+        self.momentum = np.empty((n, 6, 3))  # H, H_ref, H_err
+        self.com = np.empty((n, 3, 2))  # com, com_ref
+        self.posture_error = np.empty(n)
+        self.base_z = np.empty(n)
+        self.tau = np.empty((n, len(self.joints)))
+        self.fallback = np.empty(n, dtype=bool)
+        self.iterations = np.empty(n, dtype=np.int64)
+        self.diagnostics = np.empty((n, len(_DIAGNOSTICS) + 1))  # + dynamics_time
+        self.push = np.empty((n, 6))
+
+    def record(
+        self,
+        t: float,
+        phase: Phase,
+        state: RobotState,
+        true_wrenches: Mapping[str, np.ndarray],
+        measured: Mapping[str, np.ndarray],
+        output: ControlOutput,
+        dynamics_time: float,
+        push: np.ndarray,
+    ) -> None:
+        """Append the row of one control step.
+
+        Args:
+            t: Time, s.
+            phase: The state machine's output.
+            state: The dynamics snapshot.
+            true_wrenches: Simulated sole wrenches per foot.
+            measured: Measured sole wrenches per foot.
+            output: The controller's output.
+            dynamics_time: Time of the snapshot, s.
+            push: The disturbances' force and moment about the CoM, shape (6,).
+        """
+        row = self.rows
+        self.rows += 1
+        self.time[row] = t
+        diagnostics = output.diagnostics
+        for key, value in (
+            ("phase", phase.name),
+            ("active", "+".join(phase.active)),
+            ("status", diagnostics.status),
+        ):
+            self.text[key].append(value)
+        self.fallback_reason.append(diagnostics.fallback_reason)
+        for k, foot in enumerate(self.feet):
+            wrenches = self.wrenches[row, k]
+            commanded = output.wrenches.get(foot)
+            if commanded is not None:
+                wrenches[:, 0] = commanded
+            wrench = measured[foot]
+            wrenches[:, 1] = wrench
+            wrenches[:, 2] = true_wrenches[foot]
+            self.in_k[row, k] = foot not in phase.active or bool(
+                self.contacts[foot].contains(wrench)
+            )
+            self.feet_values[row, k] = self._loaded_values(self.contacts[foot], wrench)
+        references = phase.references
+        self.momentum[row, :, 0] = state.momentum
+        self.momentum[row, :, 1] = output.momentum.reference.momentum
+        self.momentum[row, :, 2] = state.momentum - output.momentum.reference.momentum
+        self.com[row, :, 0] = state.com
+        self.com[row, :, 1] = references.com
+        self.posture_error[row] = np.linalg.norm(state.s - references.posture)
+        self.base_z[row] = state.q[2]
+        self.tau[row] = output.tau
+        self.fallback[row] = diagnostics.fallback
+        self.iterations[row] = diagnostics.iterations
+        self.diagnostics[row, :-1] = [getattr(diagnostics, name) for name in _DIAGNOSTICS]
+        self.diagnostics[row, -1] = dynamics_time
+        self.push[row] = push
+
+    @staticmethod
+    def _loaded_values(contact: RectangularContact, wrench: np.ndarray) -> list[float]:
+        """``(cop_x, cop_y, friction_use, cop_margin)`` of a measured wrench; NaN when its
+        normal force is at most :data:`LOADED_FZ`. The CoP margin is the distance to the
+        nearest edge of the contact rectangle, m (< 0 outside)."""
+        fz = float(wrench[2])
+        if not fz > LOADED_FZ:
+            return [np.nan] * 4
+        cop_x, cop_y = -float(wrench[4]) / fz, float(wrench[3]) / fz
+        (x_min, x_max), (y_min, y_max) = contact.x, contact.y
+        margin = min(cop_x - x_min, x_max - cop_x, cop_y - y_min, y_max - cop_y)
+        return [cop_x, cop_y, float(contact.friction_use(wrench)), margin]
+
+    def frame(self) -> pd.DataFrame:
+        """The log as a table, one row per recorded step."""
+        n = self.rows
+        columns: dict[str, object] = {
+            "time": self.time[:n],
+            "phase": self.text["phase"],
+            "active": self.text["active"],
+        }
+        for k, foot in enumerate(self.feet):
+            for i, c in enumerate(WRENCH_COMPONENTS):
+                for j, kind in enumerate(("cmd", "meas", "true")):
+                    columns[f"{foot}_{kind}_{c}"] = self.wrenches[:n, k, i, j]
+            columns[f"{foot}_cop_x"] = self.feet_values[:n, k, 0]
+            columns[f"{foot}_cop_y"] = self.feet_values[:n, k, 1]
+            columns[f"{foot}_meas_in_K"] = self.in_k[:n, k]
+            columns[f"{foot}_friction_use"] = self.feet_values[:n, k, 2]
+            columns[f"{foot}_cop_margin"] = self.feet_values[:n, k, 3]
+        for i, c in enumerate(MOMENTUM_COMPONENTS):
+            for j, prefix in enumerate(("H", "H_ref", "H_err")):
+                columns[f"{prefix}_{c}"] = self.momentum[:n, i, j]
+        for i, c in enumerate("xyz"):
+            columns[f"com_{c}"] = self.com[:n, i, 0]
+            columns[f"com_ref_{c}"] = self.com[:n, i, 1]
+        columns["posture_error_norm"] = self.posture_error[:n]
+        columns["base_z"] = self.base_z[:n]
+        for i, joint in enumerate(self.joints):
+            columns[f"tau_{joint}"] = self.tau[:n, i]
+        columns["status"] = self.text["status"]
+        columns["fallback"] = self.fallback[:n]
+        columns["fallback_reason"] = self.fallback_reason
+        columns["iterations"] = self.iterations[:n]
+        for i, name in enumerate((*_DIAGNOSTICS, "dynamics_time")):
+            columns[name] = self.diagnostics[:n, i]
+        for i, name in enumerate(PUSH_COLUMNS):
+            columns[name] = self.push[:n, i]
+        return pd.DataFrame(columns)
