@@ -85,7 +85,7 @@ class Eq23:
 
     def __init__(self, state: RobotState, contacts: ContactSet, joint_v_index: np.ndarray) -> None:
         order = np.concatenate((np.arange(6), joint_v_index))
-        mass_matrix = state.mass_matrix[np.ix_(order, order)]
+        mass_matrix = state.mass_matrix.take(order, axis=0).take(order, axis=1)
         factor, info = lapack.dpotrf(mass_matrix, lower=1, clean=1)
         if info != 0 or not np.isfinite(factor.diagonal()).all():
             raise ValueError("the mass matrix is not positive definite (a non-finite state?)")

@@ -43,10 +43,16 @@ def test_sole_box_bottom_is_the_contact_plane(icub: Robot) -> None:
         assert abs(data.site(site).xpos[2]) < 2e-3, foot
 
 
-def test_wrench_moment_matches_contact_points(icub: Robot) -> None:
-    """The moment about the sole origin equals sum of (p_i - o) x F_i from the raw contacts."""
+@pytest.mark.parametrize("pushed", [False, True], ids=["still", "foot_pushed"])
+def test_wrench_moment_matches_contact_points(icub: Robot, pushed: bool) -> None:
+    """The sole wrench is the sum of the raw contact forces, and its moment about the sole
+    origin the sum of (p_i - o) x F_i; a perturbation on the foot's own body is not part of
+    it."""
     data = settle(icub, seconds=0.5)
     model = icub.scene.model
+    if pushed:
+        data.xfrc_applied[icub.scene.sole_bodies["left"]] = [10.0, -5.0, 20.0, 1.0, 0.5, -0.3]
+        mujoco.mj_forward(model, data)
     wrenches = sole_wrenches(icub.scene, data)
     geom = model.geom(icub.scene.sole_geoms["left"]).id
     site = data.site(icub.scene.sole_sites["left"])

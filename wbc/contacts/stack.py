@@ -16,6 +16,7 @@ in that frame to the momentum rate about the CoM (:class:`wbc.robot.model.FootSt
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -136,13 +137,14 @@ def contact_set(
                 frame.jacobian, frame.jdot_v, frame.wrench_to_momentum, frame.wrench_to_momentum_dot
             )
         )
-    offsets = tuple(np.cumsum([0] + [c.size for c in active]).tolist())
+    offsets = (0, *itertools.accumulate(c.size for c in active))
     if len(parts) == 1:
         jacobian, jdot_v, momentum_map, momentum_map_dot = parts[0]
     else:
         jacobians, jdot_vs, maps, map_dots = zip(*parts, strict=True)
         jacobian, jdot_v = np.concatenate(jacobians), np.concatenate(jdot_vs)
-        momentum_map, momentum_map_dot = np.hstack(maps), np.hstack(map_dots)
+        momentum_map = np.concatenate(maps, axis=1)
+        momentum_map_dot = np.concatenate(map_dots, axis=1)
     return ContactSet(
         feet=feet,
         contacts=active,

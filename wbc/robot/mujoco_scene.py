@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 
 from wbc.robot.description import RobotDescription
 from wbc.robot.model import GRAVITY
@@ -89,8 +90,8 @@ class MujocoScene:
         base_body: Name of the body carrying the free joint.
         geom_feet: The foot of each sole geom, by geom id.
         site_ids: Site id per foot.
-        foot_of_geom: Per geom id, the index of its foot in ``sole_geoms`` (-1: not a sole),
-            shape (ngeom,).
+        sole_bodies: Per foot, the body its sole geom is attached to (MuJoCo merges the sole
+            link into its parent).
     """
 
     model: mujoco.MjModel
@@ -101,7 +102,7 @@ class MujocoScene:
     base_body: str
     geom_feet: dict[int, str]
     site_ids: dict[str, int]
-    foot_of_geom: np.ndarray
+    sole_bodies: dict[str, int]
 
 
 def build_mujoco_scene(
@@ -176,10 +177,6 @@ def build_mujoco_scene(
             ctrllimited=True,
         )
     model = spec.compile()
-    foot_of_geom = np.full(model.ngeom, -1, dtype=int)
-    for k, geom in enumerate(sole_geoms.values()):
-        foot_of_geom[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, geom)] = k
-    foot_of_geom.setflags(write=False)
     return MujocoScene(
         model=model,
         options=options,
@@ -195,16 +192,20 @@ def build_mujoco_scene(
             name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
             for name, site in sole_sites.items()
         },
-        foot_of_geom=foot_of_geom,
+        sole_bodies={
+            name: int(model.body_weldid[model.geom(geom).bodyid[0]])
+            for name, geom in sole_geoms.items()
+        },
     )
 
 
 def sole_wrenches(scene: MujocoScene, data: mujoco.MjData) -> dict[str, np.ndarray]:
     """Contact wrench that the ground exerts on each sole, from MuJoCo's contact forces.
 
-    Each contact's force in its contact frame (``mj_contactForce``) is turned into world axes
-    (the rows of ``contact.frame`` are the frame's axes), summed per sole with its moment
-    about the sole origin, and expressed in the sole frame.
+    ``mj_rnePostConstraint`` gives every body's external wrench ``cfrc_ext`` (torque about its
+    tree's CoM, then force, world axes): contact forces and the perturbations
+    ``xfrc_applied``. A sole's is that of its body (the only colliding geom there) less the
+    body's perturbation, moved to the sole frame (pinocchio's ``SE3.actInv``).
 
     Args:
         scene: The scene.
@@ -214,31 +215,16 @@ def sole_wrenches(scene: MujocoScene, data: mujoco.MjData) -> dict[str, np.ndarr
         Per foot, ``(f, M)`` in the sole frame with ``M`` about the sole origin, shape (6,);
         zero for a foot not in contact.
     """
-    totals = {name: np.zeros(6) for name in scene.sole_geoms}
-    ncon = data.ncon
-    if ncon == 0:
-        return totals
-    contacts = data.contact
-    foot_of_geom = scene.foot_of_geom
-    first, second = foot_of_geom[contacts.geom1], foot_of_geom[contacts.geom2]
-    foot = np.where(first >= 0, first, second)
-    # the force on geom1 is minus the force of the contact frame (its normal points 1 -> 2)
-    sign = np.where(first >= 0, -1.0, 1.0)
-    local = np.zeros((ncon, 6))
-    for i in np.flatnonzero(foot >= 0):
-        mujoco.mj_contactForce(scene.model, data, int(i), local[i])
-    axes = contacts.frame.reshape(ncon, 3, 3)
-    force = sign[:, None] * np.einsum("nij,ni->nj", axes, local[:, :3])
-    torque = sign[:, None] * np.einsum("nij,ni->nj", axes, local[:, 3:])
-    for k, name in enumerate(scene.sole_geoms):
-        mine = foot == k
-        if not mine.any():
-            continue
+    mujoco.mj_rnePostConstraint(scene.model, data)
+    totals = {}
+    for name, body in scene.sole_bodies.items():
+        centre = data.subtree_com[scene.model.body_rootid[body]]
+        force, torque = data.cfrc_ext[body, 3:].copy(), data.cfrc_ext[body, :3].copy()
+        push = data.xfrc_applied[body]
+        if push.any():  # a perturbation at the body's CoM, moved to the tree's CoM
+            force -= push[:3]
+            torque -= push[3:] + np.cross(data.xipos[body] - centre, push[:3])
         site = scene.site_ids[name]
-        origin = data.site_xpos[site]
-        total_force = force[mine].sum(axis=0)
-        moment = (torque[mine] + np.cross(contacts.pos[mine] - origin, force[mine])).sum(axis=0)
-        rotation_t = data.site_xmat[site].reshape(3, 3).T
-        totals[name][:3] = rotation_t @ total_force
-        totals[name][3:] = rotation_t @ moment
+        sole = pin.SE3(data.site_xmat[site].reshape(3, 3), data.site_xpos[site] - centre)
+        totals[name] = sole.actInv(pin.Force(force, torque)).vector
     return totals

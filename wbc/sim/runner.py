@@ -54,6 +54,8 @@ __all__ = [
 
 logger = logging.getLogger("wbc.sim")
 
+_NO_PUSH = np.zeros(6)
+
 FALL_COM_HEIGHT_RATIO = 0.7
 """A run has fallen when the CoM drops below this fraction of its initial height ..."""
 FALL_BASE_TILT = 0.8
@@ -234,9 +236,9 @@ def _fault_outcome(fault: tuple[str, str], t: float, events: list[str]) -> tuple
 def _push_about_com(wrenches: np.ndarray, positions: np.ndarray, com: np.ndarray) -> np.ndarray:
     """The total force and moment about ``com`` of wrenches (links, 6) applied at the links'
     centres of mass ``positions`` (links, 3), shape (6,)."""
-    force = wrenches[:, :3].sum(axis=0)
-    moment = (np.cross(positions - com, wrenches[:, :3]) + wrenches[:, 3:]).sum(axis=0)
-    return np.concatenate([force, moment])
+    force = wrenches[:, :3]
+    moment = wrenches[:, 3:] + np.cross(positions - com, force)
+    return np.concatenate([force.sum(axis=0), moment.sum(axis=0)])
 
 
 class _Progress:
@@ -329,14 +331,15 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
             diag = output.diagnostics
             if diag.fallback and not any(e.startswith("first fallback") for e in events):
                 events.append(f"first fallback at {t:.3f} s: {diag.fallback_reason}")
-            push = _push_about_com(applied, data.xipos[link_ids], state.com)
+            push = _push_about_com(applied, data.xipos[link_ids], state.com) if links else _NO_PUSH
             log.record(t, phase, state, true_wrenches, measured, output, dynamics_time, push)
             meter.update(t)
             base_tilt = np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0))
             if state.com[2] < FALL_COM_HEIGHT_RATIO * initial_com_z or base_tilt > FALL_BASE_TILT:
                 outcome, fall_time = "fell", t
                 break
-        data.xfrc_applied[link_ids] = applied
+        if links:
+            data.xfrc_applied[link_ids] = applied
         mujoco.mj_step(model, data)
     if outcome == "completed" and (fault := simulation_fault(data)) is not None:
         outcome, fall_time = _fault_outcome(fault, t, events)  # after the last control step
