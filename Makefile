@@ -14,10 +14,14 @@ help:
 	@echo "make instructions instructions per step (callgrind; needs valgrind) -> reports/bench/"
 	@echo "make lint         ruff"
 
-$(STAMP): pyproject.toml
+# The example backend plug-in too: the suite runs it through `wbc compare`.
+EXAMPLE_PLUGIN := examples/wbc-example-backend
+
+$(STAMP): pyproject.toml $(EXAMPLE_PLUGIN)/pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	$(BIN)/python -m pip install --quiet --no-deps -e $(EXAMPLE_PLUGIN)
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -403,6 +403,7 @@ def load_scenario(path: str | Path, overrides: Sequence[tuple[str, Any]] = ()) -
 def parse_scenario(raw: Any, source: Path) -> Scenario:
     """Validate the scenario mapping (types, ranges, unknown keys); no model is built."""
     from wbc.backends import backend_names
+    from wbc.backends.registry import is_backend_path
     from wbc.sim.state_machine import STATE_MACHINES
 
     top = Section(raw, "", source)
@@ -493,7 +494,13 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
     runs = []
     for i, item in enumerate(raw_backends):
         sec = Section(item, f"backends[{i}]", source)
-        backend = sec.text("backend", allowed=tuple(backend_names()))
+        backend = sec.text("backend")
+        if backend not in backend_names() and not is_backend_path(backend):
+            raise sec.error(
+                "backend",
+                f"must be one of {', '.join(backend_names())} or a module:Class path; "
+                f"got {backend!r}",
+            )
         label = sec.text("label", backend)
         options = sec.value("options", {})
         if not isinstance(options, dict):

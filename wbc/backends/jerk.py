@@ -473,7 +473,12 @@ class JerkBackend(Backend):
         error, error_rate, zeta, xi_dot = self.rate(request)
         g = self.gains
         xi_d = None
-        if g.k_e > 0.0:
+        fallback = ""
+        if not (np.isfinite(xi_dot).all() and np.isfinite(error).all()):
+            # non-finite request data (a NaN reference or state): hold xi, f* = phi(xi)
+            fallback = "non-finite law (a NaN or inf in the request); held xi"
+            xi_dot, error = np.zeros_like(xi), np.zeros(6)
+        elif g.k_e > 0.0:
             # Minimum-norm f_d = A^+ (H_dot_d + m g e3), as in the QP and SOCP problems.
             target = request.momentum.reference.rate + request.gravity_wrench
             wrench_d = np.linalg.lstsq(request.contacts.momentum_map, target, rcond=None)[0]
@@ -502,9 +507,10 @@ class JerkBackend(Backend):
         )
         return WrenchDecision(
             wrenches=self._wrench.copy(),
-            status="saturated" if any_saturated else "solved",
+            status="invalid request" if fallback else "saturated" if any_saturated else "solved",
             build_time=build_time,
             solve_time=time.perf_counter() - start - build_time,
+            fallback=fallback,
         )
 
     def rate(self, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -30,6 +30,7 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "backend_names",
     "get_backend_class",
+    "is_backend_path",
     "make_backend",
     "register_backend",
 ]
@@ -93,6 +94,11 @@ def _load(target: str, what: str) -> type[Backend]:
     return cls
 
 
+def is_backend_path(name: str) -> bool:
+    """Whether ``name`` has the form ``module.path:Class``."""
+    return bool(_PATH.match(name))
+
+
 def get_backend_class(name: str) -> type[Backend]:
     """The backend class known under ``name``, or at the ``module:Class`` path ``name``.
 
@@ -104,7 +110,7 @@ def get_backend_class(name: str) -> type[Backend]:
     if name in known:
         target = known[name]
         cls = target if isinstance(target, type) else _load(target, f"backend {name!r}")
-    elif _PATH.match(name):
+    elif is_backend_path(name):
         cls = _load(name, f"backend {name!r}")
     else:
         raise BackendNotFoundError(

@@ -1,0 +1,103 @@
+"""Backends as plug-ins: by entry point (the example package), by module:Class, registered."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from wbc.backends import (
+    Backend,
+    WrenchDecision,
+    WrenchRequest,
+    backend_names,
+    get_backend_class,
+    make_backend,
+    register_backend,
+)
+from wbc.cli import main
+from wbc.exceptions import BackendNotFoundError
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "wbc-example-backend"
+
+
+class HoldMeasured(Backend):
+    """Returns the measured wrenches (a stand-in for a user's backend)."""
+
+    name = "hold_measured"
+
+    def choose(self, request: WrenchRequest) -> WrenchDecision:
+        return WrenchDecision(request.measured.copy(), "measured")
+
+
+def test_the_example_plug_in_is_found_by_its_entry_point() -> None:
+    pytest.importorskip("wbc_example_backend", reason="make setup installs it (pip install -e)")
+    assert "minimum_norm" in backend_names()
+    assert get_backend_class("minimum_norm").__module__ == "wbc_example_backend"
+
+
+def test_the_example_plug_in_runs_through_wbc_compare(tmp_path: Path) -> None:
+    pytest.importorskip("wbc_example_backend", reason="make setup installs it (pip install -e)")
+    out = tmp_path / "plugin"
+    status = main(
+        [
+            "compare",
+            str(EXAMPLE / "balancing.yaml"),
+            "--out",
+            str(out),
+            "--no-sensitivity",
+            "--no-progress",
+            "--set",
+            "simulation.duration=0.5",
+        ]
+    )
+    assert status == 0
+    runs = pd.read_csv(out / "runs.csv")
+    assert list(runs.backend_name) == ["qp", "minimum_norm"]
+    assert (runs.outcome == "completed").all()
+    log = pd.read_csv(out / "logs" / "plugin_balancing__minimum_norm.csv")
+    # the plug-in labels its steps outside K, and the controller measured them
+    outside = log.status == "outside K"
+    assert (log.k_violation[outside] > 0).all() and (log.k_violation[~outside] == 0).all()
+
+
+def test_a_module_class_path_needs_no_registration() -> None:
+    backend = make_backend("tests.test_plugins:HoldMeasured")
+    assert isinstance(backend, HoldMeasured)
+    with pytest.raises(BackendNotFoundError, match="has no 'Missing'"):
+        get_backend_class("tests.test_plugins:Missing")
+    with pytest.raises(BackendNotFoundError, match="cannot be loaded"):
+        get_backend_class("no_such_module_anywhere:Backend")
+    with pytest.raises(BackendNotFoundError, match=r"not a wbc\.backends\.Backend"):
+        get_backend_class("pathlib:Path")
+
+
+def test_register_backend_refuses_a_taken_name() -> None:
+    register_backend("hold_measured_test", HoldMeasured)
+    assert make_backend("hold_measured_test").name == "hold_measured"
+    register_backend("hold_measured_test", HoldMeasured)  # the same again is fine
+    with pytest.raises(ValueError, match="is taken"):
+        register_backend("qp", HoldMeasured)
+    with pytest.raises(ValueError, match="non-empty and without ':'"):
+        register_backend("a:b", HoldMeasured)
+
+
+def test_a_scenario_names_a_backend_by_path(tmp_path: Path) -> None:
+    from wbc.scenario import ScenarioError, load_scenario
+
+    text = (EXAMPLE / "balancing.yaml").read_text()
+    good = tmp_path / "good.yaml"
+    good.write_text(
+        text.replace("backend: minimum_norm", "backend: tests.test_plugins:HoldMeasured")
+    )
+    scenario = load_scenario(good)
+    assert scenario.backends[1].backend == "tests.test_plugins:HoldMeasured"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("backend: minimum_norm", "backend: tests.test_plugins:Missing"))
+    with pytest.raises(ScenarioError, match=r"backends\[1\].options.*has no 'Missing'"):
+        load_scenario(bad)
+    typo = tmp_path / "typo.yaml"
+    typo.write_text(text.replace("backend: minimum_norm", "backend: minimum-norm"))
+    with pytest.raises(ScenarioError, match="or a module:Class path"):
+        load_scenario(typo)
