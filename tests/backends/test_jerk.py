@@ -11,11 +11,12 @@ from tests.helpers import momentum_reference, posture_torque_map, wrench_to_mome
 from wbc.backends import Controller, MomentumCommand, make_backend
 from wbc.backends.base import WrenchRequest
 from wbc.backends.jerk import JerkBackend
-from wbc.contacts import ContactSet, RectangularContact, contact_set
+from wbc.contacts import ContactSet, ForceLimit, RectangularContact, contact_set
 from wbc.linalg import minimum_norm_split
 from wbc.parametrization import TANGENTIAL_MAPS, Phi, phi, phi_inv
 from wbc.robot import Robot
 from wbc.robot.model import GRAVITY, RobotState, standing_configuration
+from wbc.sim.references import MinimumJerk
 from wbc.tasks import PostureGains, References
 from wbc.torques import TorqueMap
 
@@ -24,12 +25,14 @@ TWO_FEET = ("left", "right")
 
 
 class Scene:
-    """The iCub standing still on both feet, with everything a WrenchRequest needs."""
+    """The iCub standing still on both feet (or in ``q``), with everything a WrenchRequest
+    needs."""
 
-    def __init__(self, icub: Robot) -> None:
+    def __init__(self, icub: Robot, q: np.ndarray | None = None) -> None:
         model = icub.model
         self.model = model
-        self.state = model.snapshot(standing_configuration(model), np.zeros(model.nv))
+        q = standing_configuration(model) if q is None else q
+        self.state = model.snapshot(q, np.zeros(model.nv))
         self.gravity = np.array([0.0, 0.0, model.mass * GRAVITY, 0.0, 0.0, 0.0])
         self.reference = References.hold(self.state.com, self.state.s)
         soles = {foot: CONE for foot in TWO_FEET}
@@ -93,6 +96,14 @@ def make_request(
 @pytest.fixture(scope="module")
 def scene(icub: Robot) -> Scene:
     return Scene(icub)
+
+
+@pytest.fixture(scope="module")
+def leaning(icub: Robot) -> Scene:
+    """Swayed over the left sole (both soles level): the right foot can be released."""
+    from benchmarks.cases import one_foot_configuration
+
+    return Scene(icub, one_foot_configuration(icub.model))
 
 
 def step_bound(backend: JerkBackend, block: slice, dt: float, cone: RectangularContact) -> float:
@@ -501,9 +512,10 @@ def run_steps(
     return measured
 
 
-def test_switching_keeps_staying_contact_continuous(scene) -> None:
+def test_switching_without_transfer_keeps_staying_contact_continuous(scene) -> None:
+    """``transfer=False`` (the paper's switch): a staying contact keeps its ``xi``."""
     dt, tol = 1e-3, 1e-2  # tol: second-order term of phi over one step (|dt xi_dot| <= 0.01)
-    backend = JerkBackend()
+    backend = JerkBackend(transfer=False)
     two = run_steps(backend, scene, TWO_FEET, scene.balancing_wrench(TWO_FEET), 20, dt=dt)
     xi_left = backend.last.xi[:6] + dt * backend.last.xi_dot[:6]
 
@@ -527,6 +539,90 @@ def test_switching_keeps_staying_contact_continuous(scene) -> None:
     bound_right = step_bound(backend, slice(6, 12), dt, CONE)
     assert np.linalg.norm(both.wrenches[:6] - one) <= bound_left * (1 + tol) + 1e-9
     assert np.linalg.norm(both.wrenches[6:] - right) <= bound_right * (1 + tol) + 1e-9
+
+
+def test_switching_with_transfer_keeps_the_contacts_total_wrench(leaning) -> None:
+    """With ``transfer`` (the default) the momentum rate the contacts give, ``A f``, is the
+    same just before and just after a removal and a touch-down: the staying foot takes the
+    leaving foot's wrench (here released first, to 11 N), and gives up the landing foot's
+    measured start."""
+    scene, dt = leaning, 1e-3
+    backend = JerkBackend()
+    two = run_steps(backend, scene, TWO_FEET, leaning_start(scene, 40.0), 20, dt=dt)
+    two = release(backend, scene, two, 11.0, 1.0, dt)
+    last = backend.last
+    before = phi(last.xi + dt * last.xi_dot, (CONE, CONE))  # the f* the next step starts from
+    total = scene.contacts[TWO_FEET].momentum_map @ before
+    backend.choose(scene.request(("left",), two[:6], dt=dt))
+    after = phi(backend.last.xi, CONE)  # the law's xi after the switch, before integration
+    np.testing.assert_allclose(scene.contacts[("left",)].momentum_map @ after, total, atol=1e-6)
+    assert np.abs(after - before[:6]).max() > 1.0  # the left foot did take the right's load
+    one = run_steps(backend, scene, ("left",), after, 20, dt=dt)
+    last = backend.last
+    before = phi(last.xi + dt * last.xi_dot, CONE)
+    total = scene.contacts[("left",)].momentum_map @ before
+    right = np.array([0.5, -0.3, 25.0, 0.2, -0.4, 0.02])  # a touch-down, as measured
+    backend.choose(scene.request(TWO_FEET, np.concatenate([one, right]), dt=dt))
+    after = phi(backend.last.xi, (CONE, CONE))
+    np.testing.assert_allclose(after[6:], right, rtol=1e-9, atol=1e-9)  # starts as measured
+    np.testing.assert_allclose(scene.contacts[TWO_FEET].momentum_map @ after, total, atol=1e-6)
+
+
+def leaning_start(scene: Scene, right_fz: float) -> np.ndarray:
+    """Both feet balancing the weight, the right one carrying ``right_fz`` N at its centre and
+    the left one the rest (inside K: the CoM is above the left sole)."""
+    right = CONE.nominal(right_fz)
+    a_map = scene.contacts[TWO_FEET].momentum_map
+    left = np.linalg.solve(a_map[:, :6], scene.gravity - a_map[:, 6:] @ right)
+    assert CONE.contains(left)
+    return np.concatenate([left, right])
+
+
+def release(
+    backend: JerkBackend,
+    scene: Scene,
+    measured: np.ndarray,
+    end: float,
+    duration: float,
+    dt: float,
+) -> np.ndarray:
+    """Bound the right foot's normal force by a minimum-jerk ramp from its value down to
+    ``end`` N over ``duration`` s, as the contact-switching state machine does (wrench loop
+    only); returns the last f*."""
+    ramp = MinimumJerk(measured[8:9], np.array([end]), 0.0, duration)
+    for k in range(round(duration / dt) + 1):
+        sample = ramp(k * dt)
+        limit = ForceLimit(float(sample.position[0]), float(sample.velocity[0]))
+        request = scene.request(TWO_FEET, measured, dt=dt)._replace(force_limits=(None, limit))
+        measured = backend.choose(request).wrenches
+    return measured
+
+
+def test_a_released_contact_follows_its_bound_and_the_momentum_law_is_untouched(
+    leaning,
+) -> None:
+    """The bound's term lies in the null space of ``A Phi``: the right foot's f_z follows a
+    minimum-jerk ramp from 60 N down to 11 N while ``A f`` (the momentum rate of the
+    contacts) stays what it was, to the second-order drift of explicit Euler steps; without a
+    bound the right foot keeps its load."""
+    scene, dt = leaning, 1e-3
+    backend = JerkBackend()
+    two = run_steps(backend, scene, TWO_FEET, leaning_start(scene, 60.0), 20, dt=dt)
+    total = scene.contacts[TWO_FEET].momentum_map @ two
+    ramp = MinimumJerk(two[8:9], np.array([11.0]), 0.0, 1.0)
+    measured, gaps, drifts = two, [], []
+    for k in range(1100):
+        sample = ramp(k * dt)
+        limit = ForceLimit(float(sample.position[0]), float(sample.velocity[0]))
+        request = scene.request(TWO_FEET, measured, dt=dt)._replace(force_limits=(None, limit))
+        measured = backend.choose(request).wrenches
+        gaps.append(measured[8] - ramp((k + 1) * dt).position[0])
+        drifts.append(np.abs(scene.contacts[TWO_FEET].momentum_map @ measured - total).max())
+    assert max(gaps) < 0.5  # N above the bound, on a 49 N ramp
+    assert measured[8] == pytest.approx(11.0, abs=0.1)
+    assert max(drifts) < 0.1  # N and N m, on a 324 N total
+    free = run_steps(JerkBackend(), scene, TWO_FEET, leaning_start(scene, 60.0), 1120, dt=dt)
+    assert free[8] > 40.0
 
 
 def test_touchdown_with_small_measured_force_uses_default_wrench(scene) -> None:

@@ -630,11 +630,11 @@ def test_one_foot_constraint_rows_do_not_change(icub: Robot, slippery) -> None:
     """What lets the persistent one-foot solver skip its A update: M Z is M at every step."""
     rng = np.random.default_rng(18)
     backend = SOCPBackend()
-    structure = backend._structure((slippery["left"],))
+    structure = backend._structure((slippery["left"],), np.zeros((0, 6)))
     for _ in range(5):
         request = make_request(icub, ONE, slippery, rng, spread=0.98)
         _, data = build_solver_problem(
-            *backend._problem_inputs(request), *backend._constraints(structure)
+            *backend._problem_inputs(request), *backend._constraints(structure, np.zeros(0))
         )
         np.testing.assert_array_equal(data.rows, structure.matrix)
 
@@ -791,3 +791,29 @@ def test_socp_violation_is_that_of_its_exact_constraints() -> None:
         assert stacked_violation(cones, wrenches) == pytest.approx(expected, abs=1e-11)
         outside += expected > 0.0
     assert 30 < outside < 300
+
+
+@pytest.mark.parametrize("backend_name", ["qp", "socp"])
+def test_a_normal_force_bound_is_honoured_and_the_other_foot_takes_the_load(
+    icub: Robot, cones, backend_name
+) -> None:
+    """A bound on the right foot's f_z (a contact being released) holds; the momentum rate
+    is still realised, so the left foot carries the rest; a bound below fz_min is infeasible
+    and falls back, reported."""
+    from wbc.contacts import ForceLimit
+
+    rng = np.random.default_rng(21)
+    backend = make_backend(backend_name)
+    request = make_request(icub, TWO, cones, rng)
+    free = backend.choose(request).wrenches
+    bound = 0.85 * free[8]  # the CoM is between the feet: the left CoP moves 1 cm
+    bounded = backend.choose(request._replace(force_limits=(None, ForceLimit(bound))))
+    assert not bounded.fallback
+    assert bounded.wrenches[8] <= bound * (1 + 1e-6) + 1e-6
+    np.testing.assert_allclose(
+        request.contacts.momentum_map @ bounded.wrenches, target_of(request), atol=1e-5
+    )
+    assert bounded.wrenches[2] > free[2] + 0.1 * free[8]
+    below = ForceLimit(0.5 * cones["right"].fz_min)
+    infeasible = backend.choose(request._replace(force_limits=(None, below)))
+    assert infeasible.fallback and np.isfinite(infeasible.wrenches).all()

@@ -30,18 +30,25 @@ SHORT = {  # the demo's sequence, faster: every phase takes a few tenths of a se
     "touchdown_time": 0.4,
     "final_shift_time": 0.5,
     "phase_timeout": 1.0,
+    "release_time": 0.3,
+    "load_time": 0.3,
 }
 SEQUENCE = (
     "two_feet",
     "shift",
+    "release",
     "one_foot",
     "movements",
     "return",
     "lower",
     "touchdown",
+    "load",
     "two_feet_final",
 )
-UNLOADED, LOADED = 20.0, 300.0  # N: below unload_force (100), above touchdown_force (50)
+BINARY = {"release_time": 0.0, "load_time": 0.0}  # the public demo's one-step switches
+BOTH_FEET = ("two_feet", "shift", "release", "load", "two_feet_final")
+# N: below lift_force (20) and unload_force (100), above touchdown_force (50)
+UNLOADED, LOADED = 15.0, 300.0
 
 SwingForce = Callable[[str, float], float]
 
@@ -59,9 +66,9 @@ def _unloads_then_touches_down(touchdown_after: float = 0.3) -> SwingForce:
     start: list[float] = []
 
     def force(phase: str, t: float) -> float:
-        if phase in ("two_feet", "two_feet_final"):
+        if phase in ("two_feet", "two_feet_final", "load"):
             return LOADED
-        if phase == "shift":
+        if phase in ("shift", "release"):
             return UNLOADED
         if phase == "touchdown":
             start.append(t)
@@ -105,23 +112,59 @@ def _phases(steps: list[tuple[float, Phase, tuple[np.ndarray, ...]]]) -> list[tu
     return starts
 
 
-def test_the_demo_sequence_and_its_contacts(icub: Robot) -> None:
-    machine, initial = _machine(icub)
-    steps = _drive(machine, initial, 6.0, _unloads_then_touches_down())
-    assert [name for name, _ in _phases(steps)] == list(SEQUENCE)
+@pytest.mark.parametrize("ramps", [True, False], ids=["ramps", "binary"])
+def test_the_demo_sequence_and_its_contacts(icub: Robot, ramps: bool) -> None:
+    machine, initial = _machine(icub, **({} if ramps else BINARY))
+    steps = _drive(machine, initial, 7.0, _unloads_then_touches_down())
+    sequence = [p for p in SEQUENCE if ramps or p not in ("release", "load")]
+    assert [name for name, _ in _phases(steps)] == sequence
     both, support = ("left", "right"), ("left",)
     for _, phase, _ in steps:
-        expected = both if phase.name in ("two_feet", "shift", "two_feet_final") else support
+        expected = both if phase.name in BOTH_FEET else support
         assert phase.active == expected, phase.name
     assert machine.timeouts == []
     starts = dict(_phases(steps))
     assert starts["shift"] == pytest.approx(SHORT["two_feet_time"])
     # the shift waits for its min-jerk transition, then for the CoM and the unloaded foot
-    assert starts["one_foot"] == pytest.approx(starts["shift"] + SHORT["shift_time"], abs=DT)
+    after_shift = "release" if ramps else "one_foot"
+    assert starts[after_shift] == pytest.approx(starts["shift"] + SHORT["shift_time"], abs=DT)
+    if ramps:  # the release waits for its ramp, then for the foot below lift_force
+        assert starts["one_foot"] - starts["release"] == pytest.approx(0.3, abs=1.5 * DT)
     movements = len(ContactSwitching.DEFAULT_MOVEMENTS) * SHORT["movement_time"]
     assert starts["return"] - starts["movements"] == pytest.approx(movements, abs=5 * DT)
     # the sensor reads the ground 0.3 s into the touch-down (seen from its second step on)
-    assert starts["two_feet_final"] - starts["touchdown"] == pytest.approx(0.3, abs=2.5 * DT)
+    after_touchdown = "load" if ramps else "two_feet_final"
+    assert starts[after_touchdown] - starts["touchdown"] == pytest.approx(0.3, abs=2.5 * DT)
+
+
+def test_the_swing_foot_is_released_and_loaded_by_smooth_bounds(icub: Robot) -> None:
+    """During ``release`` the swing foot's normal force is bounded by a ramp from its
+    measured force down to ``release_force``, during ``load`` by one from ``release_force``
+    up to the weight; the bound's rate is its derivative; no other phase bounds a foot."""
+    machine, initial = _machine(icub)
+    steps = _drive(machine, initial, 7.0, _unloads_then_touches_down())
+    weight = icub.model.mass * 9.81
+    for name, start, end in (("release", UNLOADED, 11.0), ("load", 11.0, weight)):
+        bounds = [(t, p.force_limits["right"]) for t, p, _ in steps if p.name == name]
+        values = np.array([b.value for _, b in bounds])
+        rates = np.array([b.rate for _, b in bounds])
+        assert values[0] == pytest.approx(start) and values[-1] == pytest.approx(end, rel=0.05)
+        assert np.all(np.diff(values) * np.sign(end - start) >= -1e-9)  # monotonic
+        peak = np.abs(rates).max()
+        np.testing.assert_allclose(
+            np.diff(values) / DT, 0.5 * (rates[1:] + rates[:-1]), rtol=0.0, atol=0.01 * peak
+        )
+    assert all(not p.force_limits for _, p, _ in steps if p.name not in ("release", "load"))
+
+
+def test_a_foot_that_stays_loaded_after_its_release_is_lifted_at_the_timeout(icub) -> None:
+    machine, initial = _machine(icub)
+    force = _unloads_then_touches_down()
+    steps = _drive(machine, initial, 3.0, lambda p, t: 60.0 if p == "release" else force(p, t))
+    starts = dict(_phases(steps))
+    assert machine.timeouts == [f"release@{starts['one_foot']:.2f}s"]
+    waited = starts["one_foot"] - starts["release"]
+    assert waited == pytest.approx(SHORT["phase_timeout"], abs=1.5 * DT)
 
 
 def _meets_the_ground_while_lowered() -> SwingForce:
@@ -141,7 +184,7 @@ def test_references_are_continuous_through_every_switch(
     at every step the references equal the trajectories before the update, sampled at the
     same instant. A CoM velocity step would be a momentum-error step for every backend."""
     machine, initial = _machine(icub)
-    steps = _drive(machine, initial, 6.0, swing_force())
+    steps = _drive(machine, initial, 7.0, swing_force())
     switches = 0
     for k, (t, phase, sampled) in enumerate(steps):
         r = phase.references
@@ -155,7 +198,7 @@ def test_references_are_continuous_through_every_switch(
 
 
 def test_a_foot_that_does_not_unload_ends_the_shift_at_the_timeout(icub: Robot) -> None:
-    machine, initial = _machine(icub)
+    machine, initial = _machine(icub, **BINARY)
     steps = _drive(machine, initial, 2.5, lambda phase, t: LOADED)
     starts = dict(_phases(steps))
     assert machine.timeouts == [f"shift@{starts['one_foot']:.2f}s"]
@@ -174,10 +217,10 @@ def test_touchdown_waits_for_the_sensor_however_long(icub: Robot) -> None:
 
 def test_a_lowered_foot_that_meets_the_ground_early_goes_to_touchdown(icub: Robot) -> None:
     machine, initial = _machine(icub)
-    steps = _drive(machine, initial, 6.0, _meets_the_ground_while_lowered())
+    steps = _drive(machine, initial, 7.0, _meets_the_ground_while_lowered())
     starts = dict(_phases(steps))
     assert starts["touchdown"] - starts["lower"] == pytest.approx(DT)  # the next step
-    assert not machine.posture.done(starts["two_feet_final"] - DT)  # lowering was cut short
+    assert not machine.posture.done(starts["load"] - DT)  # lowering was cut short
 
 
 @pytest.mark.parametrize(

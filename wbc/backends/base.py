@@ -24,7 +24,7 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from wbc.closed_loop import LinearLoop
-from wbc.contacts import Contact, ContactSet, contact_set
+from wbc.contacts import Contact, ContactSet, ForceLimit, contact_set
 from wbc.exceptions import WbcError
 from wbc.robot.model import GRAVITY, RobotModel, RobotState
 from wbc.tasks import (
@@ -81,6 +81,8 @@ class WrenchRequest(NamedTuple):
         measured: Measured force variables of the active contacts, stacked, shape (n_f,).
         dt: Control period, s.
         time: Controller time, s.
+        force_limits: Per active contact (stacking order), the upper bound on its normal force
+            while it is released or loaded (None: no bound); empty: no bound at all.
     """
 
     state: RobotState
@@ -92,6 +94,12 @@ class WrenchRequest(NamedTuple):
     measured: np.ndarray
     dt: float
     time: float
+    force_limits: tuple[ForceLimit | None, ...] = ()
+
+    @property
+    def limits(self) -> tuple[ForceLimit | None, ...]:
+        """:attr:`force_limits` with one entry per active contact."""
+        return self.force_limits or (None,) * len(self.contacts.feet)
 
 
 class WrenchDecision(NamedTuple):
@@ -261,6 +269,7 @@ class Controller:
         active: Sequence[str],
         dt: float,
         time_s: float = 0.0,
+        force_limits: Mapping[str, ForceLimit] | None = None,
     ) -> ControlOutput:
         """Compute the joint torques of one control step.
 
@@ -271,6 +280,8 @@ class Controller:
             active: Feet in contact (whose force variables the controller chooses).
             dt: Control period, s.
             time_s: Controller time, s.
+            force_limits: Upper bounds on the normal force of some active feet (a contact
+                being released or loaded, :class:`wbc.sim.state_machine.Phase`).
 
         Raises:
             BackendError: The backend returned non-finite or wrongly shaped force variables
@@ -311,6 +322,9 @@ class Controller:
             measured=contacts.stack(measured),
             dt=dt,
             time=time_s,
+            force_limits=(
+                tuple(force_limits.get(foot) for foot in contacts.feet) if force_limits else ()
+            ),
         )
         torque_time = time.perf_counter() - start
         decision = self.backend.choose(request)

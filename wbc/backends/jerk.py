@@ -40,7 +40,7 @@ from scipy.linalg import lapack
 
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.closed_loop import LinearLoop
-from wbc.contacts import Contact, ContactSet
+from wbc.contacts import Contact
 from wbc.exceptions import InvalidContactError
 from wbc.linalg import row_space_qr
 from wbc.parametrization import TANGENTIAL_MAPS, StackedParametrization
@@ -284,6 +284,13 @@ class JerkBackend(Backend):
             tangential force or torsion) of a touch-down, N; must be
             ``>= fz_min + touchdown_margin``. At the first step after a reset the default
             normal force is instead the weight shared equally, ``m g / nc``.
+        k_limit: Rate at which a contact's normal force is brought under its bound while it is
+            released or loaded (:class:`wbc.contacts.ForceLimit`), 1/s: in the null space of
+            ``A Phi``, so the momentum law is untouched (docs/jerk.md, "Contact release").
+        transfer: At a contact switch, move the wrench of a removed contact (or of an added
+            one's measured start) onto the contacts that stay, so that their total, the
+            commanded momentum rate, does not jump; False keeps the staying contacts' ``xi``
+            as they are (the paper says nothing of it).
 
     Attributes:
         gains: The law's gains.
@@ -311,6 +318,8 @@ class JerkBackend(Backend):
         margin: float = 1e-3,
         touchdown_margin: float = 10.0,
         touchdown_fz: float = 50.0,
+        k_limit: float = 10.0,
+        transfer: bool = True,
     ) -> None:
         kp_diag = _diagonal("kp", kp)
         kd_diag = _diagonal("kd", 2.0 * np.sqrt(kp_diag) if kd is None else kd)
@@ -334,6 +343,10 @@ class JerkBackend(Backend):
             raise ValueError(f"margin must be in (0, 1), got {self.margin}")
         self.touchdown_margin = _positive("touchdown_margin", touchdown_margin)
         self.touchdown_fz = _positive("touchdown_fz", touchdown_fz)
+        self.k_limit = _positive("k_limit", k_limit)
+        if not isinstance(transfer, bool):
+            raise ValueError(f"transfer must be true or false, got {transfer!r}")
+        self.transfer = transfer
         g = self.gains
         # Constant coefficients of r = H_ddot_d - c1 H~_dot - c2 H~ - c3 I - A_dot f_m.
         self._c1, self._c2, self._c3 = g.rate_coefficients
@@ -400,46 +413,92 @@ class JerkBackend(Backend):
         return parametrization.inverse(contact.nominal(default_fz), self.margin), True
 
     def _align(
-        self, contacts: ContactSet, measured: np.ndarray, gravity_wrench: np.ndarray
+        self, request: WrenchRequest, measured: np.ndarray
     ) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """Re-stack ``xi`` and ``f*`` for a new contact set; returns (started, defaulted).
 
         A contact that stays active (same foot, same K) keeps its ``xi``; a removed contact's
-        block is dropped; an added one starts from :meth:`_start`, whose default normal force
+        block is dropped; an added one starts from :meth:`_start` (its measured wrench, scaled
+        down to the contact's normal-force bound if it has one), whose default normal force
         is ``touchdown_fz`` for a touch-down and the weight shared equally among the contacts
-        (``m g / nc``, ``m g = gravity_wrench[2]``) at the first step after a reset.
-        ``phi(xi)`` and ``Phi(xi)`` are re-evaluated for the new stack.
+        (``m g / nc``, ``m g = gravity_wrench[2]``) at the first step after a reset. With
+        :attr:`transfer`, the staying contacts then take the removed contacts' wrench and give
+        up the added ones' (:meth:`_transfer`). ``phi(xi)`` and ``Phi(xi)`` are re-evaluated
+        for the new stack.
         """
+        contacts = request.contacts
         feet, active = contacts.feet, contacts.contacts
         if feet == self._feet and active == self._contacts:
             return (), ()
+        old: dict[str, tuple[Contact, np.ndarray, np.ndarray]] = {}
         if self._feet is None:
-            old, default_fz = {}, float(gravity_wrench[2]) / len(feet)
+            default_fz = float(request.gravity_wrench[2]) / len(feet)
         else:
-            old = dict(
-                zip(
-                    self._feet,
-                    zip(self._contacts, self._blocks(self._xi), strict=True),
-                    strict=True,
-                )
-            )
+            blocks = zip(self._blocks(self._xi), self._blocks(self._wrench), strict=True)
+            for foot, contact, (xi, wrench) in zip(self._feet, self._contacts, blocks, strict=True):
+                old[foot] = (contact, xi, wrench)
             default_fz = self.touchdown_fz
-        blocks, started, defaulted = [], [], []
-        for foot, contact, block in zip(feet, active, contacts.blocks(measured), strict=True):
-            kept = old.get(foot)
+        new_blocks, started, defaulted = [], [], []
+        starts = zip(feet, active, contacts.blocks(measured), request.limits, strict=True)
+        for foot, contact, block, limit in starts:
+            kept = old.pop(foot, None)
             if kept is not None and kept[0] == contact:
-                blocks.append(kept[1])
+                new_blocks.append(kept[1])
                 continue
+            fz = contact.normal_force(block)
+            if limit is not None and fz > limit.value:  # a contact under a bound starts at it
+                block = block * (limit.value / fz)
             xi, is_default = self._start(contact, block, default_fz, self.tangential)
-            blocks.append(xi)
+            new_blocks.append(xi)
             started.append(foot)
             if is_default:
                 defaulted.append(foot)
-        self._feet, self._contacts, self._xi = feet, active, np.concatenate(blocks)
+        had_contacts = self._feet is not None
+        self._feet, self._contacts, self._xi = feet, active, np.concatenate(new_blocks)
         self._offsets = contacts.offsets
         self._parametrization = StackedParametrization(active, self.tangential)
+        if self.transfer and had_contacts and len(started) < len(feet):
+            self._transfer(request, started, old)
         self._wrench, self._gradient = self._parametrization(self._xi)
         return tuple(started), tuple(defaulted)
+
+    def _transfer(
+        self,
+        request: WrenchRequest,
+        started: list[str],
+        removed: dict[str, tuple[Contact, np.ndarray, np.ndarray]],
+    ) -> None:
+        """Keep the contacts' total wrench across a switch: the staying contacts ``S`` change
+        by ``A_S^+ (sum_removed A_k f_k - sum_added A_k f_k)`` (minimum norm), ``f_k`` the
+        removed contacts' last ``f*`` and the added ones' start, then ``xi_S = phi^-1``."""
+        assert self._parametrization is not None  # set by _align
+        contacts, state = request.contacts, request.state
+        wrench = self._parametrization(self._xi)[0]  # the added contacts' starts
+        moved = np.zeros(6)
+        for foot, (contact, _, last) in removed.items():
+            frame = state.feet[foot]
+            a_k = contact.restrict(
+                frame.jacobian, frame.jdot_v, frame.wrench_to_momentum, frame.wrench_to_momentum_dot
+            )[2]
+            moved += a_k @ last
+        staying = np.ones(contacts.size, dtype=bool)
+        for foot, start, end in zip(
+            contacts.feet, contacts.offsets, contacts.offsets[1:], strict=False
+        ):
+            if foot in started:
+                moved -= contacts.momentum_map[:, start:end] @ wrench[start:end]
+                staying[start:end] = False
+        wrench[staying] += np.linalg.lstsq(contacts.momentum_map[:, staying], moved, rcond=None)[0]
+        parts = zip(
+            contacts.feet,
+            self._parametrization.parts,
+            contacts.offsets,
+            contacts.offsets[1:],
+            strict=False,
+        )
+        for foot, part, start, end in parts:
+            if foot not in started:
+                self._xi[start:end] = part.inverse(wrench[start:end], self.margin)
 
     def _blocks(self, values: np.ndarray) -> list[np.ndarray]:
         """The blocks of the current contacts in stacked ``values``."""
@@ -465,27 +524,26 @@ class JerkBackend(Backend):
         measured = request.measured
         if not np.isfinite(measured).all():
             raise ValueError(f"measured wrenches must be finite, got {measured!r}")
-        started, defaulted = self._align(request.contacts, measured, request.gravity_wrench)
+        started, defaulted = self._align(request, measured)
         assert self._parametrization is not None  # set by _align
         xi, integral = self._xi, self._integral
         build_time = time.perf_counter() - start
 
-        error, error_rate, zeta, xi_dot = self.rate(request)
+        error, error_rate, zeta, primary, torque_term = self._rate_parts(request)
         g = self.gains
         xi_d = None
         fallback = ""
-        if not (np.isfinite(xi_dot).all() and np.isfinite(error).all()):
+        if not (np.isfinite(primary + torque_term).all() and np.isfinite(error).all()):
             # non-finite request data (a NaN reference or state): hold xi, f* = phi(xi)
             fallback = "non-finite law (a NaN or inf in the request); held xi"
-            xi_dot, error = np.zeros_like(xi), np.zeros(6)
+            primary, torque_term, error = np.zeros_like(xi), np.zeros_like(xi), np.zeros(6)
         elif g.k_e > 0.0:
             # Minimum-norm f_d = A^+ (H_dot_d + m g e3), as in the QP and SOCP problems.
             target = request.momentum.reference.rate + request.gravity_wrench
             wrench_d = np.linalg.lstsq(request.contacts.momentum_map, target, rcond=None)[0]
             xi_d = self._parametrization.inverse(wrench_d, self.margin)
-            xi_dot -= g.k_e * (xi - xi_d)
-        saturated = np.abs(xi_dot) > self.xi_dot_bound
-        xi_dot = np.clip(xi_dot, -self.xi_dot_bound, self.xi_dot_bound)
+            primary = primary - g.k_e * (xi - xi_d)
+        xi_dot, saturated = self._saturate(primary, torque_term)
         self._xi = xi + dt * xi_dot
         self._integral = integral + dt * error
         self._wrench, self._gradient = self._parametrization(self._xi)
@@ -513,6 +571,31 @@ class JerkBackend(Backend):
             fallback=fallback,
         )
 
+    def _saturate(
+        self, primary: np.ndarray, torque_term: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``xi_dot`` within ``+-xi_dot_bound``, the torque term giving way first.
+
+        The largest ``alpha`` in ``[0, 1]`` with ``|primary + alpha torque_term| <=`` the bound
+        (on the components that ``primary`` alone leaves inside it) scales the null-space torque
+        term; what ``primary`` still exceeds is clipped. While nothing is clipped, ``A Phi
+        xi_dot = r`` holds exactly: the momentum law is kept and the joint-torque decrease of
+        Appendix II is slowed instead (clipping the sum, component by component, would
+        break both).
+
+        Returns:
+            ``xi_dot`` and the components the unscaled sum would have exceeded the bound in.
+        """
+        bound = self.xi_dot_bound
+        total = primary + torque_term
+        saturated = np.abs(total) > bound
+        if not saturated.any():
+            return total, saturated
+        free = (np.abs(primary) <= bound) & (torque_term != 0.0)
+        room = np.where(torque_term > 0.0, bound - primary, -bound - primary)
+        alpha = min(1.0, float(np.min(room[free] / torque_term[free], initial=1.0)))
+        return np.clip(primary + max(alpha, 0.0) * torque_term, -bound, bound), saturated
+
     def rate(self, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(H~, H~_dot, zeta, xi_dot)`` of the law (eq. 21, 31-33) at the current ``xi`` and
         ``I``, before ``k_e`` and the saturation.
@@ -521,6 +604,14 @@ class JerkBackend(Backend):
             request: The step's request (state, momentum reference, contacts, measured
                 wrenches, torque map).
         """
+        error, error_rate, zeta, primary, torque_term = self._rate_parts(request)
+        return error, error_rate, zeta, primary + torque_term
+
+    def _rate_parts(
+        self, request: WrenchRequest
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What :meth:`rate` computes, with ``xi_dot`` in two parts: the momentum law and the
+        normal-force bounds, and the null-space term of the joint torques (Appendix II)."""
         contacts, g, state = request.contacts, self.gains, request.state
         measured, a_map = request.measured, contacts.momentum_map
         reference = request.momentum.reference
@@ -536,8 +627,46 @@ class JerkBackend(Backend):
         )
         xi_dot, null_basis = _damped_least_squares(a_map @ self._gradient, rhs, self._root_damping)
         if null_basis.shape[1]:
+            xi_dot, null_basis = self._limit_loads(request, xi_dot, null_basis)
+        torque_term = np.zeros_like(xi_dot)
+        if null_basis.shape[1]:
             theta_phi = request.torques.gain @ self._gradient
             torque_rate = theta_phi @ xi_dot + g.k_tau * request.torques.torques(self._wrench)
             # w = lstsq(Theta Phi Z, -torque_rate): the sign is moved out of the solve.
-            xi_dot -= null_basis @ _least_squares(theta_phi @ null_basis, torque_rate)
-        return error, error_rate, zeta, xi_dot
+            torque_term = -null_basis @ _least_squares(theta_phi @ null_basis, torque_rate)
+        return error, error_rate, zeta, xi_dot, torque_term
+
+    def _limit_loads(
+        self, request: WrenchRequest, xi_dot: np.ndarray, null_basis: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Bring the normal force of every contact above its bound down to it, in the null
+        space ``Z`` of ``A Phi`` (the momentum rate is untouched).
+
+        For the contacts ``j`` with ``f_z,j > L_j`` (:class:`wbc.contacts.ForceLimit`), with
+        ``c_j = e_j^T Phi`` the rate of ``f_z,j`` per unit ``xi_dot``: ``xi_dot += Z w``,
+        ``w`` the minimum-norm solution of ``(C Z) w = d - C xi_dot``,
+        ``d_j = L_dot_j - k_limit (f_z,j - L_j)``. The remaining freedom, ``Z`` times a basis
+        of ``ker(C Z)``, is returned for the torque term.
+        """
+        contacts, limits = request.contacts, request.limits
+        over = tuple(
+            limit is not None and contact.normal_force(block) > limit.value
+            for contact, block, limit in zip(
+                contacts.contacts, contacts.blocks(self._wrench), limits, strict=True
+            )
+        )
+        if not any(over):
+            return xi_dot, null_basis
+        rows = contacts.normal_rows(over)
+        bounds = [limit for limit, flag in zip(limits, over, strict=True) if flag]
+        force = rows @ self._wrench
+        target = np.array([b.rate for b in bounds]) - self.k_limit * (
+            force - np.array([b.value for b in bounds])
+        )
+        rate_rows = rows @ self._gradient
+        reduced = rate_rows @ null_basis
+        xi_dot = (
+            xi_dot
+            + null_basis @ np.linalg.lstsq(reduced, target - rate_rows @ xi_dot, rcond=None)[0]
+        )
+        return xi_dot, null_basis @ row_space_qr(reduced).null_basis

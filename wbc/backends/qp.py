@@ -88,13 +88,26 @@ _SOLVER_ERRORS = (qpsolvers.QPError, ValueError, ArithmeticError)
 
 
 class _Structure:
-    """The linearised K of one contact set and the constant arrays of a direct DAQP call."""
+    """The linearised K of one contact set, its normal-force bound rows (last), and the
+    constant arrays of a direct DAQP call."""
 
-    def __init__(self, constraints: LinearConstraints) -> None:
-        self.constraints = LinearConstraints(np.ascontiguousarray(constraints.C), constraints.b)
-        rows = constraints.b.size
+    def __init__(self, constraints: LinearConstraints, limit_rows: np.ndarray) -> None:
+        self.constraints = LinearConstraints(
+            np.ascontiguousarray(np.vstack((constraints.C, limit_rows))),
+            np.concatenate((constraints.b, np.zeros(limit_rows.shape[0]))),
+        )
+        self.limits = limit_rows.shape[0]
+        rows = self.constraints.b.size
         self.lower = np.full(rows, _DAQP_NO_BOUND)
         self.sense = np.zeros(rows, dtype=ctypes.c_int)  # 0: an inequality row
+
+    def bound(self, limit_bound: np.ndarray) -> np.ndarray:
+        """The right-hand side with the step's normal-force bounds."""
+        if not self.limits:
+            return self.constraints.b
+        bound = self.constraints.b.copy()
+        bound[-self.limits :] = limit_bound
+        return bound
 
 
 class QPBackend(WrenchBackend[_Structure]):
@@ -175,7 +188,9 @@ class QPBackend(WrenchBackend[_Structure]):
     def _check_settings(self) -> None:
         """Solve a one-variable QP so that bad ``solver_options`` fail here, not at step 1."""
         probe = WrenchProblem(np.zeros(1), np.eye(1), np.eye(1), np.ones(1))
-        structure = _Structure(LinearConstraints(C=np.ones((1, 1)), b=np.zeros(1)))
+        structure = _Structure(
+            LinearConstraints(C=np.ones((1, 1)), b=np.zeros(1)), np.zeros((0, 1))
+        )
         data = SolverData(*probe.quadratic(), *restrict(*structure.constraints, probe))
         try:
             self._call(data, structure, None)
@@ -184,15 +199,19 @@ class QPBackend(WrenchBackend[_Structure]):
                 f"solver {self.solver!r} rejected the options {self.settings}: {exc}"
             ) from exc
 
-    def _structure(self, cones: tuple[Contact, ...]) -> _Structure:
-        return _Structure(stack_linearized(cones, self.n_facets))
+    def _structure(self, cones: tuple[Contact, ...], limit_rows: np.ndarray) -> _Structure:
+        return _Structure(stack_linearized(cones, self.n_facets), limit_rows)
 
-    def _violation(self, structure: _Structure, wrenches: np.ndarray) -> float:
-        rows, bound = structure.constraints
-        return max(0.0, float(np.max(rows @ wrenches - bound)))
+    def _violation(
+        self, structure: _Structure, wrenches: np.ndarray, limit_bound: np.ndarray
+    ) -> float:
+        bound = structure.bound(limit_bound)
+        return max(0.0, float(np.max(structure.constraints.C @ wrenches - bound)))
 
-    def _constraints(self, structure: _Structure) -> tuple[np.ndarray, np.ndarray]:
-        return structure.constraints.C, structure.constraints.b
+    def _constraints(
+        self, structure: _Structure, limit_bound: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return structure.constraints.C, structure.bound(limit_bound)
 
     def _solve(
         self,
@@ -200,6 +219,7 @@ class QPBackend(WrenchBackend[_Structure]):
         problem: WrenchProblem,
         data: SolverData,
         warm: np.ndarray | None,
+        limit_bound: np.ndarray,
     ) -> ConeSolution:
         try:
             return self._call(data, structure, warm)

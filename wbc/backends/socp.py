@@ -61,7 +61,8 @@ class _Structure:
     """What one active-contact set needs; the solver object is built at its first step.
 
     Attributes:
-        exact: The exact constraints on the stacked wrenches.
+        exact: The exact constraints on the stacked wrenches, the normal-force bound rows
+            last among the linear rows ``G``.
         matrix: ``M = [G; A_soc]``, shape (m, n_f).
         bound: ``r = [h; b_soc]``, shape (m,).
         contacts: The contacts (the check of ``f*`` against the same K).
@@ -72,7 +73,18 @@ class _Structure:
     matrix: np.ndarray
     bound: np.ndarray
     contacts: tuple[Contact, ...]
+    limit_rows: np.ndarray
     solver: Any = field(default=None)
+
+    def with_limits(self, limit_bound: np.ndarray) -> np.ndarray:
+        """``r`` with the step's normal-force bounds (the last linear rows)."""
+        limits = self.limit_rows.shape[0]
+        if not limits:
+            return self.bound
+        bound = self.bound.copy()
+        start = self.exact.h.size - limits
+        bound[start : start + limits] = limit_bound
+        return bound
 
 
 class SOCPBackend(WrenchBackend[_Structure]):
@@ -125,21 +137,33 @@ class SOCPBackend(WrenchBackend[_Structure]):
         if solver == "cvxpy":
             self._cvxpy = _import_cvxpy()
 
-    def _structure(self, cones: tuple[Contact, ...]) -> _Structure:
-        exact = stack_exact(cones)
+    def _structure(self, cones: tuple[Contact, ...], limit_rows: np.ndarray) -> _Structure:
+        contact_rows = stack_exact(cones)
+        exact = contact_rows._replace(
+            G=np.vstack([contact_rows.G, limit_rows]),
+            h=np.concatenate([contact_rows.h, np.zeros(limit_rows.shape[0])]),
+        )
         return _Structure(
             exact=exact,
             matrix=np.vstack([exact.G, exact.A_soc]),
             bound=np.concatenate([exact.h, exact.b_soc]),
             contacts=cones,
+            limit_rows=limit_rows,
         )
 
-    def _violation(self, structure: _Structure, wrenches: np.ndarray) -> float:
-        # the rows G f <= h and the cones are K's constraints, whose margins the contacts give
-        return stacked_violation(structure.contacts, wrenches)
+    def _violation(
+        self, structure: _Structure, wrenches: np.ndarray, limit_bound: np.ndarray
+    ) -> float:
+        # K's rows and cones: the contacts' margins; then the normal-force bounds
+        violation = stacked_violation(structure.contacts, wrenches)
+        if limit_bound.size:
+            violation = max(violation, float(np.max(structure.limit_rows @ wrenches - limit_bound)))
+        return violation
 
-    def _constraints(self, structure: _Structure) -> tuple[np.ndarray, np.ndarray]:
-        return structure.matrix, structure.bound
+    def _constraints(
+        self, structure: _Structure, limit_bound: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return structure.matrix, structure.with_limits(limit_bound)
 
     def _solve(
         self,
@@ -147,10 +171,11 @@ class SOCPBackend(WrenchBackend[_Structure]):
         problem: WrenchProblem,
         data: SolverData,
         warm: np.ndarray | None,
+        limit_bound: np.ndarray,
     ) -> ConeSolution:
         if self.solver == "clarabel":
             return self._solve_clarabel(structure, data)
-        return self._solve_cvxpy(structure, problem)
+        return self._solve_cvxpy(structure, problem, limit_bound)
 
     # ------------------------------------------------------------------ Clarabel, direct
     def _solve_clarabel(self, structure: _Structure, data: SolverData) -> ConeSolution:
@@ -176,13 +201,15 @@ class SOCPBackend(WrenchBackend[_Structure]):
         )
 
     # ------------------------------------------------------------------ cvxpy reference
-    def _solve_cvxpy(self, structure: _Structure, problem: WrenchProblem) -> ConeSolution:
+    def _solve_cvxpy(
+        self, structure: _Structure, problem: WrenchProblem, limit_bound: np.ndarray
+    ) -> ConeSolution:
         cp = self._cvxpy
         start = time.perf_counter()
         if structure.solver is None:
             structure.solver = _CvxpyProblem(cp, structure.exact, problem)
         handle: _CvxpyProblem = structure.solver
-        handle.set(problem)
+        handle.set(problem, structure.with_limits(limit_bound)[: structure.exact.h.size])
         setup_time = time.perf_counter() - start
         try:
             with warnings.catch_warnings(record=True) as caught:
@@ -244,9 +271,10 @@ class _CvxpyProblem:
         self.cost_vector = cp.Parameter(problem.cost_vector.shape)
         self.offset = cp.Parameter(size)
         self.basis = cp.Parameter((size, nx))
+        self.linear_bound = cp.Parameter(exact.h.size)
         wrenches = self.offset + self.basis @ self.x
         slack = exact.b_soc - exact.A_soc @ wrenches
-        constraints = [exact.G @ wrenches <= exact.h]
+        constraints = [exact.G @ wrenches <= self.linear_bound]
         start = 0
         for dimension in exact.cone_sizes:
             constraints.append(cp.SOC(slack[start], slack[start + 1 : start + dimension]))
@@ -256,8 +284,10 @@ class _CvxpyProblem:
         if not self.problem.is_dpp():
             raise BackendError("the cvxpy wrench problem is not DPP: it would recompile")
 
-    def set(self, problem: WrenchProblem) -> None:
-        """Load one step's data into the parameters."""
+    def set(self, problem: WrenchProblem, linear_bound: np.ndarray) -> None:
+        """Load one step's data into the parameters (``linear_bound``: ``h`` of the linear
+        rows, with the step's normal-force bounds)."""
+        self.linear_bound.value = linear_bound
         self.cost_matrix.value = problem.cost_matrix
         self.cost_vector.value = problem.cost_vector
         self.offset.value = problem.offset

@@ -80,9 +80,10 @@ __all__ = [
     "with_warnings",
 ]
 
-#: The active contacts of a step (feet and their sets K): everything that is constant per
-#: structure (constraint matrices, sparsity patterns, compiled solvers) is cached under it.
-StructureKey = tuple[tuple[str, ...], tuple[Contact, ...]]
+#: The active contacts of a step (feet, their sets K, and which have a bound on their normal
+#: force): everything that is constant per structure (constraint matrices, sparsity patterns,
+#: compiled solvers) is cached under it.
+StructureKey = tuple[tuple[str, ...], tuple[Contact, ...], tuple[bool, ...]]
 
 
 class WrenchProblem(NamedTuple):
@@ -396,16 +397,20 @@ class WrenchBackend(Backend, Generic[StructureT]):
     def choose(self, request: WrenchRequest) -> WrenchDecision:
         """Solve the step's problem; fall back (never NaN) when the answer cannot be trusted."""
         start = time.perf_counter()
-        key: StructureKey = (request.contacts.feet, request.contacts.contacts)
+        contacts, limits = request.contacts, request.limits
+        limited = tuple(limit is not None for limit in limits)
+        key: StructureKey = (contacts.feet, contacts.contacts, limited)
         entry = self._structures.get(key)
         if entry is None:
             # The failure policy files wrenches under a small int: hashing the key's
             # contact dataclasses once per step is enough.
-            entry = self._structures[key] = (len(self._structures), self._structure(key[1]))
+            structure = self._structure(contacts.contacts, contacts.normal_rows(limited))
+            entry = self._structures[key] = (len(self._structures), structure)
         slot, structure = entry
+        bound = np.array([limit.value for limit in limits if limit is not None])
         try:
             problem, data = build_solver_problem(
-                *self._problem_inputs(request), *self._constraints(structure)
+                *self._problem_inputs(request), *self._constraints(structure, bound)
             )
         except NonFiniteProblemError:
             wrenches, reason = self.failure_policy.recover(
@@ -422,9 +427,9 @@ class WrenchBackend(Backend, Generic[StructureT]):
         warm = None if last is None else problem.coordinates(last)
         build_time = time.perf_counter() - start
         solve_start = time.perf_counter()
-        solution = self._solve(structure, problem, data, warm)
+        solution = self._solve(structure, problem, data, warm, bound)
         solve_time = time.perf_counter() - solve_start - solution.setup_time
-        wrenches, reason = self._check(structure, problem, solution)
+        wrenches, reason = self._check(structure, problem, solution, bound)
         if wrenches is None or reason:
             weight = float(request.gravity_wrench[2])
             wrenches, reason = self.failure_policy.recover(
@@ -444,7 +449,11 @@ class WrenchBackend(Backend, Generic[StructureT]):
         )
 
     def _check(
-        self, structure: StructureT, problem: WrenchProblem, solution: ConeSolution
+        self,
+        structure: StructureT,
+        problem: WrenchProblem,
+        solution: ConeSolution,
+        limit_bound: np.ndarray,
     ) -> tuple[np.ndarray | None, str]:
         """The solution's wrenches (None without a finite ``x``) and why they cannot be used
         ("" when they can)."""
@@ -454,7 +463,7 @@ class WrenchBackend(Backend, Generic[StructureT]):
             return None, f"solver returned a non-finite x (status {solution.status!r})"
         wrenches = problem.wrenches(solution.x)
         largest = float(np.abs(wrenches).max())
-        violation = self._violation(structure, wrenches)
+        violation = self._violation(structure, wrenches, limit_bound)
         allowed = self.feasibility_tol * max(1.0, largest)
         if not violation <= allowed:
             return wrenches, f"constraint violation {violation:.3g} > {allowed:.3g} (status solved)"
@@ -466,13 +475,18 @@ class WrenchBackend(Backend, Generic[StructureT]):
         return wrenches, ""
 
     @abc.abstractmethod
-    def _structure(self, cones: tuple[Contact, ...]) -> StructureT:
-        """Everything that depends only on the active contacts (built once per structure)."""
+    def _structure(self, cones: tuple[Contact, ...], limit_rows: np.ndarray) -> StructureT:
+        """Everything that depends only on the active contacts and which of them have a
+        normal-force bound (``limit_rows``: :meth:`wbc.contacts.ContactSet.normal_rows`), built
+        once per structure."""
 
     @abc.abstractmethod
-    def _constraints(self, structure: StructureT) -> tuple[np.ndarray, np.ndarray]:
+    def _constraints(
+        self, structure: StructureT, limit_bound: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The rows ``(M, r)`` of the backend's constraints ``M f <= r`` (or cone slacks
-        ``r - M f``) on the stacked force variables, ``M`` of shape (m, n_f)."""
+        ``r - M f``) on the stacked force variables, ``M`` of shape (m, n_f), with the
+        normal-force bounds ``limit_bound`` of the step."""
 
     @abc.abstractmethod
     def _solve(
@@ -481,13 +495,18 @@ class WrenchBackend(Backend, Generic[StructureT]):
         problem: WrenchProblem,
         data: SolverData,
         warm: np.ndarray | None,
+        limit_bound: np.ndarray,
     ) -> ConeSolution:
         """Run the solver on ``problem`` (``data``: its ``(H, g)`` and constraint rows in
-        ``x``; ``warm``: previous valid ``x``, may be ignored).
+        ``x``, the step's normal-force bounds ``limit_bound`` included; ``warm``: previous
+        valid ``x``, may be ignored).
 
         Must not raise on a solver failure: report it in :class:`ConeSolution` instead.
         """
 
     @abc.abstractmethod
-    def _violation(self, structure: StructureT, wrenches: np.ndarray) -> float:
-        """Largest violation (>= 0) by ``wrenches`` of the backend's constraint set, N or N m."""
+    def _violation(
+        self, structure: StructureT, wrenches: np.ndarray, limit_bound: np.ndarray
+    ) -> float:
+        """Largest violation (>= 0) by ``wrenches`` of the backend's constraint set and of the
+        step's normal-force bounds, N or N m."""

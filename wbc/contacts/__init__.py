@@ -6,7 +6,7 @@ and exact forms, the parametrisation); :class:`RectangularContact` is a flat foo
 contacts of a step.
 """
 
-from wbc.contacts.base import Contact, ExactConstraints, LinearConstraints
+from wbc.contacts.base import Contact, ExactConstraints, ForceLimit, LinearConstraints
 from wbc.contacts.point import PointContact
 from wbc.contacts.rectangular import N_LINEAR_ROWS_EXTRA, RectangularContact, WrenchMargins
 from wbc.contacts.stack import (
@@ -23,6 +23,7 @@ __all__ = [
     "Contact",
     "ContactSet",
     "ExactConstraints",
+    "ForceLimit",
     "LinearConstraints",
     "PointContact",
     "RectangularContact",

@@ -26,6 +26,7 @@ from wbc.exceptions import InvalidContactError
 __all__ = [
     "Contact",
     "ExactConstraints",
+    "ForceLimit",
     "LinearConstraints",
     "finite_coefficient",
     "friction_cone_rows",
@@ -66,6 +67,19 @@ class ExactConstraints(NamedTuple):
     A_soc: np.ndarray
     b_soc: np.ndarray
     cone_sizes: tuple[int, ...]
+
+
+class ForceLimit(NamedTuple):
+    """An upper bound on a contact's normal force at one instant, and how fast it moves: how
+    a contact is released before it is removed, or loaded after it is added.
+
+    Attributes:
+        value: Largest normal force ``f_z`` the contact may carry, N.
+        rate: Its time derivative, N/s.
+    """
+
+    value: float
+    rate: float = 0.0
 
 
 class Contact(abc.ABC):

@@ -93,6 +93,18 @@ class ContactSet(NamedTuple):
         """How far the stacked ``f`` is outside K (:func:`stacked_violation`), N or N m."""
         return stacked_violation(self.contacts, f)
 
+    def normal_rows(self, selected: Sequence[bool]) -> np.ndarray:
+        """The rows giving the normal force ``f_z`` of the selected contacts from the stacked
+        force variables (a contact's f_z row of its generator, at its block), shape
+        (selected, n_f)."""
+        rows = np.zeros((sum(selected), self.size))
+        row = 0
+        for contact, start, chosen in zip(self.contacts, self.offsets, selected, strict=False):
+            if chosen:
+                rows[row, start : start + contact.size] = contact.generator[2]
+                row += 1
+        return rows
+
     def nominal(self, weight: float) -> np.ndarray:
         """``weight`` (N) shared equally as normal forces at the contacts' centres, (n_f,)."""
         share = weight / len(self.contacts)

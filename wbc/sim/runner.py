@@ -322,7 +322,9 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
             measured = measurement.measure(true_wrenches)
             phase = machine.update(t, state, measured)
             try:
-                output = controller.step(state, measured, phase.references, phase.active, dt, t)
+                output = controller.step(
+                    state, measured, phase.references, phase.active, dt, t, phase.force_limits
+                )
             except BackendError as exc:
                 outcome, fall_time = f"error: {exc}", t
                 logger.error("%s/%s: %s", scenario.name, run.label, exc)

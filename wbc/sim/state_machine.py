@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from wbc.robot.model import RobotModel, RobotState
+from wbc.contacts import ForceLimit
+from wbc.robot.model import GRAVITY, RobotModel, RobotState
 from wbc.sim.references import MinimumJerk
 from wbc.tasks import References
 
@@ -31,11 +33,14 @@ class Phase(NamedTuple):
         name: Phase name (logged, shaded in the report's figures).
         active: Feet in contact, i.e. whose wrenches the controller chooses.
         references: CoM and posture references.
+        force_limits: Upper bounds on the normal force of some active feet (a contact being
+            released before its removal, or loaded after its touch-down).
     """
 
     name: str
     active: tuple[str, ...]
     references: References
+    force_limits: Mapping[str, ForceLimit] = MappingProxyType({})
 
 
 class StateMachine(abc.ABC):
@@ -114,27 +119,37 @@ class ContactSwitching(StateMachine):
        further away from the swing foot (min-jerk, ``shift_time`` s); wait
        until ``|CoM_y - CoM_y,ref| < com_tolerance`` and the swing foot's measured f_z is below
        ``unload_force``. Both feet are in contact.
-    3. ``one_foot``: only the support foot is in contact. The joint positions measured at the
+    3. ``release`` (when ``release_time > 0``): both feet in contact; the swing foot's normal
+       force is bounded by a minimum-jerk ramp from its measured value down to
+       ``release_force`` (just above the contacts' ``fz_min``) in ``release_time`` s, while
+       the support foot takes the load; then wait until the swing foot's measured f_z is below
+       ``lift_force`` (``phase_timeout`` s at most).
+    4. ``one_foot``: only the support foot is in contact. The joint positions measured at the
        switch are the *switching pose*; the swing leg is lifted from it by a posture change
        (``lift``: hip pitch +a, knee -2a, ankle pitch +a keeps the sole level) over
        ``lift_time`` s, then held for ``one_foot_time`` s.
-    4. ``movements``: the dynamic movement, our own design: a sequence of swing-leg and torso
+    5. ``movements``: the dynamic movement, our own design: a sequence of swing-leg and torso
        postures (``movements``, each a joint-offset mapping added to the lifted pose, reached
        in ``movement_time`` s) with the CoM reference raised by ``com_raise`` m on every other
        posture.
-    5. ``return``: back to the lifted pose until every swing-leg joint is within
+    6. ``return``: back to the lifted pose until every swing-leg joint is within
        ``return_tolerance`` rad of it.
-    6. ``lower``: swing leg back toward the switching pose (both soles were flat there) and
+    7. ``lower``: swing leg back toward the switching pose (both soles were flat there) and
        ``touchdown_press`` times the lift beyond it, so that the sole keeps descending until it
        meets the ground, in ``touchdown_time`` s. Then ``touchdown``: the CoM reference moves
        ``touchdown_shift`` m toward the swing foot in ``touchdown_time`` s, until the swing
        foot's measured f_z exceeds ``touchdown_force``.
-    7. ``two_feet_final``: both feet; CoM reference back to its initial position and the
-       posture back to the home posture.
+    8. ``load`` (when ``load_time > 0``): both feet; the swing foot's normal force is bounded
+       by a ramp from ``release_force`` up to the robot's weight in ``load_time`` s (a landing
+       foot starts carrying little, whatever its impact); the CoM reference starts back to its
+       initial position and the posture back to the home posture (in ``final_shift_time`` s).
+    9. ``two_feet_final``: both feet, no bound.
 
-    ``shift`` and ``return`` give up waiting after ``phase_timeout`` s (recorded in
-    :attr:`timeouts` and in the run's events) and move on; ``touchdown`` never declares a
-    contact that the force sensor has not seen, and waits for as long as it takes.
+    ``shift``, ``release`` and ``return`` give up waiting after ``phase_timeout`` s (recorded
+    in :attr:`timeouts` and in the run's events) and move on; ``touchdown`` never declares a
+    contact that the force sensor has not seen, and waits for as long as it takes. With
+    ``release_time = load_time = 0`` the contacts switch in one step, as in the public demo
+    (a binary contact flag).
     """
 
     kind = "contact_switching"
@@ -165,6 +180,10 @@ class ContactSwitching(StateMachine):
             "touchdown_press": section.number("touchdown_press", 0.3, low=0.0, high=1.0),
             "touchdown_time": section.number("touchdown_time", 1.5, low=0.0, strict_low=True),
             "touchdown_force": section.number("touchdown_force", 50.0, low=0.0, strict_low=True),
+            "release_time": section.number("release_time", 1.0, low=0.0),
+            "release_force": section.number("release_force", 11.0, low=0.0),
+            "lift_force": section.number("lift_force", 20.0, low=0.0, strict_low=True),
+            "load_time": section.number("load_time", 1.0, low=0.0),
             "final_shift_time": section.number("final_shift_time", 2.0, low=0.0, strict_low=True),
             "phase_timeout": section.number("phase_timeout", 3.0, low=0.0, strict_low=True),
         }
@@ -216,6 +235,8 @@ class ContactSwitching(StateMachine):
         self.posture = MinimumJerk.hold(self.home_posture)
         self.movement_index = 0
         self.timeouts: list[str] = []
+        self.weight = robot.mass * GRAVITY
+        self.swing_limit: MinimumJerk | None = None  # the bound on the swing foot's f_z
 
     def _offsets(self, offsets: Mapping[str, float]) -> np.ndarray:
         """Joint offsets by name as a vector in config order (validated)."""
@@ -260,10 +281,14 @@ class ContactSwitching(StateMachine):
             if (com_error < s["com_tolerance"] and swing_fz < s["unload_force"]) or self._timed_out(
                 t
             ):
-                self.switching_posture = state.s.copy()
-                self.posture = MinimumJerk.hold(self.switching_posture)
-                self._move_posture(self.lifted_posture, t, s["lift_time"])
-                self._go("one_foot", t)
+                if s["release_time"] > 0.0:
+                    self._ramp_swing(swing_fz, s["release_force"], t, s["release_time"])
+                    self._go("release", t)
+                else:
+                    self._lift(state, t)
+        elif self.phase == "release" and self.swing_limit is not None and self.swing_limit.done(t):
+            if swing_fz < s["lift_force"] or self._timed_out(t):
+                self._lift(state, t)
         elif self.phase == "one_foot" and elapsed >= s["lift_time"] + s["one_foot_time"]:
             self.movement_index = 0
             self._start_movement(t)
@@ -295,10 +320,33 @@ class ContactSwitching(StateMachine):
             if swing_fz > s["touchdown_force"]:
                 self._move_com(self.initial_com, t, s["final_shift_time"])
                 self._move_posture(self.home_posture, t, s["final_shift_time"])
-                self._go("two_feet_final", t)
-        two_feet = self.phase in ("two_feet", "shift", "two_feet_final")
+                if s["load_time"] > 0.0:
+                    self._ramp_swing(s["release_force"], self.weight, t, s["load_time"])
+                    self._go("load", t)
+                else:
+                    self._go("two_feet_final", t)
+        elif self.phase == "load" and self.swing_limit is not None and self.swing_limit.done(t):
+            self.swing_limit = None
+            self._go("two_feet_final", t)
+        two_feet = self.phase in ("two_feet", "shift", "release", "load", "two_feet_final")
         active = (self.support, self.swing) if two_feet else (self.support,)
-        return Phase(self.phase, active, _references(self.com, self.posture, t))
+        limits = {}
+        if self.phase in ("release", "load") and self.swing_limit is not None:
+            bound = self.swing_limit(t)
+            limits[self.swing] = ForceLimit(float(bound.position[0]), float(bound.velocity[0]))
+        return Phase(self.phase, active, _references(self.com, self.posture, t), limits)
+
+    def _ramp_swing(self, start: float, end: float, t: float, duration: float) -> None:
+        """Bound the swing foot's normal force by a minimum-jerk ramp ``start`` -> ``end`` N."""
+        self.swing_limit = MinimumJerk(np.array([start]), np.array([end]), t, duration)
+
+    def _lift(self, state: RobotState, t: float) -> None:
+        """Remove the swing contact and lift the leg from the pose it has now."""
+        self.swing_limit = None
+        self.switching_posture = state.s.copy()
+        self.posture = MinimumJerk.hold(self.switching_posture)
+        self._move_posture(self.lifted_posture, t, self.settings["lift_time"])
+        self._go("one_foot", t)
 
     def _start_movement(self, t: float) -> None:
         s = self.settings
