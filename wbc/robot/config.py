@@ -12,6 +12,7 @@ A robot config is a small YAML file (see ``wbc/robot/configs/``)::
       left:  {frame: l_sole, x: [-0.07, 0.12], y: [-0.045, 0.045]}
       right: {frame: r_sole, x: [-0.07, 0.12], y: [-0.045, 0.045]}
     torque_limit: 60.0                  # N m, per actuated joint
+    armature: {l_knee: 0.1367}          # kg m^2, reflected motor inertia; not listed: 0
 
 Everything is validated against the URDF when the config is loaded: a wrong key, an unknown
 joint, a missing file or an impossible foot rectangle raises :class:`RobotConfigError` naming
@@ -22,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,7 @@ _CONFIG_KEYS = {
     "home_posture",
     "feet",
     "torque_limit",
+    "armature",
 }
 _FOOT_KEYS = {"frame", "x", "y"}
 
@@ -75,6 +77,8 @@ class RobotConfig:
         home_posture: Initial position of every controlled joint, rad.
         feet: The feet, by name.
         torque_limit: Actuator torque limit, N m, identical for every controlled joint.
+        armature: Reflected motor inertia of controlled joints, kg m^2 (joints not listed:
+            none). Part of the robot: both the controller's model and the plant have it.
     """
 
     name: str
@@ -86,6 +90,7 @@ class RobotConfig:
     home_posture: Mapping[str, float]
     feet: Mapping[str, FootConfig]
     torque_limit: float
+    armature: Mapping[str, float] = field(default_factory=dict)
 
 
 def bundled_config_path(name: str) -> Path:
@@ -200,6 +205,15 @@ def parse_robot_config(raw: Any, source: Path) -> RobotConfig:
     ):
         raise fail("torque_limit", f"must be a positive number (N m), got {torque_limit!r}")
 
+    if not isinstance(raw.get("armature") or {}, dict):
+        raise fail("armature", "must map controlled joints to reflected inertias, kg m^2")
+    armature = _float_mapping(raw.get("armature", {}), "armature", fail)
+    for joint, value in armature.items():
+        if joint not in controlled:
+            raise fail("armature", f"joint {joint!r} is not a controlled joint")
+        if value < 0:
+            raise fail(f"armature.{joint}", f"must be >= 0 kg m^2, got {value}")
+
     return RobotConfig(
         name=source.stem,
         source=source,
@@ -210,6 +224,7 @@ def parse_robot_config(raw: Any, source: Path) -> RobotConfig:
         home_posture=home,
         feet=feet,
         torque_limit=float(torque_limit),
+        armature=armature,
     )
 
 

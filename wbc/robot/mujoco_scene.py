@@ -8,6 +8,8 @@ and :mod:`wbc.robot.bridge` only.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import mujoco
@@ -40,8 +42,19 @@ class SceneOptions:
         torque_limit: Motor torque limit, N m; None takes the robot config's value.
         joint_damping: Viscous joint damping, N m s/rad (0: the controller's model is exact).
         sole_thickness: Height of the sole boxes, m (the box lies above the contact plane).
-        solref: MuJoCo contact ``solref`` (time constant s, damping ratio).
+        solref: MuJoCo contact ``solref``: ``(time constant s, damping ratio)``, both > 0
+            and the time constant at least two timesteps (MuJoCo would raise it to that),
+            or ``(-stiffness, -damping)``, both < 0.
         integrator: ``"implicitfast"``, ``"euler"`` or ``"rk4"``.
+        solimp: MuJoCo contact ``solimp``: ``(d_min, d_max, width m, midpoint, power)`` with
+            ``0 < d_min <= d_max < 1``, ``width > 0``, ``0 < midpoint < 1``, ``power >= 1``
+            (MuJoCo's default).
+        impratio: Ratio of the frictional to the normal constraint impedance (> 0).
+        armature: Reflected inertia per controlled joint, kg m^2 (None: the robot config's;
+            a mapping replaces it, joints not listed get 0).
+        frictionloss: Coulomb friction per controlled joint, N m (joints not listed: 0).
+        damping: Viscous friction per controlled joint, N m s/rad, added to
+            ``joint_damping`` (joints not listed: none).
     """
 
     timestep: float = 0.001
@@ -54,6 +67,11 @@ class SceneOptions:
     sole_thickness: float = 0.01
     solref: tuple[float, float] = field(default=(0.005, 1.0))
     integrator: str = "implicitfast"
+    solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
+    impratio: float = 1.0
+    armature: Mapping[str, float] | None = None
+    frictionloss: Mapping[str, float] = field(default_factory=dict)
+    damping: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.timestep > 0:
@@ -74,6 +92,39 @@ class SceneOptions:
             raise ValueError(
                 f"integrator must be one of {sorted(INTEGRATORS)}, got {self.integrator!r}"
             )
+        self._check_contact()
+        for name in ("armature", "frictionloss", "damping"):
+            for joint, value in (getattr(self, name) or {}).items():
+                if not (math.isfinite(value) and value >= 0):
+                    raise ValueError(f"{name} of {joint!r} must be >= 0, got {value}")
+
+    def _check_contact(self) -> None:
+        if len(self.solref) != 2 or not all(math.isfinite(v) for v in self.solref):
+            raise ValueError(f"solref must be 2 finite numbers, got {self.solref}")
+        timeconst, ratio = self.solref
+        if timeconst > 0 and ratio > 0:
+            if timeconst < 2 * self.timestep - 1e-12:
+                raise ValueError(
+                    f"solref time constant {timeconst} s is below two timesteps "
+                    f"({2 * self.timestep} s): MuJoCo would raise it to that"
+                )
+        elif not (timeconst < 0 and ratio <= 0):
+            raise ValueError(
+                f"solref must be (time constant, damping ratio), both > 0, or (-stiffness, "
+                f"-damping), both < 0; got {self.solref}"
+            )
+        if len(self.solimp) != 5 or not all(math.isfinite(v) for v in self.solimp):
+            raise ValueError(f"solimp must be 5 finite numbers, got {self.solimp}")
+        d_min, d_max, width, midpoint, power = self.solimp
+        if not (0 < d_min <= d_max < 1 and width > 0 and 0 < midpoint < 1 and power >= 1):
+            raise ValueError(
+                "solimp must satisfy 0 < d_min <= d_max < 1, width > 0, 0 < midpoint < 1, "
+                f"power >= 1; got {self.solimp}"
+            )
+        if not (math.isfinite(self.impratio) and self.impratio > 0):
+            raise ValueError(f"impratio must be > 0, got {self.impratio}")
+        if not (math.isfinite(self.torsional_friction) and self.torsional_friction >= 0):
+            raise ValueError(f"torsional_friction must be >= 0 m, got {self.torsional_friction}")
 
 
 @dataclass(frozen=True)
@@ -121,6 +172,7 @@ def build_mujoco_scene(
     spec.option.gravity = [0.0, 0.0, -GRAVITY]
     spec.option.cone = CONE_TYPES[options.cone]
     spec.option.integrator = INTEGRATORS[options.integrator]
+    spec.option.impratio = options.impratio
 
     spec.body(config.base_link).add_freejoint(name="base")
     spec.worldbody.add_geom(
@@ -130,6 +182,7 @@ def build_mujoco_scene(
         friction=[options.friction, options.torsional_friction, 0.0001],
         condim=options.condim,
         solref=list(options.solref),
+        solimp=list(options.solimp),
     )
     sole_sites, sole_geoms = {}, {}
     for name, foot in config.feet.items():
@@ -155,14 +208,25 @@ def build_mujoco_scene(
             friction=[options.friction, options.torsional_friction, 0.0001],
             condim=options.condim,
             solref=list(options.solref),
+            solimp=list(options.solimp),
         )
         body.add_site(name=sole_sites[name], pos=[0.0, 0.0, 0.0])
 
+    armature = config.armature if options.armature is None else options.armature
+    for name, table in (
+        ("armature", armature),
+        ("frictionloss", options.frictionloss),
+        ("damping", options.damping),
+    ):
+        unknown = sorted(set(table) - set(config.controlled_joints))
+        if unknown:
+            raise ValueError(f"{name}: {unknown[0]!r} is not a controlled joint")
     for joint in spec.joints:
-        damping = 0.0 if joint.type == mujoco.mjtJoint.mjJNT_FREE else options.joint_damping
+        free = joint.type == mujoco.mjtJoint.mjJNT_FREE
+        damping = 0.0 if free else options.joint_damping + options.damping.get(joint.name, 0.0)
         joint.damping = [damping, 0.0, 0.0]
-        joint.armature = 0.0
-        joint.frictionloss = 0.0
+        joint.armature = armature.get(joint.name, 0.0)
+        joint.frictionloss = options.frictionloss.get(joint.name, 0.0)
     for joint_name in config.controlled_joints:
         spec.add_actuator(
             name=joint_name,
