@@ -214,7 +214,8 @@ def run_metrics(
         metrics["steps_meas_outside_K"] = int(
             sum((~log[f"{f}_meas_in_K"].astype(bool)).sum() for f in feet)
         )
-        tau = log[[c for c in log.columns if c.startswith("tau_")]].to_numpy()
+        commanded = [c for c in log.columns if c.startswith("tau_") and "_applied_" not in c]
+        tau = log[commanded].to_numpy()
         metrics["torque_rms_Nm"] = float(np.sqrt(np.mean(tau**2)))
         dt = np.diff(log["time"].to_numpy())
         metrics["max_torque_rate_Nm_per_s"] = (

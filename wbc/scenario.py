@@ -28,6 +28,9 @@ import numpy as np
 import yaml
 
 from wbc.exceptions import ConfigError
+from wbc.plant.actuation import ActuationParameters, JointValues
+from wbc.plant.model_error import LinkPerturbation, ModelError, Payload
+from wbc.plant.sensing import EstimationNoise, SensingParameters, whole_steps
 
 _REQUIRED = object()
 
@@ -143,6 +146,43 @@ class ContactParameters:
     cop_margin: float = 0.0
 
 
+# --- The plant is not the model (model_error, actuation, sensing, simulation.contact) ----------
+# Their parsing and checks are the block at the end of this module.
+
+
+@dataclass(frozen=True)
+class SimulationContact:
+    """MuJoCo's contact parameters between the soles and the ground (MuJoCo's meaning; the
+    defaults are the plant's until now, see :class:`wbc.robot.SceneOptions`).
+
+    Attributes:
+        solref: ``(time constant s, damping ratio)``, or ``(-stiffness, -damping)``.
+        solimp: ``(d_min, d_max, width m, midpoint, power)``.
+        condim: 3 (sliding friction), 4 (+ torsional) or 6 (+ rolling).
+        impratio: Frictional-to-normal constraint impedance ratio.
+        torsional_friction: Torsional friction coefficient, m (acts with ``condim >= 4``).
+    """
+
+    solref: tuple[float, float] = (0.005, 1.0)
+    solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
+    condim: int = 3
+    impratio: float = 1.0
+    torsional_friction: float = 0.005
+
+    def scene_options(self) -> dict[str, Any]:
+        """The :class:`wbc.robot.SceneOptions` keywords of these parameters."""
+        return {
+            "solref": self.solref,
+            "solimp": self.solimp,
+            "condim": self.condim,
+            "impratio": self.impratio,
+            "torsional_friction": self.torsional_friction,
+        }
+
+
+# --- end of the plant block ---------------------------------------------------------------------
+
+
 @dataclass(frozen=True)
 class SimulationParameters:
     """MuJoCo plant settings.
@@ -156,6 +196,7 @@ class SimulationParameters:
         joint_damping: Viscous joint damping of the plant, N m s/rad.
         settle_time: Time the robot settles on the ground under a stiff joint PD before the
             run starts (not logged; the same initial state for every backend), s.
+        contact: MuJoCo's contact parameters.
     """
 
     timestep: float = 0.001
@@ -165,6 +206,7 @@ class SimulationParameters:
     torque_limit: float | None = None
     joint_damping: float = 0.0
     settle_time: float = 1.0
+    contact: SimulationContact = field(default_factory=SimulationContact)
 
 
 @dataclass(frozen=True)
@@ -255,6 +297,9 @@ class Scenario:
         measurement: Force/torque sensor model.
         backends: Runs, in order.
         overrides: The ``(KEY, VALUE)`` overrides applied to the file, in order.
+        model_error: How the controller's model differs from the plant.
+        actuation: The plant's actuators.
+        sensing: What the controller reads of the plant.
     """
 
     name: str
@@ -271,6 +316,9 @@ class Scenario:
     measurement: MeasurementParameters
     backends: tuple[BackendRun, ...]
     overrides: tuple[tuple[str, Any], ...] = ()
+    model_error: ModelError = field(default_factory=ModelError)
+    actuation: ActuationParameters = field(default_factory=ActuationParameters)
+    sensing: SensingParameters = field(default_factory=SensingParameters)
 
     @property
     def control_period(self) -> float:
@@ -430,6 +478,7 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
         joint_damping=sec.number("joint_damping", 0.0, low=0.0),
         settle_time=sec.number("settle_time", 1.0, low=0.0, high=10.0),
     )
+    simulation = replace(simulation, contact=_contact(sec.section("contact"), simulation.timestep))
     sec.done()
 
     sec = top.section("controller")
@@ -503,6 +552,7 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
     labels = [r.label for r in runs]
     if len(set(labels)) != len(labels):
         raise top.error("backends", f"labels must be unique, got {labels}")
+    plant = _plant_sections(top, simulation, control_rate)
     top.done()
 
     return Scenario(
@@ -519,6 +569,7 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
         disturbances=tuple(disturbances),
         measurement=measurement,
         backends=tuple(runs),
+        **plant,
     )
 
 
@@ -638,3 +689,157 @@ def _check_against_robot(scenario: Scenario) -> None:
             make_backend(run.backend, **dict(run.options))
         except (TypeError, ValueError, LookupError) as exc:
             raise ScenarioError(f"{source}: key 'backends[{i}].options': {exc}") from exc
+    _check_plant_against_robot(scenario, robot)
+
+
+# --- The plant is not the model: model_error, actuation, sensing, simulation.contact ---------
+# Every key defaults to off: a file without these sections runs the plant as before.
+
+
+def _contact(sec: Section, timestep: float) -> SimulationContact:
+    defaults = SimulationContact()
+    contact = SimulationContact(
+        solref=sec.vector("solref", 2, defaults.solref),
+        solimp=sec.vector("solimp", 5, defaults.solimp),
+        condim=sec.integer("condim", defaults.condim),
+        impratio=sec.number("impratio", defaults.impratio, low=0.0, strict_low=True),
+        torsional_friction=sec.number("torsional_friction", defaults.torsional_friction, low=0.0),
+    )
+    sec.done()
+    if contact.condim not in (3, 4, 6):
+        raise sec.error("condim", f"must be 3, 4 or 6, got {contact.condim}")
+    if "torsional_friction" in sec.raw and contact.condim == 3:
+        raise sec.error("torsional_friction", "acts only with condim 4 or 6 (condim is 3)")
+    from wbc.robot.mujoco_scene import SceneOptions
+
+    try:  # the scene's own checks (solref against the timestep, solimp's ranges)
+        SceneOptions(timestep=timestep, **contact.scene_options())
+    except ValueError as exc:
+        raise sec.error("", str(exc)) from exc
+    return contact
+
+
+def _plant_sections(top: Section, simulation: SimulationParameters, rate: float) -> dict:
+    """The ``model_error``, ``actuation`` and ``sensing`` sections, as Scenario keywords."""
+    sec = top.section("model_error")
+    links = sec.section("links")
+    perturbation = LinkPerturbation(
+        mass_std=links.number("mass_std", 0.0, low=0.0, high=1.0),
+        com_std=links.number("com_std", 0.0, low=0.0, high=0.1),
+        inertia_std=links.number("inertia_std", 0.0, low=0.0, high=1.0),
+        seed=links.integer("seed", 0, low=0),
+    )
+    links.done()
+    payload = None
+    if sec.value("payload", None) is not None:
+        part = sec.section("payload")
+        payload = Payload(
+            link=part.text("link"),
+            mass=part.number("mass", low=0.0, strict_low=True, high=100.0),
+            position=part.vector("position", 3, (0.0, 0.0, 0.0)),
+        )
+        part.done()
+    model_error = ModelError(
+        mass_scale=sec.number("mass_scale", 1.0, low=0.0, strict_low=True, high=10.0),
+        links=perturbation,
+        dynamics_scale=sec.number("dynamics_scale", 1.0, low=0.0, strict_low=True, high=10.0),
+        payload=payload,
+    )
+    sec.done()
+
+    sec = top.section("actuation")
+    armature = None if sec.value("armature", None) is None else _joint_values(sec, "armature")
+    actuation = ActuationParameters(
+        armature=armature,
+        coulomb_friction=_joint_values(sec, "coulomb_friction", 0.0),
+        viscous_friction=_joint_values(sec, "viscous_friction", 0.0),
+        bandwidth=_optional_positive(sec, "bandwidth"),
+        rate_limit=_optional_positive(sec, "rate_limit"),
+        noise_std=sec.number("noise_std", 0.0, low=0.0),
+        delay_steps=_whole_number(sec, "delay_steps", high=100),
+        seed=sec.integer("seed", 0, low=0),
+    )
+    sec.done()
+
+    sec = top.section("sensing")
+    durations = {}
+    for key in ("latency", "ft_delay"):
+        durations[key] = sec.number(key, 0.0, low=0.0, high=1.0)
+        try:
+            whole_steps(durations[key], simulation.timestep)
+        except ValueError as exc:
+            raise sec.error(key, f"{exc} (simulation.timestep)") from exc
+    noise_sec = sec.section("noise_std")
+    noise = EstimationNoise(
+        **{
+            key: noise_sec.number(key, 0.0, low=0.0)
+            for key in (
+                "base_position",
+                "base_orientation",
+                "base_linear_velocity",
+                "base_angular_velocity",
+                "joint_position",
+                "joint_velocity",
+            )
+        }
+    )
+    noise_sec.done()
+    sensing = SensingParameters(
+        **durations,
+        ft_cutoff=_optional_positive(sec, "ft_cutoff"),
+        noise=noise,
+        seed=sec.integer("seed", 0, low=0),
+    )
+    sec.done()
+    return {"model_error": model_error, "actuation": actuation, "sensing": sensing}
+
+
+def _joint_values(sec: Section, key: str, default: Any = _REQUIRED) -> JointValues:
+    """A number >= 0 for every joint, or joint-name patterns mapped to numbers >= 0
+    (:func:`resolve_joint_gains`; matched against the robot when the scenario is loaded)."""
+    value = sec.value(key, default)
+    if not isinstance(value, dict):
+        return sec.number(key, default, low=0.0)
+    table = {}
+    for pattern, number in value.items():
+        if (
+            isinstance(number, bool)
+            or not isinstance(number, int | float)
+            or not (math.isfinite(number) and number >= 0)
+        ):
+            raise sec.error(f"{key}.{pattern}", f"must be a number >= 0, got {number!r}")
+        table[str(pattern)] = float(number)
+    return table
+
+
+def _optional_positive(sec: Section, key: str) -> float | None:
+    if sec.value(key, None) is None:
+        return None
+    return sec.number(key, low=0.0, strict_low=True)
+
+
+def _whole_number(sec: Section, key: str, high: int) -> int:
+    """An integer from 0 to ``high``; a number with no fractional part counts (``wbc limit``
+    bisects with numbers such as ``4.0``)."""
+    value = sec.number(key, 0, low=0.0, high=high)
+    if value != int(value):
+        raise sec.error(key, f"must be a whole number, got {value}")
+    return int(value)
+
+
+def _check_plant_against_robot(scenario: Scenario, robot: Any) -> None:
+    """The plant sections' checks that need the robot: the payload's link, joint patterns."""
+    source = scenario.source
+    try:
+        scenario.model_error.plant_description(robot.description)
+    except ValueError as exc:
+        raise ScenarioError(f"{source}: key 'model_error.payload.link': {exc}") from exc
+    actuation = scenario.actuation
+    for key in ("armature", "coulomb_friction", "viscous_friction"):
+        value = getattr(actuation, key)
+        if value is None:
+            continue
+        try:
+            resolve_joint_gains(value, robot.model.joint_names)
+        except ValueError as exc:
+            raise ScenarioError(f"{source}: key 'actuation.{key}': {exc}") from exc

@@ -24,9 +24,11 @@ from wbc.backends import Controller, make_backend
 from wbc.backends.base import BackendError
 from wbc.closed_loop import LinearLoop
 from wbc.contacts import RectangularContact
-from wbc.robot import FTMeasurementModel, Robot, SceneOptions, load_robot, sole_wrenches
+from wbc.plant import PlantInterface
+from wbc.robot import FTMeasurementModel, Robot, SceneOptions, load_robot, load_robot_config
 from wbc.robot.model import GRAVITY, standing_configuration
 from wbc.scenario import BackendRun, Disturbance, Scenario, resolve_joint_gains
+from wbc.sim.chatter import ChatterMonitor
 from wbc.sim.state_machine import STATE_MACHINES
 from wbc.tasks import MomentumGains, PostureGains, References
 from wbc.torques import contact_set, torque_map
@@ -127,7 +129,24 @@ def scene_options(scenario: Scenario) -> SceneOptions:
         cone=s.cone,
         torque_limit=s.torque_limit,
         joint_damping=s.joint_damping,
+        **_plant_scene_options(scenario),
     )
+
+
+def _plant_scene_options(scenario: Scenario) -> dict[str, Any]:
+    """The scene options of ``simulation.contact`` and of the joints of ``actuation``."""
+    joints = load_robot_config(scenario.robot).controlled_joints
+    actuation = scenario.actuation
+
+    def per_joint(values) -> dict[str, float]:
+        return dict(zip(joints, resolve_joint_gains(values, joints).tolist(), strict=True))
+
+    return {
+        **scenario.simulation.contact.scene_options(),
+        "armature": None if actuation.armature is None else per_joint(actuation.armature),
+        "frictionloss": per_joint(actuation.coulomb_friction),
+        "damping": per_joint(actuation.viscous_friction),
+    }
 
 
 def momentum_gains(scenario: Scenario, run: BackendRun) -> MomentumGains:
@@ -177,7 +196,7 @@ def settle(robot: Robot, data: mujoco.MjData, seconds: float) -> None:
         data: MuJoCo data, overwritten.
         seconds: Settling time, s (0: just place the robot).
     """
-    model = robot.model
+    model = robot.plant_model
     q0 = standing_configuration(model)
     v0 = np.zeros(model.nv)
     data.qpos[:], data.qvel[:] = robot.bridge.to_mujoco(q0, v0)
@@ -282,7 +301,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     Returns:
         The run's log and outcome.
     """
-    robot = load_robot(scenario.robot, scene_options(scenario))
+    robot = load_robot(scenario.robot, scene_options(scenario), scenario.model_error)
     model, bridge, rmodel = robot.scene.model, robot.bridge, robot.model
     controller = build_controller(scenario, run, robot)
     contacts = controller.contacts
@@ -295,12 +314,18 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     )
     data = mujoco.MjData(model)
     settle(robot, data, scenario.simulation.settle_time)
+    plant = PlantInterface(robot, scenario.actuation, scenario.sensing)
+    plant.reset(data)
+    # the controller reads the plant's state exactly with its own model: log what it sees
+    exact = plant.reads_true_state and robot.plant_model is rmodel
     initial = rmodel.snapshot(*bridge.to_pinocchio(data.qpos, data.qvel))
+    initial_truth = initial if exact else robot.plant_model.snapshot(initial.q, initial.v)
+    chatter = ChatterMonitor(rmodel.joint_names, scenario.control_period)
     machine_class = STATE_MACHINES[scenario.state_machine.kind]
     machine = machine_class(scenario.state_machine.settings, rmodel, initial)
     disturbed = [(d, model.body(d.link).id) for d in scenario.disturbances]
     base_body = model.body(robot.scene.base_body).id
-    initial_com_z = initial.com[2]
+    initial_com_z = initial_truth.com[2]
 
     dt, substeps = scenario.control_period, scenario.substeps
     timestep = scenario.simulation.timestep
@@ -308,7 +333,6 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     rows: list[dict[str, Any]] = []
     events: list[str] = []
     outcome, fall_time = "completed", None
-    tau = np.zeros(rmodel.n)
     meter = _Progress(f"{scenario.name}/{run.label}", scenario.simulation.duration, progress)
     wall_start = time.perf_counter()
     t = 0.0
@@ -324,12 +348,14 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
             if fault is not None:
                 outcome, fall_time = _fault_outcome(fault, t, events)
                 break
-            q, v = bridge.to_pinocchio(data.qpos, data.qvel)
+            reading = plant.sense(data)
             snapshot_start = time.perf_counter()
-            state = rmodel.snapshot(q, v)
+            state = rmodel.snapshot(reading.q, reading.v)
             dynamics_time = time.perf_counter() - snapshot_start
-            true_wrenches = sole_wrenches(robot.scene, data)
-            measured = measurement.measure(true_wrenches)
+            truth = state if exact else robot.plant_model.snapshot(reading.true.q, reading.true.v)
+            chatter.update(t, truth.s, truth.s_dot)
+            true_wrenches = reading.true.wrenches
+            measured = measurement.measure(reading.wrenches)
             phase = machine.update(t, state, measured)
             try:
                 output = controller.step(state, measured, phase.references, phase.active, dt, t)
@@ -337,22 +363,32 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 outcome, fall_time = f"error: {exc}", t
                 logger.error("%s/%s: %s", scenario.name, run.label, exc)
                 break
-            tau = output.tau
-            bridge.write_torques(data, tau)
+            tau_applied = plant.act(data, output.tau)
             diag = output.diagnostics
             if diag.fallback and not any(e.startswith("first fallback") for e in events):
                 events.append(f"first fallback at {t:.3f} s: {diag.fallback_reason}")
             row = _log_row(
-                t, phase, state, true_wrenches, measured, output, contacts, rmodel, dynamics_time
+                t,
+                phase,
+                truth,
+                true_wrenches,
+                measured,
+                output,
+                contacts,
+                rmodel,
+                dynamics_time,
+                tau_applied,
             )
-            push = _push_about_com(applied, data, state.com)
+            push = _push_about_com(applied, data, truth.com)
             row.update(zip(PUSH_COLUMNS, push, strict=True))
             rows.append(row)
             meter.update(t)
             base_tilt = np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0))
-            if state.com[2] < FALL_COM_HEIGHT_RATIO * initial_com_z or base_tilt > FALL_BASE_TILT:
+            if truth.com[2] < FALL_COM_HEIGHT_RATIO * initial_com_z or base_tilt > FALL_BASE_TILT:
                 outcome, fall_time = "fell", t
                 break
+        else:
+            plant.tick(data)
         data.xfrc_applied[:] = 0.0
         for body, wrench in applied:  # two at once on one link add up
             data.xfrc_applied[body] += wrench
@@ -363,6 +399,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
         f"{outcome} ({t:.2f} s simulated in {time.perf_counter() - wall_start:.1f} s)", progress
     )
     events.extend(f"state machine timeout in {name}" for name in getattr(machine, "timeouts", []))
+    events.extend(plant.events() + chatter.events())
     if outcome != "completed":
         logger.warning("%s/%s: %s at %.3f s", scenario.name, run.label, outcome, fall_time)
     return RunResult(
@@ -399,8 +436,13 @@ def _torque_columns(joints: tuple[str, ...]) -> tuple[str, ...]:
     return tuple(f"tau_{joint}" for joint in joints)
 
 
+@functools.cache
+def _applied_torque_columns(joints: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(f"tau_applied_{joint}" for joint in joints)
+
+
 def _log_row(
-    t, phase, state, true_wrenches, measured, output, contacts, rmodel, dynamics_time
+    t, phase, state, true_wrenches, measured, output, contacts, rmodel, dynamics_time, tau_applied
 ) -> dict[str, Any]:
     diag = output.diagnostics
     row: dict[str, Any] = {
@@ -442,6 +484,7 @@ def _log_row(
     row["posture_error_norm"] = float(np.linalg.norm(state.s - phase.references.posture))
     row["base_z"] = state.q[2]
     row.update(zip(_torque_columns(rmodel.joint_names), output.tau.tolist(), strict=True))
+    row.update(zip(_applied_torque_columns(rmodel.joint_names), tau_applied.tolist(), strict=True))
     row.update(
         status=diag.status,
         fallback=diag.fallback,
