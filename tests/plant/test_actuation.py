@@ -41,6 +41,18 @@ def test_armature_enters_mujocos_mass_matrix_and_not_pinocchios() -> None:
     )
 
 
+def test_a_robot_configs_armature_is_in_both_models() -> None:
+    """iCubGenova04 states its motors' reflected inertia: pinocchio's M has it as MuJoCo's."""
+    robot = load_robot("iCubGenova04")
+    assert robot.config.armature
+    q = robot.model.home_configuration()
+    mj_mass, t_map = mujoco_mass_matrix(robot, q)
+    pin_mass = robot.model.snapshot(q, np.zeros(robot.model.nv)).mass_matrix
+    np.testing.assert_allclose(t_map.T @ mj_mass @ t_map, pin_mass, atol=1e-10)
+    joint = robot.model.joint_names.index("l_knee")
+    assert robot.model.model.armature[robot.model.v_index[joint]] == robot.config.armature["l_knee"]
+
+
 def test_joint_friction_reaches_mujoco() -> None:
     robot = load_robot(
         ROBOT,

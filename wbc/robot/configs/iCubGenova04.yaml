@@ -34,3 +34,35 @@ feet:
   left: {frame: l_sole, x: [-0.07, 0.12], y: [-0.045, 0.045]}
   right: {frame: r_sole, x: [-0.07, 0.12], y: [-0.045, 0.045]}
 torque_limit: 60.0
+# Reflected motor inertia, kg m^2: rotor + harmonic drive inertia times the squared gear ratio,
+# as the public reference implementation states them for the real iCub
+# (robotology/whole-body-controllers, floating-base-balancing-torque-control,
+# gainsAndReferences.m, "Parameters for motors reflected inertia"): legs and torso pitch/roll
+# (0.0827 + 0.054) 1e-4 kg m^2, torso yaw and arms (0.0585 + 0.021) 1e-4, ratio 100 (150 at
+# the hip pitch). The coupled shoulders and torso get the uncoupled values (MuJoCo's armature is
+# per joint; that code's INCLUDE_COUPLING = false). Without it this model's 1e-5 kg m^2 links
+# chatter at the 1 ms step (docs/scenarios.md).
+armature:
+  torso_pitch: 0.1367
+  torso_roll: 0.1367
+  torso_yaw: 0.0795
+  l_shoulder_pitch: 0.0795
+  l_shoulder_roll: 0.0795
+  l_shoulder_yaw: 0.0795
+  l_elbow: 0.0795
+  r_shoulder_pitch: 0.0795
+  r_shoulder_roll: 0.0795
+  r_shoulder_yaw: 0.0795
+  r_elbow: 0.0795
+  l_hip_pitch: 0.3045
+  l_hip_roll: 0.1367
+  l_hip_yaw: 0.1367
+  l_knee: 0.1367
+  l_ankle_pitch: 0.1367
+  l_ankle_roll: 0.1367
+  r_hip_pitch: 0.3045
+  r_hip_roll: 0.1367
+  r_hip_yaw: 0.1367
+  r_knee: 0.1367
+  r_ankle_pitch: 0.1367
+  r_ankle_roll: 0.1367
