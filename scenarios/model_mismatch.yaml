@@ -1,0 +1,33 @@
+name: model_mismatch
+description: >
+  two_feet_balancing with the controllers' model wrong as in the public reference
+  implementation's robustness test: every controller's mass matrix, bias forces and total mass
+  are 5 % larger than the plant's (model_error.dynamics_scale = 1.05; that code reads the mass
+  as M[0, 0]). The mass-scale variant scales every link's mass and inertia in the controllers'
+  model instead (--set model_error.dynamics_scale=1 --set model_error.mass_scale=1.05); how far
+  each backend goes is measured in docs/scenarios.md.
+robot: iCubGazeboV2_5
+contacts: {mu: 0.3333333333, mu_z: 0.0133333333, fz_min: 10.0, cop_margin: 0.01}
+simulation: {timestep: 0.001, duration: 10.0, friction: 1.0, cone: elliptic}
+controller:
+  rate: 100
+  # Measured choice (docs/scenarios.md): with the reference's Kd_CoM = 2 sqrt(Kp)/20 the QP
+  # falls at the 40 N push of push_recovery and late in contact_switching; Kd_CoM = 2 sqrt(Kp)
+  # balances. Angular PI of 4.5 / 5.
+  momentum_gains: {kp_com: [50, 50, 10], kd_com: [14.14, 14.14, 6.32], kp_angular: 4.5, ki_angular: 5.0}
+  # Per-joint postural impedances of the reference implementation (eq. 23, u_0).
+  posture_gains:
+    kp: {"*": 10, "torso_*": 30, "*_elbow": 8, "*_hip_pitch": 30, "*_hip_roll": 50, "*_hip_yaw": 30, "*_knee": 60, "*_ankle_*": 50}
+    kd: {"*": 6, "torso_*": 11, "*_hip_pitch": 11, "*_hip_roll": 14, "*_hip_yaw": 11, "*_knee": 15, "*_ankle_*": 14}
+model_error:
+  mass_scale: 1.0
+  dynamics_scale: 1.05
+state_machine:
+  kind: balancing
+  orientation_gain: 2.0
+  com_amplitude: [0.0, 0.02, 0.0]
+  com_frequency: 0.25
+backends:
+  - {backend: qp, label: qp, options: {solver: daqp, n_facets: 12}}
+  - {backend: socp, label: socp, options: {solver: clarabel}}
+  - {backend: jerk, label: jerk, options: {kp: [30, 30, 10, 30, 30, 30], touchdown_margin: 0.5, k_e: 0.0}}
