@@ -5,8 +5,11 @@ Columns (units in docs/scenarios.md, "Per-step log"), in this order: ``time``, `
 (``{foot}_cmd_c``, ``{foot}_meas_c``, ``{foot}_true_c``), then the foot's measured CoP,
 whether the measured wrench is in K, the friction use and the CoP margin; per momentum
 component ``H_c``, ``H_ref_c``, ``H_err_c``; ``com_*``, ``com_ref_*``;
-``posture_error_norm``, ``base_z``; ``tau_<joint>``; the controller's diagnostics; the
-disturbances' total wrench ``push_*`` (force, and its moment about the CoM).
+``posture_error_norm``, ``base_z``; ``tau_<joint>`` (commanded) and ``tau_applied_<joint>``
+(what the motors applied, :mod:`wbc.plant.actuation`); the controller's diagnostics; the
+disturbances' total wrench ``push_*`` (force, and its moment about the CoM). The robot's
+quantities are the plant's (its true momentum, CoM and posture), the references the
+controller's.
 """
 
 from __future__ import annotations
@@ -68,6 +71,7 @@ class StepLog:
         self.posture_error = np.empty(n)
         self.base_z = np.empty(n)
         self.tau = np.empty((n, len(self.joints)))
+        self.tau_applied = np.empty((n, len(self.joints)))
         self.fallback = np.empty(n, dtype=bool)
         self.iterations = np.empty(n, dtype=np.int64)
         self.diagnostics = np.empty((n, len(_DIAGNOSTICS) + 1))  # + dynamics_time
@@ -83,18 +87,20 @@ class StepLog:
         output: ControlOutput,
         dynamics_time: float,
         push: np.ndarray,
+        tau_applied: np.ndarray,
     ) -> None:
         """Append the row of one control step.
 
         Args:
             t: Time, s.
             phase: The state machine's output.
-            state: The dynamics snapshot.
+            state: The plant's state (a snapshot of the true state with the plant's model).
             true_wrenches: Simulated sole wrenches per foot.
             measured: Measured sole wrenches per foot.
             output: The controller's output.
             dynamics_time: Time of the snapshot, s.
             push: The disturbances' force and moment about the CoM, shape (6,).
+            tau_applied: The torques the motors applied, N m, shape (n,).
         """
         row = self.rows
         self.rows += 1
@@ -128,6 +134,7 @@ class StepLog:
         self.posture_error[row] = np.linalg.norm(state.s - references.posture)
         self.base_z[row] = state.q[2]
         self.tau[row] = output.tau
+        self.tau_applied[row] = tau_applied
         self.fallback[row] = diagnostics.fallback
         self.iterations[row] = diagnostics.iterations
         self.diagnostics[row, :-1] = [getattr(diagnostics, name) for name in _DIAGNOSTICS]
@@ -174,6 +181,8 @@ class StepLog:
         columns["base_z"] = self.base_z[:n]
         for i, joint in enumerate(self.joints):
             columns[f"tau_{joint}"] = self.tau[:n, i]
+        for i, joint in enumerate(self.joints):
+            columns[f"tau_applied_{joint}"] = self.tau_applied[:n, i]
         columns["status"] = self.text["status"]
         columns["fallback"] = self.fallback[:n]
         columns["fallback_reason"] = self.fallback_reason
