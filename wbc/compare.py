@@ -4,8 +4,9 @@ A comparison directory holds::
 
     metrics.csv            one row per scenario x backend (schema: wbc.metrics)
     metrics_by_phase.csv   momentum errors per phase
-    runs.csv               outcome, events, wall time and real-time factor of every run, and
-                           the slowest pole of its law along x (from its gains)
+    runs.csv               outcome label, its time and reason (wbc.sim.outcome), fallback and
+                           saturated steps, events, wall time and real-time factor of every
+                           run, and the slowest pole of its law along x (from its gains)
     logs/SCENARIO__LABEL.csv   per-control-step logs
     scenarios/*.yaml       copies of the scenario files that were run
     sensitivity.csv        CoP sensitivity summary per backend (iCub lateral lean)
@@ -39,6 +40,7 @@ from wbc.exceptions import OutputError
 from wbc.metrics import metrics_by_phase, run_metrics
 from wbc.outputs import make_output_dir, make_public
 from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario, scenario_document
+from wbc.sim.outcome import saturated_steps
 from wbc.sim.runner import RunResult, momentum_loop, run_backend
 
 logger = logging.getLogger("wbc.compare")
@@ -216,6 +218,10 @@ def _record(
             "backend": result.label,
             "backend_name": result.backend,
             "outcome": result.outcome,
+            "outcome_time_s": result.outcome_time,
+            "outcome_reason": result.outcome_reason,
+            "fallback_steps": int(result.log["fallback"].sum()) if len(result.log) else 0,
+            "saturated_steps": int(saturated_steps(result.log).sum()),
             "events": "; ".join(result.events),
             "simulated_s": result.simulated_time,
             "wall_s": result.wall_time,

@@ -28,6 +28,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from wbc.sim.outcome import FAILED
+
 SWITCH_WINDOW = 0.05
 """Half-width of the window around a contact switch in which jumps are measured, s."""
 
@@ -185,7 +187,7 @@ def run_metrics(
         "backend": label,
         "backend_name": backend,
         "outcome": outcome,
-        "fell": outcome != "completed",
+        "fell": outcome in FAILED,
         "fall_time_s": np.nan if fall_time is None else fall_time,
         "simulated_s": float(log["time"].iloc[-1]) if len(log) else 0.0,
         "control_steps": len(log),

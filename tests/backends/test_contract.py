@@ -25,6 +25,11 @@ class TestQPUnconstrainedFallback(BackendContract):
         return make_backend("qp", fallback="unconstrained")
 
 
+class TestQPSoftMomentumTorqueLimits(BackendContract):
+    def make_backend(self) -> Backend:
+        return make_backend("qp", momentum="soft", torque_limit=60.0)
+
+
 class TestSOCP(BackendContract):
     def make_backend(self) -> Backend:
         return make_backend("socp")

@@ -21,6 +21,7 @@ from wbc.backends.qp import DEFAULT_SOLVER, QPBackend
 from wbc.backends.socp import SOCPBackend
 from wbc.backends.wrench_problem import (
     NonFiniteProblemError,
+    StepRows,
     WrenchBackend,
     build_solver_problem,
     build_wrench_problem,
@@ -221,7 +222,7 @@ def test_solver_problem_matches_the_numpy_formulas(icub: Robot, cones, feet, row
         exact = stack_exact(request.contacts.contacts)
         matrix, bound = np.vstack([exact.G, exact.A_soc]), np.concatenate([exact.h, exact.b_soc])
     args = (request.contacts.momentum_map, target_of(request), request.torques, 1e-7, 1e-9)
-    problem, data = build_solver_problem(*args, np.ascontiguousarray(matrix), bound)
+    problem, data = build_solver_problem(*args, None, np.ascontiguousarray(matrix), bound)
     offset, basis, _, cost_vector = reference_problem(*args)
     np.testing.assert_allclose(problem.offset, offset, rtol=1e-9, atol=1e-9)
     # Z is unique up to an orthogonal change of coordinates: compare the projector Z Z^T.
@@ -245,7 +246,7 @@ def test_solver_problem_with_singular_normal_equations_is_minimum_norm(icub, con
     torques = request.torques._replace(gain=np.zeros_like(request.torques.gain))
     constraints = stack_linearized(request.contacts.contacts, N_FACETS)
     problem, data = build_solver_problem(
-        request.contacts.momentum_map, target_of(request), torques, 0.0, 0.0, *constraints
+        request.contacts.momentum_map, target_of(request), torques, 0.0, 0.0, None, *constraints
     )
     np.testing.assert_allclose(
         problem.offset, np.linalg.pinv(request.contacts.momentum_map) @ target_of(request)
@@ -630,11 +631,12 @@ def test_one_foot_constraint_rows_do_not_change(icub: Robot, slippery) -> None:
     """What lets the persistent one-foot solver skip its A update: M Z is M at every step."""
     rng = np.random.default_rng(18)
     backend = SOCPBackend()
-    structure = backend._structure((slippery["left"],), np.zeros((0, 6)))
+    none = StepRows(np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6), dtype=bool))
+    structure = backend._structure((slippery["left"],), none)
     for _ in range(5):
         request = make_request(icub, ONE, slippery, rng, spread=0.98)
         _, data = build_solver_problem(
-            *backend._problem_inputs(request), *backend._constraints(structure, np.zeros(0))
+            *backend._problem_inputs(request), *backend._constraints(structure, none)
         )
         np.testing.assert_array_equal(data.rows, structure.matrix)
 
@@ -743,7 +745,7 @@ def test_solver_problem_with_three_contacts(icub: Robot, cones) -> None:
     )
     matrix, bound = rng.standard_normal((25, 18)), rng.standard_normal(25)
     args = (momentum_map, target_of(request), torques, 1e-7, 1e-9)
-    problem, data = build_solver_problem(*args, matrix, bound)
+    problem, data = build_solver_problem(*args, None, matrix, bound)
     offset, basis, _, cost_vector = reference_problem(*args)
     assert problem.basis.shape == (18, 12)
     np.testing.assert_allclose(problem.offset, offset, rtol=1e-9, atol=1e-9)
@@ -817,3 +819,45 @@ def test_a_normal_force_bound_is_honoured_and_the_other_foot_takes_the_load(
     below = ForceLimit(0.5 * cones["right"].fz_min)
     infeasible = backend.choose(request._replace(force_limits=(None, below)))
     assert infeasible.fallback and np.isfinite(infeasible.wrenches).all()
+
+
+@pytest.mark.parametrize("backend_name", ["qp", "socp"])
+def test_the_soft_momentum_variant_solves_what_the_papers_problem_cannot(
+    icub: Robot, slippery, backend_name
+) -> None:
+    """Targets that need more friction than K has: the paper's problem (A f = b exactly with
+    two feet) is infeasible and falls back; the soft one (the momentum task as a cost) solves
+    every one inside K, and where the hard one is feasible both give nearly the same f*."""
+    rng = np.random.default_rng(22)
+    hard, soft = make_backend(backend_name), make_backend(backend_name, momentum="soft")
+    infeasible = agree = 0
+    for _ in range(30):
+        spread = rng.choice([0.8, 1.6])
+        request = make_request(icub, TWO, slippery, rng, push=True, spread=spread)
+        strict, relaxed = hard.choose(request), soft.choose(request)
+        assert not relaxed.fallback, relaxed.fallback
+        assert request.contacts.violation(relaxed.wrenches) <= 1e-6 * scale(relaxed.wrenches)
+        if strict.fallback:
+            infeasible += 1
+        else:
+            agree += 1
+            np.testing.assert_allclose(relaxed.wrenches, strict.wrenches, atol=0.5)
+    assert infeasible > 0 and agree > 0  # both kinds of target were drawn
+
+
+@pytest.mark.parametrize("backend_name", ["qp", "socp"])
+def test_joint_torque_limits_hold_as_constraints(icub: Robot, cones, backend_name) -> None:
+    """``torque_limit``: the largest |tau(f*)| stays at the limit when the free answer exceeds
+    it (the soft problem, so that it stays feasible)."""
+    rng = np.random.default_rng(23)
+    request = make_request(icub, TWO, cones, rng)
+    free = make_backend(backend_name, momentum="soft").choose(request)
+    largest = np.abs(request.torques.torques(free.wrenches)).max()
+    limit = 0.9 * largest
+    bounded = make_backend(backend_name, momentum="soft", torque_limit=limit).choose(request)
+    assert not bounded.fallback, bounded.fallback
+    assert np.abs(request.torques.torques(bounded.wrenches)).max() <= limit * (1 + 1e-6)
+    with pytest.raises(ValueError, match="torque_limit must be a finite number > 0"):
+        make_backend(backend_name, torque_limit=0.0)
+    with pytest.raises(ValueError, match="momentum must be one of hard, soft"):
+        make_backend(backend_name, momentum="loose")

@@ -117,11 +117,12 @@ def test_a_push_too_strong_is_a_fall(tmp_path: Path, caplog: pytest.LogCaptureFi
     scenario = load_scenario(short_scenario(tmp_path, duration=2.0, disturbances=[push]))
     run = scenario.backend_run("qp")
     result = run_backend(scenario, run)
-    assert result.outcome == "fell" and result.fell
+    assert result.outcome in ("fell", "collapsed") and result.fell
+    assert result.outcome_reason and result.outcome_time == result.fall_time
     assert 0.1 < result.fall_time < 2.0
     assert result.log["time"].iloc[-1] == pytest.approx(result.fall_time)
     assert result.simulated_time == pytest.approx(result.fall_time)
-    assert "fell at" in caplog.text
+    assert f"{result.outcome} at" in caplog.text
 
 
 def test_a_backend_error_ends_the_run_and_is_reported(
@@ -148,7 +149,8 @@ def test_a_backend_error_ends_the_run_and_is_reported(
     monkeypatch.setattr(runner, "make_backend", lambda *a, **k: FailsAtTheFifthStep(make(*a, **k)))
     scenario = load_scenario(short_scenario(tmp_path, duration=0.5))
     result = run_backend(scenario, scenario.backend_run("jerk"))
-    assert result.outcome.startswith("error: backend 'fails' returned wrenches")
+    assert result.outcome == "error"
+    assert result.outcome_reason.startswith("backend 'fails' returned wrenches")
     assert result.fell and result.fall_time == pytest.approx(4 * scenario.control_period)
     assert len(result.log) == 4  # the steps before
     assert "returned wrenches" in caplog.text

@@ -101,5 +101,5 @@ def test_five_newtons_are_past_the_jerk_tolerance(label: str) -> None:
     if label == "qp":
         assert result.outcome == "completed" and np.abs(drift).max() < 1e-4
     else:
-        assert result.outcome == "fell", result.outcome
+        assert result.fell and result.outcome in ("fell", "collapsed"), result.outcome
         assert drift.min() < -0.04  # it went back before it fell

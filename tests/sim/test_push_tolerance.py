@@ -27,7 +27,8 @@ def test_who_falls(scenario: str, label: str, falls: bool) -> None:
     loaded = load_scenario(SCENARIOS / f"{scenario}.yaml")
     (push,) = loaded.disturbances
     result = run_backend(loaded, loaded.backend_run(label))
-    assert result.outcome == ("fell" if falls else "completed"), result.outcome
+    assert result.fell == falls, (result.outcome, result.outcome_reason)
+    assert result.outcome in (("fell", "collapsed") if falls else ("completed", "degraded"))
     if falls:  # during or soon after the push, not later for another reason
         assert push.start < result.fall_time < push.start + 1.5
 
@@ -43,7 +44,8 @@ def test_a_faster_zeta_tolerates_a_smaller_push(k_zeta: float, falls: bool) -> N
         [("disturbances.0.force.0", 80.0), (f"backends.{index}.options.k_zeta", k_zeta)],
     )
     result = run_backend(loaded, loaded.backend_run("jerk"))
-    assert result.outcome == ("fell" if falls else "completed"), result.outcome
+    assert result.fell == falls, (result.outcome, result.outcome_reason)
+    assert result.outcome in (("fell", "collapsed") if falls else ("completed", "degraded"))
 
 
 @pytest.mark.parametrize(("label", "falls"), [("qp", False), ("jerk", True)])
@@ -53,4 +55,5 @@ def test_a_70_newton_side_push_topples_only_the_jerk(label: str, falls: bool) ->
         SCENARIOS / "push_forward_100N.yaml", [("disturbances.0.force", [0.0, 70.0, 0.0])]
     )
     result = run_backend(loaded, loaded.backend_run(label))
-    assert result.outcome == ("fell" if falls else "completed"), result.outcome
+    assert result.fell == falls, (result.outcome, result.outcome_reason)
+    assert result.outcome in (("fell", "collapsed") if falls else ("completed", "degraded"))

@@ -38,6 +38,7 @@ import scipy.sparse as sp
 from wbc.backends.wrench_problem import (
     ConeSolution,
     SolverData,
+    StepRows,
     WrenchBackend,
     WrenchProblem,
     restrict,
@@ -88,26 +89,14 @@ _SOLVER_ERRORS = (qpsolvers.QPError, ValueError, ArithmeticError)
 
 
 class _Structure:
-    """The linearised K of one contact set, its normal-force bound rows (last), and the
-    constant arrays of a direct DAQP call."""
+    """The linearised K of one contact set and the constant arrays of a direct DAQP call
+    (for K's rows and the step's rows, last)."""
 
-    def __init__(self, constraints: LinearConstraints, limit_rows: np.ndarray) -> None:
-        self.constraints = LinearConstraints(
-            np.ascontiguousarray(np.vstack((constraints.C, limit_rows))),
-            np.concatenate((constraints.b, np.zeros(limit_rows.shape[0]))),
-        )
-        self.limits = limit_rows.shape[0]
-        rows = self.constraints.b.size
+    def __init__(self, constraints: LinearConstraints, step_rows: int) -> None:
+        self.constraints = LinearConstraints(np.ascontiguousarray(constraints.C), constraints.b)
+        rows = constraints.b.size + step_rows
         self.lower = np.full(rows, _DAQP_NO_BOUND)
         self.sense = np.zeros(rows, dtype=ctypes.c_int)  # 0: an inequality row
-
-    def bound(self, limit_bound: np.ndarray) -> np.ndarray:
-        """The right-hand side with the step's normal-force bounds."""
-        if not self.limits:
-            return self.constraints.b
-        bound = self.constraints.b.copy()
-        bound[-self.limits :] = limit_bound
-        return bound
 
 
 class QPBackend(WrenchBackend[_Structure]):
@@ -131,6 +120,9 @@ class QPBackend(WrenchBackend[_Structure]):
             solver returns duals.
         solver_options: Extra keyword arguments for the solver; they override
             :data:`ACCURATE_SETTINGS`.
+        momentum, momentum_weight, torque_limit: The momentum task as a constraint (the
+            paper's ``"hard"``) or a cost (``"soft"``), and joint-torque limits as
+            constraints (:class:`~wbc.backends.wrench_problem.WrenchBackend`).
         direct: Call the solver without qpsolvers (only for :data:`DIRECT_SOLVERS`). None
             (default): directly when possible; False: always through qpsolvers.
 
@@ -154,6 +146,9 @@ class QPBackend(WrenchBackend[_Structure]):
         feasibility_tol: float = 1e-6,
         optimality_tol: float = 1e-6,
         solver_options: Mapping[str, Any] | None = None,
+        momentum: str = "hard",
+        momentum_weight: float = 1e3,
+        torque_limit: float | None = None,
         direct: bool | None = None,
     ) -> None:
         super().__init__(
@@ -162,6 +157,9 @@ class QPBackend(WrenchBackend[_Structure]):
             fallback=fallback,
             feasibility_tol=feasibility_tol,
             optimality_tol=optimality_tol,
+            momentum=momentum,
+            momentum_weight=momentum_weight,
+            torque_limit=torque_limit,
         )
         if solver not in qpsolvers.available_solvers:
             raise BackendNotFoundError(
@@ -188,9 +186,7 @@ class QPBackend(WrenchBackend[_Structure]):
     def _check_settings(self) -> None:
         """Solve a one-variable QP so that bad ``solver_options`` fail here, not at step 1."""
         probe = WrenchProblem(np.zeros(1), np.eye(1), np.eye(1), np.ones(1))
-        structure = _Structure(
-            LinearConstraints(C=np.ones((1, 1)), b=np.zeros(1)), np.zeros((0, 1))
-        )
+        structure = _Structure(LinearConstraints(C=np.ones((1, 1)), b=np.zeros(1)), 0)
         data = SolverData(*probe.quadratic(), *restrict(*structure.constraints, probe))
         try:
             self._call(data, structure, None)
@@ -199,19 +195,20 @@ class QPBackend(WrenchBackend[_Structure]):
                 f"solver {self.solver!r} rejected the options {self.settings}: {exc}"
             ) from exc
 
-    def _structure(self, cones: tuple[Contact, ...], limit_rows: np.ndarray) -> _Structure:
-        return _Structure(stack_linearized(cones, self.n_facets), limit_rows)
+    def _structure(self, cones: tuple[Contact, ...], step_rows: StepRows) -> _Structure:
+        return _Structure(stack_linearized(cones, self.n_facets), step_rows.bound.size)
 
-    def _violation(
-        self, structure: _Structure, wrenches: np.ndarray, limit_bound: np.ndarray
-    ) -> float:
-        bound = structure.bound(limit_bound)
-        return max(0.0, float(np.max(structure.constraints.C @ wrenches - bound)))
+    def _violation(self, structure: _Structure, wrenches: np.ndarray) -> float:
+        rows, bound = structure.constraints
+        return max(0.0, float(np.max(rows @ wrenches - bound)))
 
     def _constraints(
-        self, structure: _Structure, limit_bound: np.ndarray
+        self, structure: _Structure, step_rows: StepRows
     ) -> tuple[np.ndarray, np.ndarray]:
-        return structure.constraints.C, structure.bound(limit_bound)
+        rows, bound = structure.constraints
+        if not step_rows.bound.size:
+            return rows, bound
+        return np.vstack((rows, step_rows.matrix)), np.concatenate((bound, step_rows.bound))
 
     def _solve(
         self,
@@ -219,7 +216,7 @@ class QPBackend(WrenchBackend[_Structure]):
         problem: WrenchProblem,
         data: SolverData,
         warm: np.ndarray | None,
-        limit_bound: np.ndarray,
+        step_rows: StepRows,
     ) -> ConeSolution:
         try:
             return self._call(data, structure, warm)

@@ -37,6 +37,7 @@ from wbc.backends.base import BackendError
 from wbc.backends.wrench_problem import (
     ConeSolution,
     SolverData,
+    StepRows,
     WrenchBackend,
     WrenchProblem,
     basis_pattern,
@@ -61,8 +62,8 @@ class _Structure:
     """What one active-contact set needs; the solver object is built at its first step.
 
     Attributes:
-        exact: The exact constraints on the stacked wrenches, the normal-force bound rows
-            last among the linear rows ``G``.
+        exact: The exact constraints on the stacked wrenches (K's; the step's rows go after
+            K's linear rows ``G``, before the cones).
         matrix: ``M = [G; A_soc]``, shape (m, n_f).
         bound: ``r = [h; b_soc]``, shape (m,).
         contacts: The contacts (the check of ``f*`` against the same K).
@@ -73,18 +74,22 @@ class _Structure:
     matrix: np.ndarray
     bound: np.ndarray
     contacts: tuple[Contact, ...]
-    limit_rows: np.ndarray
+    step_pattern: np.ndarray
     solver: Any = field(default=None)
 
-    def with_limits(self, limit_bound: np.ndarray) -> np.ndarray:
-        """``r`` with the step's normal-force bounds (the last linear rows)."""
-        limits = self.limit_rows.shape[0]
-        if not limits:
-            return self.bound
-        bound = self.bound.copy()
-        start = self.exact.h.size - limits
-        bound[start : start + limits] = limit_bound
-        return bound
+    @property
+    def linear_rows(self) -> int:
+        """Rows of the nonnegative cone: K's linear rows and the step's."""
+        return self.exact.h.size + self.step_pattern.shape[0]
+
+    def with_step(self, step_rows: StepRows) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, r)`` with the step's rows after K's linear rows."""
+        if not step_rows.bound.size:
+            return self.matrix, self.bound
+        exact = self.exact
+        matrix = np.vstack((exact.G, step_rows.matrix, exact.A_soc))
+        bound = np.concatenate((exact.h, step_rows.bound, exact.b_soc))
+        return matrix, bound
 
 
 class SOCPBackend(WrenchBackend[_Structure]):
@@ -101,6 +106,9 @@ class SOCPBackend(WrenchBackend[_Structure]):
             duals for ``"clarabel"``, not available through cvxpy).
         solver_options: Clarabel settings (``clarabel.DefaultSettings`` attributes, e.g.
             ``tol_gap_abs``), for both solvers (cvxpy forwards them to Clarabel).
+        momentum, momentum_weight, torque_limit: The momentum task as a constraint (the
+            paper's ``"hard"``) or a cost (``"soft"``), and joint-torque limits as
+            constraints (:class:`~wbc.backends.wrench_problem.WrenchBackend`).
 
     Raises:
         BackendNotFoundError: Unknown solver, or cvxpy (with Clarabel) is not installed.
@@ -119,6 +127,9 @@ class SOCPBackend(WrenchBackend[_Structure]):
         feasibility_tol: float = 1e-6,
         optimality_tol: float = 1e-6,
         solver_options: Mapping[str, Any] | None = None,
+        momentum: str = "hard",
+        momentum_weight: float = 1e3,
+        torque_limit: float | None = None,
     ) -> None:
         super().__init__(
             eps=eps,
@@ -126,6 +137,9 @@ class SOCPBackend(WrenchBackend[_Structure]):
             fallback=fallback,
             feasibility_tol=feasibility_tol,
             optimality_tol=optimality_tol,
+            momentum=momentum,
+            momentum_weight=momentum_weight,
+            torque_limit=torque_limit,
         )
         if solver not in SOCP_SOLVERS:
             raise BackendNotFoundError(
@@ -137,33 +151,24 @@ class SOCPBackend(WrenchBackend[_Structure]):
         if solver == "cvxpy":
             self._cvxpy = _import_cvxpy()
 
-    def _structure(self, cones: tuple[Contact, ...], limit_rows: np.ndarray) -> _Structure:
-        contact_rows = stack_exact(cones)
-        exact = contact_rows._replace(
-            G=np.vstack([contact_rows.G, limit_rows]),
-            h=np.concatenate([contact_rows.h, np.zeros(limit_rows.shape[0])]),
-        )
+    def _structure(self, cones: tuple[Contact, ...], step_rows: StepRows) -> _Structure:
+        exact = stack_exact(cones)
         return _Structure(
             exact=exact,
             matrix=np.vstack([exact.G, exact.A_soc]),
             bound=np.concatenate([exact.h, exact.b_soc]),
             contacts=cones,
-            limit_rows=limit_rows,
+            step_pattern=step_rows.pattern,
         )
 
-    def _violation(
-        self, structure: _Structure, wrenches: np.ndarray, limit_bound: np.ndarray
-    ) -> float:
-        # K's rows and cones: the contacts' margins; then the normal-force bounds
-        violation = stacked_violation(structure.contacts, wrenches)
-        if limit_bound.size:
-            violation = max(violation, float(np.max(structure.limit_rows @ wrenches - limit_bound)))
-        return violation
+    def _violation(self, structure: _Structure, wrenches: np.ndarray) -> float:
+        # K's rows G f <= h and cones are its constraints, whose margins the contacts give
+        return stacked_violation(structure.contacts, wrenches)
 
     def _constraints(
-        self, structure: _Structure, limit_bound: np.ndarray
+        self, structure: _Structure, step_rows: StepRows
     ) -> tuple[np.ndarray, np.ndarray]:
-        return structure.matrix, structure.with_limits(limit_bound)
+        return structure.with_step(step_rows)
 
     def _solve(
         self,
@@ -171,18 +176,23 @@ class SOCPBackend(WrenchBackend[_Structure]):
         problem: WrenchProblem,
         data: SolverData,
         warm: np.ndarray | None,
-        limit_bound: np.ndarray,
+        step_rows: StepRows,
     ) -> ConeSolution:
         if self.solver == "clarabel":
             return self._solve_clarabel(structure, data)
-        return self._solve_cvxpy(structure, problem, limit_bound)
+        return self._solve_cvxpy(structure, problem, step_rows)
 
     # ------------------------------------------------------------------ Clarabel, direct
     def _solve_clarabel(self, structure: _Structure, data: SolverData) -> ConeSolution:
         start = time.perf_counter()
         hessian, gradient, rows, bound = data
         if structure.solver is None:
-            structure.solver = _ClarabelProblem(structure, hessian, rows, self._settings)
+            # M Z is constant when Z is (one foot, or the soft problem) and so are the rows
+            soft = self.momentum == "soft"
+            fixed = (structure.matrix.shape[1] <= 6 or soft) and self.torque_limit is None
+            structure.solver = _ClarabelProblem(
+                structure, hessian, rows, self._settings, soft=soft, fixed_rows=fixed
+            )
         handle: _ClarabelProblem = structure.solver
         data = {"P": hessian[handle.p_rows, handle.p_cols], "q": gradient, "b": bound}
         if not handle.fixed_rows:
@@ -202,14 +212,14 @@ class SOCPBackend(WrenchBackend[_Structure]):
 
     # ------------------------------------------------------------------ cvxpy reference
     def _solve_cvxpy(
-        self, structure: _Structure, problem: WrenchProblem, limit_bound: np.ndarray
+        self, structure: _Structure, problem: WrenchProblem, step_rows: StepRows
     ) -> ConeSolution:
         cp = self._cvxpy
         start = time.perf_counter()
         if structure.solver is None:
-            structure.solver = _CvxpyProblem(cp, structure.exact, problem)
+            structure.solver = _CvxpyProblem(cp, structure.exact, problem, step_rows)
         handle: _CvxpyProblem = structure.solver
-        handle.set(problem, structure.with_limits(limit_bound)[: structure.exact.h.size])
+        handle.set(problem, step_rows)
         setup_time = time.perf_counter() - start
         try:
             with warnings.catch_warnings(record=True) as caught:
@@ -243,16 +253,20 @@ class _ClarabelProblem:
         hessian: np.ndarray,
         rows: np.ndarray,
         settings: clarabel.DefaultSettings,
+        soft: bool,
+        fixed_rows: bool,
     ) -> None:
         nx = hessian.shape[0]
         size = structure.matrix.shape[1]
         self.p_rows, self.p_cols = _csc_order(np.triu(np.ones((nx, nx), dtype=bool)))
-        pattern = (structure.matrix != 0) @ basis_pattern(size)
+        exact = structure.exact
+        structural = np.vstack((exact.G != 0, structure.step_pattern, exact.A_soc != 0))
+        pattern = structural @ basis_pattern(size, soft)
         self.a_rows, self.a_cols = _csc_order(pattern)
         p_matrix = _csc(hessian, self.p_rows, self.p_cols)
         a_matrix = _csc(rows, self.a_rows, self.a_cols)
-        self.fixed_rows = size <= 6
-        cones = [clarabel.NonnegativeConeT(structure.exact.G.shape[0])]
+        self.fixed_rows = fixed_rows
+        cones = [clarabel.NonnegativeConeT(structure.linear_rows)]
         cones += [clarabel.SecondOrderConeT(d) for d in structure.exact.cone_sizes]
         self.solver = clarabel.DefaultSolver(
             p_matrix, np.zeros(nx), a_matrix, np.zeros(rows.shape[0]), cones, settings
@@ -264,17 +278,23 @@ class _ClarabelProblem:
 class _CvxpyProblem:
     """The parametrised (DPP) cvxpy problem of one active-contact set."""
 
-    def __init__(self, cp: Any, exact: ExactConstraints, problem: WrenchProblem) -> None:
+    def __init__(
+        self, cp: Any, exact: ExactConstraints, problem: WrenchProblem, step_rows: StepRows
+    ) -> None:
         size, nx = problem.basis.shape
         self.x = cp.Variable(nx)
         self.cost_matrix = cp.Parameter(problem.cost_matrix.shape)
         self.cost_vector = cp.Parameter(problem.cost_vector.shape)
         self.offset = cp.Parameter(size)
         self.basis = cp.Parameter((size, nx))
-        self.linear_bound = cp.Parameter(exact.h.size)
         wrenches = self.offset + self.basis @ self.x
         slack = exact.b_soc - exact.A_soc @ wrenches
-        constraints = [exact.G @ wrenches <= self.linear_bound]
+        constraints = [exact.G @ wrenches <= exact.h]
+        self.step_matrix = self.step_bound = None
+        if step_rows.bound.size:
+            self.step_matrix = cp.Parameter(step_rows.matrix.shape)
+            self.step_bound = cp.Parameter(step_rows.bound.size)
+            constraints.append(self.step_matrix @ wrenches <= self.step_bound)
         start = 0
         for dimension in exact.cone_sizes:
             constraints.append(cp.SOC(slack[start], slack[start + 1 : start + dimension]))
@@ -284,10 +304,11 @@ class _CvxpyProblem:
         if not self.problem.is_dpp():
             raise BackendError("the cvxpy wrench problem is not DPP: it would recompile")
 
-    def set(self, problem: WrenchProblem, linear_bound: np.ndarray) -> None:
-        """Load one step's data into the parameters (``linear_bound``: ``h`` of the linear
-        rows, with the step's normal-force bounds)."""
-        self.linear_bound.value = linear_bound
+    def set(self, problem: WrenchProblem, step_rows: StepRows) -> None:
+        """Load one step's data into the parameters."""
+        if self.step_matrix is not None:
+            self.step_matrix.value = step_rows.matrix
+            self.step_bound.value = step_rows.bound
         self.cost_matrix.value = problem.cost_matrix
         self.cost_vector.value = problem.cost_vector
         self.offset.value = problem.offset

@@ -65,10 +65,15 @@ from wbc.contacts import Contact
 from wbc.linalg import minimum_norm_split
 from wbc.torques import TorqueMap
 
+#: Names accepted by ``momentum=``.
+MOMENTUM_FORMS: tuple[str, ...] = ("hard", "soft")
+
 __all__ = [
+    "MOMENTUM_FORMS",
     "ConeSolution",
     "NonFiniteProblemError",
     "SolverData",
+    "StepRows",
     "StructureKey",
     "WrenchBackend",
     "WrenchProblem",
@@ -148,12 +153,29 @@ class SolverData(NamedTuple):
     bound: np.ndarray
 
 
+class StepRows(NamedTuple):
+    """Linear rows ``matrix f <= bound`` a step adds to a backend's set K: the normal-force
+    bounds of contacts being released or loaded, and the joint-torque limits.
+
+    Attributes:
+        matrix: Shape (m, n_f).
+        bound: Shape (m,).
+        pattern: Structural nonzeros of ``matrix`` over all steps of one structure (the
+            torque rows are dense), shape (m, n_f), bool.
+    """
+
+    matrix: np.ndarray
+    bound: np.ndarray
+    pattern: np.ndarray
+
+
 def build_wrench_problem(
     momentum_map: np.ndarray,
     target: np.ndarray,
     torques: TorqueMap,
     eps: float,
     nullspace_reg: float,
+    momentum_weight: float | None = None,
 ) -> WrenchProblem:
     """Write the step's problem in the shared least-squares form (see the module docstring).
 
@@ -163,6 +185,9 @@ def build_wrench_problem(
         torques: The eq. 23 map ``tau = Theta f + theta``.
         eps: One-foot weight of ``||f||^2`` (>= 0).
         nullspace_reg: Multi-foot weight of ``||N_A f||^2`` (>= 0), m^2.
+        momentum_weight: None: the paper's problem. A weight ``w`` (m^2): the momentum task
+            as a cost instead, for any number of feet,
+            ``min w ||A f - b||^2 + ||tau(f)||^2 + eps ||f||^2`` (``Z = 1``).
 
     Returns:
         The centred problem.
@@ -175,7 +200,12 @@ def build_wrench_problem(
     if not all(np.isfinite(a).all() for a in data):
         raise NonFiniteProblemError("the wrench problem's data (A, b, Theta, theta) is not finite")
     size = momentum_map.shape[1]
-    if size <= 6:
+    if momentum_weight is not None:
+        root = np.sqrt(momentum_weight)
+        basis, particular = np.eye(size), np.zeros(size)
+        cost_matrix = np.vstack((root * momentum_map, torques.gain, np.sqrt(eps) * np.eye(size)))
+        cost_vector = np.concatenate((-root * target, torques.offset, np.zeros(size)))
+    elif size <= 6:
         basis, particular = np.eye(size), np.zeros(size)
         cost_matrix = np.vstack((momentum_map, np.sqrt(eps) * np.eye(size)))
         cost_vector = np.concatenate((-target, np.zeros(size)))
@@ -205,13 +235,15 @@ def build_solver_problem(
     torques: TorqueMap,
     eps: float,
     nullspace_reg: float,
+    momentum_weight: float | None,
     matrix: np.ndarray,
     bound: np.ndarray,
 ) -> tuple[WrenchProblem, SolverData]:
     """:func:`build_wrench_problem` and the solver's data for the constraints ``M f <= r``.
 
     Args:
-        momentum_map, target, torques, eps, nullspace_reg: As :func:`build_wrench_problem`.
+        momentum_map, target, torques, eps, nullspace_reg, momentum_weight: As
+            :func:`build_wrench_problem`.
         matrix: ``M``, shape (m, n_f).
         bound: ``r``, shape (m,).
 
@@ -219,21 +251,23 @@ def build_solver_problem(
         NonFiniteProblemError: The data is not finite.
         ValueError: ``A`` does not have full row rank.
     """
-    problem = build_wrench_problem(momentum_map, target, torques, eps, nullspace_reg)
+    problem = build_wrench_problem(
+        momentum_map, target, torques, eps, nullspace_reg, momentum_weight
+    )
     return problem, SolverData(*problem.quadratic(), *restrict(matrix, bound, problem))
 
 
-def basis_pattern(size: int) -> np.ndarray:
-    """Structural nonzeros of ``Z`` for ``size`` force variables (the identity for one foot,
-    ``size <= 6``; dense otherwise).
+def basis_pattern(size: int, soft: bool = False) -> np.ndarray:
+    """Structural nonzeros of ``Z`` for ``size`` force variables: the identity for one foot
+    (``size <= 6``) and for the soft problem, dense otherwise.
 
     Solvers that keep a fixed sparsity pattern across steps use it: the pattern of ``C Z`` is
-    ``(C != 0) @ basis_pattern(n_f)``, whatever the values of ``Z`` at a given step.
+    ``(C != 0) @ basis_pattern(n_f, soft)``, whatever the values of ``Z`` at a given step.
 
     Returns:
         Boolean array, shape (n_f, nx).
     """
-    if size <= 6:
+    if size <= 6 or soft:
         return np.eye(size, dtype=bool)
     return np.ones((size, size - 6), dtype=bool)
 
@@ -332,6 +366,13 @@ class WrenchBackend(Backend, Generic[StructureT]):
         fallback: Failure policy, one of :data:`wbc.backends.fallback.FALLBACK_POLICIES`.
         feasibility_tol: Accepted constraint violation per N of wrench (>= 0).
         optimality_tol: Accepted stationarity residual, relative (>= 0).
+        momentum: ``"hard"``: the paper's problem (with two feet ``A f = b`` exactly, so a
+            target outside K makes it infeasible); ``"soft"``: the momentum task as a cost of
+            weight ``momentum_weight``, the field's usual remedy (feasible whenever K is).
+        momentum_weight: Weight of ``||A f - b||^2`` against ``||tau(f)||^2`` in the soft
+            problem, m^2 (> 0).
+        torque_limit: Joint-torque limit as constraints ``|tau(f)| <= torque_limit`` (N m,
+            > 0), or None for none (the paper's).
 
     Raises:
         ValueError: An option is out of range or the fallback name is unknown.
@@ -347,6 +388,9 @@ class WrenchBackend(Backend, Generic[StructureT]):
         fallback: str,
         feasibility_tol: float,
         optimality_tol: float,
+        momentum: str = "hard",
+        momentum_weight: float = 1e3,
+        torque_limit: float | None = None,
     ) -> None:
         for option, value in (
             ("eps", eps),
@@ -357,6 +401,17 @@ class WrenchBackend(Backend, Generic[StructureT]):
             real = isinstance(value, int | float) and not isinstance(value, bool)
             if not (real and math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{option} must be a finite number >= 0, got {value!r}")
+        if momentum not in MOMENTUM_FORMS:
+            raise ValueError(
+                f"momentum must be one of {', '.join(MOMENTUM_FORMS)}, got {momentum!r}"
+            )
+        for option, value in (("momentum_weight", momentum_weight), ("torque_limit", torque_limit)):
+            real = isinstance(value, int | float) and not isinstance(value, bool)
+            if value is not None and not (real and math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{option} must be a finite number > 0, got {value!r}")
+        self.momentum = momentum
+        self.momentum_weight = float(momentum_weight)
+        self.torque_limit = None if torque_limit is None else float(torque_limit)
         self.eps = float(eps)
         self.nullspace_reg = float(nullspace_reg)
         self.feasibility_tol = float(feasibility_tol)
@@ -384,33 +439,48 @@ class WrenchBackend(Backend, Generic[StructureT]):
 
     def _problem_inputs(
         self, request: WrenchRequest
-    ) -> tuple[np.ndarray, np.ndarray, TorqueMap, float, float]:
-        """``(A, b, torques, eps, nullspace_reg)`` of the step's problem."""
+    ) -> tuple[np.ndarray, np.ndarray, TorqueMap, float, float, float | None]:
+        """``(A, b, torques, eps, nullspace_reg, momentum_weight)`` of the step's problem."""
         return (
             request.contacts.momentum_map,
             request.momentum.wrench,
             request.torques,
             self.eps,
             self.nullspace_reg,
+            self.momentum_weight if self.momentum == "soft" else None,
         )
+
+    def _step_rows(self, request: WrenchRequest, limited: tuple[bool, ...]) -> StepRows:
+        """The step's rows: the normal-force bounds of ``limited`` contacts, then
+        ``+-tau(f) <= torque_limit``."""
+        contacts = request.contacts
+        rows = contacts.normal_rows(limited)
+        bounds = [limit.value for limit in request.limits if limit is not None]
+        pattern = rows != 0.0
+        if self.torque_limit is not None:
+            gain, offset = request.torques.gain, request.torques.offset
+            rows = np.vstack((rows, gain, -gain))
+            bounds += list(self.torque_limit - offset) + list(self.torque_limit + offset)
+            pattern = np.vstack((pattern, np.ones((2 * gain.shape[0], contacts.size), bool)))
+        return StepRows(rows, np.array(bounds, dtype=float), pattern)
 
     def choose(self, request: WrenchRequest) -> WrenchDecision:
         """Solve the step's problem; fall back (never NaN) when the answer cannot be trusted."""
         start = time.perf_counter()
-        contacts, limits = request.contacts, request.limits
-        limited = tuple(limit is not None for limit in limits)
+        contacts = request.contacts
+        limited = tuple(limit is not None for limit in request.limits)
         key: StructureKey = (contacts.feet, contacts.contacts, limited)
+        step_rows = self._step_rows(request, limited)
         entry = self._structures.get(key)
         if entry is None:
             # The failure policy files wrenches under a small int: hashing the key's
             # contact dataclasses once per step is enough.
-            structure = self._structure(contacts.contacts, contacts.normal_rows(limited))
+            structure = self._structure(contacts.contacts, step_rows)
             entry = self._structures[key] = (len(self._structures), structure)
         slot, structure = entry
-        bound = np.array([limit.value for limit in limits if limit is not None])
         try:
             problem, data = build_solver_problem(
-                *self._problem_inputs(request), *self._constraints(structure, bound)
+                *self._problem_inputs(request), *self._constraints(structure, step_rows)
             )
         except NonFiniteProblemError:
             wrenches, reason = self.failure_policy.recover(
@@ -427,9 +497,9 @@ class WrenchBackend(Backend, Generic[StructureT]):
         warm = None if last is None else problem.coordinates(last)
         build_time = time.perf_counter() - start
         solve_start = time.perf_counter()
-        solution = self._solve(structure, problem, data, warm, bound)
+        solution = self._solve(structure, problem, data, warm, step_rows)
         solve_time = time.perf_counter() - solve_start - solution.setup_time
-        wrenches, reason = self._check(structure, problem, solution, bound)
+        wrenches, reason = self._check(structure, problem, solution, step_rows)
         if wrenches is None or reason:
             weight = float(request.gravity_wrench[2])
             wrenches, reason = self.failure_policy.recover(
@@ -453,7 +523,7 @@ class WrenchBackend(Backend, Generic[StructureT]):
         structure: StructureT,
         problem: WrenchProblem,
         solution: ConeSolution,
-        limit_bound: np.ndarray,
+        step_rows: StepRows,
     ) -> tuple[np.ndarray | None, str]:
         """The solution's wrenches (None without a finite ``x``) and why they cannot be used
         ("" when they can)."""
@@ -463,7 +533,9 @@ class WrenchBackend(Backend, Generic[StructureT]):
             return None, f"solver returned a non-finite x (status {solution.status!r})"
         wrenches = problem.wrenches(solution.x)
         largest = float(np.abs(wrenches).max())
-        violation = self._violation(structure, wrenches, limit_bound)
+        violation = self._violation(structure, wrenches)
+        if step_rows.bound.size:
+            violation = max(violation, float(np.max(step_rows.matrix @ wrenches - step_rows.bound)))
         allowed = self.feasibility_tol * max(1.0, largest)
         if not violation <= allowed:
             return wrenches, f"constraint violation {violation:.3g} > {allowed:.3g} (status solved)"
@@ -475,18 +547,17 @@ class WrenchBackend(Backend, Generic[StructureT]):
         return wrenches, ""
 
     @abc.abstractmethod
-    def _structure(self, cones: tuple[Contact, ...], limit_rows: np.ndarray) -> StructureT:
-        """Everything that depends only on the active contacts and which of them have a
-        normal-force bound (``limit_rows``: :meth:`wbc.contacts.ContactSet.normal_rows`), built
-        once per structure."""
+    def _structure(self, cones: tuple[Contact, ...], step_rows: StepRows) -> StructureT:
+        """Everything that depends only on the active contacts and on the shape and pattern
+        of the step's rows (:class:`StepRows`), built once per structure."""
 
     @abc.abstractmethod
     def _constraints(
-        self, structure: StructureT, limit_bound: np.ndarray
+        self, structure: StructureT, step_rows: StepRows
     ) -> tuple[np.ndarray, np.ndarray]:
         """The rows ``(M, r)`` of the backend's constraints ``M f <= r`` (or cone slacks
-        ``r - M f``) on the stacked force variables, ``M`` of shape (m, n_f), with the
-        normal-force bounds ``limit_bound`` of the step."""
+        ``r - M f``) on the stacked force variables, ``M`` of shape (m, n_f), the step's
+        linear rows ``step_rows`` among them."""
 
     @abc.abstractmethod
     def _solve(
@@ -495,18 +566,15 @@ class WrenchBackend(Backend, Generic[StructureT]):
         problem: WrenchProblem,
         data: SolverData,
         warm: np.ndarray | None,
-        limit_bound: np.ndarray,
+        step_rows: StepRows,
     ) -> ConeSolution:
         """Run the solver on ``problem`` (``data``: its ``(H, g)`` and constraint rows in
-        ``x``, the step's normal-force bounds ``limit_bound`` included; ``warm``: previous
-        valid ``x``, may be ignored).
+        ``x``, the step's rows included; ``warm``: previous valid ``x``, may be ignored).
 
         Must not raise on a solver failure: report it in :class:`ConeSolution` instead.
         """
 
     @abc.abstractmethod
-    def _violation(
-        self, structure: StructureT, wrenches: np.ndarray, limit_bound: np.ndarray
-    ) -> float:
-        """Largest violation (>= 0) by ``wrenches`` of the backend's constraint set and of the
-        step's normal-force bounds, N or N m."""
+    def _violation(self, structure: StructureT, wrenches: np.ndarray) -> float:
+        """Largest violation (>= 0) by ``wrenches`` of the backend's own set K (the step's
+        rows are checked by the caller), N or N m."""

@@ -65,6 +65,11 @@ class ChatterMonitor:
                     self._first = (onset, self.joints[joint], float(mismatch[joint]))
         self._previous = np.array(s, dtype=float)
 
+    @property
+    def onset(self) -> tuple[float, str] | None:
+        """When the first chatter began and in which joint (None: no chatter)."""
+        return None if self._first is None else (self._first[0], self._first[1])
+
     def events(self) -> list[str]:
         """The run's chatter events (empty when none)."""
         events = []

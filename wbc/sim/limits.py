@@ -148,7 +148,7 @@ def find_limits(
         def failure_at(value: float, label: str = run.label) -> str:
             scenario = scenario_at(value)
             result = run_backend(scenario, scenario.backend_run(label))
-            if result.outcome == "completed":
+            if not result.fell:  # completed, or degraded: it stood
                 outcome = ""
             elif result.fall_time is None:
                 outcome = result.outcome

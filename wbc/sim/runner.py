@@ -24,11 +24,18 @@ from wbc.closed_loop import LinearLoop
 from wbc.contacts import RectangularContact, contact_set
 from wbc.plant import PlantInterface
 from wbc.robot import FTMeasurementModel, Robot, SceneOptions, load_robot, load_robot_config
-from wbc.robot.model import GRAVITY, standing_configuration
+from wbc.robot.model import GRAVITY, RobotState, standing_configuration
 from wbc.scenario import BackendRun, Scenario, resolve_joint_gains
 from wbc.sim.chatter import ChatterMonitor
 from wbc.sim.disturbances import external_wrenches, link_schedule
 from wbc.sim.log import PUSH_COLUMNS, WRENCH_COMPONENTS, StepLog
+from wbc.sim.outcome import (
+    COLLAPSE_BASE_TILT,
+    FALL_COM_HEIGHT_RATIO,
+    MAX_JOINT_SPEED,
+    Outcome,
+    degradation,
+)
 from wbc.sim.state_machine import STATE_MACHINES
 from wbc.tasks import (
     BaseOrientationTask,
@@ -59,10 +66,6 @@ logger = logging.getLogger("wbc.sim")
 
 _NO_PUSH = np.zeros(6)
 
-FALL_COM_HEIGHT_RATIO = 0.7
-"""A run has fallen when the CoM drops below this fraction of its initial height ..."""
-FALL_BASE_TILT = 0.8
-"""... or the base tilts more than this, rad."""
 
 #: MuJoCo's warnings after which a run no longer simulates the physics, with the outcome they
 #: give it. On a NaN or huge position, velocity or acceleration MuJoCo resets the state, and
@@ -105,11 +108,11 @@ class RunResult:
         label: Run label.
         backend: Backend name.
         log: Per-control-step log.
-        fell: Whether the robot fell (or the run was aborted).
-        fall_time: Time of the fall or abort, s (None if it did not happen).
-        outcome: ``"completed"``, ``"fell"``, ``"diverged"`` (a non-finite state, or MuJoCo
-            warned of an unstable simulation: the events say which) or ``"error: ..."`` (a
-            backend's error, or MuJoCo's full contact or constraint buffer).
+        fell: Whether the run did not stand to the end (its label is a failure:
+            :data:`wbc.sim.outcome.FAILED`).
+        fall_time: Time of that failure, s (None if there was none).
+        outcome: The run's label (:mod:`wbc.sim.outcome`: ``completed``, ``degraded``,
+            ``fell``, ``collapsed``, ``diverged``, ``error``).
         events: Notable events (state-machine timeouts, first fallback, ...).
         wall_time: Wall-clock duration of the run, s.
         simulated_time: Simulated duration actually run, s.
@@ -125,6 +128,8 @@ class RunResult:
     events: tuple[str, ...]
     wall_time: float
     simulated_time: float
+    outcome_time: float | None = None
+    outcome_reason: str = ""
 
 
 def foot_contacts(scenario: Scenario, robot: Robot) -> dict[str, RectangularContact]:
@@ -245,12 +250,26 @@ def settle(robot: Robot, data: mujoco.MjData, seconds: float) -> None:
     mujoco.mj_forward(robot.scene.model, data)
 
 
-def _fault_outcome(fault: tuple[str, str], t: float, events: list[str]) -> tuple[str, float]:
-    """The run's outcome and end time for a simulation fault seen at ``t``; logs it in
-    ``events``."""
-    outcome, reason = fault
-    events.append(f"{outcome} by {t:.3f} s: {reason}")
-    return (outcome if outcome == "diverged" else f"{outcome}: {reason}"), t
+def _fault_outcome(fault: tuple[str, str], t: float, events: list[str]) -> Outcome:
+    """The run's outcome for a simulation fault seen at ``t``; logs it in ``events``."""
+    label, reason = fault
+    events.append(f"{label} by {t:.3f} s: {reason}")
+    return Outcome(label, t, reason)
+
+
+def _standing(
+    state: RobotState, initial_com_z: float, base_tilt: float, t: float
+) -> Outcome | None:
+    """Whether the robot is down or its simulation unsound at control step ``t`` (None: on)."""
+    speed = np.abs(state.s_dot)
+    if not speed.max() <= MAX_JOINT_SPEED:
+        return Outcome("diverged", t, f"a joint at {speed.max():.0f} rad/s")
+    if base_tilt > COLLAPSE_BASE_TILT:
+        return Outcome("collapsed", t, f"base tilted {base_tilt:.2f} rad")
+    if state.com[2] < FALL_COM_HEIGHT_RATIO * initial_com_z:
+        ratio = state.com[2] / initial_com_z
+        return Outcome("fell", t, f"CoM at {ratio:.2f} of its initial height")
+    return None
 
 
 def _push_about_com(wrenches: np.ndarray, positions: np.ndarray, com: np.ndarray) -> np.ndarray:
@@ -328,7 +347,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     link_ids = np.array([model.body(link).id for link in links], dtype=int)
     log = StepLog(feet, controller.contacts, rmodel.joint_names, -(-n_steps // substeps))
     events: list[str] = []
-    outcome, fall_time = "completed", None
+    outcome: Outcome | None = None
     meter = _Progress(f"{scenario.name}/{run.label}", scenario.simulation.duration, progress)
     wall_start = time.perf_counter()
     t = 0.0
@@ -338,7 +357,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
         if step % substeps == 0:
             fault = simulation_fault(data)
             if fault is not None:
-                outcome, fall_time = _fault_outcome(fault, t, events)
+                outcome = _fault_outcome(fault, t, events)
                 break
             reading = plant.sense(data)
             snapshot_start = time.perf_counter()
@@ -354,7 +373,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                     state, measured, phase.references, phase.active, dt, t, phase.force_limits
                 )
             except BackendError as exc:
-                outcome, fall_time = f"error: {exc}", t
+                outcome = Outcome("error", t, str(exc))
                 logger.error("%s/%s: %s", scenario.name, run.label, exc)
                 break
             tau_applied = plant.act(data, output.tau)
@@ -366,33 +385,49 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 t, phase, truth, true_wrenches, measured, output, dynamics_time, push, tau_applied
             )
             meter.update(t)
-            base_tilt = np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0))
-            if truth.com[2] < FALL_COM_HEIGHT_RATIO * initial_com_z or base_tilt > FALL_BASE_TILT:
-                outcome, fall_time = "fell", t
+            base_tilt = float(np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0)))
+            outcome = _standing(truth, initial_com_z, base_tilt, t)
+            if outcome is not None:
                 break
         else:
             plant.tick(data)
         if links:
             data.xfrc_applied[link_ids] = applied
         mujoco.mj_step(model, data)
-    if outcome == "completed" and (fault := simulation_fault(data)) is not None:
-        outcome, fall_time = _fault_outcome(fault, t, events)  # after the last control step
+    if outcome is None and (fault := simulation_fault(data)) is not None:
+        outcome = _fault_outcome(fault, t, events)  # after the last control step
+    frame = log.frame()
+    if outcome is None and chatter.onset is not None:
+        onset, joint = chatter.onset
+        outcome = Outcome("diverged", onset, f"chatter ({joint}; events)")
+    if outcome is None:
+        outcome = degradation(frame, dt) or Outcome("completed")
     meter.close(
-        f"{outcome} ({t:.2f} s simulated in {time.perf_counter() - wall_start:.1f} s)", progress
+        f"{outcome.label} ({t:.2f} s simulated in {time.perf_counter() - wall_start:.1f} s)",
+        progress,
     )
     events.extend(f"state machine timeout in {name}" for name in getattr(machine, "timeouts", []))
     events.extend(plant.events() + chatter.events())
-    if outcome != "completed":
-        logger.warning("%s/%s: %s at %.3f s", scenario.name, run.label, outcome, fall_time)
+    if outcome.label != "completed":
+        logger.warning(
+            "%s/%s: %s at %.3f s (%s)",
+            scenario.name,
+            run.label,
+            outcome.label,
+            outcome.time,
+            outcome.reason,
+        )
     return RunResult(
         scenario=scenario.name,
         label=run.label,
         backend=run.backend,
-        log=log.frame(),
-        fell=outcome != "completed",
-        fall_time=fall_time,
-        outcome=outcome,
+        log=frame,
+        fell=outcome.failed,
+        fall_time=outcome.time if outcome.failed else None,
+        outcome=outcome.label,
         events=tuple(events),
         wall_time=time.perf_counter() - wall_start,
         simulated_time=t,
+        outcome_time=outcome.time,
+        outcome_reason=outcome.reason,
     )
