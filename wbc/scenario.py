@@ -10,7 +10,17 @@ A run can change keys of a file without editing it: overrides ``KEY=VALUE`` (the
 line's ``--set``), ``KEY`` a dotted path into the document (a list entry by its index:
 ``backends.2.options.k_e``), ``VALUE`` read as YAML. They are applied before the validation,
 which checks them as it checks the file; what a comparison records is the file with them
-applied (:func:`scenario_document`).
+applied (:func:`scenario_document`). ``--set KEY=`` (no value) is refused; ``KEY=null`` gives
+the key its default.
+
+Everything that can be checked before a run is checked when the file is loaded: types and
+ranges, names (the scenario's and the runs' labels name files: :data:`wbc.outputs.NAME_RULE`),
+bounds on the timestep (:data:`MIN_TIMESTEP`) and on the number of physics steps
+(:data:`MAX_STEPS`), a duration of at least one control period, and, against the robot, the
+feet and joints the state machine names, the disturbed bodies, the posture gains, the contact
+rectangles after ``cop_margin`` and each backend's options and start forces
+(:meth:`wbc.backends.Backend.check_contacts`). A relative ``robot:`` path is read from the
+scenario file's folder. Error messages show long values cut short (:func:`wbc.exceptions.brief`).
 """
 
 from __future__ import annotations
@@ -19,6 +29,7 @@ import copy
 import fnmatch
 import json
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -27,9 +38,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from wbc.exceptions import ConfigError
+from wbc.exceptions import ConfigError, InvalidContactError, brief, shorten
 
 _REQUIRED = object()
+
+MIN_TIMESTEP = 1e-5
+"""Shortest simulation timestep, s."""
+MAX_STEPS = 10_000_000
+"""Most physics steps of one run, its settling included (about an hour of computing)."""
 
 
 class ScenarioError(ConfigError):
@@ -48,7 +64,8 @@ class Section:
         self.raw = raw
         self.known: list[str] = []
 
-    def error(self, key: str, message: str) -> ScenarioError:
+    def error(self, key: Any, message: str) -> ScenarioError:
+        key = shorten(str(key), 60)
         path = ".".join(p for p in (self.where, key) if p) or "<top level>"
         return ScenarioError(f"{self.source}: key '{path}': {message}")
 
@@ -74,7 +91,7 @@ class Section:
             or not isinstance(value, int | float)
             or not math.isfinite(value)
         ):
-            raise self.error(key, f"must be a finite number, got {value!r}")
+            raise self.error(key, f"must be a finite number, got {brief(value)}")
         if low is not None and (value <= low if strict_low else value < low):
             raise self.error(key, f"must be {'>' if strict_low else '>='} {low}, got {value}")
         if high is not None and value > high:
@@ -84,7 +101,7 @@ class Section:
     def integer(self, key: str, default: Any = _REQUIRED, low: int | None = None) -> int:
         value = self.value(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"must be an integer, got {value!r}")
+            raise self.error(key, f"must be an integer, got {brief(value)}")
         if low is not None and value < low:
             raise self.error(key, f"must be >= {low}, got {value}")
         return value
@@ -92,10 +109,20 @@ class Section:
     def text(self, key: str, default: Any = _REQUIRED, allowed: tuple[str, ...] = ()) -> str:
         value = self.value(key, default)
         if not isinstance(value, str):
-            raise self.error(key, f"must be a string, got {value!r}")
+            raise self.error(key, f"must be a string, got {brief(value)}")
         if allowed and value not in allowed:
-            raise self.error(key, f"must be one of {', '.join(allowed)}; got {value!r}")
+            raise self.error(key, f"must be one of {', '.join(allowed)}; got {brief(value)}")
         return value
+
+    def name(self, key: str, default: Any = _REQUIRED) -> str:
+        """A string that names files (:func:`wbc.outputs.check_name`)."""
+        from wbc.outputs import check_name
+
+        value = self.value(key, default)
+        try:
+            return check_name(value)
+        except ValueError as exc:
+            raise self.error(key, str(exc)) from None
 
     def vector(self, key: str, size: int, default: Any = _REQUIRED) -> tuple[float, ...]:
         value = self.value(key, default)
@@ -109,7 +136,7 @@ class Section:
                 for v in value
             )
         ):
-            raise self.error(key, f"must be a list of {size} finite numbers, got {value!r}")
+            raise self.error(key, f"must be a list of {size} finite numbers, got {brief(value)}")
         return tuple(float(v) for v in value)
 
     def section(self, key: str) -> Section:
@@ -118,7 +145,7 @@ class Section:
         )
 
     def done(self) -> None:
-        unknown = sorted(set(self.raw) - set(self.known))
+        unknown = sorted(set(self.raw) - set(self.known), key=str)
         if unknown:
             raise self.error(
                 unknown[0], f"unknown key; allowed keys: {', '.join(sorted(self.known))}"
@@ -292,7 +319,9 @@ class Scenario:
             if run.label == label:
                 return run
         available = ", ".join(b.label for b in self.backends)
-        raise ScenarioError(f"{self.source}: no backend run labelled {label!r}; runs: {available}")
+        raise ScenarioError(
+            f"{self.source}: no backend run labelled {brief(label)}; runs: {available}"
+        )
 
     def with_backends(self, labels: list[str]) -> Scenario:
         """A copy that runs only the backends with these labels (or backend names)."""
@@ -305,21 +334,33 @@ class Scenario:
 
 def parse_override(text: str) -> tuple[str, Any]:
     """``"KEY=VALUE"`` as ``(KEY, VALUE)``, the value read as YAML (``4`` a number, ``[1, 0]``
-    a list, ``radial`` a string).
+    a list, ``radial`` a string, ``null`` the key's default).
 
     Raises:
-        ScenarioError: No ``=``, an empty key or part of a key, or a value that is not YAML.
+        ScenarioError: No ``=``, an empty key or part of a key, no value, or a value that is
+            not YAML (or too large: :func:`wbc.robot.config.parse_yaml`).
     """
+    from wbc.robot.config import parse_yaml
+
     key, sep, value = text.partition("=")
     key = key.strip()
     if not sep or not key or not all(key.split(".")):
         raise ScenarioError(
-            f"--set {text!r}: expected KEY=VALUE, KEY a dotted path such as simulation.duration"
+            f"--set {brief(text)}: expected KEY=VALUE, KEY a dotted path such as "
+            "simulation.duration"
+        )
+    if not value.strip():
+        raise ScenarioError(
+            f"--set {shorten(key, 80)}=: no value; give one (null gives the key its default)"
         )
     try:
-        return key, yaml.safe_load(value)
+        return key, parse_yaml(value, f"--set {shorten(key, 80)}")
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"--set {key}: the value {value!r} is not YAML ({exc})") from exc
+        raise ScenarioError(
+            f"--set {shorten(key, 80)}: the value {brief(value)} is not YAML ({shorten(str(exc))})"
+        ) from None
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def apply_overrides(raw: Any, overrides: Sequence[tuple[str, Any]], source: Path) -> Any:
@@ -338,16 +379,17 @@ def apply_overrides(raw: Any, overrides: Sequence[tuple[str, Any]], source: Path
         for depth, part in enumerate(parts):
             where = ".".join(parts[: depth + 1])
             if isinstance(node, list):
-                if not (part.isdigit() and int(part) < len(node)):
+                if not (part.isascii() and part.isdigit() and int(part) < len(node)):
                     raise ScenarioError(
-                        f"{source}: --set {key}: '{where}' needs an index below {len(node)}"
+                        f"{source}: --set {shorten(key, 80)}: '{shorten(where, 80)}' needs an "
+                        f"index below {len(node)}"
                     )
                 index: Any = int(part)
             elif isinstance(node, dict):
                 index = part
             else:
                 raise ScenarioError(
-                    f"{source}: --set {key}: '{where}' is inside a "
+                    f"{source}: --set {shorten(key, 80)}: '{shorten(where, 80)}' is inside a "
                     f"{type(node).__name__}, not a mapping or a list"
                 )
             if depth == len(parts) - 1:
@@ -360,17 +402,27 @@ def apply_overrides(raw: Any, overrides: Sequence[tuple[str, Any]], source: Path
 
 
 def scenario_document(scenario: Scenario) -> str:
-    """The YAML text a run of ``scenario`` used: its file, or, with overrides, the file's
-    document with them applied, after a comment naming them."""
-    text = scenario.source.read_text()
-    if not scenario.overrides:
-        return text
-    document = apply_overrides(yaml.safe_load(text), scenario.overrides, scenario.source)
-    changes = ", ".join(
-        f"{key}={json.dumps(value, default=str)}" for key, value in scenario.overrides
+    """The YAML text a run of ``scenario`` used: its file, or, with overrides or a relative
+    ``robot:`` path, the file's document with them applied (the robot's path made absolute,
+    so that the record reads the same from anywhere), after a comment naming the changes."""
+    from wbc.robot.config import parse_yaml, read_text_file
+
+    text = read_text_file(scenario.source, ScenarioError, "scenario")
+    document = apply_overrides(
+        parse_yaml(text, str(scenario.source)), scenario.overrides, scenario.source
     )
-    header = f"# {scenario.source} with --set {changes}\n"
-    return header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None)
+    header = f"# {scenario.source}"
+    if scenario.overrides:
+        changes = ", ".join(
+            f"{key}={json.dumps(value, default=str)}" for key, value in scenario.overrides
+        )
+        header += f" with --set {changes}"
+    if document.get("robot", scenario.robot) != scenario.robot:
+        header += f"; robot: {document['robot']}, read from the file's folder"
+        document["robot"] = scenario.robot
+    if header == f"# {scenario.source}":
+        return text
+    return header + "\n" + yaml.safe_dump(document, sort_keys=False, default_flow_style=None)
 
 
 def load_scenario(path: str | Path, overrides: Sequence[tuple[str, Any]] = ()) -> Scenario:
@@ -382,16 +434,21 @@ def load_scenario(path: str | Path, overrides: Sequence[tuple[str, Any]] = ()) -
             module docstring; :func:`parse_override` reads them from ``KEY=VALUE``).
 
     Raises:
-        ScenarioError: The file is missing, not YAML, any key is invalid, or an override leads
+        ScenarioError: The file is missing, unreadable, too large, not UTF-8 or not YAML, any
+            key is invalid (or fails a check against the robot), or an override leads
             nowhere.
     """
-    from wbc.robot.config import read_yaml
+    from wbc.robot.config import check_document_size, read_yaml
 
     source = Path(path)
     raw = read_yaml(source, ScenarioError, "scenario")
     overrides = tuple(overrides)
     if overrides:
         raw = apply_overrides(raw, overrides, source)
+        try:
+            check_document_size(raw, f"{source} with the --set values")
+        except ConfigError as exc:
+            raise ScenarioError(str(exc)) from None
     scenario = replace(parse_scenario(raw, source), overrides=overrides)
     _check_against_robot(scenario)
     return scenario
@@ -403,9 +460,11 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
     from wbc.sim.state_machine import STATE_MACHINES
 
     top = Section(raw, "", source)
-    name = top.text("name", source.stem)
+    name = top.name("name", source.stem)
     description = top.text("description", "")
     robot = top.text("robot", "iCubGazeboV2_5")
+    if Path(robot).suffix in (".yaml", ".yml") and not Path(robot).is_absolute():
+        robot = os.path.abspath(source.parent / robot)  # the file's folder, not the cwd
 
     sec = top.section("contacts")
     contacts = ContactParameters(
@@ -418,7 +477,7 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
 
     sec = top.section("simulation")
     simulation = SimulationParameters(
-        timestep=sec.number("timestep", 0.001, low=0.0, strict_low=True, high=0.01),
+        timestep=sec.number("timestep", 0.001, low=MIN_TIMESTEP, high=0.01),
         duration=sec.number("duration", 10.0, low=0.0, strict_low=True, high=600.0),
         friction=sec.number("friction", 1.0, low=0.0, strict_low=True),
         cone=sec.text("cone", "elliptic", allowed=("elliptic", "pyramidal")),
@@ -443,6 +502,20 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
             "controller.rate",
             f"the control period 1/{control_rate} s must be a whole number of simulation "
             f"steps of {simulation.timestep} s",
+        )
+    if simulation.duration < 1.0 / control_rate:
+        raise top.error(
+            "simulation.duration",
+            f"must be at least one control period ({1.0 / control_rate:g} s at "
+            f"{control_rate:g} Hz), got {simulation.duration:g}",
+        )
+    steps = (simulation.settle_time + simulation.duration) / simulation.timestep
+    if steps > MAX_STEPS:
+        raise top.error(
+            "simulation",
+            f"settle_time + duration = {simulation.settle_time + simulation.duration:g} s at a "
+            f"timestep of {simulation.timestep:g} s is {steps:.3g} physics steps; at most "
+            f"{MAX_STEPS} (a longer timestep or a shorter run)",
         )
 
     sec = top.section("state_machine")
@@ -486,7 +559,7 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
     for i, item in enumerate(raw_backends):
         sec = Section(item, f"backends[{i}]", source)
         backend = sec.text("backend", allowed=tuple(backend_names()))
-        label = sec.text("label", backend)
+        label = sec.name("label", backend)
         options = sec.value("options", {})
         if not isinstance(options, dict):
             raise sec.error("options", "must be a mapping of backend options")
@@ -501,8 +574,10 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
         )
         sec.done()
     labels = [r.label for r in runs]
-    if len(set(labels)) != len(labels):
-        raise top.error("backends", f"labels must be unique, got {labels}")
+    if len({label.casefold() for label in labels}) != len(labels):
+        raise top.error(
+            "backends", f"labels must be unique (letter case aside: they name files), got {labels}"
+        )
     top.done()
 
     return Scenario(
@@ -555,8 +630,14 @@ def _posture_gains(sec: Section) -> dict[str, Any]:
         if isinstance(value, dict):
             table = {}
             for pattern, gain in value.items():
-                if isinstance(gain, bool) or not isinstance(gain, int | float) or not gain >= 0:
-                    raise sec.error(f"{key}.{pattern}", f"must be a number >= 0, got {gain!r}")
+                if (
+                    isinstance(gain, bool)
+                    or not isinstance(gain, int | float)
+                    or not 0 <= gain < math.inf
+                ):
+                    raise sec.error(
+                        f"{key}.{pattern}", f"must be a finite number >= 0, got {brief(gain)}"
+                    )
                 table[str(pattern)] = float(gain)
             out[key] = table
         else:
@@ -577,7 +658,7 @@ def resolve_joint_gains(gains: float | Mapping[str, float], joints: Sequence[str
     for pattern, gain in gains.items():
         matched = [i for i, joint in enumerate(joints) if fnmatch.fnmatchcase(joint, pattern)]
         if not matched:
-            raise ValueError(f"pattern {pattern!r} matches no controlled joint")
+            raise ValueError(f"pattern {brief(pattern)} matches no controlled joint")
         values[matched] = gain
     missing = [joints[i] for i in np.flatnonzero(np.isnan(values))]
     if missing:
@@ -591,30 +672,40 @@ def _per_foot(sec: Section) -> dict[str, tuple[float, ...]]:
 
 
 def _check_against_robot(scenario: Scenario) -> None:
-    """Checks that need the robot: feet names, disturbed bodies, backend options."""
+    """Checks that need the robot: feet names, the state machine's feet and joints, disturbed
+    bodies, posture gains, the contact rectangles, backend options and start forces."""
     from wbc.backends import make_backend
     from wbc.robot import load_robot
+    from wbc.robot.model import GRAVITY
+    from wbc.sim.runner import foot_contacts
+    from wbc.sim.state_machine import STATE_MACHINES, SettingError
 
     source = scenario.source
     try:
         robot = load_robot(scenario.robot)
     except ConfigError as exc:
         raise ScenarioError(f"{source}: key 'robot': {exc}") from exc
+    config = robot.config
     measurement = scenario.measurement
     for key, table in (("offsets", measurement.offsets), ("noise_std", measurement.noise_std)):
         for foot in table:
-            if foot not in robot.config.feet:
+            if foot not in config.feet:
                 raise ScenarioError(
-                    f"{source}: key 'measurement.{key}.{foot}': unknown foot; "
-                    f"feet of {robot.config.name}: {', '.join(robot.config.feet)}"
+                    f"{source}: key 'measurement.{key}.{shorten(str(foot), 60)}': unknown foot; "
+                    f"feet of {config.name}: {', '.join(config.feet)}"
                 )
+    machine = scenario.state_machine
+    try:
+        STATE_MACHINES[machine.kind].check(machine.settings, config)
+    except SettingError as exc:
+        raise ScenarioError(f"{source}: key 'state_machine.{exc.key}': {exc.message}") from None
     model = robot.scene.model
     bodies = {model.body(i).name for i in range(1, model.nbody)}
     for i, disturbance in enumerate(scenario.disturbances):
         if disturbance.link not in bodies:
             raise ScenarioError(
-                f"{source}: key 'disturbances[{i}].link': {disturbance.link!r} is not a moving "
-                f"body of {robot.config.name}; bodies: {', '.join(sorted(bodies))}"
+                f"{source}: key 'disturbances[{i}].link': {brief(disturbance.link)} is not a "
+                f"moving body of {config.name}; bodies: {', '.join(sorted(bodies))}"
             )
         end = disturbance.start + disturbance.duration
         if end > scenario.simulation.duration:
@@ -633,8 +724,20 @@ def _check_against_robot(scenario: Scenario) -> None:
                 resolve_joint_gains(value, joints)
             except ValueError as exc:
                 raise ScenarioError(f"{source}: key '{where}.{key}': {exc}") from exc
+    try:
+        contacts = tuple(foot_contacts(scenario, robot).values())
+    except InvalidContactError as exc:
+        soles = "; ".join(f"{name} x {list(f.x)}, y {list(f.y)}" for name, f in config.feet.items())
+        raise ScenarioError(
+            f"{source}: key 'contacts.cop_margin': {scenario.contacts.cop_margin} m on every side "
+            f"leaves no contact rectangle on the soles of {config.name} ({config.source}: "
+            f"{soles}): {exc}"
+        ) from None
+    weight = robot.model.mass * GRAVITY
     for i, run in enumerate(scenario.backends):
         try:
-            make_backend(run.backend, **dict(run.options))
+            make_backend(run.backend, **dict(run.options)).check_contacts(contacts, weight)
         except (TypeError, ValueError, LookupError) as exc:
-            raise ScenarioError(f"{source}: key 'backends[{i}].options': {exc}") from exc
+            raise ScenarioError(
+                f"{source}: key 'backends[{i}].options': {shorten(str(exc))}"
+            ) from None

@@ -123,7 +123,7 @@ def test_minimal_scenario_defaults(tmp_path: Path) -> None:
             ["controller", "posture_gains"],
             {"kp": {"*": -1}},
             "controller.posture_gains.kp.*",
-            "must be a number >= 0",
+            "must be a finite number >= 0",
         ),
         (
             ["controller", "posture_gains"],

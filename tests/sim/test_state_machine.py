@@ -183,7 +183,7 @@ def test_a_lowered_foot_that_meets_the_ground_early_goes_to_touchdown(icub: Robo
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
-        ({"swing_foot": "left"}, "support_foot and swing_foot must differ"),
+        ({"swing_foot": "left"}, "swing_foot: must differ from support_foot"),
         ({"support_foot": "middle"}, "'middle' is not a foot"),
         ({"movements": [{"torso_yaw": 0.1, "tail": 0.2}]}, "'tail' is not a controlled joint"),
     ],

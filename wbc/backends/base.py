@@ -156,6 +156,19 @@ class Backend(abc.ABC):
     def choose(self, request: WrenchRequest) -> WrenchDecision:
         """Choose ``f*`` for the active contacts of ``request``; never return NaN."""
 
+    def check_contacts(  # noqa: B027 - most backends accept every contact
+        self, contacts: Sequence[RectangularContact], weight: float
+    ) -> None:
+        """Check the options against the contacts of a run before it starts (accepts all).
+
+        Args:
+            contacts: The set K of every foot that may touch the ground.
+            weight: The robot's weight ``m g``, N.
+
+        Raises:
+            ValueError: An option does not fit them; the message names it.
+        """
+
     def momentum_loop(self, momentum_gains: MomentumGains) -> LinearLoop:
         """The linear loop this backend closes on the momentum error, its wrenches realised.
 

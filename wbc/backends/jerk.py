@@ -369,18 +369,27 @@ class JerkBackend(Backend):
             measured: Its measured wrench, shape (6,).
             default_fz: Normal force of the default wrench, N.
         """
-        threshold = cone.fz_min + self.touchdown_margin
-        if measured[2] >= threshold:
+        if measured[2] >= cone.fz_min + self.touchdown_margin:
             return phi_inv(measured, cone, self.tangential, self.margin), False
-        if default_fz < threshold:
+        self._check_start_force(cone, default_fz)
+        xi = np.zeros(6)
+        xi[2] = math.log(default_fz - cone.fz_min)
+        return xi, True
+
+    def check_contacts(self, contacts: Sequence[RectangularContact], weight: float) -> None:
+        """Both default start forces (``touchdown_fz``, and ``m g / nc`` with every contact
+        active at the first step) must be >= ``fz_min + touchdown_margin`` of each contact."""
+        for cone in contacts:
+            for default_fz in (weight / len(contacts), self.touchdown_fz):
+                self._check_start_force(cone, default_fz)
+
+    def _check_start_force(self, cone: RectangularContact, default_fz: float) -> None:
+        if default_fz < cone.fz_min + self.touchdown_margin:
             raise ValueError(
                 f"the default start force ({default_fz} N: touchdown_fz, or m g / nc at the "
                 f"first step) must be >= fz_min + touchdown_margin ({cone.fz_min} + "
                 f"{self.touchdown_margin} N) of the contact"
             )
-        xi = np.zeros(6)
-        xi[2] = math.log(default_fz - cone.fz_min)
-        return xi, True
 
     def _align(
         self,

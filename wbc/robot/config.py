@@ -16,11 +16,21 @@ A robot config is a small YAML file (see ``wbc/robot/configs/``)::
 Everything is validated against the URDF when the config is loaded: a wrong key, an unknown
 joint, a missing file or an impossible foot rectangle raises :class:`RobotConfigError` naming
 the file and the field, before any model is built.
+
+Scenario and robot files are read by :func:`read_yaml` (PyYAML's safe loader, so no tag runs
+code), with these rules: at most :data:`MAX_YAML_BYTES` bytes of UTF-8 text; a key given
+twice in one mapping is an error naming the line; numbers follow YAML 1.2, so ``1e-6`` is a
+number, not a string; a document expanding to more than :data:`MAX_YAML_VALUES` values (YAML
+aliases can repeat a node exponentially) or nested deeper than :data:`MAX_YAML_DEPTH` levels
+is refused.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import re
+import stat
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
@@ -29,7 +39,7 @@ from typing import Any
 
 import yaml
 
-from wbc.exceptions import ConfigError, RobotConfigError
+from wbc.exceptions import ConfigError, RobotConfigError, brief, shorten
 
 _CONFIG_KEYS = {
     "robot",
@@ -116,20 +126,162 @@ def load_robot_config(name_or_path: str | Path) -> RobotConfig:
         path = bundled_config_path(str(name_or_path))
         if not path.is_file():
             raise RobotConfigError(
-                f"unknown robot config {name_or_path!r}; bundled configs: "
+                f"unknown robot config {brief(name_or_path)}; bundled configs: "
                 f"{', '.join(bundled_config_names())} (or give a path to a .yaml file)"
             )
     return parse_robot_config(read_yaml(path, RobotConfigError, "robot config"), source=path)
 
 
-def read_yaml(path: Path, error: type[ConfigError], what: str) -> Any:
-    """Parse a YAML file, raising ``error`` (naming the file) when it is missing or invalid."""
-    if not path.is_file():
-        raise error(f"{what} file not found: {path}")
+MAX_YAML_BYTES = 1 << 20
+"""Largest scenario or robot file, bytes (the shipped ones hold a few kB)."""
+MAX_YAML_VALUES = 100_000
+"""Most values (scalars, lists, mappings, keys) a document may expand to."""
+MAX_YAML_DEPTH = 40
+"""Deepest nesting of lists and mappings in a document."""
+
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+#: YAML 1.2's floats (a dot or an exponent, or .inf/.nan), underscores allowed as in 1.1.
+_FLOAT = re.compile(
+    r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+    |[-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""",
+    re.VERBOSE,
+)
+
+
+class DuplicateKeyError(yaml.YAMLError):
+    """A mapping of a YAML document has the same key twice."""
+
+
+class YamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 floats (``1e-6``) and duplicate keys refused."""
+
+    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict:
+        if isinstance(node, yaml.MappingNode):
+            lines: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue  # "<<: *base": the mapping's own keys override the merged ones
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = lines.get(key)
+                except TypeError:
+                    continue  # unhashable: refused by PyYAML below
+                line = key_node.start_mark.line + 1
+                if first is not None:
+                    raise DuplicateKeyError(
+                        f"line {line}: the key {brief(key)} is given twice in one mapping "
+                        f"(first on line {first}); remove one"
+                    )
+                lines[key] = line
+        return super().construct_mapping(node, deep)
+
+
+YamlLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag != _FLOAT_TAG]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+YamlLoader.add_implicit_resolver(_FLOAT_TAG, _FLOAT, list("-+0123456789."))
+
+
+def parse_yaml(text: str, name: str = "<text>") -> Any:
+    """The document of ``text`` (rules of the module docstring; ``name`` for the messages).
+
+    Raises:
+        yaml.YAMLError: Not YAML, or a duplicate key (:class:`DuplicateKeyError`).
+        ConfigError: Too large or too deeply nested.
+    """
+    loader = YamlLoader(text)
+    loader.name = name
     try:
-        return yaml.safe_load(path.read_text())
+        document = loader.get_single_data()
+    except RecursionError:
+        raise ConfigError(f"{name}: nested too deeply") from None
+    finally:
+        loader.dispose()
+    check_document_size(document, name)
+    return document
+
+
+def check_document_size(document: Any, where: str) -> None:
+    """Refuse a document expanding to more than :data:`MAX_YAML_VALUES` values or nested
+    deeper than :data:`MAX_YAML_DEPTH` (without expanding it).
+
+    Raises:
+        ConfigError: Naming ``where``.
+    """
+    count, pending = 0, [(document, 0)]
+    while pending:
+        value, depth = pending.pop()
+        count += 1
+        if count > MAX_YAML_VALUES:
+            raise ConfigError(
+                f"{where}: expands to more than {MAX_YAML_VALUES} values (YAML aliases that "
+                "repeat a node?); a scenario needs a few hundred"
+            )
+        if depth > MAX_YAML_DEPTH:
+            raise ConfigError(f"{where}: nested more than {MAX_YAML_DEPTH} levels deep")
+        if isinstance(value, dict):
+            pending.extend((item, depth + 1) for pair in value.items() for item in pair)
+        elif isinstance(value, list | tuple):
+            pending.extend((item, depth + 1) for item in value)
+
+
+def read_text_file(path: Path, error: type[ConfigError], what: str) -> str:
+    """The UTF-8 text of a regular file of at most :data:`MAX_YAML_BYTES` bytes.
+
+    Raises:
+        error: Naming the file: missing, a directory, a loop of symbolic links, unreadable,
+            too large, or not UTF-8.
+    """
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        dangling = " (a symbolic link to a missing file)" if os.path.islink(path) else ""
+        raise error(f"{what} file not found: {path}{dangling}") from None
+    except OSError as exc:
+        raise error(f"cannot read the {what} file {path}: {exc.strerror}") from None
+    except ValueError:  # a NUL in the path
+        raise error(f"{brief(str(path))} is not a file path") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise error(f"{path} is a directory, not a {what} file")
+    if not stat.S_ISREG(info.st_mode):
+        raise error(f"{path} is not a regular file (a {what} is a YAML file)")
+    if info.st_size > MAX_YAML_BYTES:
+        raise error(
+            f"{path}: {info.st_size} bytes; a {what} file may hold at most {MAX_YAML_BYTES}"
+        )
+    try:
+        with open(path, "rb") as stream:
+            data = stream.read(MAX_YAML_BYTES + 1)
+    except OSError as exc:
+        raise error(f"cannot read the {what} file {path}: {exc.strerror}") from None
+    if len(data) > MAX_YAML_BYTES:
+        raise error(f"{path}: more than {MAX_YAML_BYTES} bytes; too large for a {what} file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise error(
+            f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} on line {line}); save it "
+            "as UTF-8"
+        ) from None
+
+
+def read_yaml(path: Path, error: type[ConfigError], what: str) -> Any:
+    """Parse a YAML file (:func:`parse_yaml`), raising ``error`` naming the file when it is
+    missing, unreadable, too large, not UTF-8 or not valid YAML."""
+    text = read_text_file(path, error, what)
+    try:
+        return parse_yaml(text, str(path))
+    except DuplicateKeyError as exc:
+        raise error(f"{path}: {exc}") from None
     except yaml.YAMLError as exc:
-        raise error(f"{path}: not valid YAML: {exc}") from exc
+        raise error(f"{path}: not valid YAML: {shorten(str(exc))}") from None
+    except ConfigError as exc:
+        raise error(str(exc)) from None
 
 
 def parse_robot_config(raw: Any, source: Path) -> RobotConfig:
@@ -163,7 +315,7 @@ def parse_robot_config(raw: Any, source: Path) -> RobotConfig:
         if joint not in joints:
             raise fail(
                 "controlled_joints",
-                f"unknown joint {joint!r} (not a movable joint of {urdf_path.name})",
+                f"unknown joint {brief(joint)} (not a movable joint of {urdf_path.name})",
             )
     if len(set(controlled)) != len(controlled):
         raise fail("controlled_joints", "a joint is listed twice")
@@ -171,21 +323,21 @@ def parse_robot_config(raw: Any, source: Path) -> RobotConfig:
     locked_raw = _float_mapping(raw.get("locked_posture", {}), "locked_posture", fail)
     for joint in locked_raw:
         if joint not in joints:
-            raise fail("locked_posture", f"unknown joint {joint!r}")
+            raise fail("locked_posture", f"unknown joint {brief(joint)}")
         if joint in controlled:
-            raise fail("locked_posture", f"joint {joint!r} is controlled, it cannot be locked")
+            raise fail("locked_posture", f"joint {brief(joint)} is controlled, it cannot be locked")
     locked = {j: locked_raw.get(j, 0.0) for j in joints if j not in controlled}
 
     home_raw = _float_mapping(raw.get("home_posture", {}), "home_posture", fail)
     for joint in home_raw:
         if joint not in controlled:
-            raise fail("home_posture", f"joint {joint!r} is not a controlled joint")
+            raise fail("home_posture", f"joint {brief(joint)} is not a controlled joint")
     home = {j: home_raw.get(j, 0.0) for j in controlled}
 
     links = _urdf_links(urdf_path)
     base_link = raw.get("base_link")
     if not isinstance(base_link, str) or base_link not in links:
-        raise fail("base_link", f"must name a link of {urdf_path.name}, got {base_link!r}")
+        raise fail("base_link", f"must name a link of {urdf_path.name}, got {brief(base_link)}")
 
     feet_raw = raw.get("feet")
     if not isinstance(feet_raw, dict) or not feet_raw:
@@ -198,7 +350,7 @@ def parse_robot_config(raw: Any, source: Path) -> RobotConfig:
         or not isinstance(torque_limit, int | float)
         or not torque_limit > 0
     ):
-        raise fail("torque_limit", f"must be a positive number (N m), got {torque_limit!r}")
+        raise fail("torque_limit", f"must be a positive number (N m), got {brief(torque_limit)}")
 
     return RobotConfig(
         name=source.stem,
@@ -229,11 +381,12 @@ def _resolve_urdf(raw: dict, source: Path, fail) -> Path:
     names = icub_models.get_robot_names()
     if robot not in names:
         raise fail(
-            "robot", f"{robot!r} is not an icub-models robot; available: {', '.join(sorted(names))}"
+            "robot",
+            f"{brief(robot)} is not an icub-models robot; available: {', '.join(sorted(names))}",
         )
     path = Path(icub_models.get_model_file(robot))
     if not path.is_file():
-        raise fail("robot", f"icub-models has no URDF file for {robot!r} at {path}")
+        raise fail("robot", f"icub-models has no URDF file for {brief(robot)} at {path}")
     return path
 
 
@@ -271,7 +424,7 @@ def _float_mapping(value: Any, field: str, fail) -> dict[str, float]:
             or not isinstance(number, int | float)
             or not math.isfinite(number)
         ):
-            raise fail(f"{field}.{key}", f"must be a finite number, got {number!r}")
+            raise fail(f"{field}.{key}", f"must be a finite number, got {brief(number)}")
         out[str(key)] = float(number)
     return out
 
@@ -288,7 +441,7 @@ def _parse_foot(name: str, spec: Any, links: set[str], fail) -> FootConfig:
         )
     frame = spec.get("frame")
     if frame not in links:
-        raise fail(f"{field}.frame", f"{frame!r} is not a link of the URDF")
+        raise fail(f"{field}.frame", f"{brief(frame)} is not a link of the URDF")
     bounds = {}
     for axis in ("x", "y"):
         value = spec.get(axis)
@@ -297,7 +450,7 @@ def _parse_foot(name: str, spec: Any, links: set[str], fail) -> FootConfig:
             or len(value) != 2
             or not all(isinstance(v, int | float) and math.isfinite(v) for v in value)
         ):
-            raise fail(f"{field}.{axis}", f"must be [min, max] in metres, got {value!r}")
+            raise fail(f"{field}.{axis}", f"must be [min, max] in metres, got {brief(value)}")
         low, high = float(value[0]), float(value[1])
         if not low < high:
             raise fail(f"{field}.{axis}", f"min must be < max, got [{low}, {high}]")

@@ -8,6 +8,10 @@ interval is halved until it is at most ``resolution`` wide. The answer is the pa
 value that completed, the first that did not): the limit lies between them, provided the
 outcome changes only once between ``A`` and ``B``, which the bisection assumes and cannot
 check. A run that completes at ``B`` or fails at ``A`` is reported as such, not bisected.
+
+The resolution must be one a float can resolve between ``A`` and ``B`` (at least two units in
+the last place of the larger) and need at most :data:`MAX_BISECTIONS` halvings: both are
+checked before any run.
 """
 
 from __future__ import annotations
@@ -20,7 +24,18 @@ from typing import Any, NamedTuple
 from wbc.scenario import Scenario, ScenarioError, load_scenario
 from wbc.sim.runner import run_backend
 
-__all__ = ["LIMIT_COLUMNS", "Bracket", "LimitResult", "bisect", "find_limits"]
+__all__ = [
+    "LIMIT_COLUMNS",
+    "MAX_BISECTIONS",
+    "Bracket",
+    "LimitResult",
+    "bisect",
+    "check_resolution",
+    "find_limits",
+]
+
+MAX_BISECTIONS = 40
+"""Most halvings of ``[safe, unsafe]`` (closed loops per backend run, beyond the first two)."""
 
 #: Columns of ``limits.csv``, in order.
 LIMIT_COLUMNS = (
@@ -102,6 +117,39 @@ def bisect(
     return Bracket("bracketed", withstood, failed, failure, runs)
 
 
+def check_resolution(safe: float, unsafe: float, resolution: float | None) -> float:
+    """The bisection's resolution: ``resolution``, or ``|unsafe - safe| / 32`` when None.
+
+    Raises:
+        ScenarioError: ``safe`` and ``unsafe`` are not two finite numbers, or the resolution
+            is not positive, is finer than a float resolves there, or needs more than
+            :data:`MAX_BISECTIONS` halvings.
+    """
+    span = abs(unsafe - safe)
+    if not (math.isfinite(span) and math.isfinite(safe + unsafe)) or safe == unsafe:
+        raise ScenarioError(
+            f"--safe and --unsafe must be two different numbers (their sum and difference "
+            f"finite), got {safe}, {unsafe}"
+        )
+    width = span / 32.0 if resolution is None else resolution
+    if not (math.isfinite(width) and width > 0.0):
+        raise ScenarioError(f"--resolution must be a positive number, got {resolution}")
+    finest = 2.0 * math.ulp(max(abs(safe), abs(unsafe)))
+    if width < finest:
+        raise ScenarioError(
+            f"--resolution {width:g} is finer than a float resolves between {safe} and "
+            f"{unsafe}: at least {finest:g}"
+        )
+    halvings = math.ceil(math.log2(span / width)) if width < span else 0
+    if halvings > MAX_BISECTIONS:
+        raise ScenarioError(
+            f"--resolution {width:g} needs {halvings} halvings of [{safe:g}, {unsafe:g}] (as "
+            f"many closed loops per backend run); at most {MAX_BISECTIONS}: give "
+            f"--resolution >= {span / 2.0**MAX_BISECTIONS:g}"
+        )
+    return width
+
+
 def find_limits(
     path: str | Path,
     key: str,
@@ -126,15 +174,9 @@ def find_limits(
 
     Raises:
         ScenarioError: The file, the key or a value is invalid (checked at both ends before any
-            run), ``safe == unsafe``, or the resolution is not positive.
+            run), or the two ends or the resolution are (:func:`check_resolution`).
     """
-    if not (math.isfinite(safe) and math.isfinite(unsafe)) or safe == unsafe:
-        raise ScenarioError(
-            f"--safe and --unsafe must be two different numbers, got {safe}, {unsafe}"
-        )
-    width = abs(unsafe - safe) / 32.0 if resolution is None else resolution
-    if not (math.isfinite(width) and width > 0.0):
-        raise ScenarioError(f"--resolution must be a positive number, got {resolution}")
+    width = check_resolution(safe, unsafe, resolution)
 
     def scenario_at(value: float) -> Scenario:
         scenario = load_scenario(path, [*overrides, (key, value)])

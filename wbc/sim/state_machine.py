@@ -14,12 +14,15 @@ true ones.
 from __future__ import annotations
 
 import abc
+import math
 from collections.abc import Mapping
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from wbc.exceptions import brief, shorten
+from wbc.robot.config import RobotConfig
 from wbc.robot.model import RobotModel, RobotState, base_rotation
 from wbc.sim.references import MinimumJerk
 from wbc.tasks import References
@@ -37,6 +40,19 @@ class Phase(NamedTuple):
     name: str
     active: tuple[str, ...]
     references: References
+
+
+class SettingError(ValueError):
+    """A state-machine setting does not fit the robot.
+
+    Attributes:
+        key: The setting, under ``state_machine`` (``"support_foot"``, ``"movements[1]"``).
+        message: What is wrong.
+    """
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(f"state_machine.{key}: {message}")
+        self.key, self.message = key, message
 
 
 class StateMachine(abc.ABC):
@@ -90,6 +106,11 @@ class StateMachine(abc.ABC):
     @abc.abstractmethod
     def validate(section) -> dict[str, Any]:
         """Read and check this kind's keys from a :class:`wbc.scenario.Section`."""
+
+    @staticmethod  # noqa: B027 - a kind without robot-dependent settings has nothing to check
+    def check(settings: Mapping[str, Any], config: RobotConfig) -> None:
+        """Check validated settings against the robot (before any run): raises
+        :class:`SettingError`. Nothing to check by default."""
 
     @abc.abstractmethod
     def update(self, t: float, state: RobotState, measured: Mapping[str, np.ndarray]) -> Phase:
@@ -203,39 +224,86 @@ class ContactSwitching(StateMachine):
         }
         movements = section.value("movements", ContactSwitching.DEFAULT_MOVEMENTS)
         if not isinstance(movements, list) or not all(
-            isinstance(m, dict) and all(isinstance(v, int | float) for v in m.values())
+            isinstance(m, dict)
+            and all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                for v in m.values()
+            )
             for m in movements
         ):
-            raise section.error("movements", "must be a list of {joint: offset_rad} mappings")
+            raise section.error(
+                "movements", "must be a list of {joint: offset_rad} mappings of finite numbers"
+            )
         settings["movements"] = [dict(m) for m in movements]
         return settings
+
+    @staticmethod
+    def check(settings: Mapping[str, Any], config: RobotConfig) -> None:
+        ContactSwitching.swing_offsets(settings, config)
+
+    @staticmethod
+    def swing_offsets(
+        settings: Mapping[str, Any], config: RobotConfig
+    ) -> tuple[str, dict[str, float], list[dict[str, float]]]:
+        """The swing leg's joint prefix (``"r"`` for ``r_sole``), the lift's joint offsets and
+        each movement's, by joint name (``{swing}`` in a movement's keys replaced by the
+        prefix; keys naming one joint add up), rad.
+
+        Raises:
+            SettingError: A foot is not the robot's, the two feet are one, a movement's key
+                has a format field other than ``{swing}``, or a joint is not controlled.
+        """
+        feet, joints = tuple(config.feet), config.controlled_joints
+        for key in ("support_foot", "swing_foot"):
+            if settings[key] not in feet:
+                raise SettingError(
+                    key,
+                    f"{brief(settings[key])} is not a foot of {config.name} ({', '.join(feet)})",
+                )
+        if settings["support_foot"] == settings["swing_foot"]:
+            raise SettingError(
+                "swing_foot", f"must differ from support_foot ({settings['support_foot']})"
+            )
+        prefix = config.feet[settings["swing_foot"]].frame.split("_")[0]
+        lift = settings["lift"]
+        lifted = {f"{prefix}_hip_pitch": lift, f"{prefix}_knee": -2.0 * lift}
+        lifted[f"{prefix}_ankle_pitch"] = lift
+        for joint in lifted:
+            if joint not in joints:
+                raise SettingError(
+                    "swing_foot", f"the lift moves {joint}, not a controlled joint of {config.name}"
+                )
+        movements = []
+        for i, movement in enumerate(settings["movements"]):
+            offsets: dict[str, float] = {}
+            for key, offset in movement.items():
+                try:
+                    joint = str(key).format(swing=prefix)
+                except (KeyError, IndexError, ValueError, AttributeError, TypeError) as exc:
+                    raise SettingError(
+                        f"movements[{i}]",
+                        f"{brief(key)} has a format field other than {{swing}} "
+                        f"({shorten(str(exc), 80)})",
+                    ) from None
+                if joint not in joints:
+                    raise SettingError(
+                        f"movements[{i}]",
+                        f"{brief(joint)} is not a controlled joint of {config.name}",
+                    )
+                offsets[joint] = offsets.get(joint, 0.0) + float(offset)
+            movements.append(offsets)
+        return prefix, lifted, movements
 
     def __init__(self, settings: Mapping[str, Any], robot: RobotModel, initial: RobotState) -> None:
         super().__init__(settings, robot, initial)
         s = self.settings
-        feet = robot.foot_names
-        for key in ("support_foot", "swing_foot"):
-            if s[key] not in feet:
-                raise ValueError(
-                    f"state_machine.{key}: {s[key]!r} is not a foot ({', '.join(feet)})"
-                )
-        if s["support_foot"] == s["swing_foot"]:
-            raise ValueError("state_machine: support_foot and swing_foot must differ")
+        prefix, lifted, movements = self.swing_offsets(s, robot.description.config)
         self.support, self.swing = s["support_foot"], s["swing_foot"]
-        prefix = self.robot.description.config.feet[self.swing].frame.split("_")[0]
         self.swing_index = [
             i for i, j in enumerate(robot.joint_names) if j.startswith(prefix + "_")
         ]
-        self.lift_offsets = self._offsets(
-            {
-                f"{prefix}_hip_pitch": s["lift"],
-                f"{prefix}_knee": -2.0 * s["lift"],
-                f"{prefix}_ankle_pitch": s["lift"],
-            }
-        )
-        self.movement_offsets = [
-            self._offsets({k.format(swing=prefix): v for k, v in m.items()}) for m in s["movements"]
-        ]
+        self.lift_offsets = self._offsets(lifted)
+        self.movement_offsets = [self._offsets(m) for m in movements]
         self.switching_posture = self.home_posture.copy()
         self.feet_mid = 0.5 * (
             initial.feet[self.support].position + initial.feet[self.swing].position
@@ -251,11 +319,10 @@ class ContactSwitching(StateMachine):
         self.timeouts: list[str] = []
 
     def _offsets(self, offsets: Mapping[str, float]) -> np.ndarray:
-        """Joint offsets by name as a vector in config order (validated)."""
+        """Joint offsets by name (controlled joints: :meth:`swing_offsets`) as a vector in
+        config order."""
         vector = np.zeros(self.robot.n)
         for joint, offset in offsets.items():
-            if joint not in self.robot.joint_names:
-                raise ValueError(f"state_machine.movements: {joint!r} is not a controlled joint")
             vector[self.robot.joint_names.index(joint)] += offset
         return vector
 
