@@ -8,20 +8,30 @@
     wbc sensitivity --out DIR
     wbc backends
 
-Errors in the input (a bad scenario, an unknown backend) are reported in one line with the
-file and key, and the command exits with status 2 before anything runs.
+Errors in the input (a bad scenario, an unknown backend, an output directory that is refused)
+are reported in one line with the file and key, and the command exits with status 2 before
+anything runs; so do errors of the system while it runs (a full disk, a permission), the
+output directory then left as it was (:mod:`wbc.outputs`). SIGINT (Ctrl-C) and SIGTERM stop
+the command and its worker processes at once, remove its staging directory and exit with
+status 130 and 143, without a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from wbc.exceptions import WbcError
 
-_OUT_HELP = "output directory (made if missing; its previous content is replaced)"
+_OUT_HELP = (
+    "output directory, replaced as a whole when the command has finished: it must be new, "
+    "empty or written by wbc (see docs/scenarios.md)"
+)
 _PROGRESS_HELP = "no progress indicator on stderr"
 
 
@@ -31,7 +41,8 @@ def _parser() -> argparse.ArgumentParser:
         description="Run the balancing controllers (qp, socp, jerk) on MuJoCo scenarios of the "
         "iCub and compare them: per-step logs, metrics.csv and a self-contained index.html.",
         epilog="A bad input (scenario file, key, robot, backend, output directory) stops the "
-        "command before any run: 'wbc: error: ...', exit status 2, nothing written.",
+        "command before any run: 'wbc: error: ...', exit status 2, nothing written. Ctrl-C "
+        "and SIGTERM leave the output directory as it was: exit status 130 and 143.",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -80,16 +91,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     limit.add_argument("--backend", action="append", help="run label or backend name (repeatable)")
     _add_set(limit)
-    limit.add_argument("--out", type=Path, help="write DIR/limits.csv (made if missing)")
+    limit.add_argument("--out", type=Path, help="write DIR/limits.csv; " + _OUT_HELP)
     limit.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
 
     report = sub.add_parser("report", help="(re)write DIR/index.html from a comparison directory")
     report.add_argument("directory", type=Path, help="output directory of wbc run or compare")
 
     sensitivity = sub.add_parser("sensitivity", help="CoP sensitivity analysis")
-    sensitivity.add_argument(
-        "--out", type=Path, required=True, help="output directory (made if missing)"
-    )
+    sensitivity.add_argument("--out", type=Path, required=True, help=_OUT_HELP)
 
     sub.add_parser("backends", help="list backends and installed QP solvers")
     return parser
@@ -121,6 +130,18 @@ def _positive_int(text: str) -> int:
     return value
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread as SIGINT raises KeyboardInterrupt."""
+
+
+def _stop(signum: int, frame: object) -> None:
+    """Turn the first SIGINT or SIGTERM into an exception; ignore the ones after it, so that
+    the cleanup it starts is not interrupted."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``wbc`` console script; returns the exit status."""
     args = _parser().parse_args(argv)
@@ -128,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {n: signal.signal(n, _stop) for n in (signal.SIGINT, signal.SIGTERM)}
     try:
         if args.command in ("run", "compare"):
             from wbc.compare import run_comparison
@@ -148,9 +172,9 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "limit":
             _limit(args)
         elif args.command == "report":
-            from wbc.report.compare import write_compare_report
+            from wbc.report.compare import regenerate_report
 
-            print(f"report: {write_compare_report(args.directory)}")
+            print(f"report: {regenerate_report(args.directory)}")
         elif args.command == "sensitivity":
             from wbc.sensitivity import run_sensitivity
 
@@ -160,17 +184,43 @@ def main(argv: list[str] | None = None) -> int:
     except WbcError as exc:
         print(f"wbc: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a full disk, a permission, a file removed meanwhile
+        print(f"wbc: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("wbc: interrupted (SIGINT)", file=sys.stderr)
+        return 128 + signal.SIGINT
+    except _Terminated:
+        print("wbc: terminated (SIGTERM)", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     return 0
 
 
 def _limit(args: argparse.Namespace) -> None:
-    from wbc.outputs import make_output_dir, write_atomic
+    from wbc.outputs import OutputDirectory, mujoco_log
     from wbc.scenario import parse_override
-    from wbc.sim.limits import LIMIT_COLUMNS, find_limits
+    from wbc.sim.limits import LIMIT_COLUMNS
 
     overrides = [parse_override(text) for text in args.overrides]
-    if args.out is not None:
-        make_output_dir(args.out)
+    output = None if args.out is None else OutputDirectory(args.out, "limit")
+    with output or contextlib.nullcontext(), mujoco_log(output.path if output else None):
+        results = _bisect(args, overrides)
+        if output is not None:
+            import pandas as pd
+
+            table = pd.DataFrame(results, columns=list(LIMIT_COLUMNS))
+            output.write("limits.csv", table.to_csv(index=False))
+    if output is not None:
+        print(f"wrote {args.out / 'limits.csv'}")
+
+
+def _bisect(args: argparse.Namespace, overrides: list) -> list:
+    """Bisect every selected run of ``wbc limit`` and print each one's limit."""
+    from wbc.sim.limits import find_limits
+
     results = find_limits(
         args.scenario,
         args.key,
@@ -189,11 +239,7 @@ def _limit(args: argparse.Namespace) -> None:
         else:
             found = f"still completes at --unsafe {r.unsafe:g}"
         print(f"{r.scenario}/{r.backend}: {r.key} {found}; {r.runs} runs")
-    if args.out is not None:
-        import pandas as pd
-
-        table = pd.DataFrame(results, columns=list(LIMIT_COLUMNS))
-        print(f"wrote {write_atomic(args.out / 'limits.csv', table.to_csv(index=False))}")
+    return results
 
 
 def _list_backends() -> None:

@@ -11,33 +11,37 @@ A comparison directory holds::
     sensitivity.csv        CoP sensitivity summary per backend (iCub lateral lean)
     sensitivity_icub.csv   ... and the long table behind it
     index.html             the report (regenerate with ``wbc report DIR``)
+    MUJOCO_LOG.TXT         MuJoCo's warnings, when it had any
+    wbc-manifest.json      what wbc wrote (:mod:`wbc.outputs`)
 
-The directory is written to a temporary sibling and moved into place at the end, so a
-failed or interrupted comparison never leaves a half-written report behind.
+The directory is written through :class:`wbc.outputs.OutputDirectory`: into a staging
+directory beside it, swapped in when everything is written; a failed or interrupted
+comparison (Ctrl-C, SIGTERM) leaves the earlier one as it was, and nothing else.
 
 Runs are independent and deterministic: with ``jobs > 1`` they run in that many worker
 processes and give the same logs (timing columns aside: the per-step times are then measured
 with other runs on the other cores, and ``runs.csv`` says how many ran at once). The CoP
-sensitivity, the longest single piece of work, is then one more job of the same pool.
+sensitivity, the longest single piece of work, is then one more job of the same pool. The
+workers ignore SIGINT (a Ctrl-C reaches the whole process group): on an error or a signal the
+parent stops them at once instead of waiting for their runs.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
-import shutil
+import signal
 import sys
-import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from wbc.exceptions import OutputError
 from wbc.metrics import metrics_by_phase, run_metrics
-from wbc.outputs import make_output_dir, make_public
+from wbc.outputs import OutputDirectory, check_name, mujoco_log, set_mujoco_log
 from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario, scenario_document
 from wbc.sim.runner import RunResult, momentum_loop, run_backend
 
@@ -46,19 +50,17 @@ logger = logging.getLogger("wbc.compare")
 SENSITIVITY_TABLE = "sensitivity_icub.csv"
 """Per-criterion CoP sensitivity along the iCub's lateral lean (long table)."""
 
-COMPARISON_FILES = ("metrics.csv", "runs.csv")
-"""Files every comparison directory holds: a directory with them may be replaced by a new
-comparison; any other non-empty directory is refused (``--out ~`` must not erase a home)."""
-
-
-def is_comparison_dir(path: Path) -> bool:
-    """Whether ``path`` holds the output of an earlier comparison (:data:`COMPARISON_FILES`)."""
-    return all((path / name).is_file() for name in COMPARISON_FILES)
+COMPARISON = "comparison"
+"""The kind of output of ``wbc run`` and ``wbc compare`` (:class:`wbc.outputs.Manifest`)."""
 
 
 def log_path(directory: Path, scenario: str, label: str) -> Path:
-    """Where the per-step log of one run lives inside a comparison directory."""
-    return directory / "logs" / f"{scenario}__{label}.csv"
+    """Where the per-step log of one run lives inside a comparison directory.
+
+    Raises:
+        ValueError: A name is not a safe file name (:func:`wbc.outputs.check_name`).
+    """
+    return directory / "logs" / f"{check_name(scenario)}__{check_name(label)}.csv"
 
 
 def run_comparison(
@@ -74,8 +76,9 @@ def run_comparison(
 
     Args:
         scenario_paths: Scenario YAML files.
-        out_dir: Output directory: new, empty, or an earlier comparison's (replaced as a
-            whole when the comparison has finished).
+        out_dir: Output directory: new, empty, or the output of an earlier wbc command
+            (replaced as a whole when the comparison has finished; see
+            :class:`wbc.outputs.OutputDirectory` for what is refused).
         backends: Run only the runs with these labels or backend names (all when None).
         progress: Print progress on stderr.
         sensitivity: Also compute the iCub CoP sensitivity of every backend's force
@@ -92,8 +95,8 @@ def run_comparison(
     Raises:
         ScenarioError: A scenario is invalid, or two scenarios share a name (nothing is
             run, nothing is written).
-        OutputError: ``out_dir`` cannot be made, or is a directory with other content than
-            an earlier comparison's (nothing is run).
+        OutputError: ``out_dir`` is refused, locked by another command or cannot be made
+            (nothing is run), or cannot be written (nothing is changed).
         ValueError: ``jobs`` is not a positive integer.
     """
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
@@ -103,29 +106,17 @@ def run_comparison(
         scenarios = [s.with_backends(list(backends)) for s in scenarios]
     first_of: dict[str, Scenario] = {}
     for scenario in scenarios:
-        other = first_of.setdefault(scenario.name, scenario)
+        other = first_of.setdefault(scenario.name.casefold(), scenario)
         if other is not scenario:
             raise ScenarioError(
                 f"{scenario.source}: key 'name': {scenario.name!r} is also the name of "
-                f"{other.source}; the scenarios of one comparison need distinct names (they "
-                "name its logs and report sections)"
+                f"{other.source}; the scenarios of one comparison need distinct names, letter "
+                "case aside (they name its logs and report sections)"
             )
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise OutputError(f"cannot write the comparison to {out_dir}: a file is in its place")
-    if out_dir.is_dir() and any(out_dir.iterdir()) and not is_comparison_dir(out_dir):
-        raise OutputError(
-            f"will not replace {out_dir}: it is neither empty nor the output of an earlier "
-            f"comparison (no {' and '.join(COMPARISON_FILES)}); give a new or empty directory"
-        )
-    # before any run: the results are written next to out_dir, then moved in place
-    make_output_dir(out_dir.parent)
-    try:
-        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    except OSError as exc:
-        raise OutputError(f"cannot write the comparison next to {out_dir}: {exc}") from exc
-    try:
-        make_public(staging)
+    # before any run: refused, locked or unwritable here; written beside it, then swapped in
+    output = OutputDirectory(out_dir, COMPARISON)
+    with output, mujoco_log(output.path):
+        staging = output.path
         (staging / "logs").mkdir()
         (staging / "scenarios").mkdir()
         metric_rows, phase_tables, run_rows = [], [], []
@@ -134,7 +125,7 @@ def run_comparison(
                 scenario_document(scenario)
             )
         tasks = [(scenario, run) for scenario in scenarios for run in scenario.backends]
-        results, table = _run_all(tasks, jobs, progress, sensitivity)
+        results, table = _run_all(tasks, jobs, progress, sensitivity, staging)
         for (scenario, _), result in zip(tasks, results, strict=True):
             _record(staging, scenario, result, metric_rows, phase_tables, run_rows, jobs)
         pd.DataFrame(metric_rows).to_csv(staging / "metrics.csv", index=False)
@@ -150,29 +141,25 @@ def run_comparison(
         from wbc.report.compare import write_compare_report
 
         write_compare_report(staging)
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        staging.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    return out_dir
+    return Path(out_dir)
 
 
 def _run_all(
-    tasks: Sequence[tuple[Scenario, BackendRun]], jobs: int, progress: bool, sensitivity: bool
+    tasks: Sequence[tuple[Scenario, BackendRun]],
+    jobs: int,
+    progress: bool,
+    sensitivity: bool,
+    log_dir: Path | None = None,
 ) -> tuple[list[RunResult], pd.DataFrame | None]:
     """Every run's result, in the order of ``tasks``, and the CoP sensitivity table (None
-    when not asked for)."""
+    when not asked for); workers write MuJoCo's log into ``log_dir``."""
     from wbc.sensitivity.icub import icub_backend_sensitivity
 
     if jobs == 1 or len(tasks) + sensitivity == 1:
         results = [run_backend(scenario, run, progress=progress) for scenario, run in tasks]
         return results, icub_backend_sensitivity() if sensitivity else None
-    # spawn, not fork: each worker starts clean (no copied solver or MuJoCo state).
-    context = multiprocessing.get_context("spawn")
     workers = min(jobs, len(tasks) + sensitivity)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    with _worker_pool(workers, log_dir) as pool:
         # submitted first: the longest job, so that the runs fill the other workers around it
         table = pool.submit(icub_backend_sensitivity) if sensitivity else None
         futures = {
@@ -188,6 +175,48 @@ def _run_all(
                     file=sys.stderr,
                 )
         return [r for r in results if r is not None], table.result() if table else None
+
+
+@contextlib.contextmanager
+def _worker_pool(workers: int, log_dir: Path | None) -> Iterator[ProcessPoolExecutor]:
+    """``workers`` worker processes; on an error or a signal in the block they are stopped
+    at once (SIGTERM, then SIGKILL after a second), not waited for."""
+    before = set(multiprocessing.active_children())
+    # spawn, not fork: each worker starts clean (no copied solver or MuJoCo state).
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_start_worker,
+        initargs=(log_dir,),
+    )
+    try:
+        yield pool
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        started = [p for p in multiprocessing.active_children() if p not in before]
+        for process in started:
+            process.terminate()
+        for process in started:
+            process.join(1.0)
+            if process.is_alive():
+                process.kill()
+                process.join()
+        raise
+    pool.shutdown()
+
+
+def _start_worker(log_dir: Path | None) -> None:
+    """A worker ignores SIGINT (the parent stops it), dies with the parent (Linux), and
+    writes MuJoCo's log into ``log_dir``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        parent = multiprocessing.parent_process()
+        ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        if parent is not None and not parent.is_alive():
+            raise SystemExit(1)
+    set_mujoco_log(log_dir)
 
 
 def _record(

@@ -14,6 +14,7 @@ import pytest
 import yaml
 
 from wbc.cli import main
+from wbc.outputs import ResumableDirectory
 from wbc.report.compare import near_cone, write_compare_report
 from wbc.scenario import load_scenario
 
@@ -232,7 +233,8 @@ def test_parallel_runs_give_the_same_results(comparison: Path, tmp_path: Path) -
 
     out = tmp_path / "parallel"
     shutil.copytree(comparison, out)
-    (out / "logs" / "stale__qp.csv").write_text("from an earlier comparison")
+    with ResumableDirectory(out, "comparison") as earlier:  # a log of an earlier comparison
+        earlier.write("logs/stale__qp.csv", "from an earlier comparison")
     scenario = tiny_switching(tmp_path)
     arguments = ["compare", str(scenario), "--out", str(out), "--no-progress", "--jobs", "2"]
     assert main([*arguments, "--no-sensitivity"]) == 0
@@ -251,15 +253,15 @@ def test_parallel_runs_give_the_same_results(comparison: Path, tmp_path: Path) -
 def test_a_directory_of_other_files_is_not_replaced(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], content: str
 ) -> None:
-    """Only an empty directory or an earlier comparison (metrics.csv and runs.csv) is
-    replaced: ``--out ~`` must not erase a home."""
+    """Only an empty directory or one wbc wrote (its manifest lists every entry) is replaced:
+    ``--out ~`` must not erase a home, nor a file named like a comparison's."""
     out = tmp_path / "papers"
     out.mkdir()
     (out / content).write_text("keep me")
     scenario = tiny_switching(tmp_path)
     assert main(["compare", str(scenario), "--out", str(out), "--no-progress"]) == 2
     error = capsys.readouterr().err
-    assert f"will not replace {out}: it is neither empty nor the output of an earlier" in error
+    assert f"will not replace {out}: it is not empty and no wbc command wrote it" in error
     assert [p.name for p in out.iterdir()] == [content]
     assert (out / content).read_text() == "keep me"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["papers", scenario.name]

@@ -1,8 +1,9 @@
 """The comparison report: ``index.html`` of a directory written by :mod:`wbc.compare`.
 
 Everything in the report is read back from the directory's CSV files and logs, so
-``wbc report DIR`` regenerates it without running anything. The summary sentences are
-computed from the measured metrics; nothing in them is written in advance.
+``wbc report DIR`` regenerates it without running anything (:func:`regenerate_report`). The
+summary sentences are computed from the measured metrics; nothing in them is written in
+advance. A missing, empty or damaged file of the directory is an error naming it.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from wbc.exceptions import WbcError
+from wbc.exceptions import ConfigError, WbcError, shorten
 from wbc.metrics import com_error_since
 from wbc.parametrization import reachable_friction_fraction, sampled_coverage
 from wbc.report import figures
@@ -46,10 +47,77 @@ SUMMARY_COLUMNS = (
 )
 
 
+#: Columns of the per-step logs that hold text (or booleans); all others hold numbers.
+_LOG_TEXT = ("phase", "active", "status", "fallback_reason")
+
+
+def read_table(
+    path: Path, required: tuple[str, ...], text: tuple[str, ...] = (), rows: bool = True
+) -> pd.DataFrame:
+    """A CSV table of a comparison directory, checked: the ``required`` columns present, the
+    ``text`` ones read as text, every other column numbers (or booleans).
+
+    Args:
+        path: The file.
+        required: Columns it must have.
+        text: Columns of text.
+        rows: It must have a row (else an empty file is an empty table).
+
+    Raises:
+        WbcError: The file is missing, unreadable, empty, not CSV or not the table wbc
+            writes; the message names it.
+    """
+    try:
+        table = pd.read_csv(path, dtype=dict.fromkeys(text, str))
+    except FileNotFoundError:
+        raise WbcError(f"{path} is missing: the comparison directory is incomplete") from None
+    except pd.errors.EmptyDataError:
+        if rows:
+            raise WbcError(f"{path} is empty: the comparison directory is damaged") from None
+        return pd.DataFrame()
+    except OSError as exc:
+        raise WbcError(f"cannot read {path}: {exc.strerror}") from None
+    except (ValueError, pd.errors.ParserError) as exc:  # UnicodeDecodeError is a ValueError
+        raise WbcError(f"{path} is not a CSV table wbc wrote ({shorten(str(exc), 120)})") from None
+    missing = [c for c in required if c not in table.columns]
+    if missing:
+        raise WbcError(f"{path} is not a table wbc wrote: no column {', '.join(missing)}")
+    if rows and table.empty:
+        raise WbcError(f"{path} has no rows: the comparison directory is damaged")
+    for column in table.columns:
+        if column not in text and not pd.api.types.is_numeric_dtype(table[column]):
+            raise WbcError(f"{path}: the column {shorten(str(column), 60)} holds text, not numbers")
+    return table
+
+
 def _load_logs(directory: Path, scenario: str, labels: list[str]) -> dict[str, pd.DataFrame]:
     from wbc.compare import log_path
 
-    return {label: pd.read_csv(log_path(directory, scenario, label)) for label in labels}
+    logs = {}
+    for label in labels:
+        try:
+            path = log_path(directory, scenario, label)
+        except ValueError as exc:
+            raise WbcError(f"{directory / 'metrics.csv'}: a run is named badly: {exc}") from None
+        logs[label] = read_table(path, ("time", "phase", "active"), _LOG_TEXT, rows=False)
+    return logs
+
+
+def _recorded_scenarios(directory: Path) -> dict[Path, tuple[str, dict]]:
+    """The text and document of each ``scenarios/*.yaml`` of a comparison directory."""
+    from wbc.robot.config import parse_yaml, read_text_file
+
+    recorded = {}
+    for path in sorted((directory / "scenarios").glob("*.yaml")):
+        text = read_text_file(path, ConfigError, "recorded scenario")
+        try:
+            document = parse_yaml(text, str(path))
+        except yaml.YAMLError as exc:
+            raise WbcError(f"{path}: not valid YAML: {shorten(str(exc))}") from None
+        if not isinstance(document, dict):
+            raise WbcError(f"{path}: not a scenario (expected a mapping)")
+        recorded[path] = (text, document)
+    return recorded
 
 
 def stance_foot(log: pd.DataFrame, feet: tuple[str, ...]) -> str | None:
@@ -213,25 +281,49 @@ def push_sentence(
     )
 
 
+def regenerate_report(directory: str | Path) -> Path:
+    """``wbc report DIR``: rewrite ``DIR/index.html`` of a comparison directory in place,
+    holding the directory's lock (:class:`wbc.outputs.ResumableDirectory`).
+
+    Raises:
+        WbcError: ``directory`` is not a comparison directory written by wbc, another command
+            is writing it, or one of its files is missing or damaged.
+    """
+    from wbc.compare import COMPARISON
+    from wbc.outputs import ResumableDirectory
+
+    with ResumableDirectory(directory, COMPARISON, create=False) as output:
+        output.add(["index.html"])
+        return write_compare_report(output.path)
+
+
 def write_compare_report(directory: str | Path) -> Path:
     """Write ``directory/index.html`` from the comparison files in it.
 
     Raises:
-        WbcError: ``directory`` is not a comparison directory.
+        WbcError: ``directory`` is not a comparison directory, or one of its files is
+            missing, empty or damaged (the message names it).
     """
     directory = Path(directory)
     if not (directory / "metrics.csv").is_file():
         raise WbcError(f"{directory} is not a comparison directory (no metrics.csv)")
-    metrics = pd.read_csv(directory / "metrics.csv")
-    runs = pd.read_csv(directory / "runs.csv")
-    by_phase = pd.read_csv(directory / "metrics_by_phase.csv")
+    names = ("scenario", "backend")
+    metrics = read_table(
+        directory / "metrics.csv",
+        (*names, "backend_name", "outcome", "fell", "fall_time_s"),
+        (*names, "backend_name", "outcome"),
+    )
+    runs = read_table(
+        directory / "runs.csv", (*names, "outcome"), (*names, "backend_name", "outcome", "events")
+    )
+    by_phase = read_table(directory / "metrics_by_phase.csv", (*names, "phase"), (*names, "phase"))
+    recorded = _recorded_scenarios(directory)
     report = HtmlReport("wbc comparison", collect_run_header())
 
     report.section("Scenarios")
     rows = []
     scenario_docs = {}
-    for path in sorted((directory / "scenarios").glob("*.yaml")):
-        doc = yaml.safe_load(path.read_text())
+    for path, (_, doc) in recorded.items():
         scenario_docs[path.stem] = doc
         rows.append(
             {
@@ -241,9 +333,9 @@ def write_compare_report(directory: str | Path) -> Path:
             }
         )
     report.table(pd.DataFrame(rows))
-    for path in sorted((directory / "scenarios").glob("*.yaml")):
+    for path, (text, _) in recorded.items():
         report.paragraph(f"Configuration {path.name}:")
-        report.preformatted(path.read_text())
+        report.preformatted(text)
     report.paragraph(
         "Friction cones: the qp backend uses a polygon with N facets INSCRIBED in the friction "
         "cone (conservative: every wrench it allows is in the exact cone; N = n_facets of the "
@@ -382,10 +474,12 @@ def write_compare_report(directory: str | Path) -> Path:
             "criterion produces, its CoP in the sole frames (CoP_y = M_x / f_z) and the "
             "sensitivity eta = dCoP_y / dxi, m/rad."
         )
-        report.table(pd.read_csv(sensitivity), caption="Summary per criterion")
+        summary = read_table(sensitivity, ("backend",), ("backend",))
+        report.table(summary, caption="Summary per criterion")
         long_table = directory / SENSITIVITY_TABLE
         if long_table.is_file():
-            fig = figure_backend_cop(pd.read_csv(long_table))
+            table = read_table(long_table, ("backend", "xi"), ("backend", "status"))
+            fig = figure_backend_cop(table)
             report.figure(fig, caption="Left-foot CoP_y and f_z, and eta of both feet, vs xi")
             plt.close(fig)
     return report.write(directory / "index.html")

@@ -19,8 +19,8 @@ from matplotlib.figure import Figure
 
 from wbc.contacts import RectangularContact
 from wbc.exceptions import ConfigError
-from wbc.outputs import make_output_dir
-from wbc.report.html import HtmlReport, collect_run_header, write_atomic
+from wbc.outputs import OutputDirectory, write_atomic
+from wbc.report.html import HtmlReport, collect_run_header
 from wbc.robot.config import load_robot_config
 from wbc.sensitivity import closed_form, icub
 from wbc.sensitivity.fourbar import (
@@ -505,10 +505,11 @@ def run_sensitivity(
     Writes ``fourbar.csv`` (one row per criterion, l, d and xi; columns :data:`CSV_COLUMNS`),
     ``closed_form_comparison.csv``, ``icub_backends.csv`` (the per-backend iCub table, when
     there is one) and ``icub_backends_summary.csv``, the figures as SVG files and, last,
-    ``index.html``; every file is written atomically.
+    ``index.html``, into a staging directory swapped in at the end (the directory is replaced
+    as a whole: :class:`wbc.outputs.OutputDirectory`).
 
     Args:
-        out_dir: Output directory (created if missing).
+        out_dir: Output directory: new, empty or written by wbc (replaced as a whole).
         backend_table: ``"compute"`` (default): compute the per-backend iCub table with
             :func:`wbc.sensitivity.icub.icub_backend_sensitivity` (defaults: qp, socp, jerk and
             the two reference criteria, 31 xi in [-0.15, 0.15] rad; about 25 s); a DataFrame:
@@ -521,8 +522,8 @@ def run_sensitivity(
 
     Raises:
         ConfigError: Invalid lengths or sample count (checked before anything is written).
-        OutputError: ``out_dir`` cannot be made (checked before any work).
-        OSError: ``out_dir`` cannot be written.
+        OutputError: ``out_dir`` is refused, locked or cannot be made (checked before any
+            work), or cannot be written (it is then left as it was).
     """
     out_dir = Path(out_dir)
     if not linkages:
@@ -534,7 +535,19 @@ def run_sensitivity(
         raise ConfigError(
             f"backend_table must be 'compute', a DataFrame or None, got {backend_table!r}"
         )
-    make_output_dir(out_dir)  # fail early if it cannot be made
+    output = OutputDirectory(out_dir, "sensitivity")  # fail early if it is refused
+    with output:
+        _write(output.path, backend_table, linkages, xi)
+    return out_dir
+
+
+def _write(
+    out_dir: Path,
+    backend_table: pd.DataFrame | Literal["compute"] | None,
+    linkages: Sequence[tuple[float, float]],
+    xi: np.ndarray,
+) -> None:
+    """Compute and write everything :func:`run_sensitivity` writes into ``out_dir``."""
     if isinstance(backend_table, str):
         backend_table = icub.icub_backend_sensitivity()
     result = sweep(linkages, xi)
@@ -610,4 +623,3 @@ def run_sensitivity(
     for name, svg in svgs.items():
         write_atomic(out_dir / name, svg)
     report.write(out_dir / "index.html")
-    return out_dir
