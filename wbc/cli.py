@@ -134,12 +134,34 @@ class _Terminated(BaseException):
     """SIGTERM, raised in the main thread as SIGINT raises KeyboardInterrupt."""
 
 
+_stopped_by: list[int] = []
+"""The signal that stopped the command, if one did."""
+
+
 def _stop(signum: int, frame: object) -> None:
     """Turn the first SIGINT or SIGTERM into an exception; ignore the ones after it, so that
     the cleanup it starts is not interrupted."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _stopped_by.append(signum)
     raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
+
+
+def _failure(exc: BaseException) -> int:
+    """The exit status of a command stopped by ``exc``, after a line on stderr: 130 or 143
+    when a signal stopped it (whatever the exception it became, e.g. the ImportError of a C
+    extension interrupted while it loads), 2 for a wbc or system error; a bug is re-raised."""
+    if _stopped_by:
+        word = "interrupted" if _stopped_by[0] == signal.SIGINT else "terminated"
+        print(f"wbc: {word} ({signal.Signals(_stopped_by[0]).name})", file=sys.stderr)
+        return 128 + _stopped_by[0]
+    if isinstance(exc, KeyboardInterrupt):  # SIGINT without our handler (another thread)
+        print("wbc: interrupted (SIGINT)", file=sys.stderr)
+        return 128 + signal.SIGINT
+    if isinstance(exc, WbcError | OSError):  # OSError: a full disk, a permission, ...
+        print(f"wbc: error: {exc}", file=sys.stderr)
+        return 2
+    raise exc
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -149,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    _stopped_by.clear()
     previous = {}
     if threading.current_thread() is threading.main_thread():
         previous = {n: signal.signal(n, _stop) for n in (signal.SIGINT, signal.SIGTERM)}
@@ -181,18 +204,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"report: {run_sensitivity(args.out) / 'index.html'}")
         elif args.command == "backends":
             _list_backends()
-    except WbcError as exc:
-        print(f"wbc: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # a full disk, a permission, a file removed meanwhile
-        print(f"wbc: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("wbc: interrupted (SIGINT)", file=sys.stderr)
-        return 128 + signal.SIGINT
-    except _Terminated:
-        print("wbc: terminated (SIGTERM)", file=sys.stderr)
-        return 128 + signal.SIGTERM
+    except (Exception, KeyboardInterrupt, _Terminated) as exc:  # not SystemExit (argparse)
+        return _failure(exc)
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
