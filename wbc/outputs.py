@@ -17,7 +17,8 @@ engine) and ``wbc report DIR`` write through this module. Two modes:
    empty directory, or one every entry of which wbc wrote, may be replaced; ``thesis.tex``
    beside an old ``metrics.csv`` stops the command before any run.
 2. The target is locked (:class:`TargetLock`): a second writer fails at once, naming the
-   process that holds it.
+   process that holds it. The lock file beside the target is removed on release (a killed
+   writer's is taken over by the next one).
 3. The staging directories and old copies left beside the target by killed commands are
    removed (or, if the target is missing because a command was killed between the two
    renames of step 5, the old copy is put back).
@@ -35,7 +36,8 @@ written file by file and kept across runs, so that an interrupted writer can res
         done = output.files                  # what earlier writers listed and wrote
         output.write("runs/000123.parquet", data)
 
-The lock is held while the object is open. Each file is first listed in the manifest, then
+The lock is held while the object is open (the leftovers of step 3 are removed on opening,
+so an interrupted swap is undone first). Each file is first listed in the manifest, then
 written atomically (:func:`write_atomic`), so a killed writer leaves at most a listed file
 missing, never an unlisted one or a partial one; several files can be listed at once
 (:meth:`ResumableDirectory.add`) before they are written by other means into
@@ -700,15 +702,18 @@ class ResumableDirectory:
 
     def __enter__(self) -> ResumableDirectory:
         target = self.target
-        if os.path.lexists(target) and not target.is_dir():
-            raise OutputError(f"cannot write the output to {target}: a file is in its place")
-        if not self.create and not target.is_dir():
+        if not self.create and not target.parent.is_dir():
             raise OutputError(f"{target}: no such directory")
         made = _make_parents(target)
         created = False
         try:
             self._lock = TargetLock(target).acquire()
+            _clean_leftovers(target)  # an interrupted swap's old copy is put back first
+            if os.path.lexists(target) and not target.is_dir():
+                raise OutputError(f"cannot write the output to {target}: a file is in its place")
             if not target.is_dir():
+                if not self.create:
+                    raise OutputError(f"{target}: no such directory")
                 try:
                     target.mkdir()
                 except OSError as exc:
