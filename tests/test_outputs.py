@@ -146,6 +146,7 @@ def test_the_target_is_normalised_and_never_the_current_directory(
     monkeypatch.chdir(d)
     with pytest.raises(OutputError, match="it is the current directory"):
         OutputDirectory(".", "comparison")
+    assert main(["run", os.path.relpath(SCENARIO), "--out", ".", "--no-progress"]) == 2
     with pytest.raises(OutputError, match="root of the filesystem"):
         OutputDirectory("/", "comparison")
     assert _tree(tmp_path) == before
