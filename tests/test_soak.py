@@ -18,7 +18,7 @@ from tests.commands import BALANCING, command, staging_dirs, start
 from wbc.cli import main
 from wbc.outputs import MANIFEST, read_manifest
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]
 
 
 def _comparison_in(out: Path) -> str | None:
@@ -76,7 +76,10 @@ def test_fifty_interrupted_compares_leave_a_whole_comparison(tmp_path: Path) -> 
         if process.returncode == 0:
             assert state == name
         else:
-            assert process.returncode in (-signal.SIGKILL, 130, 143), stderr
+            # 130 / 143; or death by the signal itself, as a shell also reads as 130 / 143:
+            # CPython re-raises SIGINT at exit when it reached code run by a C extension
+            # being imported (pybind11's), even though wbc handled the KeyboardInterrupt
+            assert process.returncode in (-signal.SIGKILL, -(stop or 0), 130, 143), stderr
             assert state in (current, name) or (state is None and stop == signal.SIGKILL)
         if process.returncode == 0:  # it removed what killed ones left
             assert not staging_dirs(out), staging_dirs(out)
