@@ -73,6 +73,7 @@ import signal
 import socket
 import stat
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path, PurePosixPath
 from typing import NamedTuple
@@ -116,6 +117,7 @@ NAME_RULE = (
 _FORMAT = "wbc-output"
 _TEMPORARY_SUFFIX = ".wbc-tmp"
 _STAGING, _OLD, _LOCK = "wbc-staging", "wbc-old", "wbc-lock"
+_HELD = (signal.SIGINT, signal.SIGTERM)
 
 
 def check_name(name: object) -> str:
@@ -505,13 +507,22 @@ def _clean_temporaries(directory: Path) -> None:
 
 @contextlib.contextmanager
 def _signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM are delivered only after the block (the main thread's mask)."""
-    held = {signal.SIGINT, signal.SIGTERM}
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    """SIGINT and SIGTERM received in the block are delivered after it, to the handlers in
+    place before it (a signal mask would not do: the kernel gives a signal to any thread that
+    does not block it, and Python then runs its handler in the main thread at once). Only the
+    main thread runs Python's handlers: elsewhere nothing needs holding."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = {n: signal.signal(n, lambda s, f: received.append(s)) for n in _HELD}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for number, handler in previous.items():
+            signal.signal(number, signal.SIG_DFL if handler is None else handler)
+        for number in received:
+            os.kill(os.getpid(), number)
 
 
 def _make_parents(target: Path) -> list[Path]:
