@@ -102,6 +102,17 @@ def command_line(pid: int) -> str:
         return ""
 
 
+def handles_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` has a handler for SIGTERM (wbc's ``main`` installs one first
+    thing; Python alone has none): the command has started."""
+    try:
+        with open(f"/proc/{pid}/status") as stream:
+            caught = next(line for line in stream if line.startswith("SigCgt:"))
+    except (OSError, StopIteration):
+        return False
+    return bool(int(caught.split()[1], 16) >> (15 - 1) & 1)
+
+
 def alive(pid: int) -> bool:
     """Whether process ``pid`` exists and is not a zombie."""
     try:

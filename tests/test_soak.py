@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from tests.commands import BALANCING, command, staging_dirs, start
+from tests.commands import BALANCING, command, handles_sigterm, staging_dirs, start, wait_for
 from wbc.cli import main
 from wbc.outputs import MANIFEST, read_manifest
 
@@ -65,8 +65,10 @@ def test_fifty_interrupted_compares_leave_a_whole_comparison(tmp_path: Path) -> 
         name = f"run{k}"
         process = start(_compare(out, name, rng.choice([0.05, 0.5, 3.0])))
         stop = rng.choice([signal.SIGINT, signal.SIGTERM, signal.SIGKILL, None])
+        # from the start of wbc's main (before it, a signal meets Python's own start-up)
+        wait_for(lambda p=process: handles_sigterm(p.pid) or p.poll() is not None, "main")
         try:
-            process.wait(timeout=rng.uniform(0.5, 5.0))  # after Python's own start
+            process.wait(timeout=rng.uniform(0.0, 4.0))
         except subprocess.TimeoutExpired:
             if stop is not None:
                 process.send_signal(stop)
