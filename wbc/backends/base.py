@@ -194,9 +194,18 @@ class Backend(abc.ABC):
     def choose(self, request: WrenchRequest) -> WrenchDecision:
         """Choose ``f*`` for the active contacts of ``request``; never return NaN."""
 
-    def check_contacts(self, contacts: Mapping[str, Contact], weight: float) -> None:  # noqa: B027
-        """Raise ValueError, naming the option, if this backend cannot work with these
-        contacts for a robot of this weight (N); called before any run. Accepts by default."""
+    def check_contacts(  # noqa: B027 - most backends accept every contact
+        self, contacts: Mapping[str, Contact], weight: float
+    ) -> None:
+        """Check the options against the contacts of a run before it starts (accepts all).
+
+        Args:
+            contacts: The contact of every foot that may touch the ground.
+            weight: The robot's weight ``m g``, N.
+
+        Raises:
+            ValueError: An option does not fit them; the message names it.
+        """
 
     def momentum_loop(self, momentum_gains: MomentumGains) -> LinearLoop:
         """The linear loop this backend closes on the momentum error, its wrenches realised.

@@ -379,14 +379,8 @@ class JerkBackend(Backend):
                 contact.parametrization(self.tangential)
             except (InvalidContactError, NotImplementedError) as exc:
                 raise ValueError(f"contact {foot!r}: {exc}") from None
-            threshold = contact.fz_min + self.touchdown_margin
             for option, force in (("touchdown_fz", self.touchdown_fz), ("m g / nc", first)):
-                if force < threshold:
-                    raise ValueError(
-                        f"{option} ({force:g} N), a default start force, must be >= fz_min + "
-                        f"touchdown_margin ({contact.fz_min:g} + {self.touchdown_margin:g} N) "
-                        f"of contact {foot!r}"
-                    )
+                self._check_start_force(contact, force, f"{option} of contact {foot!r}")
 
     # ------------------------------------------------------------------ contact switching
     def _start(
@@ -401,16 +395,20 @@ class JerkBackend(Backend):
             tangential: The tangential map.
         """
         parametrization = contact.parametrization(tangential)
-        threshold = contact.fz_min + self.touchdown_margin
-        if contact.normal_force(measured) >= threshold:
+        if contact.normal_force(measured) >= contact.fz_min + self.touchdown_margin:
             return parametrization.inverse(measured, self.margin), False
-        if default_fz < threshold:
-            raise ValueError(
-                f"the default start force ({default_fz} N: touchdown_fz, or m g / nc at the "
-                f"first step) must be >= fz_min + touchdown_margin ({contact.fz_min} + "
-                f"{self.touchdown_margin} N) of the contact"
-            )
+        self._check_start_force(contact, default_fz)
         return parametrization.inverse(contact.nominal(default_fz), self.margin), True
+
+    def _check_start_force(
+        self, contact: Contact, default_fz: float, which: str = "touchdown_fz, or m g / nc"
+    ) -> None:
+        """A default start force below ``fz_min + touchdown_margin`` is a ValueError."""
+        if default_fz < contact.fz_min + self.touchdown_margin:
+            raise ValueError(
+                f"the default start force ({default_fz:g} N: {which}) must be >= fz_min + "
+                f"touchdown_margin ({contact.fz_min:g} + {self.touchdown_margin:g} N)"
+            )
 
     def _align(
         self, request: WrenchRequest, measured: np.ndarray
