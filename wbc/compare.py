@@ -7,6 +7,8 @@ A comparison directory holds::
     runs.csv               outcome, events, wall time and real-time factor of every run, and
                            the slowest pole of its law along x (from its gains)
     logs/SCENARIO__LABEL.csv   per-control-step logs
+    logs/SCENARIO__LABEL.npz   MuJoCo's qpos at each logged step ("time", "qpos"), rendered
+                               into the report's videos
     scenarios/*.yaml       copies of the scenario files that were run
     sensitivity.csv        CoP sensitivity summary per backend (iCub lateral lean)
     sensitivity_icub.csv   ... and the long table behind it
@@ -33,6 +35,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from wbc.exceptions import OutputError
@@ -59,6 +62,11 @@ def is_comparison_dir(path: Path) -> bool:
 def log_path(directory: Path, scenario: str, label: str) -> Path:
     """Where the per-step log of one run lives inside a comparison directory."""
     return directory / "logs" / f"{scenario}__{label}.csv"
+
+
+def state_path(directory: Path, scenario: str, label: str) -> Path:
+    """Where the recorded MuJoCo states of one run live (beside its log)."""
+    return log_path(directory, scenario, label).with_suffix(".npz")
 
 
 def run_comparison(
@@ -197,6 +205,10 @@ def _record(
 
     feet = tuple(load_robot_config(scenario.robot).feet)
     result.log.to_csv(log_path(staging, scenario.name, result.label), index=False)
+    times = result.log["time"].to_numpy() if len(result.log) else np.zeros(0)
+    np.savez_compressed(
+        state_path(staging, scenario.name, result.label), time=times, qpos=result.qpos
+    )
     metric_rows.append(
         run_metrics(
             result.log,

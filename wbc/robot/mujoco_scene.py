@@ -8,6 +8,7 @@ and :mod:`wbc.robot.bridge` only.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import mujoco
@@ -15,6 +16,7 @@ import numpy as np
 
 from wbc.robot.description import RobotDescription
 from wbc.robot.model import GRAVITY
+from wbc.robot.visuals import VISUAL_GROUP, VisualMesh
 
 CONE_TYPES = {
     "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
@@ -102,13 +104,17 @@ class MujocoScene:
 
 
 def build_mujoco_scene(
-    description: RobotDescription, options: SceneOptions | None = None
+    description: RobotDescription,
+    options: SceneOptions | None = None,
+    visual_meshes: Sequence[VisualMesh] = (),
 ) -> MujocoScene:
     """Build the MuJoCo scene of a robot description.
 
     Args:
         description: The reduced robot (the same one the pinocchio model is built from).
         options: Physical options; defaults when None.
+        visual_meshes: Meshes to show (:func:`wbc.robot.visuals.read_visual_meshes`), added
+            as geoms that neither collide nor weigh: for a rendering scene, never the plant's.
 
     Returns:
         The compiled scene.
@@ -171,6 +177,25 @@ def build_mujoco_scene(
             gainprm=[1.0] + [0.0] * 9,
             ctrlrange=[-torque_limit, torque_limit],
             ctrllimited=True,
+        )
+    if visual_meshes:
+        spec.compiler.discardvisual = False  # the URDF default drops geoms that do not collide
+    for k, visual in enumerate(visual_meshes):
+        spec.add_mesh(
+            name=f"visual_{k}",
+            uservert=visual.vertices.ravel().tolist(),
+            userface=visual.faces.ravel().tolist(),
+        )
+        spec.body(visual.link).add_geom(
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=f"visual_{k}",
+            pos=list(visual.pos),
+            quat=list(visual.quat),
+            rgba=list(visual.rgba),
+            contype=0,
+            conaffinity=0,
+            group=VISUAL_GROUP,
+            mass=0.0,
         )
     model = spec.compile()
     return MujocoScene(

@@ -88,6 +88,8 @@ class RunResult:
         events: Notable events (state-machine timeouts, first fallback, ...).
         wall_time: Wall-clock duration of the run, s.
         simulated_time: Simulated duration actually run, s.
+        qpos: MuJoCo's ``data.qpos`` at each logged control step (rows as the log's), shape
+            (steps, nq): what the report's videos render.
     """
 
     scenario: str
@@ -100,6 +102,7 @@ class RunResult:
     events: tuple[str, ...]
     wall_time: float
     simulated_time: float
+    qpos: np.ndarray
 
 
 def foot_contacts(scenario: Scenario, robot: Robot) -> dict[str, RectangularContact]:
@@ -306,6 +309,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     timestep = scenario.simulation.timestep
     n_steps = round(scenario.simulation.duration / timestep)
     rows: list[dict[str, Any]] = []
+    qpos: list[np.ndarray] = []  # MuJoCo's state at each logged step, for rendering
     events: list[str] = []
     outcome, fall_time = "completed", None
     tau = np.zeros(rmodel.n)
@@ -348,6 +352,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
             push = _push_about_com(applied, data, state.com)
             row.update(zip(PUSH_COLUMNS, push, strict=True))
             rows.append(row)
+            qpos.append(data.qpos.copy())
             meter.update(t)
             base_tilt = np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0))
             if state.com[2] < FALL_COM_HEIGHT_RATIO * initial_com_z or base_tilt > FALL_BASE_TILT:
@@ -376,6 +381,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
         events=tuple(events),
         wall_time=time.perf_counter() - wall_start,
         simulated_time=t,
+        qpos=np.array(qpos).reshape(len(qpos), model.nq),
     )
 
 
