@@ -4,6 +4,7 @@ A comparison directory holds::
 
     metrics.csv            one row per scenario x backend (schema: wbc.metrics)
     metrics_by_phase.csv   momentum errors per phase
+    metrics_events.csv     force continuity at each contact event (schema: wbc.metrics)
     runs.csv               outcome, events, wall time and real-time factor of every run, and
                            the slowest pole of its law along x (from its gains)
     logs/SCENARIO__LABEL.csv   per-control-step logs
@@ -25,6 +26,7 @@ sensitivity, the longest single piece of work, is then one more job of the same 
 
 from __future__ import annotations
 
+import functools
 import logging
 import multiprocessing
 import shutil
@@ -39,7 +41,7 @@ import numpy as np
 import pandas as pd
 
 from wbc.exceptions import OutputError
-from wbc.metrics import metrics_by_phase, run_metrics
+from wbc.metrics import EVENT_COLUMNS, event_metrics, metrics_by_phase, run_metrics
 from wbc.outputs import make_output_dir, make_public
 from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario, scenario_document
 from wbc.sim.runner import RunResult, momentum_loop, run_backend
@@ -136,7 +138,7 @@ def run_comparison(
         make_public(staging)
         (staging / "logs").mkdir()
         (staging / "scenarios").mkdir()
-        metric_rows, phase_tables, run_rows = [], [], []
+        metric_rows, phase_tables, run_rows, event_tables = [], [], [], []
         for scenario in scenarios:
             (staging / "scenarios" / f"{scenario.name}.yaml").write_text(
                 scenario_document(scenario)
@@ -145,11 +147,14 @@ def run_comparison(
         results, table = _run_all(tasks, jobs, progress, sensitivity)
         for (scenario, _), result in zip(tasks, results, strict=True):
             _record(staging, scenario, result, metric_rows, phase_tables, run_rows, jobs)
+            event_tables.append(_events(scenario, result))
         pd.DataFrame(metric_rows).to_csv(staging / "metrics.csv", index=False)
         pd.concat(phase_tables, ignore_index=True).to_csv(
             staging / "metrics_by_phase.csv", index=False
         )
         pd.DataFrame(run_rows).to_csv(staging / "runs.csv", index=False)
+        events = [t for t in event_tables if len(t)] or [pd.DataFrame(columns=list(EVENT_COLUMNS))]
+        pd.concat(events, ignore_index=True).to_csv(staging / "metrics_events.csv", index=False)
         if table is not None:
             from wbc.sensitivity.icub import write_compare_table
 
@@ -196,6 +201,24 @@ def _run_all(
                     file=sys.stderr,
                 )
         return [r for r in results if r is not None], table.result() if table else None
+
+
+@functools.cache
+def _weight(robot: str) -> float:
+    """The weight ``m g`` of a robot, N."""
+    from wbc.robot import build_description, load_robot_config
+    from wbc.robot.model import GRAVITY, RobotModel
+
+    return RobotModel(build_description(load_robot_config(robot))).mass * GRAVITY
+
+
+def _events(scenario: Scenario, result: RunResult) -> pd.DataFrame:
+    from wbc.robot.config import load_robot_config
+
+    feet = tuple(load_robot_config(scenario.robot).feet)
+    return event_metrics(
+        result.log, feet, scenario.name, result.label, result.backend, _weight(scenario.robot)
+    )
 
 
 def _record(
