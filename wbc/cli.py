@@ -2,14 +2,19 @@
 
 ::
 
-    wbc run SCENARIO.yaml [--backend NAME ...] --out DIR
-    wbc compare SCENARIO.yaml [SCENARIO.yaml ...] [--backend NAME ...] --out DIR
-    wbc report DIR
+    wbc run SCENARIO.yaml [--backend LABEL ...] --out DIR
+    wbc compare SCENARIO.yaml [SCENARIO.yaml ...] [--backend LABEL ...] --out DIR [--no-video]
+    wbc report DIR [--video]
     wbc sensitivity --out DIR
     wbc backends
+    wbc --version
 
-Errors in the input (a bad scenario, an unknown backend) are reported in one line with the
-file and key, and the command exits with status 2 before anything runs.
+Errors in the input (a bad scenario, an unknown run label) are reported in one line with the
+file and key, and the command exits with status 2 before anything runs. The long commands
+print "run k of N" with an estimate of the time left on stderr when it is a terminal (or with
+``--progress``), and nothing with ``--quiet``; the expected warnings (solver fallbacks, runs
+that did not complete, MuJoCo's warnings) are counted in one summary at the end, with the
+files that hold the details (``-v`` logs each as it happens).
 """
 
 from __future__ import annotations
@@ -23,6 +28,18 @@ from wbc.exceptions import WbcError
 
 _OUT_HELP = "output directory (made if missing; its previous content is replaced)"
 _PROGRESS_HELP = "no progress indicator on stderr"
+_BACKEND_HELP = "run label, as in the scenario's backends list (repeatable; default: every run)"
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("wbc")
+    except PackageNotFoundError:
+        import wbc
+
+        return wbc.__version__
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -34,25 +51,40 @@ def _parser() -> argparse.ArgumentParser:
         "command before any run: 'wbc: error: ...', exit status 2, nothing written.",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    parser.add_argument("--version", action="version", version=f"wbc {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
+    output = argparse.ArgumentParser(add_help=False)
+    output.add_argument("-q", "--quiet", action="store_true", help="nothing on stderr but errors")
+    output.add_argument(
+        "--progress",
+        action="store_true",
+        help="progress on stderr even when it is not a terminal",
+    )
 
-    run = sub.add_parser("run", help="run one scenario (all or some of its backends)")
+    run = sub.add_parser(
+        "run", parents=[output], help="run one scenario (all or some of its backends)"
+    )
     run.add_argument("scenario", type=Path, help="scenario YAML file (see docs/scenarios.md)")
-    run.add_argument("--backend", action="append", help="run label or backend name (repeatable)")
+    run.add_argument("--backend", action="append", help=_BACKEND_HELP)
     run.add_argument("--out", type=Path, required=True, help=_OUT_HELP)
     run.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
 
-    compare = sub.add_parser("compare", help="run several scenarios and write one report")
-    compare.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
-    compare.add_argument(
-        "--backend", action="append", help="run label or backend name (repeatable)"
+    compare = sub.add_parser(
+        "compare", parents=[output], help="run several scenarios and write one report"
     )
+    compare.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
+    compare.add_argument("--backend", action="append", help=_BACKEND_HELP)
     compare.add_argument("--out", type=Path, required=True, help=_OUT_HELP)
     compare.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
     compare.add_argument(
         "--no-sensitivity", action="store_true", help="skip the per-backend CoP sensitivity"
     )
     for command in (run, compare):
+        command.add_argument(
+            "--no-video",
+            action="store_true",
+            help="do not render the runs into videos (docs/report.md; saves about a minute)",
+        )
         _add_set(command)
         command.add_argument(
             "--jobs",
@@ -64,6 +96,7 @@ def _parser() -> argparse.ArgumentParser:
 
     limit = sub.add_parser(
         "limit",
+        parents=[output],
         help="how far one key of a scenario can go before each backend fails (bisection)",
         description="Bisect one number of a scenario file (a push, an offset, a friction "
         "coefficient) between a value where the runs complete and one where they fail, per "
@@ -78,15 +111,23 @@ def _parser() -> argparse.ArgumentParser:
     limit.add_argument(
         "--resolution", type=float, help="width of the answer (default |unsafe - safe| / 32)"
     )
-    limit.add_argument("--backend", action="append", help="run label or backend name (repeatable)")
+    limit.add_argument("--backend", action="append", help=_BACKEND_HELP)
     _add_set(limit)
     limit.add_argument("--out", type=Path, help="write DIR/limits.csv (made if missing)")
     limit.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
 
-    report = sub.add_parser("report", help="(re)write DIR/index.html from a comparison directory")
+    report = sub.add_parser(
+        "report", parents=[output], help="(re)write DIR/index.html from a comparison directory"
+    )
     report.add_argument("directory", type=Path, help="output directory of wbc run or compare")
+    report.add_argument(
+        "--video", action="store_true", help="first render the videos from DIR/logs/*.npz"
+    )
+    report.add_argument(
+        "--jobs", type=_positive_int, default=1, help="videos rendered at once (default 1)"
+    )
 
-    sensitivity = sub.add_parser("sensitivity", help="CoP sensitivity analysis")
+    sensitivity = sub.add_parser("sensitivity", parents=[output], help="CoP sensitivity analysis")
     sensitivity.add_argument(
         "--out", type=Path, required=True, help="output directory (made if missing)"
     )
@@ -124,10 +165,14 @@ def _positive_int(text: str) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``wbc`` console script; returns the exit status."""
     args = _parser().parse_args(argv)
+    # the expected warnings are summarised at the end (_warnings_summary), not logged one by one
     logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING,
+        level=logging.INFO if args.verbose else logging.ERROR,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    quiet = getattr(args, "quiet", False)
+    progress = False if quiet or getattr(args, "no_progress", False) else None
+    progress = True if getattr(args, "progress", False) and not quiet else progress
     try:
         if args.command in ("run", "compare"):
             from wbc.compare import run_comparison
@@ -139,22 +184,25 @@ def main(argv: list[str] | None = None) -> int:
                 paths,
                 args.out,
                 args.backend,
-                progress=not args.no_progress,
+                progress=progress,
                 sensitivity=args.command == "compare" and not args.no_sensitivity,
                 jobs=args.jobs,
                 overrides=overrides,
+                video=not args.no_video,
             )
             print(f"report: {out / 'index.html'}")
+            if not quiet:
+                _warnings_summary(out)
         elif args.command == "limit":
-            _limit(args)
+            _limit(args, progress)
         elif args.command == "report":
-            from wbc.report.compare import write_compare_report
-
-            print(f"report: {write_compare_report(args.directory)}")
+            print(f"report: {_report(args, progress)}")
         elif args.command == "sensitivity":
+            from wbc.progress import Progress
             from wbc.sensitivity import run_sensitivity
 
-            print(f"report: {run_sensitivity(args.out) / 'index.html'}")
+            meter = Progress(4, "step", [20, 4, 1, 2], enabled=progress)
+            print(f"report: {run_sensitivity(args.out, progress=meter) / 'index.html'}")
         elif args.command == "backends":
             _list_backends()
     except WbcError as exc:
@@ -163,14 +211,74 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _limit(args: argparse.Namespace) -> None:
+def _report(args: argparse.Namespace, progress: bool | None) -> Path:
+    import pandas as pd
+
+    from wbc.progress import Progress
+    from wbc.report.compare import write_compare_report
+
+    metrics = args.directory / "metrics.csv"
+    if not metrics.is_file():
+        raise WbcError(f"{args.directory} is not a comparison directory (no metrics.csv)")
+    table = pd.read_csv(metrics)
+    scenarios = list(dict.fromkeys(table["scenario"]))
+    if args.video:
+        from wbc.report.video import write_videos
+
+        meter = Progress(len(scenarios), "video", enabled=progress)
+        write_videos(
+            args.directory,
+            [(s, list(table.loc[table["scenario"] == s, "backend"])) for s in scenarios],
+            args.jobs,
+            done=lambda entry: meter.done(f"{entry.scenario} ({entry.kind})"),
+        )
+    return write_compare_report(
+        args.directory, Progress(len(scenarios), "report", enabled=progress)
+    )
+
+
+def _warnings_summary(directory: Path) -> None:
+    """The expected warnings of a comparison, counted, with where to look (stderr)."""
+    import pandas as pd
+
+    from wbc.report.verdict import outcome_class
+
+    runs = pd.read_csv(directory / "runs.csv", keep_default_na=False)
+    metrics = pd.read_csv(directory / "metrics.csv")
+    lines = []
+    fallbacks = metrics[metrics["fallbacks"].fillna(0) > 0]
+    if len(fallbacks):
+        lines.append(
+            f"{len(fallbacks)} runs used a solver fallback ({int(fallbacks['fallbacks'].sum())} "
+            "steps in all): metrics.csv 'fallbacks', runs.csv 'events' (the first one's reason)"
+        )
+    failed = runs[[outcome_class(o) != "ok" for o in runs["outcome"]]]
+    if len(failed):
+        counts = failed["outcome"].str.extract(r"^\s*([A-Za-z_-]+)")[0].value_counts()
+        kinds = ", ".join(f"{n} {word}" for word, n in counts.items())
+        lines.append(f"{len(failed)} runs did not complete ({kinds}): runs.csv 'outcome'")
+    warned = runs[runs["events"].astype(str).str.contains("MuJoCo warned")]
+    if len(warned):
+        lines.append(f"{len(warned)} runs with MuJoCo warnings: runs.csv 'events'")
+    if lines:
+        print("warnings (expected; -v logs each one):", file=sys.stderr)
+        for line in lines:
+            print(f"  {line}", file=sys.stderr)
+
+
+def _limit(args: argparse.Namespace, progress: bool | None) -> None:
     from wbc.outputs import make_output_dir, write_atomic
-    from wbc.scenario import parse_override
-    from wbc.sim.limits import LIMIT_COLUMNS, find_limits
+    from wbc.progress import Progress
+    from wbc.scenario import load_scenario, parse_override
+    from wbc.sim.limits import LIMIT_COLUMNS, bisection_width, find_limits, most_runs
 
     overrides = [parse_override(text) for text in args.overrides]
     if args.out is not None:
         make_output_dir(args.out)
+    scenario = load_scenario(args.scenario, overrides)
+    runs = len(scenario.with_backends(args.backend).backends if args.backend else scenario.backends)
+    width = bisection_width(args.safe, args.unsafe, args.resolution)
+    meter = Progress(runs * most_runs(args.safe, args.unsafe, width), "run", enabled=progress)
     results = find_limits(
         args.scenario,
         args.key,
@@ -179,7 +287,7 @@ def _limit(args: argparse.Namespace) -> None:
         args.resolution,
         args.backend,
         overrides,
-        progress=None if args.no_progress else lambda line: print(line, file=sys.stderr),
+        progress=meter.done,
     )
     for r in results:
         if r.status == "bracketed":

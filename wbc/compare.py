@@ -13,6 +13,8 @@ A comparison directory holds::
     scenarios/*.yaml       copies of the scenario files that were run
     sensitivity.csv        CoP sensitivity summary per backend (iCub lateral lean)
     sensitivity_icub.csv   ... and the long table behind it
+    videos/SCENARIO.mp4    the runs of each scenario side by side (wbc.report.video), and
+    videos/videos.csv      what was rendered, or why not
     index.html             the report (regenerate with ``wbc report DIR``)
 
 The directory is written to a temporary sibling and moved into place at the end, so a
@@ -43,6 +45,7 @@ import pandas as pd
 from wbc.exceptions import OutputError
 from wbc.metrics import EVENT_COLUMNS, event_metrics, metrics_by_phase, run_metrics
 from wbc.outputs import make_output_dir, make_public
+from wbc.progress import Progress, progress_enabled
 from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario, scenario_document
 from wbc.sim.runner import RunResult, momentum_loop, run_backend
 
@@ -50,6 +53,12 @@ logger = logging.getLogger("wbc.compare")
 
 SENSITIVITY_TABLE = "sensitivity_icub.csv"
 """Per-criterion CoP sensitivity along the iCub's lateral lean (long table)."""
+
+VIDEO_HINT = (
+    "the comparison was made without videos (--no-video, or before states were recorded); "
+    "'wbc report DIR --video' renders them from logs/*.npz"
+)
+"""What the report says where a scenario has no video entry."""
 
 COMPARISON_FILES = ("metrics.csv", "runs.csv")
 """Files every comparison directory holds: a directory with them may be replaced by a new
@@ -75,10 +84,11 @@ def run_comparison(
     scenario_paths: Sequence[str | Path],
     out_dir: str | Path,
     backends: Sequence[str] | None = None,
-    progress: bool = True,
+    progress: bool | None = True,
     sensitivity: bool = True,
     jobs: int = 1,
     overrides: Sequence[tuple[str, Any]] = (),
+    video: bool = False,
 ) -> Path:
     """Validate every scenario, run every (selected) backend on each, write ``out_dir``.
 
@@ -86,8 +96,9 @@ def run_comparison(
         scenario_paths: Scenario YAML files.
         out_dir: Output directory: new, empty, or an earlier comparison's (replaced as a
             whole when the comparison has finished).
-        backends: Run only the runs with these labels or backend names (all when None).
-        progress: Print progress on stderr.
+        backends: Run only the runs with these labels (all when None); scenarios with none
+            of them are left out.
+        progress: Print progress on stderr ("run k of N" and an ETA; None: on a terminal).
         sensitivity: Also compute the iCub CoP sensitivity of every backend's force
             distribution along a lateral lean (:mod:`wbc.sensitivity.icub`, about 20 s).
         jobs: Runs executed at once, in worker processes (1: one after the other, in this
@@ -95,13 +106,14 @@ def run_comparison(
         overrides: ``(KEY, VALUE)`` pairs set in every scenario before its validation
             (:func:`wbc.scenario.load_scenario`); the comparison records each scenario with
             them applied.
+        video: Render each scenario's runs into ``videos/`` (:mod:`wbc.report.video`).
 
     Returns:
         ``out_dir`` as a Path.
 
     Raises:
-        ScenarioError: A scenario is invalid, or two scenarios share a name (nothing is
-            run, nothing is written).
+        ScenarioError: A scenario is invalid, two scenarios share a name, or a label of
+            ``backends`` is no run's (nothing is run, nothing is written).
         OutputError: ``out_dir`` cannot be made, or is a directory with other content than
             an earlier comparison's (nothing is run).
         ValueError: ``jobs`` is not a positive integer.
@@ -109,8 +121,19 @@ def run_comparison(
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
     scenarios: list[Scenario] = [load_scenario(p, overrides) for p in scenario_paths]
-    if backends:
-        scenarios = [s.with_backends(list(backends)) for s in scenarios]
+    if backends:  # by run label; a scenario without any of them is left out
+        labels = list(dict.fromkeys(run.label for s in scenarios for run in s.backends))
+        unknown = [label for label in backends if label not in labels]
+        if unknown:
+            raise ScenarioError(
+                f"--backend {unknown[0]!r}: no run of the scenarios has this label; labels: "
+                + ", ".join(labels)
+            )
+        chosen = [s for s in scenarios if any(run.label in backends for run in s.backends)]
+        scenarios = [
+            s.with_backends([b for b in backends if b in {r.label for r in s.backends}])
+            for s in chosen
+        ]
     first_of: dict[str, Scenario] = {}
     for scenario in scenarios:
         other = first_of.setdefault(scenario.name, scenario)
@@ -144,7 +167,8 @@ def run_comparison(
                 scenario_document(scenario)
             )
         tasks = [(scenario, run) for scenario in scenarios for run in scenario.backends]
-        results, table = _run_all(tasks, jobs, progress, sensitivity)
+        show = progress_enabled(progress)
+        results, table = _run_all(tasks, jobs, show, sensitivity)
         for (scenario, _), result in zip(tasks, results, strict=True):
             _record(staging, scenario, result, metric_rows, phase_tables, run_rows, jobs)
             event_tables.append(_events(scenario, result))
@@ -160,9 +184,11 @@ def run_comparison(
 
             table.to_csv(staging / SENSITIVITY_TABLE, index=False)
             write_compare_table(staging, table)
+        if video:
+            _videos(staging, scenarios, jobs, show)
         from wbc.report.compare import write_compare_report
 
-        write_compare_report(staging)
+        write_compare_report(staging, Progress(len(scenarios), "report", enabled=show))
         if out_dir.exists():
             shutil.rmtree(out_dir)
         staging.rename(out_dir)
@@ -172,6 +198,28 @@ def run_comparison(
     return out_dir
 
 
+def _videos(staging: Path, scenarios: Sequence[Scenario], jobs: int, show: bool) -> None:
+    from wbc.report.video import write_videos
+
+    meter = Progress(
+        len(scenarios),
+        "video",
+        [s.simulation.duration * len(s.backends) for s in scenarios],
+        enabled=show,
+    )
+    write_videos(
+        staging,
+        [(s.name, [run.label for run in s.backends]) for s in scenarios],
+        jobs,
+        done=lambda entry: meter.done(f"{entry.scenario} ({entry.kind}, {entry.seconds:.0f} s)"),
+    )
+
+
+def _log_level(level: int) -> None:
+    """A worker's logging level (its records go to stderr as Python's default handler's)."""
+    logging.getLogger().setLevel(level)
+
+
 def _run_all(
     tasks: Sequence[tuple[Scenario, BackendRun]], jobs: int, progress: bool, sensitivity: bool
 ) -> tuple[list[RunResult], pd.DataFrame | None]:
@@ -179,13 +227,23 @@ def _run_all(
     when not asked for)."""
     from wbc.sensitivity.icub import icub_backend_sensitivity
 
+    meter = Progress(len(tasks), "run", [s.simulation.duration for s, _ in tasks], progress)
     if jobs == 1 or len(tasks) + sensitivity == 1:
-        results = [run_backend(scenario, run, progress=progress) for scenario, run in tasks]
+        results = []
+        for scenario, run in tasks:
+            meter.start(f"{scenario.name}/{run.label}")
+            results.append(run_backend(scenario, run, progress=progress))
+            meter.done()
+        if sensitivity and progress:
+            print("CoP sensitivity of every backend (about 20 s)", file=sys.stderr)
         return results, icub_backend_sensitivity() if sensitivity else None
     # spawn, not fork: each worker starts clean (no copied solver or MuJoCo state).
     context = multiprocessing.get_context("spawn")
     workers = min(jobs, len(tasks) + sensitivity)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    level = logging.getLogger().getEffectiveLevel()  # the workers log as this process does
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=_log_level, initargs=(level,)
+    ) as pool:
         # submitted first: the longest job, so that the runs fill the other workers around it
         table = pool.submit(icub_backend_sensitivity) if sensitivity else None
         futures = {
@@ -194,12 +252,11 @@ def _run_all(
         results: list[RunResult | None] = [None] * len(tasks)
         for future in as_completed(futures):
             result = results[futures[future]] = future.result()
-            if progress:  # one line per finished run (workers would interleave their meters)
-                print(
-                    f"  {result.scenario}/{result.label}: {result.outcome} "
-                    f"({result.simulated_time:.2f} s simulated in {result.wall_time:.1f} s)",
-                    file=sys.stderr,
-                )
+            # one line per finished run (workers would interleave their meters)
+            meter.done(
+                f"{result.scenario}/{result.label}: {result.outcome} "
+                f"({result.simulated_time:.2f} s simulated in {result.wall_time:.1f} s)"
+            )
         return [r for r in results if r is not None], table.result() if table else None
 
 

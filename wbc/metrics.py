@@ -255,9 +255,7 @@ def common_window_end(logs: Mapping[str, pd.DataFrame]) -> float:
 def common_window_errors(logs: Mapping[str, pd.DataFrame]) -> dict[str, dict[str, float]]:
     """:func:`momentum_errors` of each run over :func:`common_window_end`'s window."""
     end = common_window_end(logs)
-    return {
-        label: momentum_errors(log[log["time"] <= end + 1e-9]) for label, log in logs.items()
-    }
+    return {label: momentum_errors(log[log["time"] <= end + 1e-9]) for label, log in logs.items()}
 
 
 def commanded_difference(a: pd.DataFrame, b: pd.DataFrame, feet: tuple[str, ...]) -> float:

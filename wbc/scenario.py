@@ -295,12 +295,19 @@ class Scenario:
         raise ScenarioError(f"{self.source}: no backend run labelled {label!r}; runs: {available}")
 
     def with_backends(self, labels: list[str]) -> Scenario:
-        """A copy that runs only the backends with these labels (or backend names)."""
-        chosen = tuple(b for b in self.backends if b.label in labels or b.backend in labels)
-        if not chosen:
-            available = ", ".join(b.label for b in self.backends)
-            raise ScenarioError(f"{self.source}: no backend run named {labels}; runs: {available}")
-        return replace(self, backends=chosen)
+        """A copy that runs only the runs with these labels (a label, not a backend name:
+        ``qp`` does not select ``qp_4facets``).
+
+        Raises:
+            ScenarioError: A label is not one of this scenario's (the message lists them).
+        """
+        available = [b.label for b in self.backends]
+        unknown = [label for label in labels if label not in available]
+        if unknown:
+            raise ScenarioError(
+                f"{self.source}: no run labelled {unknown[0]!r}; labels: {', '.join(available)}"
+            )
+        return replace(self, backends=tuple(b for b in self.backends if b.label in labels))
 
 
 def parse_override(text: str) -> tuple[str, Any]:

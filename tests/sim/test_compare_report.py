@@ -13,39 +13,28 @@ import pandas as pd
 import pytest
 import yaml
 
+from tests.comparisons import SCENARIOS, tiny_switching
 from wbc.cli import main
 from wbc.report.compare import near_cone, write_compare_report
 from wbc.scenario import load_scenario
 
-SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
-
-
-def tiny_switching(tmp_path: Path) -> Path:
-    """Contact switching cut right after the switch to one foot."""
-    doc = yaml.safe_load((SCENARIOS / "contact_switching.yaml").read_text())
-    doc["name"] = "tiny_switching"
-    doc["simulation"]["duration"] = 3.4
-    doc["simulation"]["settle_time"] = 0.3
-    doc["state_machine"].update(two_feet_time=0.2, shift_time=1.5)
-    path = tmp_path / "tiny_switching.yaml"
-    path.write_text(yaml.safe_dump(doc))
-    return path
-
 
 @pytest.fixture(scope="module")
-def comparison(tmp_path_factory) -> Path:
-    tmp = tmp_path_factory.mktemp("compare")
-    out = tmp / "out"
-    arguments = ["compare", str(tiny_switching(tmp)), "--out", str(out), "--no-progress"]
-    assert main([*arguments, "--no-sensitivity"]) == 0
-    return out
+def comparison(tiny_comparison: Path) -> Path:
+    return tiny_comparison
 
 
 def test_directory_layout(comparison: Path) -> None:
-    for name in ("metrics.csv", "metrics_by_phase.csv", "runs.csv", "index.html"):
+    for name in ("metrics.csv", "metrics_by_phase.csv", "metrics_events.csv", "runs.csv"):
         assert (comparison / name).is_file(), name
+    assert (comparison / "index.html").is_file()
     for label in ("qp", "socp", "jerk", "jerk_radial"):
         assert (comparison / "logs" / f"tiny_switching__{label}.csv").is_file()
+        log = pd.read_csv(comparison / "logs" / f"tiny_switching__{label}.csv")
+        states = np.load(comparison / "logs" / f"tiny_switching__{label}.npz")
+        np.testing.assert_array_equal(states["time"], log["time"])
+        assert states["qpos"].shape == (len(log), 30)  # free joint 7 + 23 joints
+        np.testing.assert_allclose(states["qpos"][:, 2], log["base_z"], atol=1e-12)
     assert (comparison / "scenarios" / "tiny_switching.yaml").is_file()
     assert not list(comparison.parent.glob(".out.*")), "staging directory left behind"
     # as any new file or directory of the user (the staging directory began private)
@@ -63,7 +52,7 @@ def test_metrics_table(comparison: Path) -> None:
         "scenario",
         "backend",
         "fell",
-        "left_cmd_max_switch_jump_N",
+        "left_cmd_max_event_change_N",
         "momentum_linear_rms_kgm_per_s",
         "com_error_rms_m",
         "com_offset_end_x_m",
@@ -93,15 +82,18 @@ def test_report_has_every_figure_and_the_metrics(comparison: Path) -> None:
     html = (comparison / "index.html").read_text()
     metrics = pd.read_csv(comparison / "metrics.csv")
     near = near_cone(metrics)
-    # left + right wrench norms, momentum, posture, CoP traces; friction use when near the cone
-    assert html.count("<img") == 5 + near
+    # event zoom, left + right wrench norms, momentum, posture, CoP traces; friction use when
+    # near the cone
+    assert html.count("<img") == 6 + near
     assert ("Commanded friction use" in html) == near
     uses = "; ".join(f"{r.backend} {r.max_cmd_friction_use:.3f}" for r in metrics.itertuples())
     assert (f"(1: on the exact cone): {uses}." in html) == near
     for caption in ("Fig. 3-like", "Fig. 4-like", "Fig. 5-like", "Measured CoP"):
         assert caption in html
     assert "momentum_linear_rms_kgm_per_s" in html
-    assert "largest one-step jump of the commanded left-foot (stance) force" in html
+    assert "tiny_switching</b> — " in html  # the verdict row
+    assert "lift-off of right: smallest change of the commanded right-foot force over 20 ms" in html
+    assert "Normal forces ±0.5 s around each contact event" in html
     metrics = pd.read_csv(comparison / "metrics.csv")
     sentence = "CoM offset from its reference over the last second (x, y, z), runs that completed: "
     shown = "; ".join(
@@ -129,6 +121,7 @@ def push_comparison(tmp_path_factory) -> Path:
         str(out),
         "--no-progress",
         "--no-sensitivity",
+        "--no-video",
         "--backend",
         "qp",
         "--backend",
@@ -147,7 +140,7 @@ def test_a_push_gets_its_linear_loop_sentence_and_figure(push_comparison: Path) 
     html = (push_comparison / "index.html").read_text()
     # the five figures of every scenario, plus the push response
     assert html.count("<img") == 6
-    assert "MuJoCo (solid) and the linear momentum loop of each run" in html
+    assert "MuJoCo (lines) and the linear momentum loop of each run" in html
     found = re.search(
         r"push_recovery: largest CoM excursion along x that each run.{1,6}s linear momentum "
         r"loop predicts .*?: qp ([0-9.]+) cm, left by ([0-9]+)%; jerk ([0-9.]+) cm, left by "
@@ -222,7 +215,7 @@ def test_report_shows_the_backend_sensitivity(comparison: Path, tmp_path: Path) 
     html = write_compare_report(copy).read_text()
     assert "CoP sensitivity per backend" in html
     metrics = pd.read_csv(copy / "metrics.csv")
-    assert html.count("<img") == 6 + near_cone(metrics)
+    assert html.count("<img") == 7 + near_cone(metrics)
 
 
 def test_parallel_runs_give_the_same_results(comparison: Path, tmp_path: Path) -> None:
@@ -235,7 +228,7 @@ def test_parallel_runs_give_the_same_results(comparison: Path, tmp_path: Path) -
     (out / "logs" / "stale__qp.csv").write_text("from an earlier comparison")
     scenario = tiny_switching(tmp_path)
     arguments = ["compare", str(scenario), "--out", str(out), "--no-progress", "--jobs", "2"]
-    assert main([*arguments, "--no-sensitivity"]) == 0
+    assert main([*arguments, "--no-sensitivity", "--no-video"]) == 0
     timing = {"dynamics_time", "build_time", "solve_time", "torque_time", "total_time"}
     for log in sorted((comparison / "logs").glob("*.csv")):
         serial, parallel = pd.read_csv(log), pd.read_csv(out / "logs" / log.name)
@@ -277,7 +270,8 @@ def test_jobs_must_be_positive(tmp_path: Path, capsys) -> None:
 def test_set_changes_the_run_and_the_record(tmp_path: Path, capsys) -> None:
     scenario = tiny_switching(tmp_path)
     out = tmp_path / "set"
-    common = ["run", str(scenario), "--backend", "qp", "--no-progress", "--out", str(out)]
+    common = ["run", str(scenario), "--backend", "qp", "--no-progress", "--no-video"]
+    common += ["--out", str(out)]
     bad = [*common, "--set", "simulation.duraton=0.5"]
     assert main(bad) == 2
     assert "key 'simulation.duraton': unknown key" in capsys.readouterr().err

@@ -162,9 +162,10 @@ def test_common_window_ends_with_the_first_run_to_stop() -> None:
     errors = common_window_errors(logs)
     assert errors["qp"]["momentum_linear_rms_kgm_per_s"] == 0.0
     assert errors["jerk"]["momentum_linear_rms_kgm_per_s"] == pytest.approx(1.0)
-    assert run_metrics(full, FEET, "s", "qp", "qp", "completed", None)[
-        "momentum_linear_rms_kgm_per_s"
-    ] > 0.0
+    assert (
+        run_metrics(full, FEET, "s", "qp", "qp", "completed", None)["momentum_linear_rms_kgm_per_s"]
+        > 0.0
+    )
 
 
 def test_identical_commands_are_told_from_a_bound_cone() -> None:

@@ -1,13 +1,17 @@
 """The comparison report: ``index.html`` of a directory written by :mod:`wbc.compare`.
 
 Everything in the report is read back from the directory's CSV files and logs, so
-``wbc report DIR`` regenerates it without running anything. The summary sentences are
-computed from the measured metrics; nothing in them is written in advance.
+``wbc report DIR`` regenerates it without running anything. The page opens on the verdict
+matrix (:mod:`wbc.report.verdict`), then the per-event continuity, the metrics tables and one
+section per scenario (its video, its zoomed contact events and its figures); the scenario
+files are in a collapsed appendix. Every sentence is computed from the measured metrics;
+nothing in them is written in advance.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import html
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -16,11 +20,21 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from wbc import metrics
 from wbc.exceptions import WbcError
 from wbc.metrics import com_error_since
 from wbc.parametrization import reachable_friction_fraction, sampled_coverage
+from wbc.progress import Progress
 from wbc.report import figures
 from wbc.report.html import HtmlReport, collect_run_header
+from wbc.report.verdict import (
+    EVENT_KINDS,
+    ScenarioVerdict,
+    ended_early,
+    outcome_class,
+    scenario_verdict,
+)
+from wbc.report.video import TILE, VIDEO_DIR
 from wbc.scenario import ContactParameters, load_scenario
 
 FRICTION_FIGURE = 0.9
@@ -52,16 +66,6 @@ def _load_logs(directory: Path, scenario: str, labels: list[str]) -> dict[str, p
     return {label: pd.read_csv(log_path(directory, scenario, label)) for label in labels}
 
 
-def stance_foot(log: pd.DataFrame, feet: tuple[str, ...]) -> str | None:
-    """The foot in contact at every logged step of a run that switches contacts, if any."""
-    if log["active"].nunique() < 2:
-        return None
-    for foot in feet:
-        if log["active"].str.split("+").apply(lambda a, f=foot: f in a).all():
-            return foot
-    return None
-
-
 def _fmt(value: float, unit: str) -> str:
     return "n/a" if pd.isna(value) else f"{value:.3g} {unit}"
 
@@ -76,74 +80,6 @@ def near_cone(table: pd.DataFrame) -> bool:
 
 def _signed_cm(value_m: float) -> str:
     return "n/a" if pd.isna(value_m) else f"{100 * value_m:+.2f}"
-
-
-def summarize(metrics: pd.DataFrame, stance: dict[str, str]) -> list[str]:
-    """Sentences comparing the backends, computed from the metrics table.
-
-    Args:
-        metrics: The ``metrics.csv`` table.
-        stance: Stance foot per scenario that has contact switches.
-    """
-    sentences = []
-    for scenario, table in metrics.groupby("scenario", sort=False):
-        fell = table[table["fell"].astype(bool)]
-        if len(fell):
-            who = ", ".join(
-                f"{r.backend} ({r.outcome} at {r.fall_time_s:.2f} s)" for r in fell.itertuples()
-            )
-            sentences.append(f"{scenario}: did not complete: {who}.")
-        else:
-            sentences.append(f"{scenario}: every backend completed the scenario without falling.")
-        foot = stance.get(scenario)
-        if foot:
-            column = f"{foot}_cmd_max_switch_jump_N"
-            jumps = "; ".join(
-                f"{r.backend} {_fmt(getattr(r, column), 'N')}" for r in table.itertuples()
-            )
-            sentences.append(
-                f"{scenario}: largest one-step jump of the commanded {foot}-foot (stance) force "
-                f"within ±50 ms of a contact switch: {jumps}."
-            )
-            jerk = table[table["backend_name"] == "jerk"]
-            others = table[table["backend_name"] != "jerk"]
-            if len(jerk) and len(others):
-                ratio = others[column].min() / max(jerk[column].max(), 1e-12)
-                sentences.append(
-                    f"{scenario}: the largest jerk stance-foot jump is {ratio:.3g} times smaller "
-                    "than the smallest of the other backends' (a ratio below 1 means larger)."
-                )
-        lin = "; ".join(
-            f"{r.backend} {_fmt(r.momentum_linear_rms_kgm_per_s, 'kg m/s')}"
-            for r in table.itertuples()
-        )
-        ang = "; ".join(
-            f"{r.backend} {_fmt(r.momentum_angular_rms_kgm2_per_s, 'kg m²/s')}"
-            for r in table.itertuples()
-        )
-        sentences.append(f"{scenario}: RMS linear momentum error: {lin}.")
-        sentences.append(f"{scenario}: RMS angular momentum error: {ang}.")
-        if near_cone(table):
-            uses = "; ".join(
-                f"{r.backend} {r.max_cmd_friction_use:.3f}" for r in table.itertuples()
-            )
-            sentences.append(
-                f"{scenario}: largest commanded friction use ||f_t|| / (mu f_z) of the wrenches "
-                f"each backend chose (1: on the exact cone): {uses}."
-            )
-        standing = table[~table["fell"].astype(bool)]
-        if len(standing) and "com_offset_end_x_m" in table:
-            offsets = "; ".join(
-                f"{r.backend} ("
-                + ", ".join(_signed_cm(getattr(r, f"com_offset_end_{a}_m")) for a in "xyz")
-                + " cm)"
-                for r in standing.itertuples()
-            )
-            sentences.append(
-                f"{scenario}: CoM offset from its reference over the last second (x, y, z), "
-                f"runs that completed: {offsets}."
-            )
-    return sentences
 
 
 class PushPrediction(NamedTuple):
@@ -213,8 +149,109 @@ def push_sentence(
     )
 
 
-def write_compare_report(directory: str | Path) -> Path:
+def _badge(outcome: str) -> str:
+    return f'<span class="badge {outcome_class(outcome)}">{html.escape(str(outcome))}</span>'
+
+
+def _num(value: float, digits: int = 3) -> str:
+    return "n/a" if not np.isfinite(value) else f"{value:.{digits}g}"
+
+
+def _swatches(styles: Mapping[str, figures.Style]) -> str:
+    dash = {"-": "solid", "--": "dashed", "-.": "dashed", ":": "dotted"}
+    items = "".join(
+        f'<span style="white-space:nowrap;margin-right:1em"><span class="swatch" '
+        f'style="border-top:3px {dash[s.linestyle]} {s.color}"></span>{html.escape(label)}</span>'
+        for label, s in styles.items()
+    )
+    return f'<p class="caption">Runs, in every figure: {items}</p>'
+
+
+def verdict_matrix(verdicts: Sequence[ScenarioVerdict], feet: tuple[str, ...]) -> str:
+    """The verdict matrix as trusted HTML: per scenario a row with its sentence, then a row per
+    run with its outcome and the numbers that decide."""
+    window = round(metrics.CHANGE_WINDOW * 1000)
+    head = ["run", "outcome"]
+    head += [
+        f"{kind} {foot}: f* / f change over {window} ms [N]"
+        for kind in EVENT_KINDS
+        for foot in feet
+    ]
+    head += [f"{kind}: total f*_z change [N, % m g]" for kind in EVENT_KINDS]
+    head += ["momentum error RMS, common window: linear [kg m/s] / angular [kg m²/s]"]
+    rows = ["<tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
+    span = len(head)
+    for verdict in verdicts:
+        rows.append(
+            f'<tr class="scenario"><th colspan="{span}" style="font-weight:normal;'
+            f'background:#e8eef6"><b>{html.escape(verdict.scenario)}'
+            f"</b> — {html.escape(verdict.line.split(': ', 1)[1])}</th></tr>"
+        )
+        for run in verdict.runs:
+            cells = [f"<td>{html.escape(run.label)}</td>"]
+            outcome = _badge(run.outcome)
+            if outcome_class(run.outcome) != "ok":
+                outcome += f" at {_num(run.end_s, 4)} s"
+            if run.dominated:
+                outcome += (
+                    f' <span class="badge warn">mostly fallbacks: {run.fallbacks} of '
+                    f"{run.steps} steps</span>"
+                )
+            cells.append(f"<td>{outcome}</td>")
+            if not verdict.kinds:
+                cells.append(
+                    f'<td colspan="{len(EVENT_KINDS) * (len(feet) + 1)}" style="color:#777">'
+                    "n/a: no contact switch in this scenario</td>"
+                )
+            else:
+                for kind in EVENT_KINDS:
+                    for foot in feet:
+                        pair = run.changes.get((kind, foot))
+                        text = "n/a" if pair is None else f"{_num(pair[0])} / {_num(pair[1])}"
+                        cells.append(f'<td class="num">{text}</td>')
+                for kind in EVENT_KINDS:
+                    if kind in run.load:
+                        text = f"{run.load[kind]:+.3g} ({100 * run.load_per_weight[kind]:+.1f} %)"
+                    else:
+                        text = "n/a"
+                    cells.append(f'<td class="num">{text}</td>')
+            cells.append(f'<td class="num">{_num(run.momentum[0])} / {_num(run.momentum[1])}</td>')
+            rows.append("<tr>" + "".join(cells) + "</tr>")
+    return f'<div class="scroll"><table id="verdict">{"".join(rows)}</table></div>'
+
+
+def _video_block(
+    directory: Path, scenario: str, videos: pd.DataFrame | None, outcomes: Mapping[str, str]
+) -> tuple[str, str, str, int] | None:
+    """``(kind, file, trusted header html or reason, tiles)`` of a scenario's video entry."""
+    if videos is None:
+        return None
+    rows = videos[videos["scenario"] == scenario]
+    if not len(rows):
+        return None
+    row = rows.iloc[0]
+    labels = [label for label in str(row["runs"]).split("+") if label]
+    width = 100 / max(len(labels), 1)
+    tiles = "".join(
+        f'<div style="width:{width:.3f}%;text-align:center;font-size:.85em">'
+        f"{html.escape(label)} {_badge(outcomes.get(label, 'unknown'))}</div>"
+        for label in labels
+    )
+    header = f'<div style="display:flex">{tiles}</div>'
+    kind = str(row["kind"])
+    if kind in ("video", "keyframes") and (directory / str(row["file"])).is_file():
+        extra = header if kind == "video" else str(row["reason"])
+        return kind, str(row["file"]), extra, len(labels)
+    reason = str(row["reason"]) or "the file is missing"
+    return "none", "", reason, len(labels)
+
+
+def write_compare_report(directory: str | Path, progress: Progress | None = None) -> Path:
     """Write ``directory/index.html`` from the comparison files in it.
+
+    Args:
+        directory: A comparison directory (:mod:`wbc.compare`).
+        progress: Told when each scenario's section starts (:class:`wbc.progress.Progress`).
 
     Raises:
         WbcError: ``directory`` is not a comparison directory.
@@ -222,34 +259,219 @@ def write_compare_report(directory: str | Path) -> Path:
     directory = Path(directory)
     if not (directory / "metrics.csv").is_file():
         raise WbcError(f"{directory} is not a comparison directory (no metrics.csv)")
-    metrics = pd.read_csv(directory / "metrics.csv")
-    runs = pd.read_csv(directory / "runs.csv")
+    metrics_table = pd.read_csv(directory / "metrics.csv")
+    runs = pd.read_csv(directory / "runs.csv", keep_default_na=False)
     by_phase = pd.read_csv(directory / "metrics_by_phase.csv")
+    events_file = directory / "metrics_events.csv"
+    events = (
+        pd.read_csv(events_file)
+        if events_file.is_file()
+        else pd.DataFrame(columns=list(metrics.EVENT_COLUMNS))
+    )
+    videos_file = directory / VIDEO_DIR / "videos.csv"
+    videos = pd.read_csv(videos_file, keep_default_na=False) if videos_file.is_file() else None
     report = HtmlReport("wbc comparison", collect_run_header())
 
-    report.section("Scenarios")
-    rows = []
-    scenario_docs = {}
-    for path in sorted((directory / "scenarios").glob("*.yaml")):
-        doc = yaml.safe_load(path.read_text())
-        scenario_docs[path.stem] = doc
-        rows.append(
-            {
-                "scenario": path.stem,
-                "description": " ".join(str(doc.get("description", "")).split()),
-                "file": f"scenarios/{path.name}",
-            }
+    scenario_docs = {
+        path.stem: yaml.safe_load(path.read_text())
+        for path in sorted((directory / "scenarios").glob("*.yaml"))
+    }
+    scenarios = list(dict.fromkeys(metrics_table["scenario"]))
+    styles = figures.run_styles(list(metrics_table["backend"]))
+    logs_by_scenario = {
+        scenario: _load_logs(
+            directory,
+            scenario,
+            list(metrics_table.loc[metrics_table["scenario"] == scenario, "backend"]),
         )
-    report.table(pd.DataFrame(rows))
-    for path in sorted((directory / "scenarios").glob("*.yaml")):
-        report.paragraph(f"Configuration {path.name}:")
-        report.preformatted(path.read_text())
+        for scenario in scenarios
+    }
+    feet_of = {scenario: _feet(logs) for scenario, logs in logs_by_scenario.items()}
+    all_feet = tuple(dict.fromkeys(f for feet in feet_of.values() for f in feet))
+    outcomes = dict(zip(runs["scenario"] + "/" + runs["backend"], runs["outcome"], strict=True))
+    verdicts = []
+    for scenario in scenarios:
+        table = runs[runs["scenario"] == scenario]
+        fallbacks = dict(
+            zip(
+                metrics_table.loc[metrics_table["scenario"] == scenario, "backend"],
+                metrics_table.loc[metrics_table["scenario"] == scenario, "fallbacks"].fillna(0),
+                strict=True,
+            )
+        )
+        verdicts.append(
+            scenario_verdict(
+                scenario,
+                table,
+                fallbacks,
+                events[events["scenario"] == scenario],
+                logs_by_scenario[scenario],
+                feet_of[scenario],
+            )
+        )
+
+    report.section("Verdict")
+    report.markup(verdict_matrix(verdicts, all_feet))
+    report.markup(_swatches(styles))
     report.paragraph(
-        "Friction cones: the qp backend uses a polygon with N facets INSCRIBED in the friction "
-        "cone (conservative: every wrench it allows is in the exact cone; N = n_facets of the "
-        "run, 12 by default); socp and jerk use the exact cone. The simulator (MuJoCo) uses "
-        "its own friction (simulation.friction) and cone type (simulation.cone) of the scenario."
+        f"How to read it: f* is the commanded force, f the measured one; a change is the "
+        f"largest ||f(t + {round(metrics.CHANGE_WINDOW * 1000)} ms) - f(t)|| within "
+        f"±{metrics.EVENT_WINDOW:g} s of the run's lift-offs (touch-downs) of the switching "
+        "foot, the same for every control rate (metrics_events.csv has every event, with "
+        "the peak force rates). The total-load change is the largest change over the same "
+        "window of the sum of the commanded normal forces, as a fraction of the robot's weight "
+        "m g. Momentum errors are RMS over the window every run of the scenario completed (from "
+        "0 s to the first run's end), so a run that fell early is compared over the same "
+        "time. Outcomes are those of runs.csv; a label this report does not know counts as a "
+        f"failure. A run is 'mostly fallbacks' when more than {metrics.FALLBACK_DOMINATED:.0%} "
+        "of its steps fell back (its backend did not choose those wrenches)."
     )
+
+    report.section("Contact events")
+    if len(events):
+        shown = events.drop(columns=["window_s"]).copy()
+        report.table(
+            shown,
+            caption=f"Force continuity at each contact event (metrics_events.csv): peak rate "
+            f"and {round(metrics.CHANGE_WINDOW * 1000)} ms change of each foot's force within "
+            f"±{metrics.EVENT_WINDOW:g} s of the event, commanded and measured",
+            float_format="{:.4g}",
+        )
+    else:
+        report.paragraph("No run switched contacts: no event metrics (n/a).")
+
+    report.section("Metrics")
+    main = metrics_table[[c for c in SUMMARY_COLUMNS if c in metrics_table.columns]].copy()
+    main.insert(
+        3,
+        "metrics over",
+        [
+            "whole run" if not ended_early(o) else f"until its end at {t:.4g} s"
+            for o, t in zip(main["outcome"], metrics_table["simulated_s"], strict=True)
+        ],
+    )
+    report.table(
+        main,
+        caption="Main metrics, each over the run's own log (a run that ended early: until its "
+        f"end; the verdict compares over the common window); max_friction_use where the "
+        f"measured f_z exceeds {metrics.LOADED_FZ:g} N (all in metrics.csv)",
+    )
+    report.table(
+        runs,
+        caption=(
+            "Runs: outcome, events and real-time factor; slowest_pole_x_per_s is the slowest "
+            "pole of the run's momentum loop along x, from its gains (docs/jerk.md): a push "
+            "decays no faster"
+        ),
+    )
+    report.begin_details("Momentum error per phase (metrics_by_phase.csv)")
+    report.table(by_phase)
+    report.end_details()
+
+    masses: dict[str, float] = {}
+    for k, scenario in enumerate(scenarios):
+        if progress is not None:
+            progress.start(f"report: {scenario}")
+        logs = {label: log for label, log in logs_by_scenario[scenario].items() if len(log)}
+        report.section(f"Scenario {scenario}")
+        verdict = verdicts[k]
+        report.paragraph(verdict.line)
+        doc = scenario_docs.get(scenario, {})
+        report.paragraph(" ".join(str(doc.get("description", "")).split()))
+        scenario_outcomes = {
+            label: outcomes.get(f"{scenario}/{label}", "unknown")
+            for label in logs_by_scenario[scenario]
+        }
+        _add_video(report, directory, scenario, videos, scenario_outcomes)
+        if not logs:
+            if progress is not None:
+                progress.done()
+            continue
+        ended = {label for label, o in scenario_outcomes.items() if ended_early(o)}
+        feet = feet_of[scenario]
+        scenario_file = directory / "scenarios" / f"{scenario}.yaml"
+        push = None
+        if scenario_file.is_file():
+            try:
+                push = predict_pushes(scenario_file, logs, masses)
+            except WbcError as exc:  # a recorded file this version cannot read: say so
+                report.paragraph(f"{scenario}: no linear-loop prediction of its pushes: {exc}")
+        table = metrics_table[metrics_table["scenario"] == scenario]
+        standing = table[[not ended_early(o) for o in table["outcome"]]]
+        if len(standing) and "com_offset_end_x_m" in table:
+            offsets = "; ".join(
+                f"{r.backend} ("
+                + ", ".join(_signed_cm(getattr(r, f"com_offset_end_{a}_m")) for a in "xyz")
+                + " cm)"
+                for r in standing.itertuples()
+            )
+            report.paragraph(
+                f"{scenario}: CoM offset from its reference over the last second (x, y, z), "
+                f"runs that completed: {offsets}."
+            )
+        if push is not None:
+            report.paragraph(push_sentence(scenario, logs, push, ended))
+        if near_cone(table):
+            uses = "; ".join(
+                f"{r.backend} {r.max_cmd_friction_use:.3f}" for r in table.itertuples()
+            )
+            report.paragraph(
+                f"{scenario}: largest commanded friction use ||f_t|| / (mu f_z) of the wrenches "
+                f"each backend chose (1: on the exact cone): {uses}."
+            )
+        groups = figures.event_groups(logs)
+        for first in range(0, len(groups), figures.ZOOM_COLUMNS):
+            chunk = groups[first : first + figures.ZOOM_COLUMNS]
+            fig = figures.event_zoom(logs, chunk, feet, styles, ended)
+            report.figure(
+                fig,
+                caption=f"Normal forces ±{figures.ZOOM:g} s around each contact event, each run "
+                f"on its own event time (dashed line), {scenario}",
+            )
+            plt.close(fig)
+        offsets = (doc.get("measurement") or {}).get("offsets")
+        fig_name = "Fig. 2-like" if offsets else "Fig. 4-like"
+        for foot in feet:
+            fig = figures.foot_wrench_norms(logs, foot, "cmd", styles, ended)
+            report.figure(
+                fig,
+                caption=f"Fig. 3-like: {foot}-foot commanded force and moment norms, {scenario}",
+            )
+            plt.close(fig)
+        fig = figures.momentum_error_norms(logs, styles, ended)
+        report.figure(
+            fig, caption=f"{fig_name}: linear and angular momentum error norms, {scenario}"
+        )
+        plt.close(fig)
+        fig = figures.posture_error(logs, styles, ended)
+        report.figure(fig, caption=f"Fig. 5-like: joint position error norm, {scenario}")
+        plt.close(fig)
+        fig = figures.cop_traces(logs, _rectangles(doc, feet), styles, ended)
+        report.figure(
+            fig,
+            caption=f"Measured CoP in the sole frames with the contact rectangles, where the "
+            f"foot carries more than {metrics.LOADED_FZ:g} N, {scenario}",
+        )
+        plt.close(fig)
+        if push is not None:
+            fig = figures.push_response(logs, push.predicted, push.axes, push.start, styles, ended)
+            report.figure(
+                fig,
+                caption="CoM error from the first push on: MuJoCo (lines) and the linear "
+                f"momentum loop of each run's law (dots), {scenario}",
+            )
+            plt.close(fig)
+        if near_cone(table):
+            mu = float((doc.get("contacts") or {}).get("mu", ContactParameters().mu))
+            fig = figures.commanded_friction_use(logs, feet, mu, styles, ended)
+            report.figure(
+                fig,
+                caption=f"Commanded friction use (a run's f* came within {1 - FRICTION_FIGURE:.0%} "
+                f"of the cone), {scenario}",
+            )
+            plt.close(fig)
+        if progress is not None:
+            progress.done()
 
     report.section("Wrench parametrisation coverage (Lemma 1)")
     for coverage in (sampled_coverage("paper"), sampled_coverage("radial")):
@@ -262,113 +484,6 @@ def write_compare_report(directory: str | Path) -> Path:
             "there). Lemma 1 claims the map is onto K; a fraction below 1 means part of the "
             "friction disc is out of its reach."
         )
-
-    report.section("Summary")
-    stance: dict[str, str] = {}
-    logs_by_scenario = {}
-    pushes: dict[str, PushPrediction] = {}
-    unpredicted: dict[str, str] = {}
-    masses: dict[str, float] = {}
-    for scenario, table in metrics.groupby("scenario", sort=False):
-        logs = _load_logs(directory, scenario, list(table["backend"]))
-        logs_by_scenario[scenario] = logs
-        feet = tuple(
-            sorted(
-                {c.split("_cmd_")[0] for c in next(iter(logs.values())).columns if "_cmd_fx" in c}
-            )
-        )
-        foot = next((stance_foot(log, feet) for log in logs.values() if len(log)), None)
-        if foot:
-            stance[scenario] = foot
-        scenario_file = directory / "scenarios" / f"{scenario}.yaml"
-        nonempty = {label: log for label, log in logs.items() if len(log)}
-        if scenario_file.is_file() and nonempty:
-            try:
-                push = predict_pushes(scenario_file, nonempty, masses)
-            except WbcError as exc:  # a recorded file this version cannot read: say so
-                unpredicted[scenario] = str(exc)
-                continue
-            if push is not None:
-                pushes[scenario] = push
-    for sentence in summarize(metrics, stance):
-        report.paragraph(sentence)
-    for scenario, push in pushes.items():
-        table = metrics[metrics["scenario"] == scenario]
-        fell = set(table.loc[table["fell"].astype(bool), "backend"])
-        report.paragraph(push_sentence(scenario, logs_by_scenario[scenario], push, fell))
-    for scenario, reason in unpredicted.items():
-        report.paragraph(f"{scenario}: no linear-loop prediction of its pushes: {reason}")
-
-    report.section("Metrics")
-    report.table(
-        metrics[[c for c in SUMMARY_COLUMNS if c in metrics.columns]],
-        caption="Main metrics (all in metrics.csv)",
-    )
-    continuity = [c for c in metrics.columns if "switch_jump" in c or "max_force_rate" in c]
-    report.table(metrics[["scenario", "backend", *continuity]], caption="Force continuity")
-    report.table(
-        runs,
-        caption=(
-            "Runs: outcome, events and real-time factor; slowest_pole_x_per_s is the slowest "
-            "pole of the run's momentum loop along x, from its gains (docs/jerk.md): a push "
-            "decays no faster"
-        ),
-    )
-    report.table(by_phase, caption="Momentum error per phase")
-
-    for scenario, logs in logs_by_scenario.items():
-        logs = {label: log for label, log in logs.items() if len(log)}
-        if not logs:
-            continue
-        report.section(f"Scenario {scenario}")
-        feet = tuple(
-            sorted(
-                {c.split("_cmd_")[0] for c in next(iter(logs.values())).columns if "_cmd_fx" in c}
-            )
-        )
-        doc = scenario_docs.get(scenario, {})
-        offsets = (doc.get("measurement") or {}).get("offsets")
-        fig_name = "Fig. 2-like" if offsets else "Fig. 4-like"
-        for foot in feet:
-            fig = figures.foot_wrench_norms(logs, foot, "cmd")
-            report.figure(
-                fig,
-                caption=f"Fig. 3-like: {foot}-foot commanded force and moment norms, {scenario}",
-            )
-            plt.close(fig)
-        fig = figures.momentum_error_norms(logs)
-        report.figure(
-            fig, caption=f"{fig_name}: linear and angular momentum error norms, {scenario}"
-        )
-        plt.close(fig)
-        fig = figures.posture_error(logs)
-        report.figure(fig, caption=f"Fig. 5-like: joint position error norm, {scenario}")
-        plt.close(fig)
-        rectangles = _rectangles(doc, feet)
-        fig = figures.cop_traces(logs, rectangles)
-        report.figure(
-            fig, caption=f"Measured CoP in the sole frames with the contact rectangles, {scenario}"
-        )
-        plt.close(fig)
-        push = pushes.get(scenario)
-        if push is not None:
-            fig = figures.push_response(logs, push.predicted, push.axes, push.start)
-            report.figure(
-                fig,
-                caption="CoM error from the first push on: MuJoCo (solid) and the linear "
-                f"momentum loop of each run's law (dashed), {scenario}",
-            )
-            plt.close(fig)
-        table = metrics[metrics["scenario"] == scenario]
-        if near_cone(table):
-            mu = float((doc.get("contacts") or {}).get("mu", ContactParameters().mu))
-            fig = figures.commanded_friction_use(logs, feet, mu)
-            report.figure(
-                fig,
-                caption=f"Commanded friction use (a run's f* came within {1 - FRICTION_FIGURE:.0%} "
-                f"of the cone), {scenario}",
-            )
-            plt.close(fig)
 
     sensitivity = directory / "sensitivity.csv"
     if sensitivity.is_file():
@@ -388,7 +503,54 @@ def write_compare_report(directory: str | Path) -> Path:
             fig = figure_backend_cop(pd.read_csv(long_table))
             report.figure(fig, caption="Left-foot CoP_y and f_z, and eta of both feet, vs xi")
             plt.close(fig)
+
+    report.section("Appendix: scenario files")
+    report.paragraph(
+        "Friction cones: the qp backend uses a polygon with N facets INSCRIBED in the friction "
+        "cone (conservative: every wrench it allows is in the exact cone; N = n_facets of the "
+        "run, 12 by default); socp and jerk use the exact cone. The simulator (MuJoCo) uses "
+        "its own friction (simulation.friction) and cone type (simulation.cone) of the scenario."
+    )
+    for path in sorted((directory / "scenarios").glob("*.yaml")):
+        report.begin_details(f"scenarios/{path.name}")
+        report.preformatted(path.read_text())
+        report.end_details()
     return report.write(directory / "index.html")
+
+
+def _add_video(
+    report: HtmlReport,
+    directory: Path,
+    scenario: str,
+    videos: pd.DataFrame | None,
+    outcomes: Mapping[str, str],
+) -> None:
+    from wbc.compare import VIDEO_HINT
+
+    block = _video_block(directory, scenario, videos, outcomes)
+    if block is None:
+        report.paragraph(f"No video of {scenario}: {VIDEO_HINT}")
+        return
+    kind, file, extra, tiles = block
+    if kind == "video":
+        report.video(
+            file,
+            width=TILE[0] * tiles,
+            caption=f"{scenario}: every run on one clock (tiles left to right as labelled); "
+            "green arrow: MuJoCo's contact force at its CoP, orange: the commanded f*, grey: "
+            "the controllers' friction cone of each foot in contact; a run that ended stays "
+            "on its last frame, darkened (red: a failure)",
+            header_html=extra,
+        )
+    elif kind == "keyframes":
+        report.image_file(file, caption=f"{scenario}: keyframes (no video: {extra})")
+    else:
+        report.paragraph(f"No video of {scenario}: {extra}")
+
+
+def _feet(logs: Mapping[str, pd.DataFrame]) -> tuple[str, ...]:
+    columns = next((log.columns for log in logs.values() if len(log.columns)), [])
+    return tuple(sorted({c.split("_cmd_")[0] for c in columns if c.endswith("_cmd_fx")}))
 
 
 def _rectangles(

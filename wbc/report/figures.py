@@ -1,12 +1,17 @@
 """Figures of the comparison report, in the style of the jerk paper's Fig. 2-5.
 
 Every function takes the per-step logs of one scenario, keyed by run label, and returns a
-matplotlib Figure (Agg backend, no display needed).
+matplotlib Figure (Agg backend, no display needed). Each run label keeps one colour and one
+line style across the whole report (:func:`run_styles`): a later run is drawn dashed over an
+earlier one, so two runs that agree (qp and socp where no cone binds) both stay visible.
+Runs that ended early (``ended``: a fall or any outcome other than completed) get a cross and
+a dotted vertical line at their last logged step on every time axis.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping, Sequence
+from typing import NamedTuple
 
 import matplotlib
 
@@ -21,11 +26,89 @@ from matplotlib.patches import Rectangle
 from wbc import metrics
 
 Logs = Mapping[str, pd.DataFrame]
-_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink")
+_COLOURS = (
+    "tab:blue",
+    "tab:red",
+    "tab:green",
+    "tab:orange",
+    "tab:purple",
+    "tab:brown",
+    "tab:pink",
+    "tab:olive",
+    "tab:cyan",
+    "tab:gray",
+)
+_DASHES = ("-", "--", "-.", ":")
+
+ZOOM = 0.5
+"""Half-width of the zoomed figures around a contact event, s."""
+
+ZOOM_COLUMNS = 4
+"""Events per zoomed figure (more events make more figures)."""
 
 
-def _colour(i: int) -> str:
-    return _COLOURS[i % len(_COLOURS)]
+class Style(NamedTuple):
+    """How one run label is drawn everywhere in a report."""
+
+    color: str
+    linestyle: str
+    linewidth: float
+
+
+def run_styles(labels: Sequence[str]) -> dict[str, Style]:
+    """One colour and line style per run label, in the order given (labels repeated across
+    scenarios keep their first style)."""
+    styles: dict[str, Style] = {}
+    for label in labels:
+        if label not in styles:
+            k = len(styles)
+            dash = _DASHES[k % len(_DASHES)]
+            styles[label] = Style(_COLOURS[k % len(_COLOURS)], dash, 1.8 if dash == "-" else 1.3)
+    return styles
+
+
+def _styles(logs: Logs, styles: Mapping[str, Style] | None) -> Mapping[str, Style]:
+    return run_styles(list(logs)) if styles is None else styles
+
+
+def _line(ax, x, y, style: Style, label: str | None = None) -> None:
+    ax.plot(x, y, color=style.color, ls=style.linestyle, lw=style.linewidth, label=label)
+
+
+def mark_ends(ax, logs: Logs, styles: Mapping[str, Style], ended: Collection[str]) -> None:
+    """A dotted vertical line and a cross at the top of the axis at the last logged step of
+    each run in ``ended``."""
+    for label in ended:
+        log = logs.get(label)
+        if log is None or not len(log):
+            continue
+        t = float(log["time"].iloc[-1])
+        color = styles[label].color
+        ax.axvline(t, color=color, ls=":", lw=1.2)
+        ax.plot(
+            [t],
+            [1.0],
+            marker="X",
+            ms=8,
+            color=color,
+            transform=ax.get_xaxis_transform(),
+            clip_on=False,
+            ls="none",
+        )
+
+
+def _legend(fig: Figure, ax, ended: Collection[str]) -> None:
+    """One legend right of the axes, naming the runs that ended early."""
+    handles, labels = ax.get_legend_handles_labels()
+    labels = [f"{label} (ended: X)" if label in ended else label for label in labels]
+    ax.legend(
+        handles,
+        labels,
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        fontsize="small",
+        frameon=False,
+    )
 
 
 def shade_multi_contact(ax, log: pd.DataFrame) -> None:
@@ -54,135 +137,254 @@ def _reference_log(logs: Logs) -> pd.DataFrame:
     return max(logs.values(), key=len)
 
 
-def foot_wrench_norms(logs: Logs, foot: str, kind: str = "cmd") -> Figure:
-    """Fig. 3: norm of a foot's force and moment vs time, backends overlaid."""
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    for ax in axes:
+def _time_panels(logs: Logs, rows: int, height: float) -> tuple[Figure, np.ndarray]:
+    fig, axes = plt.subplots(rows, 1, figsize=(9, height), sharex=True, squeeze=False)
+    for ax in axes[:, 0]:
         shade_multi_contact(ax, _reference_log(logs))
-    for i, (label, log) in enumerate(logs.items()):
-        t = log["time"]
-        axes[0].plot(
-            t,
-            _norm(log, [f"{foot}_{kind}_{c}" for c in ("fx", "fy", "fz")]),
-            color=_colour(i),
-            label=label,
-            lw=1,
-        )
-        axes[1].plot(
-            t,
-            _norm(log, [f"{foot}_{kind}_{c}" for c in ("mx", "my", "mz")]),
-            color=_colour(i),
-            label=label,
-            lw=1,
-        )
-    word = "commanded f*" if kind == "cmd" else "measured"
-    axes[0].set_ylabel(f"{foot} force norm [N]")
-    axes[1].set_ylabel(f"{foot} moment norm [N m]")
-    axes[1].set_xlabel("time [s]")
-    axes[0].set_title(f"{foot} foot, {word} (shaded: more than one contact)")
-    axes[0].legend(loc="best", fontsize="small")
+    return fig, axes[:, 0]
+
+
+def _finish(fig: Figure, axes, logs: Logs, styles, ended, xlabel: str = "time [s]") -> Figure:
+    for ax in axes:
+        mark_ends(ax, logs, styles, ended)
+    axes[-1].set_xlabel(xlabel)
+    _legend(fig, axes[0], ended)
+    fig.align_ylabels(axes)
     fig.tight_layout()
     return fig
 
 
-def momentum_error_norms(logs: Logs) -> Figure:
+def foot_wrench_norms(
+    logs: Logs,
+    foot: str,
+    kind: str = "cmd",
+    styles: Mapping[str, Style] | None = None,
+    ended: Collection[str] = (),
+) -> Figure:
+    """Fig. 3: norm of a foot's force and moment vs time, backends overlaid."""
+    styles = _styles(logs, styles)
+    fig, axes = _time_panels(logs, 2, 5)
+    for label, log in logs.items():
+        t = log["time"]
+        force = _norm(log, [f"{foot}_{kind}_{c}" for c in ("fx", "fy", "fz")])
+        moment = _norm(log, [f"{foot}_{kind}_{c}" for c in ("mx", "my", "mz")])
+        _line(axes[0], t, force, styles[label], label)
+        _line(axes[1], t, moment, styles[label])
+    word = "commanded f*" if kind == "cmd" else "measured"
+    axes[0].set_ylabel("force [N]")
+    axes[1].set_ylabel("moment [N m]")
+    axes[0].set_title(f"{foot} foot, {word} (shaded: more than one contact)")
+    return _finish(fig, axes, logs, styles, ended)
+
+
+def momentum_error_norms(
+    logs: Logs, styles: Mapping[str, Style] | None = None, ended: Collection[str] = ()
+) -> Figure:
     """Fig. 2 / Fig. 4: linear and angular momentum error norms vs time."""
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    for ax in axes:
-        shade_multi_contact(ax, _reference_log(logs))
-    for i, (label, log) in enumerate(logs.items()):
+    styles = _styles(logs, styles)
+    fig, axes = _time_panels(logs, 2, 5)
+    for label, log in logs.items():
         lin = _norm(log, ["H_lx", "H_ly", "H_lz"], ["H_ref_lx", "H_ref_ly", "H_ref_lz"])
         ang = _norm(log, ["H_ax", "H_ay", "H_az"], ["H_ref_ax", "H_ref_ay", "H_ref_az"])
-        axes[0].plot(log["time"], lin, color=_colour(i), label=label, lw=1)
-        axes[1].plot(log["time"], ang, color=_colour(i), label=label, lw=1)
-    axes[0].set_ylabel("linear momentum error [kg m/s]")
-    axes[1].set_ylabel("angular momentum error [kg m²/s]")
-    axes[1].set_xlabel("time [s]")
-    axes[0].legend(loc="best", fontsize="small")
-    fig.tight_layout()
-    return fig
+        _line(axes[0], log["time"], lin, styles[label], label)
+        _line(axes[1], log["time"], ang, styles[label])
+    axes[0].set_ylabel("linear\n[kg m/s]")
+    axes[1].set_ylabel("angular\n[kg m²/s]")
+    axes[0].set_title("momentum error norm ||H - H_d||")
+    return _finish(fig, axes, logs, styles, ended)
 
 
-def posture_error(logs: Logs) -> Figure:
+def posture_error(
+    logs: Logs, styles: Mapping[str, Style] | None = None, ended: Collection[str] = ()
+) -> Figure:
     """Fig. 5: joint position error norm vs time."""
-    fig, ax = plt.subplots(figsize=(8, 3))
-    shade_multi_contact(ax, _reference_log(logs))
-    for i, (label, log) in enumerate(logs.items()):
-        ax.plot(log["time"], log["posture_error_norm"], color=_colour(i), label=label, lw=1)
-    ax.set_ylabel("||s - s_d|| [rad]")
-    ax.set_xlabel("time [s]")
-    ax.legend(loc="best", fontsize="small")
-    fig.tight_layout()
-    return fig
+    styles = _styles(logs, styles)
+    fig, axes = _time_panels(logs, 1, 3)
+    for label, log in logs.items():
+        _line(axes[0], log["time"], log["posture_error_norm"], styles[label], label)
+    axes[0].set_ylabel("||s - s_d|| [rad]")
+    return _finish(fig, axes, logs, styles, ended)
+
+
+def loaded_cop(log: pd.DataFrame, foot: str) -> tuple[np.ndarray, np.ndarray]:
+    """A foot's measured CoP ``(x, y)`` in its sole frame, NaN where its measured ``f_z`` is
+    at most :data:`wbc.metrics.LOADED_FZ` (so no line joins samples across an unloaded foot)."""
+    loaded = log[f"{foot}_meas_fz"].to_numpy(dtype=float) > metrics.LOADED_FZ
+    x = np.where(loaded, log[f"{foot}_cop_x"].to_numpy(dtype=float), np.nan)
+    y = np.where(loaded, log[f"{foot}_cop_y"].to_numpy(dtype=float), np.nan)
+    return x, y
 
 
 def cop_traces(
-    logs: Logs, rectangles: Mapping[str, tuple[tuple[float, float], tuple[float, float]]]
+    logs: Logs,
+    rectangles: Mapping[str, tuple[tuple[float, float], tuple[float, float]]],
+    styles: Mapping[str, Style] | None = None,
+    ended: Collection[str] = (),
 ) -> Figure:
-    """Measured CoP of each foot in its sole frame, with the contact rectangle."""
+    """Measured CoP of each foot in its sole frame, with the contact rectangle, where the foot
+    carries more than :data:`wbc.metrics.LOADED_FZ`; a cross at the last CoP of a run that
+    ended early."""
+    styles = _styles(logs, styles)
     feet = list(rectangles)
-    fig, axes = plt.subplots(1, len(feet), figsize=(4 * len(feet), 4.5), squeeze=False)
+    fig, axes = plt.subplots(1, len(feet), figsize=(3.6 * len(feet) + 1.6, 4.5), squeeze=False)
     for ax, foot in zip(axes[0], feet, strict=True):
         (x0, x1), (y0, y1) = rectangles[foot]
         ax.add_patch(Rectangle((y0, x0), y1 - y0, x1 - x0, fill=False, ec="black", lw=1.5))
-        for i, (label, log) in enumerate(logs.items()):
-            ax.plot(
-                log[f"{foot}_cop_y"], log[f"{foot}_cop_x"], color=_colour(i), lw=0.8, label=label
-            )
+        for label, log in logs.items():
+            x, y = loaded_cop(log, foot)
+            style = styles[label]
+            ax.plot(y, x, color=style.color, ls=style.linestyle, lw=0.9, label=label)
+            if label in ended and np.isfinite(x).any():
+                last = np.flatnonzero(np.isfinite(x))[-1]
+                ax.plot(y[last], x[last], marker="X", ms=8, color=style.color, ls="none")
         ax.set_xlim(y0 - 0.02, y1 + 0.02)
         ax.set_ylim(x0 - 0.02, x1 + 0.02)
         ax.set_aspect("equal")
         ax.set_xlabel("CoP_y [m] (sole frame)")
-        ax.set_ylabel("CoP_x [m] (sole frame, forward)")
         ax.set_title(f"{foot} foot")
-    axes[0][0].legend(loc="best", fontsize="small")
+    axes[0][0].set_ylabel("CoP_x [m] (sole frame, forward)")
+    _legend(fig, axes[0][-1], ended)
     fig.tight_layout()
     return fig
 
 
-def commanded_friction_use(logs: Logs, feet: tuple[str, ...], mu: float) -> Figure:
+def commanded_friction_use(
+    logs: Logs,
+    feet: tuple[str, ...],
+    mu: float,
+    styles: Mapping[str, Style] | None = None,
+    ended: Collection[str] = (),
+) -> Figure:
     """:func:`wbc.metrics.commanded_friction_use` of each foot vs time (1: on the cone)."""
-    fig, axes = plt.subplots(len(feet), 1, figsize=(8, 2.5 * len(feet)), sharex=True, squeeze=False)
-    for ax, foot in zip(axes[:, 0], feet, strict=True):
-        shade_multi_contact(ax, _reference_log(logs))
-        for i, (label, log) in enumerate(logs.items()):
+    styles = _styles(logs, styles)
+    fig, axes = _time_panels(logs, len(feet), 2.5 * len(feet))
+    for ax, foot in zip(axes, feet, strict=True):
+        for label, log in logs.items():
             use = metrics.commanded_friction_use(log, foot, mu)
-            ax.plot(log["time"], use, color=_colour(i), label=label, lw=1)
+            _line(ax, log["time"], use, styles[label], label if ax is axes[0] else None)
         ax.axhline(1.0, color="black", lw=0.8, ls="--")
         ax.set_ylim(0.0, 1.1)
         ax.set_ylabel(f"{foot} friction use")
-    axes[-1, 0].set_xlabel("time [s]")
-    axes[0, 0].set_title(f"commanded ||f_t|| / (mu f_z), mu = {mu:g} (dashed: the exact cone)")
-    axes[0, 0].legend(loc="lower right", fontsize="small")
-    fig.tight_layout()
-    return fig
+    axes[0].set_title(f"commanded ||f_t|| / (mu f_z), mu = {mu:g} (dashed: the exact cone)")
+    return _finish(fig, axes, logs, styles, ended)
 
 
 def push_response(
-    logs: Logs, predicted: Mapping[str, np.ndarray], axes: tuple[int, ...], start: float
+    logs: Logs,
+    predicted: Mapping[str, np.ndarray],
+    axes: tuple[int, ...],
+    start: float,
+    styles: Mapping[str, Style] | None = None,
+    ended: Collection[str] = (),
 ) -> Figure:
-    """CoM error along each push axis from the first push on: measured (solid, less its value
-    when the first push starts) and predicted by the run's linear momentum loop (dashed,
-    :func:`wbc.sim.linear_model.predicted_com_error`, rows aligned with the log's)."""
-    fig, panels = plt.subplots(len(axes), 1, figsize=(8, 3 * len(axes)), sharex=True, squeeze=False)
+    """CoM error along each push axis from the first push on: measured (thick, less its value
+    when the first push starts) and predicted by the run's linear momentum loop (thin black
+    dots over it, :func:`wbc.sim.linear_model.predicted_com_error`, rows aligned with the
+    log's)."""
+    styles = _styles(logs, styles)
+    fig, panels = plt.subplots(len(axes), 1, figsize=(9, 3 * len(axes)), sharex=True, squeeze=False)
+    panels = panels[:, 0]
     measured = {label: metrics.com_error_since(log, start) for label, log in logs.items()}
-    for ax, axis in zip(panels[:, 0], axes, strict=True):
-        for i, (label, log) in enumerate(logs.items()):
+    for ax, axis in zip(panels, axes, strict=True):
+        for label, log in logs.items():
             after, error = measured[label]
             if not after.any():
                 continue
             t = log["time"].to_numpy()[after]
-            ax.plot(t, 100 * error[:, axis], color=_colour(i), lw=1, label=f"{label} (MuJoCo)")
+            style = styles[label]
+            _line(ax, t, 100 * error[:, axis], style, f"{label} (MuJoCo)")
             ax.plot(
                 t,
                 100 * predicted[label][after, axis],
-                color=_colour(i),
-                lw=1,
-                ls="--",
+                color=style.color,
+                lw=0.8,
+                ls="none",
+                marker=".",
+                ms=1.5,
+                markevery=5,
                 label=f"{label} (linear loop)",
             )
         ax.set_ylabel(f"CoM error {'xyz'[axis]} [cm]")
-    panels[-1, 0].set_xlabel("time [s]")
-    panels[0, 0].legend(loc="best", fontsize="small", ncol=2)
+    return _finish(fig, panels, logs, styles, ended)
+
+
+class EventGroup(NamedTuple):
+    """The same contact event in every run of a scenario (its n-th lift-off or touch-down of
+    one foot), with each run's time of it, s."""
+
+    foot: str
+    kind: str
+    ordinal: int
+    times: dict[str, float]
+
+
+def event_groups(logs: Logs) -> list[EventGroup]:
+    """The contact events of a scenario's runs, matched across runs by foot, kind and order
+    (runs that fell before an event are missing from its ``times``)."""
+    groups: dict[tuple[str, str, int], dict[str, float]] = {}
+    for label, log in logs.items():
+        seen: dict[tuple[str, str], int] = {}
+        for event in metrics.contact_events(log) if len(log) > 1 else []:
+            ordinal = seen[(event.foot, event.kind)] = seen.get((event.foot, event.kind), 0) + 1
+            groups.setdefault((event.foot, event.kind, ordinal), {})[label] = event.time
+    ordered = sorted(groups.items(), key=lambda item: min(item[1].values()))
+    return [EventGroup(foot, kind, n, times) for (foot, kind, n), times in ordered]
+
+
+def event_zoom(
+    logs: Logs,
+    groups: Sequence[EventGroup],
+    feet: tuple[str, ...],
+    styles: Mapping[str, Style] | None = None,
+    ended: Collection[str] = (),
+) -> Figure:
+    """The normal forces ±:data:`ZOOM` s around contact events, each run on its own event
+    time: per foot the commanded f*_z and the measured f_z, and the total commanded f*_z."""
+    styles = _styles(logs, styles)
+    rows = [(foot, kind) for foot in feet for kind in ("cmd", "meas")] + [("total", "cmd")]
+    fig, axes = plt.subplots(
+        len(rows),
+        len(groups),
+        figsize=(2.6 * len(groups) + 1.8, 1.45 * len(rows) + 0.6),
+        sharex=True,
+        sharey="row",
+        squeeze=False,
+    )
+    for column, group in enumerate(groups):
+        for label, event_time in group.times.items():
+            log = logs[label]
+            near = np.abs(log["time"].to_numpy() - event_time) <= ZOOM + 1e-9
+            t = log["time"].to_numpy()[near] - event_time
+            for row, (foot, kind) in enumerate(rows):
+                if foot == "total":
+                    values = sum(
+                        np.nan_to_num(log[f"{f}_cmd_fz"].to_numpy(dtype=float)) for f in feet
+                    )
+                else:
+                    values = np.nan_to_num(log[f"{foot}_{kind}_fz"].to_numpy(dtype=float))
+                style = styles[label]
+                axes[row, column].plot(
+                    t,
+                    values[near],
+                    color=style.color,
+                    ls=style.linestyle,
+                    lw=style.linewidth,
+                    label=label if row == 0 else None,
+                    drawstyle="steps-post",
+                )
+                if label in ended and float(log["time"].iloc[-1]) <= event_time + ZOOM:
+                    axes[row, column].plot(
+                        t[-1], values[near][-1], marker="X", ms=7, color=style.color, ls="none"
+                    )
+        axes[0, column].set_title(f"{group.foot} {group.kind} #{group.ordinal}", fontsize="small")
+        axes[-1, column].set_xlabel("t - t_event [s]")
+        for ax in axes[:, column]:
+            ax.axvline(0.0, color="black", lw=0.6, ls="--")
+            ax.tick_params(labelsize="small")
+    for row, (foot, kind) in enumerate(rows):
+        name = "total f*_z" if foot == "total" else f"{foot} {'f*_z' if kind == 'cmd' else 'f_z'}"
+        axes[row, 0].set_ylabel(f"{name} [N]", fontsize="small")
+    _legend(fig, axes[0, -1], ended)
+    fig.align_ylabels(axes[:, 0])
     fig.tight_layout()
     return fig

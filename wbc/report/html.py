@@ -11,7 +11,10 @@ A report is built in memory and written atomically::
 
 The output opens offline: figures are embedded as base64 SVG data URIs (one isolated SVG
 document per figure, so element ids of different figures cannot collide), the style sheet is
-inline and nothing is loaded from the network.
+inline and nothing is loaded from the network. Videos are the one exception to "one file":
+they stay files beside the page (:meth:`HtmlReport.video`, a relative path), which opens
+offline as long as the directory stays together. Nothing is wider than the page: tables
+scroll inside their own box.
 """
 
 from __future__ import annotations
@@ -50,18 +53,32 @@ DEFAULT_PACKAGES: tuple[str, ...] = (
 )
 
 _STYLE = """
-body { font-family: sans-serif; max-width: 70em; margin: 2em auto; padding: 0 1em;
-       line-height: 1.45; color: #222; }
-h1 { border-bottom: 2px solid #444; padding-bottom: .2em; }
-h2 { border-bottom: 1px solid #bbb; padding-bottom: .1em; margin-top: 2em; }
-table { border-collapse: collapse; margin: .8em 0; font-size: .9em; }
-th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: left; vertical-align: top; }
+body { font-family: sans-serif; max-width: 80em; margin: 1em auto; padding: 0 1em;
+       line-height: 1.4; color: #222; }
+h1 { border-bottom: 2px solid #444; padding-bottom: .1em; margin: .3em 0; font-size: 1.6em; }
+h2 { border-bottom: 1px solid #bbb; padding-bottom: .1em; margin-top: 1.6em; }
+h3 { margin-top: 1.2em; }
+.scroll { overflow-x: auto; max-width: 100%; }
+table { border-collapse: collapse; margin: .4em 0; font-size: .85em; }
+th, td { border: 1px solid #ccc; padding: .2em .45em; text-align: left; vertical-align: top;
+         overflow-wrap: break-word; }
 th { background: #f0f0f0; }
-table.header th { width: 12em; }
+td.num { text-align: right; white-space: nowrap; }
+details.header { font-size: .85em; color: #444; margin: .2em 0 .4em; }
+details.header table th { width: 12em; }
+nav ul { list-style: none; padding: 0; margin: .3em 0; font-size: .85em; }
+nav li { display: inline; margin-right: 1em; }
 figure { margin: 1em 0; }
-figure img { max-width: 100%; }
+figure img, video, img.strip { max-width: 100%; height: auto; }
 figcaption, .caption { font-size: .9em; color: #555; }
 pre { background: #f7f7f7; padding: .6em; overflow-x: auto; font-size: .85em; }
+.badge { display: inline-block; padding: 0 .35em; border-radius: .25em; font-weight: bold;
+         white-space: nowrap; }
+.ok { background: #d5efd5; color: #124d12; }
+.warn { background: #fbe8b0; color: #5c4300; }
+.bad { background: #f6cccc; color: #7a0b0b; }
+.swatch { display: inline-block; width: 1.6em; height: .25em; vertical-align: middle;
+          margin-right: .3em; }
 """
 
 
@@ -248,7 +265,14 @@ class HtmlReport:
                 f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>"
                 for k, v in header.as_rows()
             )
-            self._header = f'<table class="header">{rows}</table>'
+            summary = (
+                f"wbc {header.wbc_version}, commit {header.git_sha[:10]}, {header.date_utc}, "
+                f"{header.cpu_model} ({header.cpu_count} cores): versions and machine"
+            )
+            self._header = (
+                f'<details class="header"><summary>{html.escape(summary)}</summary>'
+                f"<table>{rows}</table></details>"
+            )
 
     def section(self, title: str) -> None:
         """Start a section (an ``h2`` heading, listed in the table of contents)."""
@@ -288,7 +312,47 @@ class HtmlReport:
         )
         if caption:
             self._blocks.append(f'<p class="caption">{html.escape(caption)}</p>')
-        self._blocks.append(body)
+        self._blocks.append(f'<div class="scroll">{body}</div>')
+
+    def markup(self, trusted_html: str) -> None:
+        """Add markup as is: for blocks composed by the caller, who escapes every text in
+        it (``html.escape``)."""
+        self._blocks.append(trusted_html)
+
+    def begin_details(self, summary: str) -> None:
+        """Start a collapsed block (``<details>``) shown by clicking ``summary``."""
+        self._blocks.append(f"<details><summary>{html.escape(summary)}</summary>")
+
+    def end_details(self) -> None:
+        """Close the block opened by :meth:`begin_details`."""
+        self._blocks.append("</details>")
+
+    def video(
+        self, src: str, width: int, caption: str | None = None, header_html: str = ""
+    ) -> None:
+        """Embed a video file by its path relative to the page (not inlined).
+
+        Args:
+            src: Relative path, e.g. ``videos/contact_switching.mp4``.
+            width: Its width, px (narrower on a narrow page; ``header_html`` keeps to it).
+            caption: Optional caption.
+            header_html: Trusted markup shown right above the video (its tiles' labels).
+        """
+        cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""
+        self._blocks.append(
+            f'<figure><div style="width:{int(width)}px;max-width:100%">{header_html}'
+            f'<video controls muted loop preload="auto" style="width:100%" '
+            f'src="{html.escape(src, quote=True)}"></video></div>{cap}</figure>'
+        )
+
+    def image_file(self, src: str, caption: str | None = None) -> None:
+        """Embed an image file by its path relative to the page (not inlined)."""
+        alt = html.escape(caption or "image", quote=True)
+        cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""
+        self._blocks.append(
+            f'<figure><img class="strip" alt="{alt}" '
+            f'src="{html.escape(src, quote=True)}">{cap}</figure>'
+        )
 
     def figure(self, fig: Figure, caption: str | None = None) -> bytes:
         """Embed a matplotlib figure inline as an SVG data URI.

@@ -136,6 +136,8 @@ class SceneRenderer:
         self.mu = mu
         self.feet = tuple(config.feet)
         self.renderer = mujoco.Renderer(model, height=size[1], width=size[0])
+        flags = self.renderer.scene.flags  # half the cost of a frame in software rendering
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.camera.distance, self.camera.azimuth, self.camera.elevation = 1.9, 150.0, -18.0
@@ -164,7 +166,9 @@ class SceneRenderer:
         self._arrow(apex, rotation @ true[:3], _GREEN, 0.03)
         commanded = np.array([row[f"{foot}_cmd_{c}"] for c in ("fx", "fy", "fz", "mx", "my", "mz")])
         if np.isfinite(commanded).all():
-            self._arrow(origin + rotation @ _cop(commanded), rotation @ commanded[:3], _ORANGE, 0.018)
+            self._arrow(
+                origin + rotation @ _cop(commanded), rotation @ commanded[:3], _ORANGE, 0.018
+            )
 
     def _add(self):
         scene = self.renderer.scene
@@ -344,14 +348,15 @@ def write_videos(
 ) -> pd.DataFrame:
     """Render every scenario's video into ``directory/videos`` and write ``videos.csv``.
 
-    Each scenario renders in its own ``python -m wbc.report.video`` process (``jobs`` at
-    once) with ``MUJOCO_GL`` set (:func:`gl_backend`); a process that fails leaves a row
-    of kind ``none`` with its error as the reason.
+    Each scenario renders in its own ``python -m wbc.report.video`` process with
+    ``MUJOCO_GL`` set (:func:`gl_backend`), one per core or ``jobs`` at once if more (the
+    runs are over: their step times are not disturbed); a process that fails leaves a row of
+    kind ``none`` with its error as the reason.
 
     Args:
         directory: A comparison directory with recorded states.
         scenarios: ``(scenario, run labels)`` in report order.
-        jobs: Processes at once.
+        jobs: Processes at once, at least one per core.
         done: Called with each scenario's entry as it finishes (progress).
 
     Returns:
@@ -359,9 +364,11 @@ def write_videos(
     """
     out = Path(directory) / VIDEO_DIR
     out.mkdir(exist_ok=True)
-    env = {**os.environ, "MUJOCO_GL": gl_backend()}
+    # one software-rendering thread per process, one process per core
+    env = {"LP_NUM_THREADS": "1", **os.environ, "MUJOCO_GL": gl_backend()}
     if env["MUJOCO_GL"] == "egl":
         env.setdefault("PYOPENGL_PLATFORM", "egl")
+    workers = max(1, min(max(jobs, os.cpu_count() or 1), len(scenarios)))
 
     def one(item: tuple[str, Sequence[str]]) -> VideoEntry:
         scenario, labels = item
@@ -377,14 +384,20 @@ def write_videos(
             reason = lines[-1] if lines else f"exit status {done_run.returncode}"
             seconds = time.perf_counter() - start
             entry = VideoEntry(
-                scenario, "none", "", "+".join(labels), 0, env["MUJOCO_GL"], seconds,
+                scenario,
+                "none",
+                "",
+                "+".join(labels),
+                0,
+                env["MUJOCO_GL"],
+                seconds,
                 f"the renderer failed: {reason}",
             )
         if done is not None:
             done(entry)
         return entry
 
-    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+    with ThreadPoolExecutor(max_workers=workers) as pool:
         entries = list(pool.map(one, scenarios))
     table = pd.DataFrame(entries, columns=list(VIDEO_COLUMNS))
     table.to_csv(out / "videos.csv", index=False)

@@ -25,8 +25,9 @@ VISUAL_GROUP = 1
 
 
 #: Edge of the grid cells a mesh's vertices are merged in, m: the iCub's 273k triangles
-#: become about 80k, which a software renderer draws in a third of the time.
-SIMPLIFY_CELL = 0.006
+#: become 22k, which a software renderer (Mesa's llvmpipe) draws in about a third of the
+#: time, with no difference visible at the report's 256 x 320 px.
+SIMPLIFY_CELL = 0.015
 
 
 class VisualMesh(NamedTuple):
@@ -80,7 +81,9 @@ def simplify(triangles: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray
     count = np.bincount(index)
     vertices = np.stack([np.bincount(index, points[:, k]) for k in range(3)], axis=1)
     faces = index.reshape(-1, 3)
-    kept = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+    kept = (
+        (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+    )
     return vertices / count[:, None], faces[kept]
 
 

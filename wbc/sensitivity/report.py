@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 from wbc.contacts import RectangularContact
 from wbc.exceptions import ConfigError
 from wbc.outputs import make_output_dir
+from wbc.progress import Progress
 from wbc.report.html import HtmlReport, collect_run_header, write_atomic
 from wbc.robot.config import load_robot_config
 from wbc.sensitivity import closed_form, icub
@@ -499,6 +500,7 @@ def run_sensitivity(
     backend_table: pd.DataFrame | Literal["compute"] | None = "compute",
     linkages: Sequence[tuple[float, float]] = LINKAGES,
     n_xi: int = N_XI,
+    progress: Progress | None = None,
 ) -> Path:
     """Run the four-bar and the iCub CoP-sensitivity studies and write their outputs.
 
@@ -515,6 +517,8 @@ def run_sensitivity(
             use it as that table; ``None``: skip it (the report says it was not computed).
         linkages: ``(l, d)`` pairs, m.
         n_xi: Number of samples of xi in :data:`XI_RANGE`.
+        progress: Told as each of the four steps starts (iCub table, four-bar sweep, closed
+            forms, report).
 
     Returns:
         ``out_dir`` (the report is ``out_dir / "index.html"``).
@@ -535,10 +539,15 @@ def run_sensitivity(
             f"backend_table must be 'compute', a DataFrame or None, got {backend_table!r}"
         )
     make_output_dir(out_dir)  # fail early if it cannot be made
+    step = progress.start if progress is not None else lambda what: None
+    step("the iCub's CoP sensitivity per backend")
     if isinstance(backend_table, str):
         backend_table = icub.icub_backend_sensitivity()
+    step("the four-bar sweep")
     result = sweep(linkages, xi)
+    step("the closed forms (sympy)")
     verdicts = closed_form.comparison_table()
+    step("the report")
 
     report = HtmlReport("CoP sensitivity of the planar four-bar linkage", collect_run_header())
     _model_section(report)

@@ -20,7 +20,15 @@ from typing import Any, NamedTuple
 from wbc.scenario import Scenario, ScenarioError, load_scenario
 from wbc.sim.runner import run_backend
 
-__all__ = ["LIMIT_COLUMNS", "Bracket", "LimitResult", "bisect", "find_limits"]
+__all__ = [
+    "LIMIT_COLUMNS",
+    "Bracket",
+    "LimitResult",
+    "bisect",
+    "bisection_width",
+    "find_limits",
+    "most_runs",
+]
 
 #: Columns of ``limits.csv``, in order.
 LIMIT_COLUMNS = (
@@ -102,6 +110,24 @@ def bisect(
     return Bracket("bracketed", withstood, failed, failure, runs)
 
 
+def bisection_width(safe: float, unsafe: float, resolution: float | None) -> float:
+    """The width at which the bisection stops: ``resolution``, or ``|unsafe - safe| / 32``.
+
+    Raises:
+        ScenarioError: It is not a positive number.
+    """
+    width = abs(unsafe - safe) / 32.0 if resolution is None else resolution
+    if not (math.isfinite(width) and width > 0.0):
+        raise ScenarioError(f"--resolution must be a positive number, got {resolution}")
+    return width
+
+
+def most_runs(safe: float, unsafe: float, width: float) -> int:
+    """The most closed loops :func:`bisect` runs for one backend run (both ends, then one
+    per halving until the interval is at most ``width`` wide)."""
+    return 2 + max(0, math.ceil(math.log2(abs(unsafe - safe) / width) - 1e-12))
+
+
 def find_limits(
     path: str | Path,
     key: str,
@@ -132,9 +158,7 @@ def find_limits(
         raise ScenarioError(
             f"--safe and --unsafe must be two different numbers, got {safe}, {unsafe}"
         )
-    width = abs(unsafe - safe) / 32.0 if resolution is None else resolution
-    if not (math.isfinite(width) and width > 0.0):
-        raise ScenarioError(f"--resolution must be a positive number, got {resolution}")
+    width = bisection_width(safe, unsafe, resolution)
 
     def scenario_at(value: float) -> Scenario:
         scenario = load_scenario(path, [*overrides, (key, value)])

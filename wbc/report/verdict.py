@@ -1,0 +1,292 @@
+"""The verdict of a comparison: per scenario and run, the outcome and the numbers that decide,
+and one sentence per scenario, all computed from the comparison's tables and logs.
+
+* Outcomes are shown as ``runs.csv`` states them. The known labels are styled
+  (:data:`OUTCOME_CLASSES`: ``completed`` good, ``degraded`` a warning, ``fell``,
+  ``collapsed``, ``diverged``, ``error`` failures); a label this version does not know counts
+  as a failure. The label is the outcome's first word (``"fell at 2.3 s: ..."`` is ``fell``).
+* Continuity at contact events: per event kind, foot and wrench (commanded, measured), the
+  largest change of the force over :data:`wbc.metrics.CHANGE_WINDOW` among the run's events
+  of that kind (``metrics_events.csv``), and the total commanded normal-force change with the
+  largest magnitude; n/a in a scenario without such an event.
+* Momentum errors over the window every run of the scenario completed
+  (:func:`wbc.metrics.common_window_errors`), so that a run that fell early is not set beside
+  the others' whole runs.
+* A run whose steps were mostly fallbacks (:func:`wbc.metrics.fallback_dominated`) is named
+  as such, whatever its outcome.
+* qp and socp runs whose commanded wrenches agree to :data:`wbc.metrics.IDENTICAL` at every
+  common step are stated identical ("no cone bound"), measured from the logs.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import numpy as np
+import pandas as pd
+
+from wbc import metrics
+
+#: Style class of each known outcome label (``ok``, ``warn``, ``bad``).
+OUTCOME_CLASSES = {
+    "completed": "ok",
+    "degraded": "warn",
+    "fell": "bad",
+    "collapsed": "bad",
+    "diverged": "bad",
+    "error": "bad",
+}
+
+EVENT_KINDS = ("lift-off", "touch-down")
+
+
+def outcome_label(outcome: str) -> str:
+    """The label of an outcome string: its first word, lower case (``""`` when empty)."""
+    found = re.match(r"\s*([A-Za-z_-]+)", str(outcome))
+    return found.group(1).lower() if found else ""
+
+
+def outcome_class(outcome: str) -> str:
+    """``ok``, ``warn`` or ``bad``: unknown labels are failures."""
+    return OUTCOME_CLASSES.get(outcome_label(outcome), "bad")
+
+
+def ended_early(outcome: str) -> bool:
+    """Whether a run with this outcome is marked as ended on the figures (a failure)."""
+    return outcome_class(outcome) == "bad"
+
+
+class RunVerdict(NamedTuple):
+    """One cell row of the verdict matrix.
+
+    Attributes:
+        label: Run label.
+        backend: Backend name.
+        outcome: The outcome string of ``runs.csv``.
+        end_s: Last logged time, s (NaN without a log).
+        fallbacks: Steps that fell back.
+        steps: Logged control steps.
+        changes: ``(event kind, foot) -> (commanded, measured)`` largest force change over
+            the change window, N (absent: no such event in this run).
+        load: Event kind -> total commanded normal-force change of largest magnitude, N.
+        load_per_weight: The same as a fraction of the robot's weight.
+        momentum: ``(linear kg m/s, angular kg m²/s)`` RMS errors over the common window.
+    """
+
+    label: str
+    backend: str
+    outcome: str
+    end_s: float
+    fallbacks: int
+    steps: int
+    changes: dict[tuple[str, str], tuple[float, float]]
+    load: dict[str, float]
+    load_per_weight: dict[str, float]
+    momentum: tuple[float, float]
+
+    @property
+    def dominated(self) -> bool:
+        """Whether most of its steps were fallbacks."""
+        return metrics.fallback_dominated(self.fallbacks, self.steps)
+
+
+class ScenarioVerdict(NamedTuple):
+    """A scenario's rows of the verdict matrix and its sentence.
+
+    Attributes:
+        scenario: Scenario name.
+        runs: One verdict per run, in the comparison's order.
+        window_end: End of the window every run completed, s.
+        kinds: The event kinds that occur in some run.
+        identical: ``(qp label, socp label, relative difference)`` of every qp/socp pair.
+        line: The verdict sentence.
+    """
+
+    scenario: str
+    runs: list[RunVerdict]
+    window_end: float
+    kinds: tuple[str, ...]
+    identical: list[tuple[str, str, float]]
+    line: str
+
+
+def _run_verdict(
+    label: str,
+    backend: str,
+    outcome: str,
+    fallbacks: int,
+    log: pd.DataFrame,
+    events: pd.DataFrame,
+    momentum: Mapping[str, float],
+) -> RunVerdict:
+    cmd, meas = metrics.change_column("cmd"), metrics.change_column("meas")
+    total = next(c for c in metrics.EVENT_COLUMNS if c.startswith("total_cmd_fz") and "_N" in c)
+    per_weight = next(c for c in metrics.EVENT_COLUMNS if c.endswith("_per_weight"))
+    changes, load, load_per_weight = {}, {}, {}
+    for kind, part in events.groupby("event", sort=False):
+        for foot, rows in part.groupby("foot", sort=False):
+            changes[(str(kind), str(foot))] = (float(rows[cmd].max()), float(rows[meas].max()))
+        first = part.drop_duplicates("event_index")
+        k = int(np.argmax(np.abs(first[total].to_numpy())))
+        load[str(kind)] = float(first[total].iloc[k])
+        load_per_weight[str(kind)] = float(first[per_weight].iloc[k])
+    return RunVerdict(
+        label=label,
+        backend=backend,
+        outcome=outcome,
+        end_s=float(log["time"].iloc[-1]) if len(log) else float("nan"),
+        fallbacks=fallbacks,
+        steps=len(log),
+        changes=changes,
+        load=load,
+        load_per_weight=load_per_weight,
+        momentum=(
+            momentum.get("momentum_linear_rms_kgm_per_s", np.nan),
+            momentum.get("momentum_angular_rms_kgm2_per_s", np.nan),
+        ),
+    )
+
+
+def qp_socp_pairs(
+    runs: Sequence[tuple[str, str]], logs: Mapping[str, pd.DataFrame], feet: tuple[str, ...]
+) -> list[tuple[str, str, float]]:
+    """Every (qp run, socp run) of a scenario with the relative difference of their commanded
+    wrenches (:func:`wbc.metrics.commanded_difference`); ``runs`` are ``(label, backend)``."""
+    qps = [label for label, backend in runs if backend == "qp"]
+    socps = [label for label, backend in runs if backend == "socp"]
+    pairs = []
+    for qp in qps:
+        for socp in socps:
+            if len(logs[qp]) and len(logs[socp]):
+                pairs.append((qp, socp, metrics.commanded_difference(logs[qp], logs[socp], feet)))
+    return pairs
+
+
+def scenario_verdict(
+    scenario: str,
+    runs: pd.DataFrame,
+    fallbacks: Mapping[str, int],
+    events: pd.DataFrame,
+    logs: Mapping[str, pd.DataFrame],
+    feet: tuple[str, ...],
+) -> ScenarioVerdict:
+    """The verdict of one scenario.
+
+    Args:
+        scenario: Its name.
+        runs: Its rows of ``runs.csv`` (``backend`` = label, ``backend_name``, ``outcome``).
+        fallbacks: Fallback steps per run label (``metrics.csv``).
+        events: Its rows of ``metrics_events.csv``.
+        logs: Per-step log per run label.
+        feet: The robot's feet.
+    """
+    momentum = metrics.common_window_errors(logs)
+    verdicts = [
+        _run_verdict(
+            r.backend,
+            r.backend_name,
+            str(r.outcome),
+            int(fallbacks.get(r.backend, 0)),
+            logs[r.backend],
+            events[events["backend"] == r.backend],
+            momentum[r.backend],
+        )
+        for r in runs.itertuples()
+    ]
+    kinds = tuple(k for k in EVENT_KINDS if k in set(events["event"]))
+    pairs = qp_socp_pairs(list(zip(runs["backend"], runs["backend_name"], strict=True)), logs, feet)
+    window_end = metrics.common_window_end(logs)
+    line = verdict_line(scenario, verdicts, kinds, pairs, window_end, events)
+    return ScenarioVerdict(scenario, verdicts, window_end, kinds, pairs, line)
+
+
+def _fmt(value: float, digits: int = 3) -> str:
+    return "n/a" if not np.isfinite(value) else f"{value:.{digits}g}"
+
+
+def _outcomes(runs: Sequence[RunVerdict]) -> str:
+    completed = [r.label for r in runs if outcome_class(r.outcome) == "ok"]
+    others = [
+        f"{r.label} {outcome_label(r.outcome) or 'no outcome'} at {_fmt(r.end_s, 4)} s"
+        for r in runs
+        if outcome_class(r.outcome) != "ok"
+    ]
+    if not others:
+        text = f"all {len(runs)} runs completed" if len(runs) > 1 else "the run completed"
+    else:
+        text = "; ".join(([f"{', '.join(completed)} completed"] if completed else []) + others)
+    dominated = [r for r in runs if r.dominated]
+    if dominated:
+        text += "; but " + ", ".join(
+            f"{r.label}'s wrenches were mostly fallbacks ({r.fallbacks} of {r.steps} steps)"
+            for r in dominated
+        )
+    return text
+
+
+def verdict_line(
+    scenario: str,
+    runs: Sequence[RunVerdict],
+    kinds: Sequence[str],
+    pairs: Sequence[tuple[str, str, float]],
+    window_end: float,
+    events: pd.DataFrame,
+) -> str:
+    """The scenario's sentence: outcomes (fallback-dominated runs named), the commanded force
+    change of the switching foot and the total load at each event kind, the momentum errors
+    over the common window, and whether qp and socp chose the same wrenches."""
+    parts = [_outcomes(runs)]
+    for kind in kinds:
+        switching = events.loc[events["event"] == kind, "switching_foot"]
+        feet = sorted(set(switching))
+        for foot in feet:
+            values = [(r.changes[(kind, foot)][0], r) for r in runs if (kind, foot) in r.changes]
+            if not values:
+                continue
+            best = min(values, key=lambda v: v[0])
+            worst = max(values, key=lambda v: v[0])
+            load = max(
+                (r for r in runs if kind in r.load), key=lambda r: abs(r.load[kind]), default=None
+            )
+            text = (
+                f"{kind} of {foot}: smallest change of the commanded {foot}-foot force over "
+                f"{round(metrics.CHANGE_WINDOW * 1000)} ms {best[1].label} {_fmt(best[0])} N, "
+                f"largest {worst[1].label} {_fmt(worst[0])} N"
+            )
+            if load is not None:
+                text += (
+                    f"; largest change of the total commanded load {load.label} "
+                    f"{load.load[kind]:+.3g} N ({100 * load.load_per_weight[kind]:+.1f} % of m g)"
+                )
+            parts.append(text)
+    if not kinds:
+        parts.append("no contact switch: continuity at events n/a")
+    finite = [r for r in runs if np.isfinite(r.momentum[0])]
+    if len(finite) > 1:
+        low = min(finite, key=lambda r: r.momentum[0])
+        high = max(finite, key=lambda r: r.momentum[0])
+        parts.append(
+            f"RMS linear momentum error over 0-{_fmt(window_end, 4)} s (every run's): lowest "
+            f"{low.label} {_fmt(low.momentum[0])} kg m/s, highest {high.label} "
+            f"{_fmt(high.momentum[0])} kg m/s"
+        )
+    fallbacks = {r.label: r.fallbacks for r in runs}
+    for qp, socp, difference in pairs:
+        if difference <= metrics.IDENTICAL:
+            both = (
+                f"; both fell back at {fallbacks[qp]} steps"
+                if fallbacks.get(qp) or fallbacks.get(socp)
+                else ""
+            )
+            parts.append(
+                f"{qp} and {socp} identical: no cone bound (commanded wrenches agree to "
+                f"{difference:.1g} of the largest{both})"
+            )
+        elif np.isfinite(difference):
+            parts.append(
+                f"{qp} and {socp} differ by up to {100 * difference:.2g} % of the largest "
+                "commanded force component (their friction sets differ where a cone binds)"
+            )
+    return f"{scenario}: " + "; ".join(parts) + "."
