@@ -1,9 +1,11 @@
-"""Small scenarios for the tests that run whole comparisons."""
+"""Small scenarios for the tests that run whole comparisons, and synthetic logs."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import yaml
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -19,3 +21,35 @@ def tiny_switching(tmp_path: Path) -> Path:
     path = tmp_path / "tiny_switching.yaml"
     path.write_text(yaml.safe_dump(doc))
     return path
+
+
+FEET = ("left", "right")
+COMPONENTS = ("fx", "fy", "fz", "mx", "my", "mz")
+
+
+def synthetic_log(n: int = 101, dt: float = 0.01) -> pd.DataFrame:
+    t = np.arange(n) * dt
+    log = {"time": t, "phase": ["a"] * (n // 2) + ["b"] * (n - n // 2)}
+    rows = np.arange(n)
+    log["active"] = np.where((rows >= 40) & (rows < 70), "left", "left+right")
+    for foot in FEET:
+        for kind in ("cmd", "meas", "true"):
+            for c in COMPONENTS:
+                log[f"{foot}_{kind}_{c}"] = np.zeros(n)
+            log[f"{foot}_{kind}_fz"] = np.full(n, 150.0)
+        log[f"{foot}_cop_margin"] = np.full(n, 0.03)
+        log[f"{foot}_friction_use"] = np.full(n, 0.1)
+        log[f"{foot}_meas_in_K"] = np.ones(n, dtype=bool)
+    for c in ("lx", "ly", "lz", "ax", "ay", "az"):
+        log[f"H_{c}"] = np.zeros(n)
+        log[f"H_ref_{c}"] = np.zeros(n)
+    for a in "xyz":
+        log[f"com_{a}"] = np.zeros(n)
+        log[f"com_ref_{a}"] = np.zeros(n)
+    log["posture_error_norm"] = np.zeros(n)
+    log["tau_j1"] = np.zeros(n)
+    log["tau_j2"] = np.zeros(n)
+    log["total_time"] = np.full(n, 1e-4)
+    log["fallback"] = np.zeros(n, dtype=bool)
+    log["k_violation"] = np.zeros(n)
+    return pd.DataFrame(log)

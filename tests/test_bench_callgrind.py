@@ -6,6 +6,7 @@ under valgrind); ``make instructions`` does the full counts.
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -87,6 +88,10 @@ def test_markdown_lists_every_cell_and_marks_a_missing_peer() -> None:
     assert "Peer environment: not run" in text and "valgrind-3.19.0" in text
 
 
+@pytest.mark.skipif(
+    shutil.which("valgrind") is None,
+    reason="valgrind is not installed (Debian package 'valgrind'; .ci/run installs it)",
+)
 def test_one_real_count_under_valgrind() -> None:
     """The whole harness with the real valgrind (``.ci/run`` installs it): two marks, one
     window, a plausible count (the floor's step is a few hundred thousand instructions)."""

@@ -148,6 +148,7 @@ def test_a_push_gets_its_linear_loop_sentence_and_figure(push_comparison: Path) 
         html,
     )
     assert found, "the push sentence is missing"
+    assert "No video of push_recovery: the comparison was made without videos" in html
     qp_peak, qp_left, jerk_peak, jerk_left = (float(g) for g in found.groups())
     # the 20 N push of tests/sim/test_push_response.py: both runs stay on their loops
     assert qp_peak == pytest.approx(0.38, abs=0.02) and jerk_peak == pytest.approx(1.89, abs=0.05)

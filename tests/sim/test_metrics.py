@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tests.comparisons import COMPONENTS, FEET, synthetic_log
 from wbc.metrics import (
     CHANGE_WINDOW,
     END_WINDOW,
@@ -28,37 +29,6 @@ from wbc.metrics import (
     run_metrics,
     window_change,
 )
-
-FEET = ("left", "right")
-COMPONENTS = ("fx", "fy", "fz", "mx", "my", "mz")
-
-
-def synthetic_log(n: int = 101, dt: float = 0.01) -> pd.DataFrame:
-    t = np.arange(n) * dt
-    log = {"time": t, "phase": ["a"] * (n // 2) + ["b"] * (n - n // 2)}
-    rows = np.arange(n)
-    log["active"] = np.where((rows >= 40) & (rows < 70), "left", "left+right")
-    for foot in FEET:
-        for kind in ("cmd", "meas", "true"):
-            for c in COMPONENTS:
-                log[f"{foot}_{kind}_{c}"] = np.zeros(n)
-            log[f"{foot}_{kind}_fz"] = np.full(n, 150.0)
-        log[f"{foot}_cop_margin"] = np.full(n, 0.03)
-        log[f"{foot}_friction_use"] = np.full(n, 0.1)
-        log[f"{foot}_meas_in_K"] = np.ones(n, dtype=bool)
-    for c in ("lx", "ly", "lz", "ax", "ay", "az"):
-        log[f"H_{c}"] = np.zeros(n)
-        log[f"H_ref_{c}"] = np.zeros(n)
-    for a in "xyz":
-        log[f"com_{a}"] = np.zeros(n)
-        log[f"com_ref_{a}"] = np.zeros(n)
-    log["posture_error_norm"] = np.zeros(n)
-    log["tau_j1"] = np.zeros(n)
-    log["tau_j2"] = np.zeros(n)
-    log["total_time"] = np.full(n, 1e-4)
-    log["fallback"] = np.zeros(n, dtype=bool)
-    log["k_violation"] = np.zeros(n)
-    return pd.DataFrame(log)
 
 
 def test_switch_times() -> None:

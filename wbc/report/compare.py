@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import yaml
+from matplotlib.colors import to_hex
 
 from wbc import metrics
 from wbc.exceptions import WbcError
@@ -161,7 +162,8 @@ def _swatches(styles: Mapping[str, figures.Style]) -> str:
     dash = {"-": "solid", "--": "dashed", "-.": "dashed", ":": "dotted"}
     items = "".join(
         f'<span style="white-space:nowrap;margin-right:1em"><span class="swatch" '
-        f'style="border-top:3px {dash[s.linestyle]} {s.color}"></span>{html.escape(label)}</span>'
+        f'style="border-top:3px {dash[s.linestyle]} {to_hex(s.color)}"></span>'
+        f"{html.escape(label)}</span>"
         for label, s in styles.items()
     )
     return f'<p class="caption">Runs, in every figure: {items}</p>'
@@ -329,7 +331,7 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
 
     report.section("Contact events")
     if len(events):
-        shown = events.drop(columns=["window_s"]).copy()
+        shown = events.drop(columns=["backend_name", "window_s"])
         report.table(
             shown,
             caption=f"Force continuity at each contact event (metrics_events.csv): peak rate "

@@ -215,8 +215,25 @@ def _cop(wrench: np.ndarray) -> np.ndarray:
     return np.array([-wrench[4] / fz, wrench[3] / fz, 0.0])
 
 
-def render_tiles(renderer: SceneRenderer, runs: Sequence[RunFrames], fps: float = FPS):
+def clip_frames(runs: Sequence[RunFrames], fps: float = FPS) -> int:
+    """Frames of a scenario's video: its longest run at ``fps``."""
+    end = max(float(run.log["time"].iloc[-1]) for run in runs if len(run.log))
+    return len(frame_rows(np.zeros(1), end, fps))
+
+
+def render_tiles(
+    renderer: SceneRenderer,
+    runs: Sequence[RunFrames],
+    fps: float = FPS,
+    frames: Sequence[int] | None = None,
+):
     """The frames of one scenario's video: the runs' tiles side by side on one clock.
+
+    Args:
+        renderer: The scene's renderer.
+        runs: The runs, left to right.
+        fps: Frames per simulated second.
+        frames: Only these frame indices (every frame when None).
 
     Yields:
         Frames, shape (height, width * len(runs), 3), uint8.
@@ -224,7 +241,7 @@ def render_tiles(renderer: SceneRenderer, runs: Sequence[RunFrames], fps: float 
     end = max(float(run.log["time"].iloc[-1]) for run in runs if len(run.log))
     rows = [frame_rows(run.log["time"].to_numpy(), end, fps) for run in runs]
     last: list[np.ndarray | None] = [None] * len(runs)
-    for k in range(len(rows[0])):
+    for k in range(len(rows[0])) if frames is None else frames:
         tiles = []
         for i, run in enumerate(runs):
             row = rows[i][k]
@@ -234,8 +251,8 @@ def render_tiles(renderer: SceneRenderer, runs: Sequence[RunFrames], fps: float 
                 row = max(row, 0)
                 log_row = run.log.iloc[row]
                 tile = renderer.render(run.qpos[row], log_row, str(log_row["active"]).split("+"))
-                if row == len(run.log) - 1:  # the run's end: held, darkened
-                    tile = _ended(tile, run.failed)
+                if row == len(run.log) - 1 and run.log["time"].iloc[-1] < end - 1e-9:
+                    tile = _ended(tile, run.failed)  # it ended before the others: held, dark
                     last[i] = tile
             tiles.append(tile)
         yield np.concatenate(tiles, axis=1)
@@ -281,7 +298,7 @@ def encode_mp4(frames, path: Path, size: tuple[int, int], fps: float = FPS) -> i
 
 
 def keyframe_strip(frames: list[np.ndarray], path: Path) -> None:
-    """Write frames side by side... one row of keyframes per frame given (PNG)."""
+    """Write frames one below the other as a PNG (each frame: the runs side by side)."""
     import matplotlib.image
 
     matplotlib.image.imsave(path, np.concatenate(frames, axis=0))
@@ -330,9 +347,8 @@ def render_scenario(directory: Path, scenario: str, labels: Sequence[str]) -> Vi
         kind, reason = "video", ""
     except (ImportError, OSError, RuntimeError) as exc:
         path = out / f"{scenario}_keyframes.png"
-        frames = list(render_tiles(renderer, runs))
-        picks = np.linspace(0, len(frames) - 1, KEYFRAMES).round().astype(int)
-        keyframe_strip([frames[k] for k in picks], path)
+        picks = np.linspace(0, clip_frames(runs) - 1, KEYFRAMES).round().astype(int)
+        keyframe_strip(list(render_tiles(renderer, runs, frames=picks.tolist())), path)
         count, kind, reason = len(picks), "keyframes", f"no video could be encoded: {exc}"
     seconds = time.perf_counter() - start
     return VideoEntry(
