@@ -8,6 +8,7 @@ STAMP := $(VENV)/.installed
 
 help:
 	@echo "make compare      run every backend on the shipped scenarios -> reports/compare/"
+	@echo "                  (with videos; NO_VIDEO=1 skips them, JOBS=2 runs two at once)"
 	@echo "make test         run the test suite"
 	@echo "make sensitivity  CoP sensitivity analysis -> reports/sensitivity/"
 	@echo "make bench        per-step cost of every backend -> reports/bench/"
@@ -32,9 +33,11 @@ lint: $(STAMP)
 SCENARIOS := $(sort $(wildcard scenarios/*.yaml))
 # Runs at once (make compare JOBS=2): the same results; per-step times then share the cores.
 JOBS ?= 1
+# make compare NO_VIDEO=1: no videos of the runs (docs/report.md)
+NO_VIDEO ?=
 
 compare: $(STAMP)
-	$(BIN)/wbc compare $(SCENARIOS) --out reports/compare --jobs $(JOBS)
+	$(BIN)/wbc compare $(SCENARIOS) --out reports/compare --jobs $(JOBS) $(if $(NO_VIDEO),--no-video)
 
 PEER_VENV := .venv-placo
 

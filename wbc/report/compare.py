@@ -373,7 +373,7 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
     masses: dict[str, float] = {}
     for k, scenario in enumerate(scenarios):
         if progress is not None:
-            progress.start(f"report: {scenario}")
+            progress.start(scenario)
         logs = {label: log for label, log in logs_by_scenario[scenario].items() if len(log)}
         report.section(f"Scenario {scenario}")
         verdict = verdicts[k]

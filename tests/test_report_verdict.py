@@ -1,0 +1,117 @@
+"""The verdict: outcome labels, fallen runs over the common window, n/a without switches,
+fallback-dominated runs and the measured qp/socp identity, on synthetic logs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tests.comparisons import FEET, synthetic_log
+from wbc.metrics import event_metrics
+from wbc.report.compare import verdict_matrix
+from wbc.report.verdict import ended_early, outcome_class, outcome_label, scenario_verdict
+
+
+@pytest.mark.parametrize(
+    ("outcome", "label", "style"),
+    [
+        ("completed", "completed", "ok"),
+        ("degraded at 3.1 s: 40 % of the steps fell back", "degraded", "warn"),
+        ("fell", "fell", "bad"),
+        ("collapsed at 2.0 s: CoM below 70 %", "collapsed", "bad"),
+        ("diverged", "diverged", "bad"),
+        ("error: solver raised", "error", "bad"),
+        ("teleported", "teleported", "bad"),  # unknown: a failure
+        ("", "", "bad"),
+    ],
+)
+def test_outcome_labels(outcome: str, label: str, style: str) -> None:
+    assert outcome_label(outcome) == label
+    assert outcome_class(outcome) == style
+    assert ended_early(outcome) == (style == "bad")
+
+
+def _scenario(logs: dict[str, pd.DataFrame], outcomes: dict[str, str], backends: dict[str, str]):
+    runs = pd.DataFrame(
+        {
+            "backend": list(logs),
+            "backend_name": [backends[label] for label in logs],
+            "outcome": [outcomes[label] for label in logs],
+        }
+    )
+    events = pd.concat(
+        [
+            event_metrics(log, FEET, "s", label, backends[label], 300.0)
+            for label, log in logs.items()
+        ]
+    )
+    fallbacks = {label: int(log["fallback"].sum()) for label, log in logs.items()}
+    return scenario_verdict("s", runs, fallbacks, events, logs, FEET)
+
+
+def test_a_fallen_run_is_compared_over_the_common_window() -> None:
+    qp, jerk = synthetic_log(n=101), synthetic_log(n=60)  # jerk's log ends at 0.59 s
+    qp.loc[60:, "H_lx"] = 100.0  # after the jerk fell: not in the comparison
+    jerk["H_lx"] = 1.0
+    verdict = _scenario(
+        {"qp": qp, "jerk": jerk}, {"qp": "completed", "jerk": "fell"}, {"qp": "qp", "jerk": "jerk"}
+    )
+    assert verdict.window_end == pytest.approx(0.59)
+    by_label = {run.label: run for run in verdict.runs}
+    assert by_label["qp"].momentum[0] == 0.0
+    assert by_label["jerk"].momentum[0] == pytest.approx(1.0)
+    assert "qp completed; jerk fell at 0.59 s" in verdict.line
+    assert "over 0-0.59 s (every run's): lowest qp 0 kg m/s, highest jerk 1 kg m/s" in verdict.line
+    # the jerk fell before the touch-down at 0.70 s: only its lift-off is in the matrix
+    assert ("touch-down", "right") in by_label["qp"].changes
+    assert ("touch-down", "right") not in by_label["jerk"].changes
+    html = verdict_matrix([verdict], FEET)
+    assert '<span class="badge bad">fell</span> at 0.59 s' in html
+
+
+def test_no_switch_reads_na_not_zero() -> None:
+    log = synthetic_log()
+    log["active"] = "left+right"
+    verdict = _scenario({"qp": log}, {"qp": "completed"}, {"qp": "qp"})
+    assert verdict.kinds == ()
+    assert "no contact switch: continuity at events n/a" in verdict.line
+    html = verdict_matrix([verdict], FEET)
+    assert "n/a: no contact switch in this scenario" in html
+
+
+def test_a_fallback_dominated_run_is_named() -> None:
+    log = synthetic_log()
+    log.loc[:70, "fallback"] = True  # 71 of 101 steps
+    verdict = _scenario({"socp": log}, {"socp": "completed"}, {"socp": "socp"})
+    assert "socp's wrenches were mostly fallbacks (71 of 101 steps)" in verdict.line
+    assert "mostly fallbacks: 71 of 101 steps" in verdict_matrix([verdict], FEET)
+    log.loc[:, "fallback"] = False
+    log.loc[:5, "fallback"] = True
+    verdict = _scenario({"socp": log}, {"socp": "completed"}, {"socp": "socp"})
+    assert "mostly fallbacks" not in verdict.line
+
+
+def test_qp_and_socp_identity_is_measured() -> None:
+    qp = synthetic_log()
+    socp = qp.copy()
+    socp["left_cmd_fx"] += 1e-6
+    backends = {"qp": "qp", "socp": "socp"}
+    outcomes = {"qp": "completed", "socp": "completed"}
+    verdict = _scenario({"qp": qp, "socp": socp}, outcomes, backends)
+    assert "qp and socp identical: no cone bound" in verdict.line
+    socp.loc[20:30, "left_cmd_fx"] += 3.0  # the exact cone lets f_t go further than the polygon
+    verdict = _scenario({"qp": qp, "socp": socp}, outcomes, backends)
+    assert "identical" not in verdict.line
+    assert "qp and socp differ by up to 2 % of the largest commanded force component" in (
+        verdict.line
+    )
+
+
+def test_unknown_outcome_is_shown_as_written_and_styled_a_failure() -> None:
+    log = synthetic_log()
+    verdict = _scenario({"jerk": log}, {"jerk": "wobbled <at> 3 s"}, {"jerk": "jerk"})
+    html = verdict_matrix([verdict], FEET)
+    assert '<span class="badge bad">wobbled &lt;at&gt; 3 s</span>' in html
+    assert "jerk wobbled at 1 s" in verdict.line
+    assert np.isfinite(verdict.runs[0].momentum[0])
