@@ -94,4 +94,4 @@ def test_the_expected_warnings_are_counted_with_where_to_look(tmp_path: Path, ca
     assert error[0] == "warnings (expected; -v logs each one):"
     assert error[1].startswith("  2 runs used a solver fallback (7 steps in all): metrics.csv")
     assert error[2] == "  2 runs did not complete (1 fell, 1 collapsed): runs.csv 'outcome'"
-    assert error[3] == "  1 runs with MuJoCo warnings: runs.csv 'events'"
+    assert error[3] == "  1 runs had MuJoCo warnings: runs.csv 'events'"

@@ -259,7 +259,7 @@ def _warnings_summary(directory: Path) -> None:
         lines.append(f"{len(failed)} runs did not complete ({kinds}): runs.csv 'outcome'")
     warned = runs[runs["events"].astype(str).str.contains("MuJoCo warned")]
     if len(warned):
-        lines.append(f"{len(warned)} runs with MuJoCo warnings: runs.csv 'events'")
+        lines.append(f"{len(warned)} runs had MuJoCo warnings: runs.csv 'events'")
     if lines:
         print("warnings (expected; -v logs each one):", file=sys.stderr)
         for line in lines:
