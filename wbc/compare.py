@@ -261,8 +261,8 @@ def _run_all(
 
 
 @functools.cache
-def _weight(robot: str) -> float:
-    """The weight ``m g`` of a robot, N."""
+def robot_weight(robot: str) -> float:
+    """The weight ``m g`` of a robot (config name or path), N."""
     from wbc.robot import build_description, load_robot_config
     from wbc.robot.model import GRAVITY, RobotModel
 
@@ -274,7 +274,7 @@ def _events(scenario: Scenario, result: RunResult) -> pd.DataFrame:
 
     feet = tuple(load_robot_config(scenario.robot).feet)
     return event_metrics(
-        result.log, feet, scenario.name, result.label, result.backend, _weight(scenario.robot)
+        result.log, feet, scenario.name, result.label, result.backend, robot_weight(scenario.robot)
     )
 
 

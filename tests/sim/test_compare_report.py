@@ -175,6 +175,17 @@ def test_report_regenerates(comparison: Path) -> None:
     assert after.count("<img") == before.count("<img")
 
 
+def test_a_comparison_without_the_events_file_gets_them_from_its_logs(
+    comparison: Path, tmp_path: Path
+) -> None:
+    copy = tmp_path / "copy"
+    shutil.copytree(comparison, copy)
+    (copy / "metrics_events.csv").unlink()
+    html = write_compare_report(copy).read_text()
+    assert "lift-off of right: smallest change of the commanded right-foot force" in html
+    assert "n/a: no contact switch" not in html
+
+
 def test_bad_scenario_runs_nothing_and_writes_nothing(tmp_path: Path, capsys) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({"backends": [{"backend": "qp"}], "simulaton": {}}))

@@ -264,12 +264,6 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
     metrics_table = pd.read_csv(directory / "metrics.csv")
     runs = pd.read_csv(directory / "runs.csv", keep_default_na=False)
     by_phase = pd.read_csv(directory / "metrics_by_phase.csv")
-    events_file = directory / "metrics_events.csv"
-    events = (
-        pd.read_csv(events_file)
-        if events_file.is_file()
-        else pd.DataFrame(columns=list(metrics.EVENT_COLUMNS))
-    )
     videos_file = directory / VIDEO_DIR / "videos.csv"
     videos = pd.read_csv(videos_file, keep_default_na=False) if videos_file.is_file() else None
     report = HtmlReport("wbc comparison", collect_run_header())
@@ -289,6 +283,11 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
         for scenario in scenarios
     }
     feet_of = {scenario: _feet(logs) for scenario, logs in logs_by_scenario.items()}
+    events_file = directory / "metrics_events.csv"
+    if events_file.is_file():
+        events = pd.read_csv(events_file)
+    else:  # a comparison from before the file: the same metrics, from its logs
+        events = _events_from_logs(logs_by_scenario, feet_of, metrics_table, scenario_docs)
     all_feet = tuple(dict.fromkeys(f for feet in feet_of.values() for f in feet))
     outcomes = dict(zip(runs["scenario"] + "/" + runs["backend"], runs["outcome"], strict=True))
     verdicts = []
@@ -548,6 +547,32 @@ def _add_video(
         report.image_file(file, caption=f"{scenario}: keyframes (no video: {extra})")
     else:
         report.paragraph(f"No video of {scenario}: {extra}")
+
+
+def _events_from_logs(
+    logs_by_scenario: Mapping[str, Mapping[str, pd.DataFrame]],
+    feet_of: Mapping[str, tuple[str, ...]],
+    metrics_table: pd.DataFrame,
+    scenario_docs: Mapping[str, dict],
+) -> pd.DataFrame:
+    """``metrics_events.csv`` computed from the logs (:func:`wbc.metrics.event_metrics`)."""
+    from wbc.compare import robot_weight
+
+    backends = dict(zip(metrics_table["backend"], metrics_table["backend_name"], strict=True))
+    tables = [
+        metrics.event_metrics(
+            log,
+            feet_of[scenario],
+            scenario,
+            label,
+            backends.get(label, label),
+            robot_weight(scenario_docs.get(scenario, {}).get("robot", "iCubGazeboV2_5")),
+        )
+        for scenario, logs in logs_by_scenario.items()
+        for label, log in logs.items()
+    ]
+    tables = [t for t in tables if len(t)] or [pd.DataFrame(columns=list(metrics.EVENT_COLUMNS))]
+    return pd.concat(tables, ignore_index=True)
 
 
 def _feet(logs: Mapping[str, pd.DataFrame]) -> tuple[str, ...]:

@@ -26,17 +26,20 @@ from matplotlib.patches import Rectangle
 from wbc import metrics
 
 Logs = Mapping[str, pd.DataFrame]
+BACKEND_COLOURS = {"qp": "tab:blue", "socp": "tab:orange", "jerk": "tab:green"}
+"""Colours of the runs labelled like the backends, as the CoP-sensitivity figure draws them."""
+
 _COLOURS = (
-    "tab:blue",
-    "tab:red",
-    "tab:green",
-    "tab:orange",
     "tab:purple",
     "tab:brown",
     "tab:pink",
     "tab:olive",
     "tab:cyan",
     "tab:gray",
+    "tab:red",
+    "gold",
+    "navy",
+    "teal",
 )
 _DASHES = ("-", "--", "-.", ":")
 
@@ -57,13 +60,15 @@ class Style(NamedTuple):
 
 def run_styles(labels: Sequence[str]) -> dict[str, Style]:
     """One colour and line style per run label, in the order given (labels repeated across
-    scenarios keep their first style)."""
+    scenarios keep their first style): the runs labelled ``qp``, ``socp`` and ``jerk`` get
+    :data:`BACKEND_COLOURS`, the others the next colour of a palette without them."""
     styles: dict[str, Style] = {}
+    others = iter(_COLOURS * (1 + len(labels) // len(_COLOURS)))
     for label in labels:
         if label not in styles:
-            k = len(styles)
-            dash = _DASHES[k % len(_DASHES)]
-            styles[label] = Style(_COLOURS[k % len(_COLOURS)], dash, 1.8 if dash == "-" else 1.3)
+            dash = _DASHES[len(styles) % len(_DASHES)]
+            colour = BACKEND_COLOURS.get(label) or next(others)
+            styles[label] = Style(colour, dash, 1.8 if dash == "-" else 1.3)
     return styles
 
 
