@@ -164,3 +164,44 @@ def test_a_renderer_that_cannot_start_is_named_in_the_report(
     html = write_compare_report(copy).read_text()
     assert "No video of tiny_switching: the renderer failed: " in html
     assert "<video" not in html
+
+
+class _CountingRenderer:
+    """Stands in for SceneRenderer: a flat tile per call, counted."""
+
+    feet = ("left", "right")
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def render(self, qpos, row, active):
+        self.calls += 1
+        return np.full((TILE[1], TILE[0], 3), self.calls % 250, dtype=np.uint8)
+
+
+def test_identical_runs_are_rendered_once_per_frame_and_ended_runs_held() -> None:
+    from tests.comparisons import synthetic_log
+    from wbc.report.video import RunFrames, clip_frames, render_tiles
+
+    log = synthetic_log(n=101)
+    qpos = np.zeros((101, 30))
+    socp_qpos = qpos.copy()
+    socp_qpos[:, 3] += 1e-9  # solver tolerance: the same picture
+    jerk_qpos = qpos.copy()
+    jerk_qpos[:, 0] = np.linspace(0.01, 0.1, 101)  # elsewhere: a picture of its own
+    runs = [
+        RunFrames("qp", qpos, log, False),
+        RunFrames("socp", socp_qpos, log.copy(), False),
+        RunFrames("jerk", jerk_qpos[:51], log.iloc[:51], True),  # fell at 0.5 s
+    ]
+    renderer = _CountingRenderer()
+    frames = list(render_tiles(renderer, runs))
+    assert len(frames) == clip_frames(runs) == 9  # 0 to 1.0 s at 8 frames/s
+    assert frames[0].shape == (TILE[1], 3 * TILE[0], 3)
+    # qp once per frame, socp never, the jerk until its end (0.5 s: frames 0-4)
+    assert renderer.calls == 9 + 5
+    qp_tile, socp_tile = frames[3][:, : TILE[0]], frames[3][:, TILE[0] : 2 * TILE[0]]
+    np.testing.assert_array_equal(qp_tile, socp_tile)
+    held = [frame[:, 2 * TILE[0] :] for frame in frames[4:]]
+    assert all(np.array_equal(held[0], tile) for tile in held)  # its last frame, held
+    assert held[0][..., 0].mean() > held[0][..., 1].mean()  # tinted red: it failed

@@ -39,7 +39,7 @@ import pandas as pd
 VIDEO_DIR = "videos"
 """Subdirectory of a comparison directory holding the videos and ``videos.csv``."""
 
-FPS = 10
+FPS = 8
 """Frames per second of simulated time (videos play in real time)."""
 
 TILE = (256, 320)
@@ -241,21 +241,58 @@ def render_tiles(
     end = max(float(run.log["time"].iloc[-1]) for run in runs if len(run.log))
     rows = [frame_rows(run.log["time"].to_numpy(), end, fps) for run in runs]
     last: list[np.ndarray | None] = [None] * len(runs)
+    forces = [_force_columns(run.log, renderer.feet) for run in runs]
     for k in range(len(rows[0])) if frames is None else frames:
-        tiles = []
+        tiles: list[np.ndarray] = []
         for i, run in enumerate(runs):
             row = rows[i][k]
             if row == len(run.log) - 1 and last[i] is not None:
                 tile = last[i]
             else:
                 row = max(row, 0)
+                same = next(  # a run before it shows the same state and forces: its tile
+                    (
+                        j
+                        for j in range(i)
+                        if rows[j][k] >= 0
+                        and _same_frame(runs[j], forces[j], rows[j][k], run, forces[i], row)
+                    ),
+                    None,
+                )
                 log_row = run.log.iloc[row]
-                tile = renderer.render(run.qpos[row], log_row, str(log_row["active"]).split("+"))
+                tile = (
+                    tiles[same]
+                    if same is not None
+                    else renderer.render(run.qpos[row], log_row, str(log_row["active"]).split("+"))
+                )
                 if row == len(run.log) - 1 and run.log["time"].iloc[-1] < end - 1e-9:
                     tile = _ended(tile, run.failed)  # it ended before the others: held, dark
                     last[i] = tile
             tiles.append(tile)
         yield np.concatenate(tiles, axis=1)
+
+
+def _force_columns(log: pd.DataFrame, feet: Sequence[str]) -> np.ndarray:
+    """The drawn wrenches of every row (true and commanded, NaN as 0), shape (rows, n)."""
+    columns = [
+        f"{foot}_{kind}_{c}"
+        for foot in feet
+        for kind in ("true", "cmd")
+        for c in ("fx", "fy", "fz", "mx", "my", "mz")
+    ]
+    return np.nan_to_num(log[columns].to_numpy(dtype=float))
+
+
+def _same_frame(
+    a: RunFrames, forces_a: np.ndarray, row_a: int, b: RunFrames, forces_b: np.ndarray, row_b: int
+) -> bool:
+    """Whether two runs' rows draw alike: the same contact set, poses within 1 µm or µrad and
+    forces within 1 mN (qp and socp where no cone binds)."""
+    return (
+        a.log["active"].iat[row_a] == b.log["active"].iat[row_b]
+        and np.allclose(a.qpos[row_a], b.qpos[row_b], rtol=0.0, atol=1e-6)
+        and np.allclose(forces_a[row_a], forces_b[row_b], rtol=0.0, atol=1e-3)
+    )
 
 
 def _ended(tile: np.ndarray, failed: bool) -> np.ndarray:
