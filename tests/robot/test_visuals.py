@@ -30,8 +30,11 @@ def scenes():
     config = load_robot_config("iCubGazeboV2_5")
     description = build_description(config)
     meshes = read_visual_meshes(config.urdf_path)
-    return config, meshes, build_mujoco_scene(description), build_mujoco_scene(
-        description, visual_meshes=meshes
+    return (
+        config,
+        meshes,
+        build_mujoco_scene(description),
+        build_mujoco_scene(description, visual_meshes=meshes),
     )
 
 
