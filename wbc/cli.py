@@ -83,7 +83,7 @@ def _parser() -> argparse.ArgumentParser:
         command.add_argument(
             "--no-video",
             action="store_true",
-            help="do not render the runs into videos (docs/report.md; saves about a minute)",
+            help="do not render the runs into videos (docs/report.md)",
         )
         _add_set(command)
         command.add_argument(
@@ -124,7 +124,10 @@ def _parser() -> argparse.ArgumentParser:
         "--video", action="store_true", help="first render the videos from DIR/logs/*.npz"
     )
     report.add_argument(
-        "--jobs", type=_positive_int, default=1, help="videos rendered at once (default 1)"
+        "--jobs",
+        type=_positive_int,
+        default=1,
+        help="videos rendered at once (at least one per core, the default)",
     )
 
     sensitivity = sub.add_parser("sensitivity", parents=[output], help="CoP sensitivity analysis")
