@@ -164,13 +164,19 @@ def _set(path: Path, column: str, value: str) -> None:
     ],
     ids=["no runs.csv", "empty metrics", "binary metrics", "foreign table", "text", "no manifest"],
 )
+@pytest.mark.parametrize("video", [[], ["--video"]], ids=["", "video"])
 def test_the_report_of_a_damaged_directory_names_the_file(
-    earlier: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], damage, message: str
+    earlier: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    damage,
+    message: str,
+    video: list[str],
 ) -> None:
     out, _ = _copy(earlier, tmp_path)
     damage(out)
     before = _content(out)
-    assert main(["report", str(out)]) == 2
+    assert main(["report", str(out), *video]) == 2  # with --video: before any rendering
     error = capsys.readouterr().err
     assert error.startswith("wbc: error: ") and message in error and str(out) in error
     assert _content(out) == before

@@ -137,6 +137,34 @@ def test_the_demo_sequence_and_its_contacts(icub: Robot, ramps: bool) -> None:
     assert starts[after_touchdown] - starts["touchdown"] == pytest.approx(0.3, abs=2.5 * DT)
 
 
+@pytest.mark.parametrize("ramps", [True, False], ids=["ramps", "binary"])
+def test_the_report_s_contact_events_are_the_lift_off_and_the_touch_down(
+    icub: Robot, ramps: bool
+) -> None:
+    """:func:`wbc.metrics.contact_events` on the machine's log: the swing foot lifts off at the
+    start of ``one_foot`` (after the release ramp) and touches down at the start of ``load``
+    (before the load ramp), or of ``two_feet_final`` without ramps; nothing else is an event."""
+    import pandas as pd
+
+    from wbc.metrics import contact_events
+
+    machine, initial = _machine(icub, **({} if ramps else BINARY))
+    steps = _drive(machine, initial, 7.0, _unloads_then_touches_down())
+    log = pd.DataFrame(
+        {
+            "time": [t for t, _, _ in steps],
+            "phase": [p.name for _, p, _ in steps],
+            "active": ["+".join(p.active) for _, p, _ in steps],
+        }
+    )
+    starts = dict(_phases(steps))
+    landed = "load" if ramps else "two_feet_final"
+    assert contact_events(log) == [
+        (pytest.approx(starts["one_foot"]), "right", "lift-off"),
+        (pytest.approx(starts[landed]), "right", "touch-down"),
+    ]
+
+
 def test_the_swing_foot_is_released_and_loaded_by_smooth_bounds(icub: Robot) -> None:
     """During ``release`` the swing foot's normal force is bounded by a ramp from its
     measured force down to ``release_force``, during ``load`` by one from ``release_force``

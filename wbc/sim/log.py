@@ -9,7 +9,8 @@ component ``H_c``, ``H_ref_c``, ``H_err_c``; ``com_*``, ``com_ref_*``;
 (what the motors applied, :mod:`wbc.plant.actuation`); the controller's diagnostics; the
 disturbances' total wrench ``push_*`` (force, and its moment about the CoM). The robot's
 quantities are the plant's (its true momentum, CoM and posture), the references the
-controller's.
+controller's. Beside the table, not a column of it: MuJoCo's ``qpos`` at each recorded step
+(:meth:`StepLog.states`), what the report's videos render.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ class StepLog:
         contacts: The controllers' contact of every foot (for the measured-wrench columns).
         joints: Controlled joints, config order.
         capacity: Largest number of rows.
+        nq: Size of MuJoCo's ``qpos``.
     """
 
     def __init__(
@@ -55,6 +57,7 @@ class StepLog:
         contacts: Mapping[str, RectangularContact],
         joints: Sequence[str],
         capacity: int,
+        nq: int,
     ) -> None:
         self.feet, self.joints = tuple(feet), tuple(joints)
         self.contacts = contacts
@@ -76,6 +79,7 @@ class StepLog:
         self.iterations = np.empty(n, dtype=np.int64)
         self.diagnostics = np.empty((n, len(_DIAGNOSTICS) + 1))  # + dynamics_time
         self.push = np.empty((n, 6))
+        self.qpos = np.empty((n, nq))
 
     def record(
         self,
@@ -88,6 +92,7 @@ class StepLog:
         dynamics_time: float,
         push: np.ndarray,
         tau_applied: np.ndarray,
+        qpos: np.ndarray,
     ) -> None:
         """Append the row of one control step.
 
@@ -101,6 +106,7 @@ class StepLog:
             dynamics_time: Time of the snapshot, s.
             push: The disturbances' force and moment about the CoM, shape (6,).
             tau_applied: The torques the motors applied, N m, shape (n,).
+            qpos: MuJoCo's ``data.qpos`` (copied), shape (nq,).
         """
         row = self.rows
         self.rows += 1
@@ -140,6 +146,7 @@ class StepLog:
         self.diagnostics[row, :-1] = [getattr(diagnostics, name) for name in _DIAGNOSTICS]
         self.diagnostics[row, -1] = dynamics_time
         self.push[row] = push
+        self.qpos[row] = qpos
 
     @staticmethod
     def _loaded_values(contact: RectangularContact, wrench: np.ndarray) -> list[float]:
@@ -153,6 +160,11 @@ class StepLog:
         (x_min, x_max), (y_min, y_max) = contact.x, contact.y
         margin = min(cop_x - x_min, x_max - cop_x, cop_y - y_min, y_max - cop_y)
         return [cop_x, cop_y, float(contact.friction_use(wrench)), margin]
+
+    def states(self) -> np.ndarray:
+        """MuJoCo's ``qpos`` at each recorded step (rows as :meth:`frame`'s), shape
+        (rows, nq)."""
+        return self.qpos[: self.rows].copy()
 
     def frame(self) -> pd.DataFrame:
         """The log as a table, one row per recorded step."""

@@ -116,6 +116,10 @@ class RunResult:
         events: Notable events (state-machine timeouts, first fallback, ...).
         wall_time: Wall-clock duration of the run, s.
         simulated_time: Simulated duration actually run, s.
+        qpos: MuJoCo's ``data.qpos`` at each logged control step (rows as the log's), shape
+            (steps, nq): what the report's videos render.
+        outcome_time: Time the label was decided, s (None for ``completed``).
+        outcome_reason: Why, in a few words (empty for ``completed``).
     """
 
     scenario: str
@@ -128,6 +132,7 @@ class RunResult:
     events: tuple[str, ...]
     wall_time: float
     simulated_time: float
+    qpos: np.ndarray
     outcome_time: float | None = None
     outcome_reason: str = ""
 
@@ -345,7 +350,8 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     # the disturbances' wrenches per link and physics step, applied at the links' CoM
     links, schedule = link_schedule(scenario.disturbances, timestep * np.arange(n_steps))
     link_ids = np.array([model.body(link).id for link in links], dtype=int)
-    log = StepLog(feet, controller.contacts, rmodel.joint_names, -(-n_steps // substeps))
+    capacity = -(-n_steps // substeps)
+    log = StepLog(feet, controller.contacts, rmodel.joint_names, capacity, model.nq)
     events: list[str] = []
     outcome: Outcome | None = None
     meter = _Progress(f"{scenario.name}/{run.label}", scenario.simulation.duration, progress)
@@ -382,7 +388,16 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 events.append(f"first fallback at {t:.3f} s: {diag.fallback_reason}")
             push = _push_about_com(applied, data.xipos[link_ids], truth.com) if links else _NO_PUSH
             log.record(
-                t, phase, truth, true_wrenches, measured, output, dynamics_time, push, tau_applied
+                t,
+                phase,
+                truth,
+                true_wrenches,
+                measured,
+                output,
+                dynamics_time,
+                push,
+                tau_applied,
+                data.qpos,
             )
             meter.update(t)
             base_tilt = float(np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0)))
@@ -428,6 +443,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
         events=tuple(events),
         wall_time=time.perf_counter() - wall_start,
         simulated_time=t,
+        qpos=log.states(),
         outcome_time=outcome.time,
         outcome_reason=outcome.reason,
     )
