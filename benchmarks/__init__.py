@@ -1,4 +1,4 @@
-"""wbc's speed benchmark: per-step cost of every backend next to a peer, and throughput.
+"""wbc's speed benchmark: per-step cost of every backend next to a peer, the closed-loop budget.
 
 Run everything with ``python -m benchmarks --out reports/bench`` (``make bench``). Modules:
 
@@ -6,7 +6,8 @@ Run everything with ``python -m benchmarks --out reports/bench`` (``make bench``
 * :mod:`benchmarks.steps` - per-step timing of every backend, interleaved with the peer;
 * :mod:`benchmarks.peer` - the PlaCo peer (own virtual environment, subprocess);
   :mod:`benchmarks.placo_peer` is the script it runs there;
-* :mod:`benchmarks.throughput` - closed-loop simulated seconds per wall second;
+* :mod:`benchmarks.closed_loop` - a scenario's runs against their plant floor (MuJoCo alone);
+* :mod:`benchmarks.schema` - the columns of ``bench.csv``;
 * :mod:`benchmarks.scaling` - the 23-joint vs 32-joint table;
 * :mod:`benchmarks.report` - the generated README and the targets;
 * :mod:`benchmarks.files` - atomic CSV and text output.

@@ -2,9 +2,13 @@
 
 Examples::
 
-    python -m benchmarks --out reports/bench            # everything (~5 min on 2 cores)
+    python -m benchmarks --out reports/bench            # everything
     python -m benchmarks --quick --out /tmp/bench       # tiny counts, to try it out
-    python -m benchmarks --backends qp/daqp jerk --no-throughput --models iCubGazeboV2_5
+    python -m benchmarks --backends qp/daqp jerk --no-closed-loop --models iCubGazeboV2_5
+
+It writes ``bench.csv`` (one long table, :mod:`benchmarks.schema`), ``scaling.csv``,
+``profile.txt`` and ``README.md`` into ``--out``, and prints the targets and the closed-loop
+table.
 """
 
 from __future__ import annotations
@@ -20,6 +24,11 @@ import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
+from benchmarks.closed_loop import (
+    default_scenario_path,
+    measure_closed_loop,
+    profile_run,
+)
 from benchmarks.files import write_csv
 from benchmarks.peer import PeerError, PlacoPeer, ensure_peer_venv
 from benchmarks.report import (
@@ -30,22 +39,17 @@ from benchmarks.report import (
     now_utc,
     package_versions,
     render_readme,
+    summary,
 )
 from benchmarks.scaling import SCALING_COLUMNS, scaling_rows
+from benchmarks.schema import COLUMNS
 from benchmarks.steps import (
-    COLUMNS,
     DEFAULT_MODELS,
     BackendSpec,
     StepSettings,
     default_specs,
     measure_steps,
     profile_cell,
-)
-from benchmarks.throughput import (
-    THROUGHPUT_COLUMNS,
-    default_scenario_path,
-    measure_throughput,
-    profile_run,
 )
 from wbc.exceptions import ConfigError, OutputError
 from wbc.outputs import make_output_dir, write_atomic
@@ -75,11 +79,13 @@ def _parser() -> argparse.ArgumentParser:
         help="the peer's virtual environment (made with PlaCo when missing)",
     )
     p.add_argument("--peer-python", type=Path, default=None, help="use this peer interpreter")
-    p.add_argument("--no-throughput", action="store_true", help="skip the closed-loop runs")
-    p.add_argument("--scenario", type=Path, default=None, help="throughput scenario YAML")
+    p.add_argument("--no-closed-loop", action="store_true", help="skip the closed-loop runs")
+    p.add_argument("--scenario", type=Path, default=None, help="closed-loop scenario YAML")
     p.add_argument("--rates", type=float, nargs="+", default=[100.0, 1000.0], help="Hz")
-    p.add_argument("--duration", type=float, default=None, help="throughput run length, s (6)")
-    p.add_argument("--repeats", type=int, default=None, help="throughput runs per backend (3)")
+    p.add_argument("--duration", type=float, default=None, help="closed-loop run length, s (6)")
+    p.add_argument(
+        "--repeats", type=int, default=None, help="closed-loop pairs (run, floor) per backend (3)"
+    )
     p.add_argument("--no-profile", action="store_true", help="skip profile.txt")
     p.add_argument(
         "--cpu",
@@ -140,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     try:  # wrong names and a bad --out fail here, before the peer is made or a step is timed
         for model in args.models:
             load_robot_config(model)
-        if not args.no_throughput:
+        if not args.no_closed_loop:
             load_scenario(scenario)
         make_output_dir(out)
     except (ConfigError, OutputError) as exc:
@@ -175,19 +181,15 @@ def main(argv: list[str] | None = None) -> int:
         if peer is not None:
             peer.close()
         workdir.cleanup()
-    write_csv(out / "bench.csv", rows, COLUMNS)
-    log.write(f"[bench] wrote {out / 'bench.csv'}\n")
-
     scaling = []
     if len(args.models) >= 2:
         scaling = scaling_rows(rows, args.models[0], args.models[1])
         write_csv(out / "scaling.csv", scaling, SCALING_COLUMNS)
 
-    throughput = []
-    if not args.no_throughput:
-        throughput = measure_throughput(scenario, args.rates, duration, repeats=repeats, log=log)
-        write_csv(out / "throughput.csv", throughput, THROUGHPUT_COLUMNS)
-        log.write(f"[bench] wrote {out / 'throughput.csv'}\n")
+    if not args.no_closed_loop:
+        rows += measure_closed_loop(scenario, args.rates, duration, repeats=repeats, log=log)
+    write_csv(out / "bench.csv", rows, COLUMNS)
+    log.write(f"[bench] wrote {out / 'bench.csv'}\n")
 
     if not args.no_profile:
         profile_specs = [s for s in specs if s.label in ("qp/daqp", "jerk")] or specs[:1]
@@ -195,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             profile_cell(args.models[0], spec, "two_feet", steps=100 if quick else 500)
             for spec in profile_specs
         ]
-        if not args.no_throughput:
+        if not args.no_closed_loop:
             parts.append(profile_run(scenario, None, 100.0, 1.0 if quick else 3.0))
         text = "\n".join(parts)
         write_atomic(out / "profile.txt", text)
@@ -211,13 +213,12 @@ def main(argv: list[str] | None = None) -> int:
         peer_versions=peer_versions,
         peer_checks=peer_checks,
         notes=notes,
-        throughput_settings={"scenario": scenario.stem, "duration": duration, "repeats": repeats},
+        closed_loop_settings={"scenario": scenario.stem, "duration": duration, "repeats": repeats},
     )
-    targets = evaluate_targets(rows, throughput)
-    write_atomic(out / "README.md", render_readme(info, rows, scaling, throughput, targets))
+    targets = evaluate_targets(rows)
+    write_atomic(out / "README.md", render_readme(info, rows, scaling, targets))
     log.write(f"[bench] wrote {out / 'README.md'}\n")
-    for target in targets:
-        log.write(f"[bench] target {target.name}: {target.status} ({target.measured})\n")
+    sys.stdout.write(summary(rows, targets))
     return 0
 
 

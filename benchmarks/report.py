@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
+from benchmarks.closed_loop import CLOSED_LOOP
 from benchmarks.floor import FLOOR
+from benchmarks.steps import STEP
 
 __all__ = [
     "RunInfo",
@@ -99,7 +101,7 @@ class RunInfo:
         peer_versions: Versions in the peer's environment (empty without a peer).
         peer_checks: Per peer case, what its first solve returned.
         notes: Anything that could not be measured, and why.
-        throughput_settings: Rates and duration of the throughput runs, as text.
+        closed_loop_settings: Scenario, duration and repeats of the closed-loop runs.
     """
 
     command: str
@@ -112,7 +114,7 @@ class RunInfo:
     peer_versions: Mapping[str, str] = field(default_factory=dict)
     peer_checks: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     notes: Sequence[str] = field(default_factory=list)
-    throughput_settings: Mapping[str, Any] = field(default_factory=dict)
+    closed_loop_settings: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -184,9 +186,7 @@ def _ratio_target(
     return Target(name, measured, status)
 
 
-def _p99_target(
-    ours: Sequence[Mapping[str, Any]], throughput: Sequence[Mapping[str, Any]]
-) -> Target:
+def _p99_target(steps: Sequence[Mapping[str, Any]], loops: Sequence[Mapping[str, Any]]) -> Target:
     """Judged on each backend's default configuration, in the per-step bench (steps after
     each block's cold first ones) and in the closed loop at 1 kHz (every control step); the
     other solvers and the cold steps are listed too."""
@@ -197,12 +197,12 @@ def _p99_target(
         f"every backend (qp/{DEFAULT_SOLVER}, socp/clarabel, jerk): p99 of the step <= 1 ms, "
         "in the per-step bench and in contact_switching at 1 kHz"
     )
-    judged = [r for r in ours if (r["backend"], r["solver"]) in defaults]
+    judged = [r for r in steps if (r["backend"], r["solver"]) in defaults]
     if not judged:
         return Target(name, "not run", "not measured")
     closed_loop = [
         r
-        for r in throughput
+        for r in loops
         if float(r["rate_hz"]) == 1000.0 and (r["backend"], r["solver"]) in defaults
     ]
 
@@ -213,20 +213,25 @@ def _p99_target(
 
     over = [r for r in judged if r["p99_us"] > 1000.0]
     measured = f"{len(over)} of {len(judged)} default cells over 1 ms: {cells(judged)}"
+    measured += "; in CPU time (no wait for a core): " + ", ".join(
+        f"{r['backend']}/{r['solver']} {r['support']} {r['cpu_p99_us']:.0f} us"
+        for r in judged
+        if not _nan(r.get("cpu_p99_us"))
+    )
     measured += "; their cold first step of a block (median): " + ", ".join(
         f"{r['backend']}/{r['solver']} {r['support']} {r['first_step_median_us']:.0f} us"
         for r in judged
     )
-    loop_over = [r for r in closed_loop if r["step_p99_us"] > 1000.0]
+    loop_over = [r for r in closed_loop if r["p99_us"] > 1000.0]
     if closed_loop:
         measured += (
             f"; closed loop at 1 kHz, {len(loop_over)} of {len(closed_loop)} runs over 1 ms: "
-            + ", ".join(f"{r['label']} {r['step_p99_us']:.0f} us" for r in closed_loop)
+            + ", ".join(f"{r['label']} {r['p99_us']:.0f} us" for r in closed_loop)
         )
     else:
         measured += "; closed loop at 1 kHz not run"
     others = [
-        r for r in ours if (r["backend"], r["solver"]) not in defaults and r["backend"] != FLOOR
+        r for r in steps if (r["backend"], r["solver"]) not in defaults and r["backend"] != FLOOR
     ]
     if others:
         others_over = [r for r in others if r["p99_us"] > 1000.0]
@@ -243,41 +248,45 @@ def _p99_target(
     return Target(name, measured, "met" if closed_loop else "not measured")
 
 
-def evaluate_targets(
-    rows: Sequence[Mapping[str, Any]], throughput: Sequence[Mapping[str, Any]]
-) -> list[Target]:
-    """Where this run stands on each target (judged on the 23-joint iCub, both supports)."""
+#: The closed-loop budget: the largest ratio to the plant floor at each control rate, Hz.
+PLANT_FLOOR_BUDGET = {100.0: 2.0, 1000.0: 5.0}
+
+
+def _plant_floor_target(loops: Sequence[Mapping[str, Any]], rate: float, limit: float) -> Target:
+    """Every backend run of the scenario at ``rate``: its wall time over its plant floor's
+    (median of the pairs) at most ``limit``."""
+    chosen = [r for r in loops if float(r["rate_hz"]) == rate]
+    scenario = chosen[0]["scenario"] if chosen else "contact_switching"
+    name = f"{scenario} at {rate:g} Hz control <= {limit:g}x its plant floor (every backend run)"
+    if not chosen:
+        return Target(name, "not run", "not measured")
+    measured = ", ".join(
+        f"{r['label']} {r['ratio_to_plant_floor']:.2f}x (pairs {r['ratio_to_plant_floor_min']:.2f}"
+        f"-{r['ratio_to_plant_floor_max']:.2f}; {r['outcome']})"
+        for r in chosen
+    )
+    ok = all(r["ratio_to_plant_floor"] <= limit for r in chosen)
+    return Target(name, measured, "met" if ok else "not met")
+
+
+def evaluate_targets(rows: Sequence[Mapping[str, Any]]) -> list[Target]:
+    """Where this run stands on each target: the per-step ones judged on the 23-joint iCub
+    (both supports), the closed-loop ones on every backend run."""
     from wbc.backends.qp import DEFAULT_SOLVER
 
+    steps = [r for r in rows if r["measurement"] == STEP]
+    loops = [r for r in rows if r["measurement"] == CLOSED_LOOP]
     targets = [
         _ratio_target(
-            rows, "qp", DEFAULT_SOLVER, 1.0, f"qp ({DEFAULT_SOLVER}, the default) <= 1.0x the peer"
+            steps, "qp", DEFAULT_SOLVER, 1.0, f"qp ({DEFAULT_SOLVER}, the default) <= 1.0x the peer"
         ),
-        _ratio_target(rows, "jerk", "-", 0.5, "jerk <= 0.5x the peer"),
-        _ratio_target(rows, "socp", "clarabel", 3.0, "socp (clarabel direct) <= 3x the peer"),
+        _ratio_target(steps, "jerk", "-", 0.5, "jerk <= 0.5x the peer"),
+        _ratio_target(steps, "socp", "clarabel", 3.0, "socp (clarabel direct) <= 3x the peer"),
+        _p99_target([r for r in steps if r["model"] == TARGET_MODEL], loops),
     ]
-    targets.append(_p99_target([r for r in rows if r["model"] == TARGET_MODEL], throughput))
-    at_100 = [r for r in throughput if float(r["rate_hz"]) == 100.0]
-    if at_100:
-        ok = all(r["outcome"] == "completed" and r["realtime_factor"] >= 5.0 for r in at_100)
-        measured = ", ".join(
-            f"{r['label']} {r['realtime_factor']:.2f}x (range {r['realtime_factor_min']:.2f}-"
-            f"{r['realtime_factor_max']:.2f}; {r['outcome']}"
-            + (f" at {r['fall_time_s']:.2f} s" if r["outcome"] != "completed" else "")
-            + ")"
-            for r in at_100
-        )
-        targets.append(
-            Target(
-                "contact_switching at 100 Hz >= 5x real time (every backend, run completed)",
-                measured,
-                "met" if ok else "not met",
-            )
-        )
-    else:
-        targets.append(
-            Target("contact_switching at 100 Hz >= 5x real time", "not run", "not measured")
-        )
+    targets += [
+        _plant_floor_target(loops, rate, limit) for rate, limit in PLANT_FLOOR_BUDGET.items()
+    ]
     return targets
 
 
@@ -296,6 +305,8 @@ def _step_table(rows: Sequence[Mapping[str, Any]], model: str) -> str:
         "median",
         "p99",
         "max",
+        "CPU median",
+        "CPU p99",
         "cold first step",
         "dynamics",
         "build",
@@ -317,6 +328,8 @@ def _step_table(rows: Sequence[Mapping[str, Any]], model: str) -> str:
             r["median_us"],
             r["p99_us"],
             r["max_us"],
+            r.get("cpu_median_us", float("nan")),
+            r.get("cpu_p99_us", float("nan")),
             r["first_step_median_us"],
             r["dynamics_median_us"],
             r["build_median_us"],
@@ -433,8 +446,11 @@ def _cell_medians(cells: Sequence[Mapping[str, Any]], model: str, backend: str, 
     )
 
 
-def _throughput_table(rows: Sequence[Mapping[str, Any]], cells: Sequence[Mapping[str, Any]]) -> str:
-    model = cells[0]["model"] if cells else ""
+def closed_loop_table(
+    loops: Sequence[Mapping[str, Any]], cells: Sequence[Mapping[str, Any]] = ()
+) -> str:
+    """The closed-loop rows, with the per-step cells' medians of the same backend and solver
+    on the same model beside them (when ``cells`` are given)."""
     body = [
         [
             r["label"],
@@ -443,17 +459,19 @@ def _throughput_table(rows: Sequence[Mapping[str, Any]], cells: Sequence[Mapping
             r["outcome"] + (f" at {r['fall_time_s']:.2f} s" if r["outcome"] != "completed" else ""),
             f"{r['simulated_s']:.2f}",
             f"{r['wall_s']:.2f}",
-            f"{r['realtime_factor']:.2f} ({r['realtime_factor_min']:.2f}-"
-            f"{r['realtime_factor_max']:.2f}, {r['repeats']} runs)",
-            r["control_steps"],
+            f"{r['plant_floor_wall_s']:.3f}",
+            f"{r['ratio_to_plant_floor']:.2f} ({r['ratio_to_plant_floor_min']:.2f}-"
+            f"{r['ratio_to_plant_floor_max']:.2f}, {r['repeats']} pairs)",
+            f"{r['realtime_factor']:.2f}",
+            r["samples"],
             r["fallbacks"],
             f"{100 * r['step_share']:.0f} %",
-            r["step_median_us"],
-            _cell_medians(cells, model, r["backend"], r["solver"]),
-            r["step_p99_us"],
+            r["median_us"],
+            _cell_medians(cells, r["model"], r["backend"], r["solver"]),
+            r["p99_us"],
             r["phases"],
         ]
-        for r in rows
+        for r in loops
     ]
     return markdown_table(
         [
@@ -462,8 +480,10 @@ def _throughput_table(rows: Sequence[Mapping[str, Any]], cells: Sequence[Mapping
             "rate (Hz)",
             "outcome",
             "simulated (s)",
-            "median wall (s)",
-            "x real time: median (range, runs)",
+            "wall (s)",
+            "plant floor (s)",
+            "wall / plant floor: median (range, pairs)",
+            "x real time",
             "control steps",
             "fallbacks",
             "control step share of wall",
@@ -476,6 +496,22 @@ def _throughput_table(rows: Sequence[Mapping[str, Any]], cells: Sequence[Mapping
     )
 
 
+def summary(rows: Sequence[Mapping[str, Any]], targets: Sequence[Target]) -> str:
+    """What ``python -m benchmarks`` prints when it ends: the targets and the closed loop."""
+    steps = [r for r in rows if r["measurement"] == STEP]
+    loops = [r for r in rows if r["measurement"] == CLOSED_LOOP]
+    lines = [
+        "Targets (ratios of this run):",
+        "",
+        markdown_table(
+            ["target", "status", "this run"], [[t.name, t.status, t.measured] for t in targets]
+        ),
+    ]
+    if loops:
+        lines += ["", "Closed loop against the plant floor:", "", closed_loop_table(loops, steps)]
+    return "\n".join(lines) + "\n"
+
+
 def _steps(count: int) -> str:
     return "step" if count == 1 else f"{count} steps"
 
@@ -484,18 +520,19 @@ def render_readme(
     info: RunInfo,
     rows: Sequence[Mapping[str, Any]],
     scaling: Sequence[Mapping[str, Any]],
-    throughput: Sequence[Mapping[str, Any]],
     targets: Sequence[Target],
 ) -> str:
-    """The whole README text."""
+    """The whole README text (``rows``: every row of ``bench.csv``)."""
     s = info.settings
-    models = list(dict.fromkeys(r["model"] for r in rows))
-    joints = {r["model"]: r["n_joints"] for r in rows}
+    steps = [r for r in rows if r["measurement"] == STEP]
+    loops = [r for r in rows if r["measurement"] == CLOSED_LOOP]
+    models = list(dict.fromkeys(r["model"] for r in steps))
+    joints = {r["model"]: r["n_joints"] for r in steps}
     lines = [
-        "# wbc benchmark: per-step cost, the PlaCo peer, throughput",
+        "# wbc benchmark: per-step cost, the PlaCo peer, the closed-loop budget",
         "",
-        "Generated by `python -m benchmarks` (`make bench`); do not edit. How to read it and what",
-        "was noticed: `docs/bench.md`.",
+        "Generated by `python -m benchmarks` (`make bench`); do not edit. The method:",
+        "`docs/bench.md`.",
         "",
         f"- Command: `{info.command}`",
         f"- Date (UTC): {info.started:%Y-%m-%d %H:%M:%S} to {info.finished:%H:%M:%S}",
@@ -504,8 +541,8 @@ def render_readme(
         f"OPENBLAS_NUM_THREADS={info.machine_start['openblas_threads']}; "
         f"{info.machine_start.get('pinning', 'not pinned')}",
         f"- Load average (1, 5, 15 min) at the start: {info.machine_start['load_average']}; at "
-        f"the end: {info.machine_end['load_average']}. The machine is shared and noisy: compare "
-        "the ratios of one run (measured interleaved), not absolute times across runs.",
+        f"the end: {info.machine_end['load_average']}. Compare the ratios of one run (each",
+        "  measured pair by pair), not absolute times across runs.",
         "- Versions: " + ", ".join(f"{k} {v}" for k, v in info.versions.items()),
         "- Peer environment: "
         + (
@@ -514,74 +551,34 @@ def render_readme(
             else "not run"
         ),
         "",
-        "## How it was measured",
-        "",
-        f"- Models: {', '.join(f'{m} ({joints[m]} controlled joints)' for m in models)}.",
-        "- States: `standing_configuration` (two_feet) or the posture swayed sideways with the hip",
-        "  and ankle rolls until the CoM is above the left sole (one_foot: left sole on the",
-        "  ground, right foot a few mm above it), zero base twist, joint velocities drawn from",
-        f"  N(0, {s['velocity_std']} rad/s) with seed {s['seed']}, {s['n_states']} states cycled.",
-        "  References hold the CoM and the posture; the measured wrenches are the previous",
-        "  step's f* (as a rigid contact reports them), the static minimum-norm split",
-        "  `A^+ m g e3` (inside K) at the first step. Control period "
-        f"{s['dt']} s; contact model mu = 1/3, mu_z = 1/75, fz_min = 10 N.",
-        f"- Per cell (model x backend x solver x support): {s['warmup']} warm-up steps, then "
-        f"{s['rounds']} rounds x {s['block']} steps = {s['rounds'] * s['block']} timed steps.",
-        "  Every round runs one block of every cell, in an order rotated each round, each right",
-        "  after a block of the peer on the same support (the parent waits while the peer runs:",
-        "  they never share a core); a cell's peer columns and ratios are of the peer blocks",
-        "  paired with it. Garbage collection stays enabled (a `gc.collect()` before each block).",
-        f"- The first {_steps(s['block_warmup'])} of every block, wbc's and the peer's, "
-        f"{'is' if s['block_warmup'] == 1 else 'are'} kept apart (`first_step_median_us`,",
-        "  `peer_first_step_median_us` in `bench.csv`): they follow the `gc.collect()` and the",
-        "  other cells' blocks, so they run on cold caches and cost several times the median",
-        "  (one such step per block of 100 alone set the p99). Median, p99 and max are over the",
-        f"  other {s['rounds'] * (s['block'] - s['block_warmup'])} steps. The closed-loop p99"
-        " below has no such split.",
-        "- *floor* (`benchmarks.floor`): a step whose f* is the measured wrenches, i.e. the path",
-        "  every backend shares (snapshot, contact set, momentum task, eq. 23 map, torques, the",
-        "  check against K) and no wrench choice: no backend can be faster than it.",
-        "- wbc's whole step = `RobotModel.snapshot` (the pinocchio terms: *dynamics*) +",
-        "  `Controller.step`, timed with `time.perf_counter`. Inside the controller, from its",
-        "  diagnostics: *build* and *solve* (the backend's problem build and solver call; for",
-        "  jerk: its law's linear algebra and integration), *torque* (contact stacking, momentum",
-        "  task, eq. 23 map and torques), *other* = the rest of `Controller.step` (the request,",
-        "  the check of f* against K). *Backend* = build + solve.",
-        "- The peer: PlaCo's `DynamicsSolver` on the same URDF (wbc's reduced one, plus one frame",
-        "  at the centre of each foot rectangle), one hard frame task and one planar contact",
-        "  (rectangle 0.19 x 0.09 m, mu = 1/3) per active sole, a soft CoM task (wbc's CoM",
-        "  gains) and a soft posture task, PlaCo's default torque limits and torque",
-        "  regularisation, `solve(False)` (no integration). *Peer step* = `update_kinematics()`",
-        "  + `solve()` on the same states.",
-        "- What is compared: PlaCo solves one inverse-dynamics QP over joint accelerations,",
-        "  contact wrenches and torques (its `solve()` also computes M and h), with box friction",
-        "  (a pyramid circumscribed to the cone: not conservative) and no torsion limit. wbc's",
-        "  step computes the dynamics terms, chooses the wrenches (qp: a 12-facet pyramid",
-        "  *inscribed* in the cone, conservative; socp: the exact cone; jerk: in K by",
-        "  construction) and maps them to torques in closed form (eq. 23). *step / peer* compares",
-        "  the whole steps, *controller / peer* leaves wbc's dynamics out, *backend / peer",
-        "  solve()* compares wbc's wrench choice alone with PlaCo's whole QP. Each ratio is",
-        "  taken pair by pair: the median over the rounds of the cell block's median over the",
-        "  median of the peer block run just before it (same support); in brackets after",
-        "  *step / peer*, the 10th-90th percentile of those pairs, how much the machine's state",
-        "  moved the ratio during the run.",
-        "",
-        "## Targets (23-joint iCub, both supports, ratios of this run)",
+        "## Targets (ratios of this run)",
         "",
         markdown_table(
             ["target", "this run", "status"], [[t.name, t.measured, t.status] for t in targets]
         ),
         "",
     ]
-    for model in models:
+    if steps:
         lines += [
-            f"## Per step, {model} ({joints[model]} joints), medians in us unless named",
+            "## Per step",
             "",
-            _step_table(rows, model),
+            f"Models: {', '.join(f'{m} ({joints[m]} controlled joints)' for m in models)}.",
+            f"Per cell: {s['warmup']} warm-up steps, then {s['rounds']} rounds x {s['block']} "
+            "steps, each block right after a peer block on the same support; the first "
+            f"{_steps(s['block_warmup'])} of every block kept apart (*cold first step*). States: "
+            f"{s['n_states']} joint-velocity samples of N(0, {s['velocity_std']} rad/s), seed "
+            f"{s['seed']}; control period {s['dt']} s.",
             "",
         ]
-    if any(not _nan(r.get("peer_median_us")) for r in rows):
-        lines += ["## The peer (PlaCo), us", "", _peer_table(rows), ""]
+    for model in models:
+        lines += [
+            f"### {model} ({joints[model]} joints), medians in us unless named",
+            "",
+            _step_table(steps, model),
+            "",
+        ]
+    if any(not _nan(r.get("peer_median_us")) for r in steps):
+        lines += ["### The peer (PlaCo), us", "", _peer_table(steps), ""]
         if info.peer_checks:
             lines += ["First solve of each peer case (sanity of the setup):", ""]
             lines += [
@@ -592,31 +589,30 @@ def render_readme(
             lines.append("")
     if scaling:
         lines += [
-            "## How the cost grows with the model (medians, us)",
+            "### How the cost grows with the model (medians, us)",
             "",
             _scaling_table(scaling),
             "",
         ]
-    if throughput:
-        t = info.throughput_settings
+    if loops:
+        t = info.closed_loop_settings
         lines += [
-            "## Closed-loop throughput",
+            "## Closed loop against the plant floor",
             "",
             f"`{t.get('scenario', 'contact_switching')}` shortened to {t.get('duration', '?')} s"
             " simulated, MuJoCo at 1 kHz, each backend run of the scenario file at each",
-            "control rate. Wall time = the runner's loop (MuJoCo, state bridge, snapshot, state",
-            "machine, controller, per-step log); robot building and settling are not counted. A",
-            "fall ends the run: its factor is over the time simulated until then. Each run is",
-            f"repeated {t.get('repeats', 1)} times, interleaved with the other backends; the",
-            "factor is the median of the repeats (their range in brackets); the per-step columns",
-            "come from the first repeat. A *control step* is `RobotModel.snapshot` +",
-            "`Controller.step`, the same as in the per-step tables; between two of them the",
-            "loop runs MuJoCo and the rest, as a controller on a robot would. The per-step",
-            "cells of the same backend and solver (the first model, the bench's options) stand",
-            "beside it: in the loop the step starts on caches the rest has evicted, and costs",
-            "more (`docs/bench.md`).",
+            "control rate, each run followed by its plant floor (MuJoCo alone replaying the",
+            "run's torques over the same physics steps); the ratio is the median over the",
+            f"{t.get('repeats', 1)} pairs. Wall times are the loops' alone (no robot building,",
+            "no settling). A *control step* is `RobotModel.snapshot` + `Controller.step`, as in",
+            "the per-step tables. Every replay retraced its run: largest base-height error "
+            + ", ".join(
+                f"{r['label']}@{r['rate_hz']:g} Hz {r['replay_max_base_z_error_m']:.1g} m"
+                for r in loops
+            )
+            + ".",
             "",
-            _throughput_table(throughput, rows),
+            closed_loop_table(loops, steps),
             "",
         ]
     if info.notes:
@@ -624,11 +620,11 @@ def render_readme(
     lines += [
         "## Files",
         "",
-        "- `bench.csv`: one row per model x backend x solver x support (all columns above, us).",
-        "- `throughput.csv`: one row per control rate x backend run.",
-        "- `scaling.csv`: the growth table.",
-        "- `profile.txt`: cProfile of `Controller.step` + snapshot for two cells (where the",
-        "  time goes).",
+        "- `bench.csv`: one row per measurement, fixed columns (`benchmarks.schema`): the",
+        "  per-step cells (`measurement` = `step`) and the closed-loop runs (`closed_loop`).",
+        "- `scaling.csv`: the growth table (derived from the per-step rows).",
+        "- `profile.txt`: cProfile (CPU time) of snapshot + `Controller.step` for two cells and",
+        "  of one closed-loop run.",
         "",
     ]
     return "\n".join(lines)

@@ -6,9 +6,12 @@ through the states of its :class:`~benchmarks.cases.BenchCase`. A timed step is:
 
     t0; state = RobotModel.snapshot(q, v); t1; Controller.step(state, ...); t2
 
-``dynamics = t1 - t0`` (the pinocchio terms), ``controller = t2 - t1``, ``total = t2 - t0``,
-and, from the step's diagnostics, ``build`` and ``solve`` (the backend's problem build and
-solver call) and ``torque`` (contact stacking, momentum task, the eq. 23 map and the torques).
+``dynamics = t1 - t0`` (the pinocchio terms), ``controller = t2 - t1``, ``total = t2 - t0``
+(wall clock, ``time.perf_counter``), and, from the step's diagnostics, ``build`` and ``solve``
+(the backend's problem build and solver call) and ``torque`` (contact stacking, the tasks,
+the eq. 23 map and the torques). The step's CPU time (``time.process_time``, read just
+outside ``t0`` and ``t2``) is kept too, as ``cpu_*``: on a shared machine it leaves out the
+time the step waited for a core.
 
 Cells run in blocks of ``block`` steps, round-robin: each round runs one block of every cell
 of every model, in an order rotated every round, and each cell's block right after a block of
@@ -41,6 +44,7 @@ import numpy as np
 from benchmarks.cases import SUPPORTS, BenchCase, make_case
 from benchmarks.floor import FLOOR, SharedPathFloor
 from benchmarks.peer import PlacoPeer
+from benchmarks.schema import PEER_COLUMNS
 from wbc.backends import Backend, Controller, make_backend
 from wbc.contacts import RectangularContact
 from wbc.exceptions import BackendNotFoundError
@@ -48,8 +52,8 @@ from wbc.robot import Robot, load_robot
 from wbc.scenario import ContactParameters
 
 __all__ = [
-    "COLUMNS",
     "DEFAULT_MODELS",
+    "STEP",
     "BackendSpec",
     "StepSettings",
     "default_specs",
@@ -59,44 +63,8 @@ __all__ = [
 #: The paper's iCub (23 joints) and the whole iCub (32 joints).
 DEFAULT_MODELS = ("iCubGazeboV2_5", "iCubGazeboV2_5_full")
 
-#: Columns of ``bench.csv``, in order. Times are in microseconds.
-COLUMNS = (
-    "model",
-    "n_joints",
-    "nv",
-    "support",
-    "backend",
-    "solver",
-    "samples",
-    "first_step_median_us",
-    "median_us",
-    "p99_us",
-    "max_us",
-    "dynamics_median_us",
-    "build_median_us",
-    "solve_median_us",
-    "torque_median_us",
-    "other_median_us",
-    "controller_median_us",
-    "controller_p99_us",
-    "backend_median_us",
-    "backend_p99_us",
-    "fallbacks",
-    "peer_first_step_median_us",
-    "peer_median_us",
-    "peer_p99_us",
-    "peer_max_us",
-    "peer_solve_median_us",
-    "peer_solve_p99_us",
-    "peer_solve_max_us",
-    "peer_kinematics_median_us",
-    "peer_failures",
-    "ratio_to_peer",
-    "ratio_to_peer_p10",
-    "ratio_to_peer_p90",
-    "controller_ratio_to_peer",
-    "backend_ratio_to_peer",
-)
+#: The ``measurement`` of a per-step row of ``bench.csv`` (:mod:`benchmarks.schema`).
+STEP = "step"
 
 NO_SOLVER = "-"
 """The ``solver`` column of a backend without a solver (jerk)."""
@@ -201,6 +169,7 @@ class _Samples:
     solve: list[float] = field(default_factory=list)
     torque: list[float] = field(default_factory=list)
     first_step: list[float] = field(default_factory=list)
+    cpu: list[float] = field(default_factory=list)
     fallbacks: int = 0
     statuses: Counter[str] = field(default_factory=Counter)
 
@@ -228,18 +197,20 @@ class _Cell:
         case, controller, samples = self.case, self.controller, self.samples
         snapshot, step = robot.model.snapshot, controller.step
         measured, reference, active = self.measured, case.reference, case.active
-        clock = time.perf_counter
+        clock, cpu = time.perf_counter, time.process_time
         gc.collect()
         for j in range(n):
             i = self.cursor % case.n_states
             q, v = case.qs[i], case.vs[i]
             time_s = self.cursor * dt
             self.cursor += 1
+            c0 = cpu()
             t0 = clock()
             state = snapshot(q, v)
             t1 = clock()
             output = step(state, measured, reference, active, dt, time_s)
             t2 = clock()
+            c1 = cpu()
             measured.update(output.wrenches)
             if not keep:
                 continue
@@ -251,6 +222,7 @@ class _Cell:
                 continue
             samples.dynamics.append(t1 - t0)
             samples.controller.append(t2 - t1)
+            samples.cpu.append(c1 - c0)
             samples.build.append(d.build_time)
             samples.solve.append(d.solve_time)
             samples.torque.append(d.torque_time)
@@ -278,17 +250,20 @@ def _us(values: Sequence[float] | np.ndarray, stat: str) -> float:
     return float(array.max() * 1e6)
 
 
-def _row(model_name: str, robot: Robot, cell: _Cell) -> dict[str, Any]:
+def _row(model_name: str, robot: Robot, cell: _Cell, dt: float) -> dict[str, Any]:
     s = cell.samples
     dynamics, controller = np.asarray(s.dynamics), np.asarray(s.controller)
     build, solve, torque = np.asarray(s.build), np.asarray(s.solve), np.asarray(s.torque)
     total = dynamics + controller
     backend = build + solve
     return {
+        "measurement": STEP,
         "model": model_name,
         "n_joints": robot.model.n,
         "nv": robot.model.nv,
         "support": cell.case.support,
+        "rate_hz": 1.0 / dt,
+        "label": cell.spec.label,
         "backend": cell.spec.backend,
         "solver": cell.spec.solver,
         "samples": len(total),
@@ -296,6 +271,8 @@ def _row(model_name: str, robot: Robot, cell: _Cell) -> dict[str, Any]:
         "median_us": _us(total, "median"),
         "p99_us": _us(total, "p99"),
         "max_us": _us(total, "max"),
+        "cpu_median_us": _us(s.cpu, "median"),
+        "cpu_p99_us": _us(s.cpu, "p99"),
         "dynamics_median_us": _us(dynamics, "median"),
         "build_median_us": _us(build, "median"),
         "solve_median_us": _us(solve, "median"),
@@ -353,9 +330,7 @@ def _add_peer(
     """
     nan = float("nan")
     if not peer or not peer["solve"]:
-        for column in COLUMNS:
-            if column.startswith("peer_") or "ratio_to_peer" in column:
-                row[column] = nan
+        row.update(dict.fromkeys(PEER_COLUMNS, nan))
         return
     row.update(peer_columns(peer))
     solve = np.asarray(peer["solve"])
@@ -364,9 +339,7 @@ def _add_peer(
     dynamics, controller = np.asarray(cell.dynamics), np.asarray(cell.controller)
     step = _block_medians(dynamics + controller, per_block) / peer_step
     if not len(step):
-        for column in COLUMNS:
-            if "ratio_to_peer" in column:
-                row[column] = nan
+        row.update({column: nan for column in PEER_COLUMNS if "ratio_to_peer" in column})
         return
     backend = np.asarray(cell.build) + np.asarray(cell.solve)
     row["ratio_to_peer"] = float(np.median(step))
@@ -397,7 +370,7 @@ def measure_steps(
         notes: Receives a line for every configuration that could not be measured.
 
     Returns:
-        One row per model x backend configuration x support (see :data:`COLUMNS`; the
+        One row per model x backend configuration x support (:mod:`benchmarks.schema`; the
         extra ``statuses`` key counts the solver statuses).
     """
     log = log or sys.stderr
@@ -510,7 +483,7 @@ class _ModelRun:
                 store[key].extend(paired[key])
             store["failures"] += paired["failures"]
         for cell, paired in zip(self.cells, self.paired_peer, strict=True):
-            row = _row(self.model_name, self.robot, cell)
+            row = _row(self.model_name, self.robot, cell, self.settings.dt)
             _add_peer(row, paired if self.peer is not None else None, cell.samples, per_block)
             if self.peer is not None and overall[cell.case.support]["solve"]:
                 row["peer_overall"] = peer_columns(overall[cell.case.support])  # the README's
@@ -521,7 +494,7 @@ class _ModelRun:
 def profile_cell(
     model_name: str, spec: BackendSpec, support: str, steps: int = 500, top: int = 25
 ) -> str:
-    """cProfile of ``steps`` timed steps of one cell (after 100 warm-up steps).
+    """cProfile of ``steps`` steps of one cell in CPU time (after 100 warm-up steps).
 
     Returns:
         The profile's top functions by cumulative and by own time, as text.
@@ -535,13 +508,14 @@ def profile_cell(
     case = make_case(robot.model, support, cones)
     cell = _Cell(spec, case, Controller(robot.model, make_cell_backend(spec), cones))
     cell.run(robot, 100, 0.01, keep=False)
-    profiler = cProfile.Profile()
+    profiler = cProfile.Profile(time.process_time)
     profiler.enable()
     cell.run(robot, steps, 0.01, keep=False)
     profiler.disable()
     out = io.StringIO()
     out.write(
-        f"# {model_name} {spec.label} {support}: {steps} steps (snapshot + Controller.step)\n"
+        f"# {model_name} {spec.label} {support}: {steps} steps (snapshot + Controller.step), "
+        "CPU time\n"
     )
     stats = pstats.Stats(profiler, stream=out)
     stats.strip_dirs().sort_stats("cumulative").print_stats(top)

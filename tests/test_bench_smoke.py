@@ -1,7 +1,7 @@
-"""Smoke test of the benchmark: the per-step measurement runs and bench.csv has its schema.
+"""The benchmark's logic on tiny counts: the measurements run, bench.csv has its schema, the
+ratios are taken pair by pair, the plant floor replays the run, the targets are judged.
 
-Tiny repetition counts, one backend, no peer, no timing assertion (timings are the
-benchmark's business, not the test suite's).
+No timing assertion (timings are the benchmark's business, not the test suite's).
 """
 
 from __future__ import annotations
@@ -15,9 +15,11 @@ import pytest
 
 from benchmarks.files import write_csv
 from benchmarks.report import evaluate_targets
-from benchmarks.steps import COLUMNS, BackendSpec, StepSettings, measure_steps, profile_cell
+from benchmarks.schema import COLUMNS
+from benchmarks.steps import BackendSpec, StepSettings, measure_steps, profile_cell
 
 REQUIRED = {
+    "measurement",
     "backend",
     "solver",
     "support",
@@ -52,7 +54,14 @@ def test_per_step_benchmark_writes_the_csv_schema(tmp_path: Path) -> None:
         read = list(reader)
     assert sorted(r["support"] for r in read) == ["one_foot", "two_feet"]
     for row in read:
-        assert (row["model"], row["backend"], row["solver"]) == ("iCubGazeboV2_5", "qp", "daqp")
+        assert (row["measurement"], row["model"], row["backend"], row["solver"]) == (
+            "step",
+            "iCubGazeboV2_5",
+            "qp",
+            "daqp",
+        )
+        assert row["label"] == "qp/daqp" and float(row["rate_hz"]) == 100.0
+        assert row["ratio_to_plant_floor"] == ""  # a closed-loop column: empty
         # 2 rounds of blocks of 3 steps, the first of each block kept apart
         assert int(row["samples"]) == 4
         for column in (
@@ -60,6 +69,8 @@ def test_per_step_benchmark_writes_the_csv_schema(tmp_path: Path) -> None:
             "median_us",
             "p99_us",
             "max_us",
+            "cpu_median_us",
+            "cpu_p99_us",
             "dynamics_median_us",
             "solve_median_us",
         ):
@@ -81,6 +92,7 @@ def test_block_warmup_must_leave_timed_steps() -> None:
 
 def _cell(backend: str, solver: str, support: str, p99: float) -> dict:
     return {
+        "measurement": "step",
         "model": "iCubGazeboV2_5",
         "backend": backend,
         "solver": solver,
@@ -93,15 +105,28 @@ def _cell(backend: str, solver: str, support: str, p99: float) -> dict:
 
 def _loop(label: str, backend: str, solver: str, rate: float, p99: float) -> dict:
     return {
+        "measurement": "closed_loop",
+        "scenario": "contact_switching",
         "label": label,
         "backend": backend,
         "solver": solver,
         "rate_hz": rate,
-        "step_p99_us": p99,
+        "p99_us": p99,
         "outcome": "completed",
-        "realtime_factor": 10.0,
-        "realtime_factor_min": 9.0,
-        "realtime_factor_max": 11.0,
+        "ratio_to_plant_floor": 1.5,
+        "ratio_to_plant_floor_min": 1.4,
+        "ratio_to_plant_floor_max": 1.6,
+        "model": "iCubGazeboV2_5",
+        "simulated_s": 6.0,
+        "wall_s": 1.0,
+        "plant_floor_wall_s": 0.5,
+        "realtime_factor": 6.0,
+        "repeats": 3,
+        "samples": 600,
+        "fallbacks": 0,
+        "step_share": 0.5,
+        "median_us": 400.0,
+        "phases": "two_feet > shift",
     }
 
 
@@ -115,9 +140,9 @@ def _p99_status(bench_p99: float, loop_p99: float | None) -> str:
     loops = []
     if loop_p99 is not None:
         loops = [_loop(b, b, s, rate, 600.0) for b, s in defaults for rate in (100.0, 1000.0)]
-        loops[-1]["step_p99_us"] = loop_p99  # jerk at 1 kHz
-        loops[-2]["step_p99_us"] = 5000.0  # jerk at 100 Hz: not judged
-    (target,) = [t for t in evaluate_targets(rows, loops) if "p99" in t.name]
+        loops[-1]["p99_us"] = loop_p99  # jerk at 1 kHz
+        loops[-2]["p99_us"] = 5000.0  # jerk at 100 Hz: not judged
+    (target,) = [t for t in evaluate_targets(rows + loops) if "p99" in t.name]
     return target.status
 
 
@@ -189,8 +214,8 @@ def test_bench_cells_feed_each_f_star_back_as_the_next_measurement() -> None:
     assert backend.saturation_events == 0
 
 
-def test_the_throughput_table_shows_the_same_backend_per_step() -> None:
-    from benchmarks.report import _throughput_table
+def test_the_closed_loop_table_shows_the_same_backend_per_step() -> None:
+    from benchmarks.report import closed_loop_table
 
     cells = [
         {
@@ -211,6 +236,7 @@ def test_the_throughput_table_shows_the_same_backend_per_step() -> None:
         {"model": "m", "backend": "jerk", "solver": "-", "support": "two_feet", "median_us": 33.9},
     ]
     run = {
+        "model": "m",
         "label": "qp",
         "backend": "qp",
         "solver": "daqp",
@@ -218,22 +244,25 @@ def test_the_throughput_table_shows_the_same_backend_per_step() -> None:
         "outcome": "completed",
         "simulated_s": 6.0,
         "wall_s": 0.45,
+        "plant_floor_wall_s": 0.15,
+        "ratio_to_plant_floor": 3.0,
+        "ratio_to_plant_floor_min": 2.9,
+        "ratio_to_plant_floor_max": 3.2,
         "realtime_factor": 13.3,
-        "realtime_factor_min": 13.0,
-        "realtime_factor_max": 15.0,
         "repeats": 3,
-        "control_steps": 600,
+        "samples": 600,
         "fallbacks": 0,
         "step_share": 0.17,
-        "step_median_us": 108.4,
-        "step_p99_us": 184.9,
+        "median_us": 108.4,
+        "p99_us": 184.9,
         "phases": "two_feet",
     }
     jerk = {**run, "label": "jerk", "backend": "jerk", "solver": "-"}
     socp = {**run, "label": "socp", "backend": "socp", "solver": "clarabel"}
-    table = _throughput_table([run, jerk, socp], cells).splitlines()
+    table = closed_loop_table([run, jerk, socp], cells).splitlines()
     assert "per-step cells' medians, two / one foot (us)" in table[0]
-    assert "| 108.4 | 41.9 / 37.1 | 184.9 |" in table[2]  # the first model's, not "big"'s
+    assert "| 3.00 (2.90-3.20, 3 pairs) |" in table[2]
+    assert "| 108.4 | 41.9 / 37.1 | 184.9 |" in table[2]  # the run's model's, not "big"'s
     assert "| 108.4 | 33.9 / - | 184.9 |" in table[3]
     assert "| 108.4 | - | 184.9 |" in table[4]
 
@@ -268,3 +297,120 @@ def test_the_ratio_is_the_median_over_pairs_of_adjacent_blocks() -> None:
     empty: dict = {}
     _add_peer(empty, None, cell, per_block=3)
     assert math.isnan(empty["ratio_to_peer_p10"]) and math.isnan(empty["ratio_to_peer"])
+
+
+def _short_scenario(tmp_path: Path, duration: float, disturbances: list | None = None) -> Path:
+    """The shipped two-feet balancing scenario, shortened (and pushed when asked)."""
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    doc = yaml.safe_load((root / "scenarios" / "two_feet_balancing.yaml").read_text())
+    doc["simulation"]["duration"] = duration
+    doc["simulation"]["settle_time"] = 0.2
+    if disturbances:
+        doc["disturbances"] = disturbances
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_the_plant_floor_retraces_the_run(tmp_path: Path) -> None:
+    """MuJoCo replaying a run's logged torques (and its push) from the same settled state
+    goes through the same base heights at every control step, to the bit: the floor does
+    the same physics as the run, without the controller."""
+    from benchmarks.closed_loop import physics_steps, replay_plant
+    from wbc.scenario import load_scenario
+    from wbc.sim.runner import run_backend
+
+    push = {"link": "chest", "force": [0.0, 30.0, 0.0], "start": 0.05, "duration": 0.1}
+    scenario = load_scenario(_short_scenario(tmp_path, 0.3, [push]))
+    result = run_backend(scenario, scenario.backend_run("jerk"))
+    assert physics_steps(scenario, result) == 300
+    replay = replay_plant(scenario, result)
+    assert replay.steps == 300 and replay.wall_time > 0.0
+    np.testing.assert_array_equal(replay.base_z, result.log["base_z"].to_numpy())
+    # without the push the trajectory differs: the check can fail
+    still = load_scenario(_short_scenario(tmp_path, 0.3))
+    other = replay_plant(still, result)
+    assert np.abs(other.base_z - result.log["base_z"].to_numpy()).max() > 0.0
+
+
+def test_a_fallen_run_is_replayed_over_the_steps_it_took(tmp_path: Path) -> None:
+    import dataclasses
+
+    from benchmarks.closed_loop import physics_steps
+    from wbc.scenario import load_scenario
+    from wbc.sim.runner import run_backend
+
+    scenario = load_scenario(_short_scenario(tmp_path, 0.2))
+    result = run_backend(scenario, scenario.backend_run("qp"))
+    fallen = dataclasses.replace(result, outcome="fell", fall_time=0.13)
+    assert physics_steps(scenario, fallen) == 130
+
+
+def test_closed_loop_rows_take_the_ratio_pair_by_pair(tmp_path: Path) -> None:
+    """Each run over its own replay: the median of the pairs, not the ratio of the medians;
+    the per-step statistics are of every logged control step (snapshot + Controller.step)."""
+    import dataclasses
+
+    from benchmarks.closed_loop import PlantReplay, closed_loop_row, measure_closed_loop
+    from wbc.robot import load_robot
+    from wbc.scenario import load_scenario
+    from wbc.sim.runner import run_backend
+
+    path = _short_scenario(tmp_path, 0.2)
+    (row,) = measure_closed_loop(path, rates=(100.0,), duration=0.2, labels=["qp"], repeats=2)
+    assert (row["measurement"], row["outcome"], row["samples"]) == ("closed_loop", "completed", 20)
+    assert (row["physics_steps"], row["repeats"], row["rate_hz"]) == (200, 2, 100.0)
+    assert row["replay_max_base_z_error_m"] == 0.0
+    assert row["ratio_to_plant_floor_min"] <= row["ratio_to_plant_floor"]
+    assert row["ratio_to_plant_floor"] <= row["ratio_to_plant_floor_max"]
+    assert set(row) <= set(COLUMNS)
+
+    scenario = load_scenario(path)
+    run = scenario.backend_run("qp")
+    result = run_backend(scenario, run)
+    log = result.log.copy()
+    log["dynamics_time"] = np.linspace(1e-5, 2e-5, len(log))
+    log["total_time"] = 1e-4
+    base_z = log["base_z"].to_numpy()
+    # the machine twice as slow during the second pair: both of its times double
+    pairs = [
+        (dataclasses.replace(result, log=log, wall_time=wall), PlantReplay(floor, 200, base_z))
+        for wall, floor in ((0.4, 0.1), (0.6, 0.2), (1.0, 0.2))
+    ]
+    row = closed_loop_row(scenario, run, pairs, load_robot(scenario.robot))
+    assert row["ratio_to_plant_floor"] == pytest.approx(4.0)  # of 4, 3, 5
+    assert row["ratio_to_plant_floor_min"] == pytest.approx(3.0)
+    assert row["ratio_to_plant_floor_max"] == pytest.approx(5.0)
+    assert row["wall_s"] == pytest.approx(0.6) and row["plant_floor_wall_s"] == 0.2
+    step = log["dynamics_time"] + log["total_time"]
+    assert row["median_us"] == pytest.approx(1e6 * step.median())
+    assert row["max_us"] == pytest.approx(120.0)
+    assert row["step_share"] == pytest.approx(step.sum() / 0.4)
+
+
+def test_the_closed_loop_budget_is_judged_per_rate_on_every_run() -> None:
+    from benchmarks.report import summary
+
+    loops = [
+        _loop(label, label, "-", rate, 500.0)
+        for label in ("qp", "jerk")
+        for rate in (100.0, 1000.0)
+    ]
+    loops[0]["ratio_to_plant_floor"] = 2.5  # qp at 100 Hz over its 2x
+    loops[1]["ratio_to_plant_floor"] = 4.9  # qp at 1 kHz within its 5x
+    loops[3]["ratio_to_plant_floor"] = 5.0  # jerk at 1 kHz: at the limit
+    targets = {t.name: t for t in evaluate_targets(loops) if "plant floor" in t.name}
+    every = "its plant floor (every backend run)"
+    at_100 = targets[f"contact_switching at 100 Hz control <= 2x {every}"]
+    at_1k = targets[f"contact_switching at 1000 Hz control <= 5x {every}"]
+    assert (at_100.status, at_1k.status) == ("not met", "met")
+    assert "qp 2.50x (pairs 1.40-1.60; completed)" in at_100.measured
+    assert [t.status for t in evaluate_targets([]) if "plant floor" in t.name] == [
+        "not measured",
+        "not measured",
+    ]
+    text = summary(loops, list(targets.values()))
+    assert "| contact_switching at 100 Hz control <= 2x its plant floor" in text
+    assert "Closed loop against the plant floor" in text

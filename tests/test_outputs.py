@@ -76,7 +76,7 @@ def test_the_bench_refuses_bad_names_and_outputs_before_measuring(
 ) -> None:
     from benchmarks.__main__ import main as bench
 
-    quick = ["--no-peer", "--no-throughput", "--no-profile", "--quick"]
+    quick = ["--no-peer", "--no-closed-loop", "--no-profile", "--quick"]
     assert bench(["--out", str(tmp_path / "o"), "--models", "iCubV9", *quick]) == 2
     assert "unknown robot config 'iCubV9'" in capsys.readouterr().err
     assert bench(["--out", str(tmp_path / "o"), "--no-peer", "--scenario", "/nope.yaml"]) == 2

@@ -85,33 +85,6 @@ def test_push_is_applied_and_measured(tmp_path: Path) -> None:
     assert during - before < -20.0
 
 
-def test_throughput_row_counts_the_whole_control_step(tmp_path: Path) -> None:
-    """``step_*`` of the throughput table are snapshot + Controller.step of every logged step,
-    ``step_share`` their sum over the wall time, the factor simulated over wall time."""
-    import dataclasses
-
-    from benchmarks.throughput import _throughput_row, measure_throughput
-
-    path = short_scenario(tmp_path, duration=0.2)
-    (row,) = measure_throughput(path, rates=(100.0,), duration=0.2, labels=["qp"], repeats=1)
-    assert row["outcome"] == "completed" and row["control_steps"] == 20
-    assert row["realtime_factor"] == pytest.approx(row["simulated_s"] / row["wall_s"])
-
-    scenario = load_scenario(path)
-    run = scenario.backend_run("qp")
-    result = run_backend(scenario, run)
-    assert (result.log["dynamics_time"] > 0).all() and (result.log["total_time"] > 0).all()
-    log = result.log.copy()
-    log["dynamics_time"] = np.linspace(1e-5, 2e-5, len(log))
-    log["total_time"] = 1e-4
-    faked = dataclasses.replace(result, log=log, wall_time=0.01)
-    row = _throughput_row(scenario, run, 100.0, 0.2, [faked])
-    step = log["dynamics_time"] + log["total_time"]
-    assert row["step_median_us"] == pytest.approx(1e6 * step.median())
-    assert row["step_max_us"] == pytest.approx(120.0)
-    assert row["step_share"] == pytest.approx(step.sum() / 0.01)
-
-
 def test_a_push_too_strong_is_a_fall(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     push = {"link": "chest", "force": [0.0, 400.0, 0.0], "start": 0.1, "duration": 0.3}
     scenario = load_scenario(short_scenario(tmp_path, duration=2.0, disturbances=[push]))
