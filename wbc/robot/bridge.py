@@ -102,7 +102,7 @@ class StateBridge:
 
 def quat_wxyz_to_matrix(quat: np.ndarray) -> np.ndarray:
     """Rotation matrix of a quaternion ``(w, x, y, z)`` (normalised first), shape (3, 3)."""
-    w, x, y, z = (float(c) for c in quat)
+    w, x, y, z = np.asarray(quat, dtype=float).tolist()
     s = 2.0 / (w * w + x * x + y * y + z * z)
     return np.array(
         [

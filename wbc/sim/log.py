@@ -1,5 +1,9 @@
 """The per-control-step log of a run, preallocated as arrays and turned into one table.
 
+A step records what the run produced (times, wrenches, momenta, torques, diagnostics);
+what is derived from it (each foot's CoP, friction use, CoP margin and whether its measured
+wrench is in K) is computed for all rows at once when the table is made.
+
 Columns (units in docs/scenarios.md, "Per-step log"), in this order: ``time``, ``phase``,
 ``active``; per foot and wrench component ``c`` the commanded, measured and true values
 (``{foot}_cmd_c``, ``{foot}_meas_c``, ``{foot}_true_c``), then the foot's measured CoP,
@@ -61,8 +65,7 @@ class StepLog:
         self.text: dict[str, list[str]] = {"phase": [], "active": [], "status": []}
         self.fallback_reason: list[str] = []
         self.wrenches = np.full((n, nf, 6, 3), np.nan)  # commanded, measured, true
-        self.feet_values = np.empty((n, nf, 4))  # cop_x, cop_y, friction_use, cop_margin
-        self.in_k = np.empty((n, nf), dtype=bool)
+        self.active = np.empty((n, nf), dtype=bool)
         self.momentum = np.empty((n, 6, 3))  # H, H_ref, H_err
         self.com = np.empty((n, 3, 2))  # com, com_ref
         self.posture_error = np.empty(n)
@@ -112,13 +115,9 @@ class StepLog:
             commanded = output.wrenches.get(foot)
             if commanded is not None:
                 wrenches[:, 0] = commanded
-            wrench = measured[foot]
-            wrenches[:, 1] = wrench
+            wrenches[:, 1] = measured[foot]
             wrenches[:, 2] = true_wrenches[foot]
-            self.in_k[row, k] = foot not in phase.active or bool(
-                self.contacts[foot].contains(wrench)
-            )
-            self.feet_values[row, k] = self._loaded_values(self.contacts[foot], wrench)
+            self.active[row, k] = foot in phase.active
         references = phase.references
         self.momentum[row, :, 0] = state.momentum
         self.momentum[row, :, 1] = output.momentum.reference.momentum
@@ -135,17 +134,21 @@ class StepLog:
         self.push[row] = push
 
     @staticmethod
-    def _loaded_values(contact: RectangularContact, wrench: np.ndarray) -> list[float]:
-        """``(cop_x, cop_y, friction_use, cop_margin)`` of a measured wrench; NaN when its
-        normal force is at most :data:`LOADED_FZ`. The CoP margin is the distance to the
-        nearest edge of the contact rectangle, m (< 0 outside)."""
-        fz = float(wrench[2])
-        if not fz > LOADED_FZ:
-            return [np.nan] * 4
-        cop_x, cop_y = -float(wrench[4]) / fz, float(wrench[3]) / fz
+    def _loaded_values(contact: RectangularContact, wrenches: np.ndarray) -> list[np.ndarray]:
+        """``(cop_x, cop_y, friction_use, cop_margin)`` of measured wrenches (rows, 6), each of
+        shape (rows,); NaN where the normal force is at most :data:`LOADED_FZ`. The CoP margin
+        is the distance to the nearest edge of the contact rectangle, m (< 0 outside)."""
+        fz = wrenches[:, 2]
+        unloaded = ~(fz > LOADED_FZ)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cop_x, cop_y = -wrenches[:, 4] / fz, wrenches[:, 3] / fz
+            friction_use = np.asarray(contact.friction_use(wrenches), dtype=float)
         (x_min, x_max), (y_min, y_max) = contact.x, contact.y
-        margin = min(cop_x - x_min, x_max - cop_x, cop_y - y_min, y_max - cop_y)
-        return [cop_x, cop_y, float(contact.friction_use(wrench)), margin]
+        margin = np.minimum.reduce([cop_x - x_min, x_max - cop_x, cop_y - y_min, y_max - cop_y])
+        values = [cop_x, cop_y, friction_use, margin]
+        for value in values:
+            value[unloaded] = np.nan
+        return values
 
     def frame(self) -> pd.DataFrame:
         """The log as a table, one row per recorded step."""
@@ -159,11 +162,15 @@ class StepLog:
             for i, c in enumerate(WRENCH_COMPONENTS):
                 for j, kind in enumerate(("cmd", "meas", "true")):
                     columns[f"{foot}_{kind}_{c}"] = self.wrenches[:n, k, i, j]
-            columns[f"{foot}_cop_x"] = self.feet_values[:n, k, 0]
-            columns[f"{foot}_cop_y"] = self.feet_values[:n, k, 1]
-            columns[f"{foot}_meas_in_K"] = self.in_k[:n, k]
-            columns[f"{foot}_friction_use"] = self.feet_values[:n, k, 2]
-            columns[f"{foot}_cop_margin"] = self.feet_values[:n, k, 3]
+            contact, measured = self.contacts[foot], self.wrenches[:n, k, :, 1]
+            cop_x, cop_y, friction_use, margin = self._loaded_values(contact, measured)
+            columns[f"{foot}_cop_x"] = cop_x
+            columns[f"{foot}_cop_y"] = cop_y
+            # a foot out of contact is not asked to be in K
+            inside = np.asarray(contact.contains(measured), dtype=bool) if n else np.zeros(0, bool)
+            columns[f"{foot}_meas_in_K"] = ~self.active[:n, k] | inside
+            columns[f"{foot}_friction_use"] = friction_use
+            columns[f"{foot}_cop_margin"] = margin
         for i, c in enumerate(MOMENTUM_COMPONENTS):
             for j, prefix in enumerate(("H", "H_ref", "H_err")):
                 columns[f"{prefix}_{c}"] = self.momentum[:n, i, j]

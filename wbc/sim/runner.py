@@ -75,6 +75,9 @@ _MUJOCO_FAULTS = {
 }
 
 
+_FAULT_WARNINGS = np.array(list(_MUJOCO_FAULTS))
+
+
 def simulation_fault(data: mujoco.MjData) -> tuple[str, str] | None:
     """Why a run's simulation is not to be trusted any more, as ``(outcome, reason)``, or None.
 
@@ -84,13 +87,14 @@ def simulation_fault(data: mujoco.MjData) -> tuple[str, str] | None:
     """
     if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
         return "diverged", "non-finite state"
-    warnings = data.warning
-    for index, (outcome, consequence) in _MUJOCO_FAULTS.items():
-        count = warnings[index].number
-        if count:
-            name = mujoco.mjtWarning(index).name
-            return outcome, f"MuJoCo warned {name} ({count}x): {consequence}"
-    return None
+    counts = data.warning.number[_FAULT_WARNINGS]
+    if not counts.any():
+        return None
+    first = int(np.flatnonzero(counts)[0])
+    index = int(_FAULT_WARNINGS[first])
+    outcome, consequence = _MUJOCO_FAULTS[index]
+    name = mujoco.mjtWarning(index).name
+    return outcome, f"MuJoCo warned {name} ({counts[first]}x): {consequence}"
 
 
 @dataclass(frozen=True)
