@@ -12,7 +12,7 @@ help:
 	@echo "make sensitivity  CoP sensitivity analysis -> reports/sensitivity/"
 	@echo "make bench        per-step cost of every backend -> reports/bench/"
 	@echo "make instructions instructions per step (callgrind; needs valgrind) -> reports/bench/"
-	@echo "make lint         ruff"
+	@echo "make lint         ruff (lint and format) and mypy"
 
 # The example backend plug-in too: the suite runs it through `wbc compare`.
 EXAMPLE_PLUGIN := examples/wbc-example-backend
@@ -29,8 +29,12 @@ setup: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+LINTED := wbc benchmarks tests examples
+
 lint: $(STAMP)
-	$(BIN)/ruff check wbc tests
+	$(BIN)/ruff check $(LINTED)
+	$(BIN)/ruff format --check $(LINTED)
+	$(BIN)/mypy
 
 SCENARIOS := $(sort $(wildcard scenarios/*.yaml))
 # Runs at once (make compare JOBS=2): the same results; per-step times then share the cores.

@@ -169,6 +169,7 @@ def friction_active(request: WrenchRequest, wrenches: np.ndarray, polygon: bool)
     the exact cone for the SOCP), within 1e-6 per N."""
     tol = 1e-6 * max(1.0, float(np.max(np.abs(wrenches))))
     for k, cone in enumerate(request.contacts.contacts):
+        assert isinstance(cone, RectangularContact)  # the iCub's soles
         wrench = wrenches[6 * k : 6 * k + 6]
         if polygon:
             rows = cone.linearized()
@@ -208,6 +209,7 @@ def raw_solver_times(requests: list[WrenchRequest], solvers: list[str]) -> dict[
                 solution = qpsolvers.solve_problem(
                     qpsolvers.Problem(hessian, gradient, rows, bound), solver=solver, **settings
                 )
+            assert solution.solve_time is not None  # qpsolvers times every solve
             times[solver].append(solution.solve_time)
     return times
 

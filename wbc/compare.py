@@ -128,7 +128,9 @@ def run_comparison(
         make_public(staging)
         (staging / "logs").mkdir()
         (staging / "scenarios").mkdir()
-        metric_rows, phase_tables, run_rows = [], [], []
+        metric_rows: list[dict[str, Any]] = []
+        phase_tables: list[pd.DataFrame] = []
+        run_rows: list[dict[str, Any]] = []
         for scenario in scenarios:
             (staging / "scenarios" / f"{scenario.name}.yaml").write_text(
                 scenario_document(scenario)
@@ -167,8 +169,8 @@ def _run_all(
     from wbc.sensitivity.icub import icub_backend_sensitivity
 
     if jobs == 1 or len(tasks) + sensitivity == 1:
-        results = [run_backend(scenario, run, progress=progress) for scenario, run in tasks]
-        return results, icub_backend_sensitivity() if sensitivity else None
+        done = [run_backend(scenario, run, progress=progress) for scenario, run in tasks]
+        return done, icub_backend_sensitivity() if sensitivity else None
     # spawn, not fork: each worker starts clean (no copied solver or MuJoCo state).
     context = multiprocessing.get_context("spawn")
     workers = min(jobs, len(tasks) + sensitivity)

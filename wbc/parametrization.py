@@ -251,7 +251,7 @@ def _radial_block(x1: Any, x2: Any, r: Any, g: Any, m: Any) -> tuple[Any, Any, A
     s = _sech2(rs)
     n1, n2 = x1 / rs, x2 / rs
     far = g * n2 * n2 + s * n1 * n1, (s - g) * n1 * n2, g * n1 * n1 + s * n2 * n2
-    return tuple(np.where(small, a, b) for a, b in zip(near, far, strict=True))  # type: ignore
+    return tuple(np.where(small, a, b) for a, b in zip(near, far, strict=True))
 
 
 def _tangential_terms(

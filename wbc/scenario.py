@@ -194,8 +194,8 @@ class Disturbance:
     """
 
     link: str
-    force: tuple[float, float, float]
-    torque: tuple[float, float, float]
+    force: tuple[float, ...]
+    torque: tuple[float, ...]
     start: float
     duration: float
     profile: str = "step"
@@ -595,7 +595,7 @@ def resolve_joint_gains(gains: float | Mapping[str, float], joints: Sequence[str
         if not matched:
             raise ValueError(f"pattern {pattern!r} matches no controlled joint")
         values[matched] = gain
-    missing = [joints[i] for i in np.flatnonzero(np.isnan(values))]
+    missing = [joints[int(i)] for i in np.flatnonzero(np.isnan(values))]
     if missing:
         raise ValueError(f"no gain for joints {', '.join(missing)} (add a pattern, e.g. '*')")
     return values
@@ -643,8 +643,8 @@ def _check_against_robot(scenario: Scenario) -> None:
         (f"backends[{i}].posture_gains", run.posture_gains)
         for i, run in enumerate(scenario.backends)
     ]
-    for where, table in gain_tables:
-        for key, value in table.items():
+    for where, gains in gain_tables:
+        for key, value in gains.items():
             try:
                 resolve_joint_gains(value, joints)
             except ValueError as exc:

@@ -171,7 +171,7 @@ _EPS = float(np.finfo(float).eps)
 
 
 def _damped_least_squares(
-    matrix: np.ndarray, rhs: np.ndarray, root_damping: np.ndarray | None
+    matrix: np.ndarray, rhs: np.ndarray, root_damping: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """``x = M^T (M M^T + lambda 1)^-1 rhs`` and an orthonormal basis of ``ker(M)``.
 

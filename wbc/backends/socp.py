@@ -159,10 +159,10 @@ class SOCPBackend(WrenchBackend[_Structure]):
         if structure.solver is None:
             structure.solver = _ClarabelProblem(structure, hessian, rows, self._settings)
         handle: _ClarabelProblem = structure.solver
-        data = {"P": hessian[handle.p_rows, handle.p_cols], "q": gradient, "b": bound}
+        update = {"P": hessian[handle.p_rows, handle.p_cols], "q": gradient, "b": bound}
         if not handle.fixed_rows:
-            data["A"] = rows[handle.a_rows, handle.a_cols]
-        handle.solver.update(**data)
+            update["A"] = rows[handle.a_rows, handle.a_cols]
+        handle.solver.update(**update)
         setup_time = time.perf_counter() - start
         result = handle.solver.solve()
         x = np.asarray(result.x)

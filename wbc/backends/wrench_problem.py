@@ -424,14 +424,15 @@ class WrenchBackend(Backend, Generic[StructureT]):
         solve_start = time.perf_counter()
         solution = self._solve(structure, problem, data, warm)
         solve_time = time.perf_counter() - solve_start - solution.setup_time
-        wrenches, reason = self._check(structure, problem, solution)
-        if wrenches is None or reason:
+        checked, reason = self._check(structure, problem, solution)
+        if checked is None or reason:
             weight = float(request.gravity_wrench[2])
             wrenches, reason = self.failure_policy.recover(
                 slot, problem.offset, request.contacts, weight, reason
             )
             status = solution.status if not solution.solved else "inaccurate"
         else:
+            wrenches = checked
             self.failure_policy.remember(slot, wrenches)
             status = "solved"
         return WrenchDecision(

@@ -31,9 +31,9 @@ plus one second-order cone, in the form Clarabel takes directly).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, ClassVar, NamedTuple, cast
 
 import numpy as np
 
@@ -103,7 +103,7 @@ def _as_wrench(w: np.ndarray | Sequence[float]) -> np.ndarray:
 
 def _interval(owner: str, name: str, value: object) -> tuple[float, float]:
     try:
-        lo_raw, hi_raw = value  # type: ignore[misc]
+        lo_raw, hi_raw = cast(Iterable[object], value)
     except (TypeError, ValueError):
         raise InvalidContactError(
             f"{owner}.{name} must be a pair ({name}_min, {name}_max), got {value!r}"

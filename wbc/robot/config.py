@@ -21,7 +21,8 @@ the file and the field, before any model is built.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import xml.etree.ElementTree as ET
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -42,6 +43,9 @@ _CONFIG_KEYS = {
     "torque_limit",
 }
 _FOOT_KEYS = {"frame", "x", "y"}
+
+#: Makes the error of one field of the config file being read: ``fail(field, message)``.
+_Fail = Callable[[str, str], RobotConfigError]
 
 
 @dataclass(frozen=True)
@@ -213,7 +217,7 @@ def parse_robot_config(raw: Any, source: Path) -> RobotConfig:
     )
 
 
-def _resolve_urdf(raw: dict, source: Path, fail) -> Path:
+def _resolve_urdf(raw: dict, source: Path, fail: _Fail) -> Path:
     if "urdf" in raw and raw["urdf"] is not None:
         path = Path(raw["urdf"])
         if not path.is_absolute():
@@ -237,29 +241,27 @@ def _resolve_urdf(raw: dict, source: Path, fail) -> Path:
     return path
 
 
-def _urdf_root(urdf_path: Path):
-    import xml.etree.ElementTree as ET
-
+def _urdf_root(urdf_path: Path) -> ET.Element:
     return ET.parse(urdf_path).getroot()
 
 
-def _urdf_movable_joints(urdf_path: Path, fail) -> set[str]:
+def _urdf_movable_joints(urdf_path: Path, fail: _Fail) -> set[str]:
     try:
         root = _urdf_root(urdf_path)
     except Exception as exc:  # xml.etree raises ParseError, OSError
         raise fail("urdf", f"cannot read {urdf_path}: {exc}") from exc
     return {
-        j.get("name")
+        j.get("name", "")
         for j in root.iter("joint")
         if j.get("type") in ("revolute", "continuous", "prismatic")
     }
 
 
 def _urdf_links(urdf_path: Path) -> set[str]:
-    return {link.get("name") for link in _urdf_root(urdf_path).iter("link")}
+    return {link.get("name", "") for link in _urdf_root(urdf_path).iter("link")}
 
 
-def _float_mapping(value: Any, field: str, fail) -> dict[str, float]:
+def _float_mapping(value: Any, field: str, fail: _Fail) -> dict[str, float]:
     if value is None:
         return {}
     if not isinstance(value, dict):
@@ -276,7 +278,7 @@ def _float_mapping(value: Any, field: str, fail) -> dict[str, float]:
     return out
 
 
-def _parse_foot(name: str, spec: Any, links: set[str], fail) -> FootConfig:
+def _parse_foot(name: str, spec: Any, links: set[str], fail: _Fail) -> FootConfig:
     field = f"feet.{name}"
     if not isinstance(spec, dict):
         raise fail(field, "must be a mapping with keys frame, x, y")

@@ -48,7 +48,7 @@ def build_description(config: RobotConfig) -> RobotDescription:
             for element in link.findall(tag):
                 link.remove(element)
     for joint in root.iter("joint"):
-        name = joint.get("name")
+        name = joint.get("name", "")
         if name in config.locked_posture and joint.get("type") != "fixed":
             _lock_joint(joint, config.locked_posture[name])
     return RobotDescription(config=config, urdf=ET.tostring(root, encoding="unicode"))
@@ -65,7 +65,7 @@ def _lock_joint(joint: ET.Element, position: float) -> None:
     axis = (
         np.array([1.0, 0.0, 0.0])
         if axis_element is None
-        else np.array([float(v) for v in axis_element.get("xyz").split()])
+        else np.array([float(v) for v in axis_element.get("xyz", "1 0 0").split()])
     )
     axis = axis / np.linalg.norm(axis)
     if joint.get("type") == "prismatic":

@@ -15,6 +15,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from wbc.contacts import RectangularContact
@@ -128,7 +129,7 @@ def _criterion_results(
         }
     )
     differences = pd.DataFrame({**key, "xi": xi, "eta_L": fd[0], "eta_R": fd[1]})
-    agreement = {
+    agreement: dict[str, object] = {
         **key,
         "fz numeric vs closed form": _mixed_error(fz, exact.fz),
         "CoP numeric vs closed form": _mixed_error(cop, exact.cop, loaded),
@@ -219,7 +220,7 @@ def _panels(count: int, rows: int = 1) -> tuple[Figure, np.ndarray]:
     return fig, fig.subplots(rows, count, squeeze=False)
 
 
-def _shade_pulling(ax, table: pd.DataFrame, leg: float, rod: float, foot: str) -> None:
+def _shade_pulling(ax: Axes, table: pd.DataFrame, leg: float, rod: float, foot: str) -> None:
     """Shade the xi where some criterion needs a negative vertical force on ``foot``."""
     for criterion in Criterion:
         rows = _select(table, criterion, leg, rod)

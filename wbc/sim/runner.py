@@ -304,7 +304,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     # the disturbances' wrenches per link and physics step, applied at the links' CoM
     links, schedule = link_schedule(scenario.disturbances, timestep * np.arange(n_steps))
     link_ids = np.array([model.body(link).id for link in links], dtype=int)
-    log = StepLog(feet, controller.contacts, rmodel.joint_names, -(-n_steps // substeps))
+    log = StepLog(feet, foot_contacts(scenario, robot), rmodel.joint_names, -(-n_steps // substeps))
     events: list[str] = []
     outcome, fall_time = "completed", None
     meter = _Progress(f"{scenario.name}/{run.label}", scenario.simulation.duration, progress)

@@ -15,13 +15,16 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Mapping
-from typing import Any, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
 
 from wbc.robot.model import RobotModel, RobotState
 from wbc.sim.references import MinimumJerk
 from wbc.tasks import References
+
+if TYPE_CHECKING:
+    from wbc.scenario import Section
 
 
 class Phase(NamedTuple):
@@ -59,7 +62,7 @@ class StateMachine(abc.ABC):
 
     @staticmethod
     @abc.abstractmethod
-    def validate(section) -> dict[str, Any]:
+    def validate(section: Section) -> dict[str, Any]:
         """Read and check this kind's keys from a :class:`wbc.scenario.Section`."""
 
     @abc.abstractmethod
@@ -83,7 +86,7 @@ class Balancing(StateMachine):
     kind = "balancing"
 
     @staticmethod
-    def validate(section) -> dict[str, Any]:
+    def validate(section: Section) -> dict[str, Any]:
         return {
             "com_amplitude": np.array(section.vector("com_amplitude", 3, (0.0, 0.0, 0.0))),
             "com_frequency": section.number("com_frequency", 0.25, low=0.0),
@@ -146,7 +149,7 @@ class ContactSwitching(StateMachine):
     ]
 
     @staticmethod
-    def validate(section) -> dict[str, Any]:
+    def validate(section: Section) -> dict[str, Any]:
         settings = {
             "support_foot": section.text("support_foot", "left"),
             "swing_foot": section.text("swing_foot", "right"),

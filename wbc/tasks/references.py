@@ -60,7 +60,7 @@ class MomentumReference(NamedTuple):
         """No momentum, no change."""
         return cls(np.zeros(6), np.zeros(6), np.zeros(6))
 
-    def __add__(self, other: object) -> MomentumReference:  # type: ignore[override]
+    def __add__(self, other: object) -> MomentumReference:
         """The sum of two references, term by term (tasks add their parts)."""
         if not isinstance(other, MomentumReference):
             return NotImplemented
