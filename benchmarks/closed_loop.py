@@ -196,7 +196,9 @@ def closed_loop_row(
     floors = np.array([f.wall_time for _, f in pairs])
     steps = first.log
     total = (steps["dynamics_time"] + steps["total_time"]).to_numpy() if len(steps) else np.zeros(0)
-    replayed = first_floor.base_z[: len(steps)]
+    # a run that ended at a control step logged it, but took none of its physics steps
+    rows = min(len(first_floor.base_z), len(steps))
+    replay_error = np.abs(first_floor.base_z[:rows] - steps["base_z"].to_numpy()[:rows])
     wall = float(np.median(walls))
     return {
         "measurement": CLOSED_LOOP,
@@ -227,9 +229,7 @@ def closed_loop_row(
         "ratio_to_plant_floor_max": float(ratios.max()),
         "realtime_factor": first.simulated_time / wall if wall > 0 else nan,
         "step_share": float(total.sum() / first.wall_time) if first.wall_time > 0 else nan,
-        "replay_max_base_z_error_m": (
-            float(np.abs(replayed - steps["base_z"].to_numpy()).max()) if len(steps) else nan
-        ),
+        "replay_max_base_z_error_m": float(replay_error.max()) if rows else nan,
     }
 
 

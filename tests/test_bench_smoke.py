@@ -336,16 +336,17 @@ def test_the_plant_floor_retraces_the_run(tmp_path: Path) -> None:
 
 
 def test_a_fallen_run_is_replayed_over_the_steps_it_took(tmp_path: Path) -> None:
-    import dataclasses
+    """A push too strong: the run logs the control step where it fell and stops before its
+    physics steps; the replay takes the steps before it and retraces the run."""
+    from benchmarks.closed_loop import measure_closed_loop
 
-    from benchmarks.closed_loop import physics_steps
-    from wbc.scenario import load_scenario
-    from wbc.sim.runner import run_backend
-
-    scenario = load_scenario(_short_scenario(tmp_path, 0.2))
-    result = run_backend(scenario, scenario.backend_run("qp"))
-    fallen = dataclasses.replace(result, outcome="fell", fall_time=0.13)
-    assert physics_steps(scenario, fallen) == 130
+    push = {"link": "chest", "force": [0.0, 400.0, 0.0], "start": 0.05, "duration": 0.3}
+    path = _short_scenario(tmp_path, 1.0, [push])
+    (row,) = measure_closed_loop(path, rates=(100.0,), duration=1.0, labels=["qp"], repeats=1)
+    assert row["outcome"] == "fell" and 0.05 < row["fall_time_s"] < 1.0
+    assert row["physics_steps"] == round(row["fall_time_s"] / 0.001)
+    assert row["samples"] == row["physics_steps"] // 10 + 1  # the fall's step is logged
+    assert row["replay_max_base_z_error_m"] == 0.0
 
 
 def test_closed_loop_rows_take_the_ratio_pair_by_pair(tmp_path: Path) -> None:
@@ -414,3 +415,4 @@ def test_the_closed_loop_budget_is_judged_per_rate_on_every_run() -> None:
     text = summary(loops, list(targets.values()))
     assert "| contact_switching at 100 Hz control <= 2x its plant floor" in text
     assert "Closed loop against the plant floor" in text
+
