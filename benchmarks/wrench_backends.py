@@ -182,9 +182,11 @@ def friction_active(request: WrenchRequest, wrenches: np.ndarray, polygon: bool)
 
 
 def pushed(request: WrenchRequest, factor: float) -> WrenchRequest:
-    """The same request with the horizontal momentum-rate demand multiplied by ``factor``."""
+    """The same request with the horizontal momentum-rate demand multiplied by ``factor``
+    (the rate and the wrench ``b = H_dot* + m g e_3`` the problems are built from)."""
     rate = request.momentum.rate * np.array([factor, factor, 1.0, 1.0, 1.0, 1.0])
-    return request._replace(momentum=request.momentum._replace(rate=rate))
+    wrench = rate + request.gravity_wrench
+    return request._replace(momentum=request.momentum._replace(rate=rate, wrench=wrench))
 
 
 def raw_solver_times(requests: list[WrenchRequest], solvers: list[str]) -> dict[str, list[float]]:

@@ -416,3 +416,28 @@ def test_the_closed_loop_budget_is_judged_per_rate_on_every_run() -> None:
     assert "| contact_switching at 100 Hz control <= 2x its plant floor" in text
     assert "Closed loop against the plant floor" in text
 
+
+def test_a_pushed_request_asks_for_more_horizontal_momentum_rate() -> None:
+    """The head to head's harder requests change what the problems are built from."""
+    from benchmarks.cases import make_case
+    from benchmarks.steps import foot_cones
+    from benchmarks.wrench_backends import TimedBackend, pushed
+    from wbc.backends import Controller
+    from wbc.backends.qp import QPBackend
+    from wbc.robot import load_robot
+
+    robot = load_robot("iCubGazeboV2_5")
+    cones = foot_cones(robot)
+    case = make_case(robot.model, "two_feet", cones, n_states=2)
+    timed = TimedBackend(QPBackend())
+    state = robot.model.snapshot(case.qs[1], case.vs[1])
+    controller = Controller(robot.model, timed, cones)
+    controller.step(state, case.measured, case.reference, case.active, 0.01)
+    (request,) = timed.requests
+    harder = pushed(request, 4.0)
+    np.testing.assert_allclose(harder.momentum.wrench[:2], 4.0 * request.momentum.rate[:2])
+    np.testing.assert_array_equal(harder.momentum.wrench[2:], request.momentum.wrench[2:])
+    # the problem's unconstrained optimum realises the harder demand (two feet: A f_u = b)
+    realised = request.contacts.momentum_map @ QPBackend().problem(harder).offset
+    np.testing.assert_allclose(realised, harder.momentum.wrench, atol=1e-9)
+    assert not np.allclose(realised, request.momentum.wrench, atol=1e-9)
