@@ -67,7 +67,12 @@ def test_minimal_scenario_defaults(tmp_path: Path) -> None:
             "3 finite numbers",
         ),
         (["state_machine", "kind"], "walking", "state_machine.kind", "balancing"),
-        (["backends"], [{"backend": "lqr"}], "backends[0].backend", "jerk, qp, socp"),
+        (
+            ["backends"],
+            [{"backend": "lqr"}],
+            "backends[0].backend",
+            "qp, socp or a module:Class path",  # installed plug-ins are listed too
+        ),
         (
             ["backends"],
             [{"backend": "qp", "options": {"solver": "nosuch"}}],
