@@ -121,7 +121,9 @@ def run_comparison(
         staging = output.path
         (staging / "logs").mkdir()
         (staging / "scenarios").mkdir()
-        metric_rows, phase_tables, run_rows = [], [], []
+        metric_rows: list[dict[str, Any]] = []
+        phase_tables: list[pd.DataFrame] = []
+        run_rows: list[dict[str, Any]] = []
         for scenario in scenarios:
             (staging / "scenarios" / f"{scenario.name}.yaml").write_text(
                 scenario_document(scenario)

@@ -194,10 +194,10 @@ class SOCPBackend(WrenchBackend[_Structure]):
                 structure, hessian, rows, self._settings, soft=soft, fixed_rows=fixed
             )
         handle: _ClarabelProblem = structure.solver
-        data = {"P": hessian[handle.p_rows, handle.p_cols], "q": gradient, "b": bound}
+        update = {"P": hessian[handle.p_rows, handle.p_cols], "q": gradient, "b": bound}
         if not handle.fixed_rows:
-            data["A"] = rows[handle.a_rows, handle.a_cols]
-        handle.solver.update(**data)
+            update["A"] = rows[handle.a_rows, handle.a_cols]
+        handle.solver.update(**update)
         setup_time = time.perf_counter() - start
         result = handle.solver.solve()
         x = np.asarray(result.x)

@@ -499,14 +499,15 @@ class WrenchBackend(Backend, Generic[StructureT]):
         solve_start = time.perf_counter()
         solution = self._solve(structure, problem, data, warm, step_rows)
         solve_time = time.perf_counter() - solve_start - solution.setup_time
-        wrenches, reason = self._check(structure, problem, solution, step_rows)
-        if wrenches is None or reason:
+        checked, reason = self._check(structure, problem, solution, step_rows)
+        if checked is None or reason:
             weight = float(request.gravity_wrench[2])
             wrenches, reason = self.failure_policy.recover(
                 slot, problem.offset, request.contacts, weight, reason
             )
             status = solution.status if not solution.solved else "inaccurate"
         else:
+            wrenches = checked
             self.failure_policy.remember(slot, wrenches)
             status = "solved"
         return WrenchDecision(
