@@ -339,11 +339,12 @@ def test_a_fallen_run_is_replayed_over_the_steps_it_took(tmp_path: Path) -> None
     """A push too strong: the run logs the control step where it fell and stops before its
     physics steps; the replay takes the steps before it and retraces the run."""
     from benchmarks.closed_loop import measure_closed_loop
+    from wbc.sim.outcome import FAILED
 
     push = {"link": "chest", "force": [0.0, 400.0, 0.0], "start": 0.05, "duration": 0.3}
     path = _short_scenario(tmp_path, 1.0, [push])
     (row,) = measure_closed_loop(path, rates=(100.0,), duration=1.0, labels=["qp"], repeats=1)
-    assert row["outcome"] == "fell" and 0.05 < row["fall_time_s"] < 1.0
+    assert row["outcome"] in FAILED and 0.05 < row["fall_time_s"] < 1.0  # fell or collapsed
     assert row["physics_steps"] == round(row["fall_time_s"] / 0.001)
     assert row["samples"] == row["physics_steps"] // 10 + 1  # the fall's step is logged
     assert row["replay_max_base_z_error_m"] == 0.0

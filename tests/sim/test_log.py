@@ -38,7 +38,9 @@ def _record(log: StepLog, measured: dict[str, np.ndarray], active: tuple[str, ..
         diagnostics=diagnostics,
     )
     phase = Phase("test", active, references)
-    log.record(0.01 * log.rows, phase, state, measured, measured, output, 0.0, np.zeros(6))
+    log.record(
+        0.01 * log.rows, phase, state, measured, measured, output, 0.0, np.zeros(6), np.zeros(2)
+    )
 
 
 def test_derived_columns_follow_their_definitions_row_by_row() -> None:
