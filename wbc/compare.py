@@ -160,8 +160,8 @@ def _run_all(
     from wbc.sensitivity.icub import icub_backend_sensitivity
 
     if jobs == 1 or len(tasks) + sensitivity == 1:
-        results = [run_backend(scenario, run, progress=progress) for scenario, run in tasks]
-        return results, icub_backend_sensitivity() if sensitivity else None
+        done = [run_backend(scenario, run, progress=progress) for scenario, run in tasks]
+        return done, icub_backend_sensitivity() if sensitivity else None
     workers = min(jobs, len(tasks) + sensitivity)
     with _worker_pool(workers, log_dir) as pool:
         # submitted first: the longest job, so that the runs fill the other workers around it

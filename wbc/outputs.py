@@ -325,7 +325,8 @@ def _entries(directory: Path) -> Iterator[tuple[str, os.DirEntry]]:
 
 def _manifest_of(directory: Path, kind: str) -> Manifest:
     """A manifest listing everything below ``directory`` (a staging directory)."""
-    files, directories = set(), set()
+    files: set[str] = set()
+    directories: set[str] = set()
     for relative, entry in _entries(directory):
         (directories if entry.is_dir(follow_symlinks=False) else files).add(relative)
     return Manifest(kind, frozenset(files), frozenset(directories))
@@ -521,8 +522,8 @@ def _signals_held() -> Iterator[None]:
     finally:
         for number, handler in previous.items():
             signal.signal(number, signal.SIG_DFL if handler is None else handler)
-        for number in received:
-            os.kill(os.getpid(), number)
+        for signum in received:
+            os.kill(os.getpid(), signum)
 
 
 def _make_parents(target: Path) -> list[Path]:

@@ -190,8 +190,8 @@ class SimulationContact:
         torsional_friction: Torsional friction coefficient, m (acts with ``condim >= 4``).
     """
 
-    solref: tuple[float, float] = (0.005, 1.0)
-    solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
+    solref: tuple[float, ...] = (0.005, 1.0)
+    solimp: tuple[float, ...] = (0.9, 0.95, 0.001, 0.5, 2.0)
     condim: int = 3
     impratio: float = 1.0
     torsional_friction: float = 0.005

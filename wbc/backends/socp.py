@@ -306,7 +306,7 @@ class _CvxpyProblem:
 
     def set(self, problem: WrenchProblem, step_rows: StepRows) -> None:
         """Load one step's data into the parameters."""
-        if self.step_matrix is not None:
+        if self.step_matrix is not None and self.step_bound is not None:
             self.step_matrix.value = step_rows.matrix
             self.step_bound.value = step_rows.bound
         self.cost_matrix.value = problem.cost_matrix

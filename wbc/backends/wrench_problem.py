@@ -405,10 +405,14 @@ class WrenchBackend(Backend, Generic[StructureT]):
             raise ValueError(
                 f"momentum must be one of {', '.join(MOMENTUM_FORMS)}, got {momentum!r}"
             )
-        for option, value in (("momentum_weight", momentum_weight), ("torque_limit", torque_limit)):
-            real = isinstance(value, int | float) and not isinstance(value, bool)
-            if value is not None and not (real and math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{option} must be a finite number > 0, got {value!r}")
+        optional: tuple[tuple[str, float | None], ...] = (
+            ("momentum_weight", momentum_weight),
+            ("torque_limit", torque_limit),
+        )
+        for option, given in optional:
+            real = isinstance(given, int | float) and not isinstance(given, bool)
+            if given is not None and not (real and math.isfinite(given) and given > 0.0):
+                raise ValueError(f"{option} must be a finite number > 0, got {given!r}")
         self.momentum = momentum
         self.momentum_weight = float(momentum_weight)
         self.torque_limit = None if torque_limit is None else float(torque_limit)

@@ -120,7 +120,7 @@ class Payload:
 
     link: str
     mass: float
-    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    position: tuple[float, ...] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.mass) and self.mass > 0):
@@ -241,13 +241,13 @@ def _with_point_mass(inertial: InertialParameters, payload: Payload) -> Inertial
 
 
 def _link_names(urdf: str) -> set[str]:
-    return {link.get("name") for link in ET.fromstring(urdf).iter("link")}
+    return {link.get("name", "") for link in ET.fromstring(urdf).iter("link")}
 
 
 def link_inertials(urdf: str) -> dict[str, InertialParameters]:
     """The inertial parameters of every link of ``urdf`` that has an ``<inertial>`` element,
     in document order (the inertia rotated from the ``<inertial>`` origin into link axes)."""
-    out = {}
+    out: dict[str, InertialParameters] = {}
     for link in ET.fromstring(urdf).iter("link"):
         element = link.find("inertial")
         if element is None:
@@ -269,7 +269,7 @@ def link_inertials(urdf: str) -> dict[str, InertialParameters]:
                 ]
             )
         rotation = rpy_to_matrix(rpy)
-        out[link.get("name")] = InertialParameters(mass, xyz, rotation @ inertia @ rotation.T)
+        out[link.get("name", "")] = InertialParameters(mass, xyz, rotation @ inertia @ rotation.T)
     return out
 
 
@@ -281,7 +281,7 @@ def _with_inertials(urdf: str, inertials: Mapping[str, InertialParameters]) -> s
     """``urdf`` with the ``<inertial>`` of the given links replaced (link axes, no rotation)."""
     root = ET.fromstring(urdf)
     for link in root.iter("link"):
-        name = link.get("name")
+        name = link.get("name", "")
         if name not in inertials:
             continue
         mass, com, inertia = inertials[name]
@@ -295,7 +295,7 @@ def _with_inertials(urdf: str, inertials: Mapping[str, InertialParameters]) -> s
         ET.SubElement(
             element,
             "inertia",
-            **{
+            attrib={
                 key: repr(float(inertia[i, j]))
                 for key, (i, j) in {
                     "ixx": (0, 0),

@@ -136,8 +136,8 @@ class Sensors:
         self,
         parameters: SensingParameters,
         timestep: float,
-        q_index: Sequence[int],
-        v_index: Sequence[int],
+        q_index: Sequence[int] | np.ndarray,
+        v_index: Sequence[int] | np.ndarray,
     ) -> None:
         self.parameters = parameters
         self.latency_steps = whole_steps(parameters.latency, timestep)
@@ -159,8 +159,9 @@ class Sensors:
         restart the noise from the seed."""
         self._rng = np.random.default_rng(self.parameters.seed)
         wrenches = {foot: np.array(w, dtype=float) for foot, w in sample.wrenches.items()}
-        self._ft_line = deque([wrenches] * self.ft_delay_steps)  # + this step's: the delay
-        self._ft_output = wrenches
+        # ft_delay_steps samples, and this step's: the delay
+        self._ft_line: deque[Mapping[str, np.ndarray]] = deque([wrenches] * self.ft_delay_steps)
+        self._ft_output: Mapping[str, np.ndarray] = wrenches
         self._line = deque([Sample(sample.q, sample.v, wrenches)] * (self.latency_steps + 1))
 
     def record(self, sample: Sample) -> None:

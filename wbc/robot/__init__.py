@@ -57,11 +57,7 @@ class Robot:
     model: RobotModel
     scene: MujocoScene
     bridge: StateBridge
-    plant_model: RobotModel | None = None
-
-    def __post_init__(self) -> None:
-        if self.plant_model is None:
-            object.__setattr__(self, "plant_model", self.model)
+    plant_model: RobotModel
 
 
 def load_robot(
@@ -102,7 +98,8 @@ def load_robot(
     if model_error is not None and model_error.dynamics_scale != 1.0:
         from wbc.plant.model_error import ScaledDynamics
 
-        controller_model = ScaledDynamics(model, model_error.dynamics_scale)
+        # a RobotModel by delegation (every attribute but the scaled ones is the model's)
+        controller_model = ScaledDynamics(model, model_error.dynamics_scale)  # type: ignore[assignment]
     return Robot(
         config, description, controller_model, scene, StateBridge(scene, model), plant_model
     )

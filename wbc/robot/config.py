@@ -167,7 +167,7 @@ class DuplicateKeyError(yaml.YAMLError):
 class YamlLoader(yaml.SafeLoader):
     """PyYAML's safe loader with YAML 1.2 floats (``1e-6``) and duplicate keys refused."""
 
-    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict:
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
         if isinstance(node, yaml.MappingNode):
             lines: dict[Any, int] = {}
             for key_node, _ in node.value:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -170,7 +171,7 @@ def _plant_scene_options(scenario: Scenario) -> dict[str, Any]:
     joints = load_robot_config(scenario.robot).controlled_joints
     actuation = scenario.actuation
 
-    def per_joint(values) -> dict[str, float]:
+    def per_joint(values: float | Mapping[str, float]) -> dict[str, float]:
         return dict(zip(joints, resolve_joint_gains(values, joints).tolist(), strict=True))
 
     return {
