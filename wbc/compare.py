@@ -154,7 +154,10 @@ def run_comparison(
         staging = output.path
         (staging / "logs").mkdir()
         (staging / "scenarios").mkdir()
-        metric_rows, phase_tables, run_rows, event_tables = [], [], [], []
+        metric_rows: list[dict[str, Any]] = []
+        phase_tables: list[pd.DataFrame] = []
+        run_rows: list[dict[str, Any]] = []
+        event_tables: list[pd.DataFrame] = []
         for scenario in scenarios:
             (staging / "scenarios" / f"{scenario.name}.yaml").write_text(
                 scenario_document(scenario)
@@ -215,14 +218,14 @@ def _run_all(
 
     meter = Progress(len(tasks), "run", [s.simulation.duration for s, _ in tasks], progress)
     if jobs == 1 or len(tasks) + sensitivity == 1:
-        results = []
+        done: list[RunResult] = []
         for scenario, run in tasks:
             meter.start(f"{scenario.name}/{run.label}")
-            results.append(run_backend(scenario, run, progress=progress))
+            done.append(run_backend(scenario, run, progress=progress))
             meter.done()
         if sensitivity and progress:
             print("CoP sensitivity of every backend (about 20 s)", file=sys.stderr)
-        return results, icub_backend_sensitivity() if sensitivity else None
+        return done, icub_backend_sensitivity() if sensitivity else None
     workers = min(jobs, len(tasks) + sensitivity)
     with _worker_pool(workers, log_dir) as pool:
         # submitted first: the longest job, so that the runs fill the other workers around it

@@ -227,12 +227,12 @@ def event_metrics(
         scenario, label, backend: Identity of the run.
         weight: The robot's weight ``m g``, N.
     """
-    rows = []
+    rows: list[list[object]] = []
     if len(log) < 2:
         return pd.DataFrame(rows, columns=list(EVENT_COLUMNS))
     t = log["time"].to_numpy()
     forces = {(f, k): _forces(log, f, k) for f in feet for k in ("cmd", "meas")}
-    total = sum(forces[(f, "cmd")][:, 2] for f in feet)
+    total = np.sum([forces[(f, "cmd")][:, 2] for f in feet], axis=0)
     for index, event in enumerate(contact_events(log)):
         start, end = event.time - EVENT_WINDOW, event.time + EVENT_WINDOW
         load = signed_window_change(t, total, start, end)

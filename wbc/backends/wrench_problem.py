@@ -405,10 +405,14 @@ class WrenchBackend(Backend, Generic[StructureT]):
             raise ValueError(
                 f"momentum must be one of {', '.join(MOMENTUM_FORMS)}, got {momentum!r}"
             )
-        for option, value in (("momentum_weight", momentum_weight), ("torque_limit", torque_limit)):
-            real = isinstance(value, int | float) and not isinstance(value, bool)
-            if value is not None and not (real and math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{option} must be a finite number > 0, got {value!r}")
+        optional: tuple[tuple[str, float | None], ...] = (
+            ("momentum_weight", momentum_weight),
+            ("torque_limit", torque_limit),
+        )
+        for option, given in optional:
+            real = isinstance(given, int | float) and not isinstance(given, bool)
+            if given is not None and not (real and math.isfinite(given) and given > 0.0):
+                raise ValueError(f"{option} must be a finite number > 0, got {given!r}")
         self.momentum = momentum
         self.momentum_weight = float(momentum_weight)
         self.torque_limit = None if torque_limit is None else float(torque_limit)
@@ -499,14 +503,15 @@ class WrenchBackend(Backend, Generic[StructureT]):
         solve_start = time.perf_counter()
         solution = self._solve(structure, problem, data, warm, step_rows)
         solve_time = time.perf_counter() - solve_start - solution.setup_time
-        wrenches, reason = self._check(structure, problem, solution, step_rows)
-        if wrenches is None or reason:
+        checked, reason = self._check(structure, problem, solution, step_rows)
+        if checked is None or reason:
             weight = float(request.gravity_wrench[2])
             wrenches, reason = self.failure_policy.recover(
                 slot, problem.offset, request.contacts, weight, reason
             )
             status = solution.status if not solution.solved else "inaccurate"
         else:
+            wrenches = checked
             self.failure_policy.remember(slot, wrenches)
             status = "solved"
         return WrenchDecision(

@@ -617,8 +617,8 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
                 f"on its own event time (dashed line), {scenario}",
             )
             plt.close(fig)
-        offsets = (doc.get("measurement") or {}).get("offsets")
-        fig_name = "Fig. 2-like" if offsets else "Fig. 4-like"
+        ft_offsets = (doc.get("measurement") or {}).get("offsets")
+        fig_name = "Fig. 2-like" if ft_offsets else "Fig. 4-like"
         for foot in feet:
             fig = figures.foot_wrench_norms(logs, foot, "cmd", styles, ended)
             report.figure(
@@ -764,7 +764,7 @@ def _events_from_logs(
 
 
 def _feet(logs: Mapping[str, pd.DataFrame]) -> tuple[str, ...]:
-    columns = next((log.columns for log in logs.values() if len(log.columns)), [])
+    columns: list[str] = next((list(log.columns) for log in logs.values() if len(log.columns)), [])
     return tuple(sorted({c.split("_cmd_")[0] for c in columns if c.endswith("_cmd_fx")}))
 
 

@@ -362,8 +362,9 @@ def event_zoom(
             t = log["time"].to_numpy()[near] - event_time
             for row, (foot, kind) in enumerate(rows):
                 if foot == "total":
-                    values = sum(
-                        np.nan_to_num(log[f"{f}_cmd_fz"].to_numpy(dtype=float)) for f in feet
+                    values = np.sum(
+                        [np.nan_to_num(log[f"{f}_cmd_fz"].to_numpy(dtype=float)) for f in feet],
+                        axis=0,
                     )
                 else:
                     values = np.nan_to_num(log[f"{foot}_{kind}_fz"].to_numpy(dtype=float))

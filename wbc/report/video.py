@@ -36,10 +36,10 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -182,14 +182,17 @@ class SceneRenderer:
                 origin + rotation @ _cop(commanded), rotation @ commanded[:3], _ORANGE, 0.018
             )
 
-    def _add(self):
+    def _add(self) -> Any:
+        """The scene's next free geom (MuJoCo's ``MjvGeom``), None when the scene is full."""
         scene = self.renderer.scene
         if scene.ngeom >= scene.maxgeom:
             return None
         scene.ngeom += 1
         return scene.geoms[scene.ngeom - 1]
 
-    def _connector(self, kind, start: np.ndarray, end: np.ndarray, rgba, width: float) -> None:
+    def _connector(
+        self, kind: Any, start: np.ndarray, end: np.ndarray, rgba: Sequence[float], width: float
+    ) -> None:
         mujoco = self._mujoco
         geom = self._add()
         if geom is None:
@@ -197,7 +200,9 @@ class SceneRenderer:
         mujoco.mjv_initGeom(geom, kind, np.zeros(3), np.zeros(3), np.eye(3).ravel(), np.array(rgba))
         mujoco.mjv_connector(geom, kind, width, start, end)
 
-    def _arrow(self, start: np.ndarray, force: np.ndarray, rgba, width: float) -> None:
+    def _arrow(
+        self, start: np.ndarray, force: np.ndarray, rgba: Sequence[float], width: float
+    ) -> None:
         length = FORCE_LENGTH * np.linalg.norm(force) / self.weight
         if length < 0.01:
             return
@@ -238,7 +243,7 @@ def render_tiles(
     runs: Sequence[RunFrames],
     fps: float = FPS,
     frames: Sequence[int] | None = None,
-):
+) -> Iterator[np.ndarray]:
     """The frames of one scenario's video: the runs' tiles side by side on one clock.
 
     Args:
@@ -258,8 +263,9 @@ def render_tiles(
         tiles: list[np.ndarray] = []
         for i, run in enumerate(runs):
             row = rows[i][k]
-            if row == len(run.log) - 1 and last[i] is not None:
-                tile = last[i]
+            held = last[i]
+            if row == len(run.log) - 1 and held is not None:
+                tile = held
             else:
                 row = max(row, 0)
                 same = next(  # a run before it shows the same state and forces: its tile
@@ -314,7 +320,9 @@ def _ended(tile: np.ndarray, failed: bool) -> np.ndarray:
     return dark.astype(np.uint8)
 
 
-def encode_mp4(frames, path: Path, size: tuple[int, int], fps: float = FPS) -> int:
+def encode_mp4(
+    frames: Iterable[np.ndarray], path: Path, size: tuple[int, int], fps: float = FPS
+) -> int:
     """Encode frames (uint8 RGB, ``size`` = (width, height)) as H.264 MP4 into ``path`` (MP4
     whatever its name); returns the count.
 

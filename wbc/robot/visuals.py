@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 #: Colour of a visual without a material colour of its own, RGBA.
-DEFAULT_RGBA = (0.8, 0.8, 0.8, 1.0)
+DEFAULT_RGBA: tuple[float, ...] = (0.8, 0.8, 0.8, 1.0)
 
 #: The geom group of the visual meshes (MuJoCo shows groups 0-2 by default).
 VISUAL_GROUP = 1
@@ -37,17 +37,17 @@ class VisualMesh(NamedTuple):
         link: The link (a body of the MuJoCo scene).
         vertices: Vertices in the mesh frame, scaled, m, shape (n, 3).
         faces: Triangles as vertex indices, shape (m, 3).
-        pos: Origin of the mesh frame in the link frame, m, shape (3,).
-        quat: Its orientation, MuJoCo's ``(w, x, y, z)``, shape (4,).
-        rgba: Colour.
+        pos: Origin of the mesh frame in the link frame, m, 3 numbers.
+        quat: Its orientation, MuJoCo's ``(w, x, y, z)``.
+        rgba: Colour, 4 numbers.
     """
 
     link: str
     vertices: np.ndarray
     faces: np.ndarray
-    pos: tuple[float, float, float]
+    pos: tuple[float, ...]
     quat: tuple[float, float, float, float]
-    rgba: tuple[float, float, float, float]
+    rgba: tuple[float, ...]
 
 
 def read_stl(path: Path) -> np.ndarray:
@@ -147,14 +147,14 @@ def read_visual_meshes(
         FileNotFoundError: A mesh file is missing.
     """
     root = ET.parse(urdf_path).getroot()
-    colours = {
-        m.get("name"): _floats(m.find("color").get("rgba"), "1 1 1 1")
-        for m in root.iter("material")
-        if m.find("color") is not None
-    }
+    colours = {}
+    for named in root.iter("material"):
+        colour = named.find("color")
+        if colour is not None:
+            colours[named.get("name")] = _floats(colour.get("rgba"), "1 1 1 1")
     meshes = []
     for link in root.iter("link"):
-        name = link.get("name")
+        name = link.get("name", "")
         if links is not None and name not in links:
             continue
         for visual in link.findall("visual"):
@@ -172,7 +172,7 @@ def read_visual_meshes(
                     rgba = _floats(colour.get("rgba"), "1 1 1 1")
                 else:
                     rgba = colours.get(material.get("name"), DEFAULT_RGBA)
-            triangles = read_stl(resolve_mesh_path(mesh.get("filename"), urdf_path))
+            triangles = read_stl(resolve_mesh_path(mesh.get("filename", ""), urdf_path))
             scale = np.array(_floats(mesh.get("scale"), "1 1 1"))
             vertices, faces = simplify(triangles * scale, cell)
             meshes.append(

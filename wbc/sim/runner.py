@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,6 +82,9 @@ _MUJOCO_FAULTS = {
 }
 
 
+_FAULT_WARNINGS = np.array(list(_MUJOCO_FAULTS))
+
+
 def simulation_fault(data: mujoco.MjData) -> tuple[str, str] | None:
     """Why a run's simulation is not to be trusted any more, as ``(outcome, reason)``, or None.
 
@@ -90,13 +94,14 @@ def simulation_fault(data: mujoco.MjData) -> tuple[str, str] | None:
     """
     if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
         return "diverged", "non-finite state"
-    warnings = data.warning
-    for index, (outcome, consequence) in _MUJOCO_FAULTS.items():
-        count = warnings[index].number
-        if count:
-            name = mujoco.mjtWarning(index).name
-            return outcome, f"MuJoCo warned {name} ({count}x): {consequence}"
-    return None
+    counts = data.warning.number[_FAULT_WARNINGS]
+    if not counts.any():
+        return None
+    first = int(np.flatnonzero(counts)[0])
+    index = int(_FAULT_WARNINGS[first])
+    outcome, consequence = _MUJOCO_FAULTS[index]
+    name = mujoco.mjtWarning(index).name
+    return outcome, f"MuJoCo warned {name} ({counts[first]}x): {consequence}"
 
 
 @dataclass(frozen=True)
@@ -171,7 +176,7 @@ def _plant_scene_options(scenario: Scenario) -> dict[str, Any]:
     joints = load_robot_config(scenario.robot).controlled_joints
     actuation = scenario.actuation
 
-    def per_joint(values) -> dict[str, float]:
+    def per_joint(values: float | Mapping[str, float]) -> dict[str, float]:
         return dict(zip(joints, resolve_joint_gains(values, joints).tolist(), strict=True))
 
     return {
@@ -351,7 +356,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     links, schedule = link_schedule(scenario.disturbances, timestep * np.arange(n_steps))
     link_ids = np.array([model.body(link).id for link in links], dtype=int)
     capacity = -(-n_steps // substeps)
-    log = StepLog(feet, controller.contacts, rmodel.joint_names, capacity, model.nq)
+    log = StepLog(feet, foot_contacts(scenario, robot), rmodel.joint_names, capacity, model.nq)
     events: list[str] = []
     outcome: Outcome | None = None
     meter = _Progress(f"{scenario.name}/{run.label}", scenario.simulation.duration, progress)
