@@ -2,18 +2,24 @@
 
 ::
 
-    wbc run SCENARIO.yaml [--backend NAME ...] --out DIR
-    wbc compare SCENARIO.yaml [SCENARIO.yaml ...] [--backend NAME ...] --out DIR
-    wbc report DIR
+    wbc run SCENARIO.yaml [--backend LABEL ...] --out DIR
+    wbc compare SCENARIO.yaml [SCENARIO.yaml ...] [--backend LABEL ...] --out DIR [--no-video]
+    wbc report DIR [--video]
     wbc sensitivity --out DIR
     wbc backends
+    wbc --version
 
-Errors in the input (a bad scenario, an unknown backend, an output directory that is refused)
-are reported in one line with the file and key, and the command exits with status 2 before
-anything runs; so do errors of the system while it runs (a full disk, a permission), the
-output directory then left as it was (:mod:`wbc.outputs`). SIGINT (Ctrl-C) and SIGTERM stop
-the command and its worker processes at once, remove its staging directory and exit with
-status 130 and 143, without a traceback.
+Errors in the input (a bad scenario, an unknown run label, an output directory that is
+refused) are reported in one line with the file and key, and the command exits with status 2
+before anything runs; so do errors of the system while it runs (a full disk, a permission),
+the output directory then left as it was (:mod:`wbc.outputs`). SIGINT (Ctrl-C) and SIGTERM
+stop the command and its worker processes at once, remove its staging directory and exit
+with status 130 and 143, without a traceback.
+
+The long commands print "run k of N" with an estimate of the time left on stderr when it is
+a terminal (or with ``--progress``), and nothing but errors with ``--quiet``; the expected
+warnings (solver fallbacks, runs that did not complete, MuJoCo's warnings) are counted in one
+summary at the end, with the files that hold the details (``-v`` logs each as it happens).
 """
 
 from __future__ import annotations
@@ -33,6 +39,18 @@ _OUT_HELP = (
     "empty or written by wbc (see docs/scenarios.md)"
 )
 _PROGRESS_HELP = "no progress indicator on stderr"
+_BACKEND_HELP = "run label, as in the scenario's backends list (repeatable; default: every run)"
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("wbc")
+    except PackageNotFoundError:
+        import wbc
+
+        return wbc.__version__
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -45,25 +63,40 @@ def _parser() -> argparse.ArgumentParser:
         "and SIGTERM leave the output directory as it was: exit status 130 and 143.",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    parser.add_argument("--version", action="version", version=f"wbc {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
+    output = argparse.ArgumentParser(add_help=False)
+    output.add_argument("-q", "--quiet", action="store_true", help="nothing on stderr but errors")
+    output.add_argument(
+        "--progress",
+        action="store_true",
+        help="progress on stderr even when it is not a terminal",
+    )
 
-    run = sub.add_parser("run", help="run one scenario (all or some of its backends)")
+    run = sub.add_parser(
+        "run", parents=[output], help="run one scenario (all or some of its backends)"
+    )
     run.add_argument("scenario", type=Path, help="scenario YAML file (see docs/scenarios.md)")
-    run.add_argument("--backend", action="append", help="run label or backend name (repeatable)")
+    run.add_argument("--backend", action="append", help=_BACKEND_HELP)
     run.add_argument("--out", type=Path, required=True, help=_OUT_HELP)
     run.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
 
-    compare = sub.add_parser("compare", help="run several scenarios and write one report")
-    compare.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
-    compare.add_argument(
-        "--backend", action="append", help="run label or backend name (repeatable)"
+    compare = sub.add_parser(
+        "compare", parents=[output], help="run several scenarios and write one report"
     )
+    compare.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
+    compare.add_argument("--backend", action="append", help=_BACKEND_HELP)
     compare.add_argument("--out", type=Path, required=True, help=_OUT_HELP)
     compare.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
     compare.add_argument(
         "--no-sensitivity", action="store_true", help="skip the per-backend CoP sensitivity"
     )
     for command in (run, compare):
+        command.add_argument(
+            "--no-video",
+            action="store_true",
+            help="do not render the runs into videos (docs/report.md)",
+        )
         _add_set(command)
         command.add_argument(
             "--jobs",
@@ -75,6 +108,7 @@ def _parser() -> argparse.ArgumentParser:
 
     limit = sub.add_parser(
         "limit",
+        parents=[output],
         help="how far one key of a scenario can go before each backend fails (bisection)",
         description="Bisect one number of a scenario file (a push, an offset, a friction "
         "coefficient) between a value where the runs complete and one where they fail, per "
@@ -89,15 +123,26 @@ def _parser() -> argparse.ArgumentParser:
     limit.add_argument(
         "--resolution", type=float, help="width of the answer (default |unsafe - safe| / 32)"
     )
-    limit.add_argument("--backend", action="append", help="run label or backend name (repeatable)")
+    limit.add_argument("--backend", action="append", help=_BACKEND_HELP)
     _add_set(limit)
     limit.add_argument("--out", type=Path, help="write DIR/limits.csv; " + _OUT_HELP)
     limit.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
 
-    report = sub.add_parser("report", help="(re)write DIR/index.html from a comparison directory")
+    report = sub.add_parser(
+        "report", parents=[output], help="(re)write DIR/index.html from a comparison directory"
+    )
     report.add_argument("directory", type=Path, help="output directory of wbc run or compare")
+    report.add_argument(
+        "--video", action="store_true", help="first render the videos from DIR/logs/*.npz"
+    )
+    report.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=1,
+        help="videos rendered at once (at least one per core, the default)",
+    )
 
-    sensitivity = sub.add_parser("sensitivity", help="CoP sensitivity analysis")
+    sensitivity = sub.add_parser("sensitivity", parents=[output], help="CoP sensitivity analysis")
     sensitivity.add_argument("--out", type=Path, required=True, help=_OUT_HELP)
 
     sub.add_parser("backends", help="list backends and installed QP solvers")
@@ -128,6 +173,11 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
+
+
+_EXPECTED_WARNINGS = ("wbc.sim", "wbc.backends")
+"""Loggers whose warnings a comparison expects (a run that did not complete, a solver's first
+fallback): counted in the summary at the end, logged one by one with ``-v``."""
 
 
 class _Terminated(BaseException):
@@ -170,12 +220,13 @@ def main(argv: list[str] | None = None) -> int:
     previous = {}
     if threading.current_thread() is threading.main_thread():
         previous = {n: signal.signal(n, _stop) for n in (signal.SIGINT, signal.SIGTERM)}
+    levels = {name: logging.getLogger(name).level for name in _EXPECTED_WARNINGS}
     try:
         args = _parser().parse_args(argv)
-        logging.basicConfig(
-            level=logging.INFO if args.verbose else logging.WARNING,
-            format="%(levelname)s %(name)s: %(message)s",
-        )
+        quiet = getattr(args, "quiet", False)
+        _configure_logging(args.verbose, quiet)
+        progress = False if quiet or getattr(args, "no_progress", False) else None
+        progress = True if getattr(args, "progress", False) and not quiet else progress
         if args.command in ("run", "compare"):
             from wbc.compare import run_comparison
             from wbc.scenario import parse_override
@@ -186,22 +237,28 @@ def main(argv: list[str] | None = None) -> int:
                 paths,
                 args.out,
                 args.backend,
-                progress=not args.no_progress,
+                progress=progress,
                 sensitivity=args.command == "compare" and not args.no_sensitivity,
                 jobs=args.jobs,
                 overrides=overrides,
+                video=not args.no_video,
             )
             print(f"report: {out / 'index.html'}")
+            if not quiet:
+                _warnings_summary(out)
         elif args.command == "limit":
-            _limit(args)
+            _limit(args, progress)
         elif args.command == "report":
             from wbc.report.compare import regenerate_report
 
-            print(f"report: {regenerate_report(args.directory)}")
+            path = regenerate_report(args.directory, args.video, args.jobs, progress)
+            print(f"report: {path}")
         elif args.command == "sensitivity":
+            from wbc.progress import Progress
             from wbc.sensitivity import run_sensitivity
 
-            print(f"report: {run_sensitivity(args.out) / 'index.html'}")
+            meter = Progress(4, "step", [20, 4, 1, 2], enabled=progress)
+            print(f"report: {run_sensitivity(args.out, progress=meter) / 'index.html'}")
         elif args.command == "backends":
             _list_backends()
     except (Exception, KeyboardInterrupt, _Terminated) as exc:  # not SystemExit (argparse)
@@ -209,10 +266,63 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
+        for name, level in levels.items():
+            logging.getLogger(name).setLevel(level)
     return 0
 
 
-def _limit(args: argparse.Namespace) -> None:
+def _configure_logging(verbose: bool, quiet: bool) -> None:
+    """Log at INFO with ``-v``, at ERROR with ``--quiet``, else at WARNING; the expected
+    warnings (:data:`_EXPECTED_WARNINGS`) only with ``-v``: the summary at the end counts
+    them (:func:`_warnings_summary`). :func:`main` restores the loggers' levels."""
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.ERROR if quiet else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    for name in _EXPECTED_WARNINGS:
+        logging.getLogger(name).setLevel(logging.NOTSET if verbose else logging.ERROR)
+
+
+def _warnings_summary(directory: Path) -> None:
+    """The expected warnings of a comparison, counted, with where to look (stderr)."""
+    import pandas as pd
+
+    from wbc.report.verdict import outcome_class, outcome_label
+
+    runs = pd.read_csv(directory / "runs.csv", keep_default_na=False)
+    lines = []
+    for column, what, where in (
+        ("fallback_steps", "used a solver fallback", "and 'events' (the first one's reason)"),
+        ("saturated_steps", "saturated a torque", ""),
+    ):
+        counted = runs[runs[column] > 0]
+        if len(counted):
+            lines.append(
+                f"{len(counted)} runs {what} ({int(counted[column].sum())} steps in all): "
+                f"runs.csv '{column}' {where}".rstrip()
+            )
+    classes = [outcome_class(o) for o in runs["outcome"]]
+    failed = runs[[c == "bad" for c in classes]]
+    if len(failed):
+        counts = pd.Series([outcome_label(o) or "no outcome" for o in failed["outcome"]])
+        kinds = ", ".join(f"{n} {label}" for label, n in counts.value_counts().items())
+        lines.append(
+            f"{len(failed)} runs did not complete ({kinds}): runs.csv 'outcome', "
+            "'outcome_time_s', 'outcome_reason'"
+        )
+    degraded = classes.count("warn")
+    if degraded:
+        lines.append(f"{degraded} runs completed degraded: runs.csv 'outcome_reason'")
+    warned = runs[runs["events"].astype(str).str.contains("MuJoCo warned")]
+    if len(warned) or (directory / "MUJOCO_LOG.TXT").is_file():
+        lines.append(f"{len(warned)} runs had MuJoCo warnings: runs.csv 'events', MUJOCO_LOG.TXT")
+    if lines:
+        print("warnings (expected; -v logs each one):", file=sys.stderr)
+        for line in lines:
+            print(f"  {line}", file=sys.stderr)
+
+
+def _limit(args: argparse.Namespace, progress: bool | None) -> None:
     from wbc.outputs import OutputDirectory, mujoco_log
     from wbc.scenario import parse_override
     from wbc.sim.limits import LIMIT_COLUMNS
@@ -220,7 +330,7 @@ def _limit(args: argparse.Namespace) -> None:
     overrides = [parse_override(text) for text in args.overrides]
     output = None if args.out is None else OutputDirectory(args.out, "limit")
     with output or contextlib.nullcontext(), mujoco_log(output.path if output else None):
-        results = _bisect(args, overrides)
+        results = _bisect(args, overrides, progress)
         if output is not None:
             import pandas as pd
 
@@ -230,10 +340,16 @@ def _limit(args: argparse.Namespace) -> None:
         print(f"wrote {args.out / 'limits.csv'}")
 
 
-def _bisect(args: argparse.Namespace, overrides: list) -> list:
+def _bisect(args: argparse.Namespace, overrides: list, progress: bool | None) -> list:
     """Bisect every selected run of ``wbc limit`` and print each one's limit."""
-    from wbc.sim.limits import find_limits
+    from wbc.progress import Progress
+    from wbc.scenario import load_scenario
+    from wbc.sim.limits import check_resolution, find_limits, most_runs
 
+    scenario = load_scenario(args.scenario, overrides)
+    runs = len(scenario.with_backends(args.backend).backends if args.backend else scenario.backends)
+    width = check_resolution(args.safe, args.unsafe, args.resolution)
+    meter = Progress(runs * most_runs(args.safe, args.unsafe, width), "run", enabled=progress)
     results = find_limits(
         args.scenario,
         args.key,
@@ -242,7 +358,7 @@ def _bisect(args: argparse.Namespace, overrides: list) -> list:
         args.resolution,
         args.backend,
         overrides,
-        progress=None if args.no_progress else lambda line: print(line, file=sys.stderr),
+        progress=meter.done,
     )
     for r in results:
         if r.status == "bracketed":

@@ -4,13 +4,18 @@ A comparison directory holds::
 
     metrics.csv            one row per scenario x backend (schema: wbc.metrics)
     metrics_by_phase.csv   momentum errors per phase
+    metrics_events.csv     force continuity at each contact event (schema: wbc.metrics)
     runs.csv               outcome label, its time and reason (wbc.sim.outcome), fallback and
                            saturated steps, events, wall time and real-time factor of every
                            run, and the slowest pole of its law along x (from its gains)
     logs/SCENARIO__LABEL.csv   per-control-step logs
+    logs/SCENARIO__LABEL.npz   MuJoCo's qpos at each logged step ("time", "qpos"), rendered
+                               into the report's videos
     scenarios/*.yaml       copies of the scenario files that were run
     sensitivity.csv        CoP sensitivity summary per backend (iCub lateral lean)
     sensitivity_icub.csv   ... and the long table behind it
+    videos/SCENARIO.mp4    the runs of each scenario side by side (wbc.report.video), and
+    videos/videos.csv      what was rendered, or why not
     index.html             the report (regenerate with ``wbc report DIR``)
     MUJOCO_LOG.TXT         MuJoCo's warnings, when it had any
     wbc-manifest.json      what wbc wrote (:mod:`wbc.outputs`)
@@ -30,19 +35,22 @@ parent stops them at once instead of waiting for their runs.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import multiprocessing
 import signal
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
-from wbc.metrics import metrics_by_phase, run_metrics
+from wbc.metrics import EVENT_COLUMNS, event_metrics, metrics_by_phase, run_metrics
 from wbc.outputs import OutputDirectory, check_name, mujoco_log, set_mujoco_log
+from wbc.progress import Progress, progress_enabled
 from wbc.scenario import BackendRun, Scenario, ScenarioError, load_scenario, scenario_document
 from wbc.sim.outcome import saturated_steps
 from wbc.sim.runner import RunResult, momentum_loop, run_backend
@@ -55,6 +63,12 @@ SENSITIVITY_TABLE = "sensitivity_icub.csv"
 COMPARISON = "comparison"
 """The kind of output of ``wbc run`` and ``wbc compare`` (:class:`wbc.outputs.Manifest`)."""
 
+VIDEO_HINT = (
+    "the comparison was made without videos (--no-video, or before states were recorded); "
+    "'wbc report DIR --video' renders them from logs/*.npz"
+)
+"""What the report says where a scenario has no video entry."""
+
 
 def log_path(directory: Path, scenario: str, label: str) -> Path:
     """Where the per-step log of one run lives inside a comparison directory.
@@ -65,14 +79,20 @@ def log_path(directory: Path, scenario: str, label: str) -> Path:
     return directory / "logs" / f"{check_name(scenario)}__{check_name(label)}.csv"
 
 
+def state_path(directory: Path, scenario: str, label: str) -> Path:
+    """Where the recorded MuJoCo states of one run live (beside its log)."""
+    return log_path(directory, scenario, label).with_suffix(".npz")
+
+
 def run_comparison(
     scenario_paths: Sequence[str | Path],
     out_dir: str | Path,
     backends: Sequence[str] | None = None,
-    progress: bool = True,
+    progress: bool | None = True,
     sensitivity: bool = True,
     jobs: int = 1,
     overrides: Sequence[tuple[str, Any]] = (),
+    video: bool = False,
 ) -> Path:
     """Validate every scenario, run every (selected) backend on each, write ``out_dir``.
 
@@ -81,8 +101,9 @@ def run_comparison(
         out_dir: Output directory: new, empty, or the output of an earlier wbc command
             (replaced as a whole when the comparison has finished; see
             :class:`wbc.outputs.OutputDirectory` for what is refused).
-        backends: Run only the runs with these labels or backend names (all when None).
-        progress: Print progress on stderr.
+        backends: Run only the runs with these labels (all when None); scenarios with none
+            of them are left out.
+        progress: Print progress on stderr ("run k of N" and an ETA; None: on a terminal).
         sensitivity: Also compute the iCub CoP sensitivity of every backend's force
             distribution along a lateral lean (:mod:`wbc.sensitivity.icub`, about 20 s).
         jobs: Runs executed at once, in worker processes (1: one after the other, in this
@@ -90,13 +111,14 @@ def run_comparison(
         overrides: ``(KEY, VALUE)`` pairs set in every scenario before its validation
             (:func:`wbc.scenario.load_scenario`); the comparison records each scenario with
             them applied.
+        video: Render each scenario's runs into ``videos/`` (:mod:`wbc.report.video`).
 
     Returns:
         ``out_dir`` as a Path.
 
     Raises:
-        ScenarioError: A scenario is invalid, or two scenarios share a name (nothing is
-            run, nothing is written).
+        ScenarioError: A scenario is invalid, two scenarios share a name, or a label of
+            ``backends`` is no run's (nothing is run, nothing is written).
         OutputError: ``out_dir`` is refused, locked by another command or cannot be made
             (nothing is run), or cannot be written (nothing is changed).
         ValueError: ``jobs`` is not a positive integer.
@@ -104,8 +126,19 @@ def run_comparison(
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
     scenarios: list[Scenario] = [load_scenario(p, overrides) for p in scenario_paths]
-    if backends:
-        scenarios = [s.with_backends(list(backends)) for s in scenarios]
+    if backends:  # by run label; a scenario without any of them is left out
+        labels = list(dict.fromkeys(run.label for s in scenarios for run in s.backends))
+        unknown = [label for label in backends if label not in labels]
+        if unknown:
+            raise ScenarioError(
+                f"--backend {unknown[0]!r}: no run of the scenarios has this label; labels: "
+                + ", ".join(labels)
+            )
+        chosen = [s for s in scenarios if any(run.label in backends for run in s.backends)]
+        scenarios = [
+            s.with_backends([b for b in backends if b in {r.label for r in s.backends}])
+            for s in chosen
+        ]
     first_of: dict[str, Scenario] = {}
     for scenario in scenarios:
         other = first_of.setdefault(scenario.name.casefold(), scenario)
@@ -124,28 +157,52 @@ def run_comparison(
         metric_rows: list[dict[str, Any]] = []
         phase_tables: list[pd.DataFrame] = []
         run_rows: list[dict[str, Any]] = []
+        event_tables: list[pd.DataFrame] = []
         for scenario in scenarios:
             (staging / "scenarios" / f"{scenario.name}.yaml").write_text(
                 scenario_document(scenario)
             )
         tasks = [(scenario, run) for scenario in scenarios for run in scenario.backends]
-        results, table = _run_all(tasks, jobs, progress, sensitivity, staging)
+        show = progress_enabled(progress)
+        results, table = _run_all(tasks, jobs, show, sensitivity, staging)
         for (scenario, _), result in zip(tasks, results, strict=True):
             _record(staging, scenario, result, metric_rows, phase_tables, run_rows, jobs)
+            event_tables.append(_events(scenario, result))
         pd.DataFrame(metric_rows).to_csv(staging / "metrics.csv", index=False)
         pd.concat(phase_tables, ignore_index=True).to_csv(
             staging / "metrics_by_phase.csv", index=False
         )
         pd.DataFrame(run_rows).to_csv(staging / "runs.csv", index=False)
+        events = [t for t in event_tables if len(t)] or [pd.DataFrame(columns=list(EVENT_COLUMNS))]
+        pd.concat(events, ignore_index=True).to_csv(staging / "metrics_events.csv", index=False)
         if table is not None:
             from wbc.sensitivity.icub import write_compare_table
 
             table.to_csv(staging / SENSITIVITY_TABLE, index=False)
             write_compare_table(staging, table)
+        if video:
+            _videos(staging, scenarios, jobs, show)
         from wbc.report.compare import write_compare_report
 
-        write_compare_report(staging)
+        write_compare_report(staging, Progress(len(scenarios), "report", enabled=show))
     return Path(out_dir)
+
+
+def _videos(staging: Path, scenarios: Sequence[Scenario], jobs: int, show: bool) -> None:
+    from wbc.report.video import write_videos
+
+    meter = Progress(
+        len(scenarios),
+        "video",
+        [s.simulation.duration * len(s.backends) for s in scenarios],
+        enabled=show,
+    )
+    write_videos(
+        staging,
+        [(s.name, [run.label for run in s.backends]) for s in scenarios],
+        jobs,
+        done=lambda entry: meter.done(f"{entry.scenario} ({entry.kind}, {entry.seconds:.0f} s)"),
+    )
 
 
 def _run_all(
@@ -159,8 +216,15 @@ def _run_all(
     when not asked for); workers write MuJoCo's log into ``log_dir``."""
     from wbc.sensitivity.icub import icub_backend_sensitivity
 
+    meter = Progress(len(tasks), "run", [s.simulation.duration for s, _ in tasks], progress)
     if jobs == 1 or len(tasks) + sensitivity == 1:
-        done = [run_backend(scenario, run, progress=progress) for scenario, run in tasks]
+        done: list[RunResult] = []
+        for scenario, run in tasks:
+            meter.start(f"{scenario.name}/{run.label}")
+            done.append(run_backend(scenario, run, progress=progress))
+            meter.done()
+        if sensitivity and progress:
+            print("CoP sensitivity of every backend (about 20 s)", file=sys.stderr)
         return done, icub_backend_sensitivity() if sensitivity else None
     workers = min(jobs, len(tasks) + sensitivity)
     with _worker_pool(workers, log_dir) as pool:
@@ -172,12 +236,11 @@ def _run_all(
         results: list[RunResult | None] = [None] * len(tasks)
         for future in as_completed(futures):
             result = results[futures[future]] = future.result()
-            if progress:  # one line per finished run (workers would interleave their meters)
-                print(
-                    f"  {result.scenario}/{result.label}: {result.outcome} "
-                    f"({result.simulated_time:.2f} s simulated in {result.wall_time:.1f} s)",
-                    file=sys.stderr,
-                )
+            # one line per finished run (workers would interleave their meters)
+            meter.done(
+                f"{result.scenario}/{result.label}: {result.outcome} "
+                f"({result.simulated_time:.2f} s simulated in {result.wall_time:.1f} s)"
+            )
         return [r for r in results if r is not None], table.result() if table else None
 
 
@@ -191,7 +254,7 @@ def _worker_pool(workers: int, log_dir: Path | None) -> Iterator[ProcessPoolExec
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_start_worker,
-        initargs=(log_dir,),
+        initargs=(log_dir, _logging_levels()),
     )
     try:
         yield pool
@@ -209,18 +272,53 @@ def _worker_pool(workers: int, log_dir: Path | None) -> Iterator[ProcessPoolExec
     pool.shutdown()
 
 
-def _start_worker(log_dir: Path | None) -> None:
-    """A worker ignores SIGINT (the parent stops it), dies with the parent (Linux), and
-    writes MuJoCo's log into ``log_dir``."""
+def _logging_levels() -> dict[str, int]:
+    """The levels set on this process's loggers, by name (``""``: the root logger)."""
+    loggers = logging.Logger.manager.loggerDict.items()
+    levels = {name: lg.level for name, lg in loggers if isinstance(lg, logging.Logger)}
+    return {"": logging.getLogger().level, **{n: v for n, v in levels.items() if v}}
+
+
+def _start_worker(log_dir: Path | None, levels: dict[str, int]) -> None:
+    """A worker stops with the parent (:func:`stop_with_parent`), writes MuJoCo's log into
+    ``log_dir`` and logs as the parent does (``levels``: :func:`_logging_levels`; its records
+    go to stderr)."""
+    parent = multiprocessing.parent_process()
+    stop_with_parent(lambda: parent is None or parent.is_alive())
+    for name, level in levels.items():
+        logging.getLogger(name).setLevel(level)
+    set_mujoco_log(log_dir)
+
+
+def stop_with_parent(parent_alive: Callable[[], bool]) -> None:
+    """Set up a worker process: it ignores SIGINT (the parent stops it) and, on Linux, gets
+    SIGTERM when its parent dies; it exits at once when ``parent_alive()`` says the parent has
+    died already."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         import ctypes
 
-        parent = multiprocessing.parent_process()
         ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-        if parent is not None and not parent.is_alive():
+        if not parent_alive():
             raise SystemExit(1)
-    set_mujoco_log(log_dir)
+
+
+@functools.cache
+def robot_weight(robot: str) -> float:
+    """The weight ``m g`` of a robot (config name or path), N."""
+    from wbc.robot import build_description, load_robot_config
+    from wbc.robot.model import GRAVITY, RobotModel
+
+    return RobotModel(build_description(load_robot_config(robot))).mass * GRAVITY
+
+
+def _events(scenario: Scenario, result: RunResult) -> pd.DataFrame:
+    from wbc.robot.config import load_robot_config
+
+    feet = tuple(load_robot_config(scenario.robot).feet)
+    return event_metrics(
+        result.log, feet, scenario.name, result.label, result.backend, robot_weight(scenario.robot)
+    )
 
 
 def _record(
@@ -230,6 +328,10 @@ def _record(
 
     feet = tuple(load_robot_config(scenario.robot).feet)
     result.log.to_csv(log_path(staging, scenario.name, result.label), index=False)
+    times = result.log["time"].to_numpy() if len(result.log) else np.zeros(0)
+    np.savez_compressed(
+        state_path(staging, scenario.name, result.label), time=times, qpos=result.qpos
+    )
     metric_rows.append(
         run_metrics(
             result.log,

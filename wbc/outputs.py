@@ -91,9 +91,11 @@ __all__ = [
     "check_name",
     "make_output_dir",
     "make_public",
+    "move_into_place",
     "mujoco_log",
     "read_manifest",
     "resolve_target",
+    "temporary_file",
     "write_atomic",
 ]
 
@@ -164,22 +166,41 @@ def write_atomic(path: Path | str, data: str | bytes) -> Path:
         ``path``.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = data.encode("utf-8") if isinstance(data, str) else data
-    fd, tmp_name = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=_TEMPORARY_SUFFIX, dir=path.parent
-    )
+    tmp = temporary_file(path)
     try:
-        with os.fdopen(fd, "wb") as tmp:
-            tmp.write(payload)
-            tmp.flush()
-            os.fsync(tmp.fileno())
-        make_public(tmp_name)
-        os.replace(tmp_name, path)
+        tmp.write_bytes(payload)
+        move_into_place(tmp, path)
     except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def temporary_file(path: Path | str) -> Path:
+    """A new empty file beside ``path``, named as :func:`write_atomic`'s temporary files
+    (``.NAME.XXXX.wbc-tmp``), for a writer of its own (ffmpeg, say); :func:`move_into_place`
+    then gives it its name. The caller removes it on failure.
+
+    Args:
+        path: The file it will become (or one in the same directory); its parent directory
+            is created if missing.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TEMPORARY_SUFFIX, dir=path.parent)
+    os.close(fd)
+    return Path(name)
+
+
+def move_into_place(temporary: Path | str, path: Path | str) -> Path:
+    """Flush a complete :func:`temporary_file` to disk, give it the mode of a plain new file
+    and rename it to ``path`` (in the same directory) at once; returns ``path``."""
+    with open(temporary, "rb+") as written:
+        os.fsync(written.fileno())
+    make_public(temporary)
+    os.replace(temporary, path)
+    return Path(path)
 
 
 def make_output_dir(path: Path | str) -> Path:

@@ -14,6 +14,7 @@ from wbc.sim.state_machine import Phase
 from wbc.tasks import References
 
 FEET = ("left", "right")
+NQ = 9  # MuJoCo's qpos of the test's robot, recorded beside the table
 CONTACT = RectangularContact(mu=0.5, mu_z=0.02, fz_min=10.0, x=(-0.07, 0.12), y=(-0.03, 0.05))
 
 
@@ -38,9 +39,20 @@ def _record(log: StepLog, measured: dict[str, np.ndarray], active: tuple[str, ..
         diagnostics=diagnostics,
     )
     phase = Phase("test", active, references)
+    qpos = np.arange(NQ) + 100.0 * log.rows
     log.record(
-        0.01 * log.rows, phase, state, measured, measured, output, 0.0, np.zeros(6), np.zeros(2)
+        0.01 * log.rows,
+        phase,
+        state,
+        measured,
+        measured,
+        output,
+        0.0,
+        np.zeros(6),
+        np.zeros(2),
+        qpos,
     )
+    qpos[:] = np.nan  # the log keeps its own copy
 
 
 def test_derived_columns_follow_their_definitions_row_by_row() -> None:
@@ -53,7 +65,7 @@ def test_derived_columns_follow_their_definitions_row_by_row() -> None:
         ({"left": inside, "right": toe}, ("left",)),  # the right foot is not in contact
         ({"left": slipping, "right": unloaded}, ("left",)),
     ]
-    log = StepLog(FEET, {foot: CONTACT for foot in FEET}, ("a", "b"), capacity=5)
+    log = StepLog(FEET, {foot: CONTACT for foot in FEET}, ("a", "b"), capacity=5, nq=NQ)
     for measured, active in rows:
         _record(log, measured, active)
     frame = log.frame()
@@ -78,10 +90,14 @@ def test_derived_columns_follow_their_definitions_row_by_row() -> None:
     assert list(frame["right_meas_in_K"]) == [False, True, True]
     assert list(frame["left_meas_in_K"]) == [True, True, False]
     assert frame["right_cop_margin"][0] == pytest.approx(0.12 - 0.15)
+    states = log.states()  # MuJoCo's qpos, one row per row of the table
+    expected = np.arange(NQ) + 100.0 * np.arange(len(rows))[:, None]
+    np.testing.assert_array_equal(states, expected)
 
 
 def test_an_empty_log_has_every_column() -> None:
-    log = StepLog(FEET, {foot: CONTACT for foot in FEET}, ("a", "b"), capacity=3)
+    log = StepLog(FEET, {foot: CONTACT for foot in FEET}, ("a", "b"), capacity=3, nq=NQ)
     frame = log.frame()
     assert len(frame) == 0
+    assert log.states().shape == (0, NQ)
     assert {"left_meas_in_K", "right_cop_margin", "tau_b", "push_fx"} <= set(frame.columns)

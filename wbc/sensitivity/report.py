@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 from wbc.contacts import RectangularContact
 from wbc.exceptions import ConfigError
 from wbc.outputs import OutputDirectory, write_atomic
+from wbc.progress import Progress
 from wbc.report.html import HtmlReport, collect_run_header
 from wbc.robot.config import load_robot_config
 from wbc.sensitivity import closed_form, icub
@@ -500,6 +501,7 @@ def run_sensitivity(
     backend_table: pd.DataFrame | Literal["compute"] | None = "compute",
     linkages: Sequence[tuple[float, float]] = LINKAGES,
     n_xi: int = N_XI,
+    progress: Progress | None = None,
 ) -> Path:
     """Run the four-bar and the iCub CoP-sensitivity studies and write their outputs.
 
@@ -517,6 +519,8 @@ def run_sensitivity(
             use it as that table; ``None``: skip it (the report says it was not computed).
         linkages: ``(l, d)`` pairs, m.
         n_xi: Number of samples of xi in :data:`XI_RANGE`.
+        progress: Told as each of the four steps starts (iCub table, four-bar sweep, closed
+            forms, report).
 
     Returns:
         ``out_dir`` (the report is ``out_dir / "index.html"``).
@@ -538,7 +542,7 @@ def run_sensitivity(
         )
     output = OutputDirectory(out_dir, "sensitivity")  # fail early if it is refused
     with output:
-        _write(output.path, backend_table, linkages, xi)
+        _write(output.path, backend_table, linkages, xi, progress)
     return out_dir
 
 
@@ -547,12 +551,18 @@ def _write(
     backend_table: pd.DataFrame | Literal["compute"] | None,
     linkages: Sequence[tuple[float, float]],
     xi: np.ndarray,
+    progress: Progress | None,
 ) -> None:
     """Compute and write everything :func:`run_sensitivity` writes into ``out_dir``."""
+    step = progress.start if progress is not None else lambda what: None
+    step("the iCub's CoP sensitivity per backend")
     if isinstance(backend_table, str):
         backend_table = icub.icub_backend_sensitivity()
+    step("the four-bar sweep")
     result = sweep(linkages, xi)
+    step("the closed forms (sympy)")
     verdicts = closed_form.comparison_table()
+    step("the report")
 
     report = HtmlReport("CoP sensitivity of the planar four-bar linkage", collect_run_header())
     _model_section(report)

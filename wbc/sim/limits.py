@@ -32,6 +32,7 @@ __all__ = [
     "bisect",
     "check_resolution",
     "find_limits",
+    "most_runs",
 ]
 
 MAX_BISECTIONS = 40
@@ -150,6 +151,12 @@ def check_resolution(safe: float, unsafe: float, resolution: float | None) -> fl
     return width
 
 
+def most_runs(safe: float, unsafe: float, width: float) -> int:
+    """The most closed loops :func:`bisect` runs for one backend run (both ends, then one
+    per halving until the interval is at most ``width`` wide)."""
+    return 2 + max(0, math.ceil(math.log2(abs(unsafe - safe) / width) - 1e-12))
+
+
 def find_limits(
     path: str | Path,
     key: str,
@@ -168,7 +175,7 @@ def find_limits(
         safe: A value at which the runs are expected to complete.
         unsafe: One at which they are expected to fail.
         resolution: Width of the answer, in the key's units; ``|unsafe - safe| / 32`` when None.
-        backends: Run labels or backend names (all runs when None).
+        backends: Run labels (all runs when None).
         overrides: Other ``(KEY, VALUE)`` pairs, set first.
         progress: Called with a line per closed loop run.
 

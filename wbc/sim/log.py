@@ -13,7 +13,8 @@ component ``H_c``, ``H_ref_c``, ``H_err_c``; ``com_*``, ``com_ref_*``;
 (what the motors applied, :mod:`wbc.plant.actuation`); the controller's diagnostics; the
 disturbances' total wrench ``push_*`` (force, and its moment about the CoM). The robot's
 quantities are the plant's (its true momentum, CoM and posture), the references the
-controller's.
+controller's. Beside the table, not a column of it: MuJoCo's ``qpos`` at each recorded step
+(:meth:`StepLog.states`), what the report's videos render.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ class StepLog:
         contacts: The controllers' contact of every foot (for the measured-wrench columns).
         joints: Controlled joints, config order.
         capacity: Largest number of rows.
+        nq: Size of MuJoCo's ``qpos``.
     """
 
     def __init__(
@@ -59,6 +61,7 @@ class StepLog:
         contacts: Mapping[str, RectangularContact],
         joints: Sequence[str],
         capacity: int,
+        nq: int,
     ) -> None:
         self.feet, self.joints = tuple(feet), tuple(joints)
         self.contacts = contacts
@@ -79,6 +82,7 @@ class StepLog:
         self.iterations = np.empty(n, dtype=np.int64)
         self.diagnostics = np.empty((n, len(_DIAGNOSTICS) + 1))  # + dynamics_time
         self.push = np.empty((n, 6))
+        self.qpos = np.empty((n, nq))
 
     def record(
         self,
@@ -91,6 +95,7 @@ class StepLog:
         dynamics_time: float,
         push: np.ndarray,
         tau_applied: np.ndarray,
+        qpos: np.ndarray,
     ) -> None:
         """Append the row of one control step.
 
@@ -104,6 +109,7 @@ class StepLog:
             dynamics_time: Time of the snapshot, s.
             push: The disturbances' force and moment about the CoM, shape (6,).
             tau_applied: The torques the motors applied, N m, shape (n,).
+            qpos: MuJoCo's ``data.qpos`` (copied), shape (nq,).
         """
         row = self.rows
         self.rows += 1
@@ -139,6 +145,7 @@ class StepLog:
         self.diagnostics[row, :-1] = [getattr(diagnostics, name) for name in _DIAGNOSTICS]
         self.diagnostics[row, -1] = dynamics_time
         self.push[row] = push
+        self.qpos[row] = qpos
 
     @staticmethod
     def _loaded_values(contact: RectangularContact, wrenches: np.ndarray) -> list[np.ndarray]:
@@ -156,6 +163,11 @@ class StepLog:
         for value in values:
             value[unloaded] = np.nan
         return values
+
+    def states(self) -> np.ndarray:
+        """MuJoCo's ``qpos`` at each recorded step (rows as :meth:`frame`'s), shape
+        (rows, nq)."""
+        return self.qpos[: self.rows].copy()
 
     def frame(self) -> pd.DataFrame:
         """The log as a table, one row per recorded step."""

@@ -121,6 +121,10 @@ class RunResult:
         events: Notable events (state-machine timeouts, first fallback, ...).
         wall_time: Wall-clock duration of the run, s.
         simulated_time: Simulated duration actually run, s.
+        qpos: MuJoCo's ``data.qpos`` at each logged control step (rows as the log's), shape
+            (steps, nq): what the report's videos render.
+        outcome_time: Time the label was decided, s (None for ``completed``).
+        outcome_reason: Why, in a few words (empty for ``completed``).
     """
 
     scenario: str
@@ -133,6 +137,7 @@ class RunResult:
     events: tuple[str, ...]
     wall_time: float
     simulated_time: float
+    qpos: np.ndarray
     outcome_time: float | None = None
     outcome_reason: str = ""
 
@@ -350,7 +355,8 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     # the disturbances' wrenches per link and physics step, applied at the links' CoM
     links, schedule = link_schedule(scenario.disturbances, timestep * np.arange(n_steps))
     link_ids = np.array([model.body(link).id for link in links], dtype=int)
-    log = StepLog(feet, foot_contacts(scenario, robot), rmodel.joint_names, -(-n_steps // substeps))
+    capacity = -(-n_steps // substeps)
+    log = StepLog(feet, foot_contacts(scenario, robot), rmodel.joint_names, capacity, model.nq)
     events: list[str] = []
     outcome: Outcome | None = None
     meter = _Progress(f"{scenario.name}/{run.label}", scenario.simulation.duration, progress)
@@ -387,7 +393,16 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 events.append(f"first fallback at {t:.3f} s: {diag.fallback_reason}")
             push = _push_about_com(applied, data.xipos[link_ids], truth.com) if links else _NO_PUSH
             log.record(
-                t, phase, truth, true_wrenches, measured, output, dynamics_time, push, tau_applied
+                t,
+                phase,
+                truth,
+                true_wrenches,
+                measured,
+                output,
+                dynamics_time,
+                push,
+                tau_applied,
+                data.qpos,
             )
             meter.update(t)
             base_tilt = float(np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0)))
@@ -433,6 +448,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
         events=tuple(events),
         wall_time=time.perf_counter() - wall_start,
         simulated_time=t,
+        qpos=log.states(),
         outcome_time=outcome.time,
         outcome_reason=outcome.reason,
     )
