@@ -6,6 +6,7 @@
     wbc compare SCENARIO.yaml [SCENARIO.yaml ...] [--backend NAME ...] --out DIR
     wbc report DIR
     wbc sensitivity --out DIR
+    wbc sweep SPEC.yaml --out DIR [--scheduler ADDRESS | --workers N]
     wbc backends
 
 Errors in the input (a bad scenario, an unknown backend) are reported in one line with the
@@ -91,6 +92,24 @@ def _parser() -> argparse.ArgumentParser:
         "--out", type=Path, required=True, help="output directory (made if missing)"
     )
 
+    sweep = sub.add_parser(
+        "sweep",
+        help="run seeded variants of scenarios on Dask (resumable; see docs/sweeps.md)",
+        description="Run every variant of a sweep spec with every backend on a Dask cluster, "
+        "write the results as Parquet and DIR/index.html; a rerun into the same DIR skips the "
+        "runs already there.",
+    )
+    sweep.add_argument("spec", type=Path, help="sweep spec YAML file (see sweeps/)")
+    sweep.add_argument(
+        "--out", type=Path, required=True, help="output directory (new, or this sweep's)"
+    )
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler")
+    where.add_argument(
+        "--workers", type=_positive_int, help="local worker processes (default: the cores)"
+    )
+    sweep.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
+
     sub.add_parser("backends", help="list backends and installed QP solvers")
     return parser
 
@@ -155,6 +174,8 @@ def main(argv: list[str] | None = None) -> int:
             from wbc.sensitivity import run_sensitivity
 
             print(f"report: {run_sensitivity(args.out) / 'index.html'}")
+        elif args.command == "sweep":
+            return _sweep(args)
         elif args.command == "backends":
             _list_backends()
     except WbcError as exc:
@@ -194,6 +215,20 @@ def _limit(args: argparse.Namespace) -> None:
 
         table = pd.DataFrame(results, columns=list(LIMIT_COLUMNS))
         print(f"wrote {write_atomic(args.out / 'limits.csv', table.to_csv(index=False))}")
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from wbc.sweep import run_sweep
+
+    try:
+        out = run_sweep(
+            args.spec, args.out, args.scheduler, args.workers, progress=not args.no_progress
+        )
+    except KeyboardInterrupt:
+        print(f"wbc: interrupted; finished runs are kept in {args.out}", file=sys.stderr)
+        return 130
+    print(f"report: {out / 'index.html'}")
+    return 0
 
 
 def _list_backends() -> None:

@@ -1,0 +1,28 @@
+"""Sweeps: many seeded variants of scenarios, every backend on each, run on Dask.
+
+``wbc sweep SPEC.yaml --out DIR`` (docs/sweeps.md). One module per concept:
+
+* :mod:`wbc.sweep.spec` - the spec file, validated like a scenario;
+* :mod:`wbc.sweep.axes` - grid and random axes, the derived push axes and phase times;
+* :mod:`wbc.sweep.seeds` - repeats and their seeds, paired across backends;
+* :mod:`wbc.sweep.identity` - content hashes of runs and the code version;
+* :mod:`wbc.sweep.plan` - the variants and tasks, validated before any run;
+* :mod:`wbc.sweep.isolation` - each run in a child process (timeouts, crashes);
+* :mod:`wbc.sweep.task` - what a worker does with a task;
+* :mod:`wbc.sweep.engine` - the Dask cluster and the streaming of tasks;
+* :mod:`wbc.sweep.results` - the row schema and Parquet;
+* :mod:`wbc.sweep.store` - every file written, in one locked output directory;
+* :mod:`wbc.sweep.stats` - Wilson intervals, paired differences, Pareto fronts;
+* :mod:`wbc.sweep.tune` - the fair tuning protocol;
+* :mod:`wbc.sweep.report` - ``index.html``;
+* :mod:`wbc.sweep.run` - the order of it all (:func:`run_sweep`).
+
+Importing this package imports none of them (a worker's child process stays light).
+"""
+
+
+def run_sweep(*args, **kwargs):
+    """:func:`wbc.sweep.run.run_sweep`."""
+    from wbc.sweep.run import run_sweep as run
+
+    return run(*args, **kwargs)

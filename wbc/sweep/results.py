@@ -1,0 +1,108 @@
+"""The results table: one row per run (or per bisection), with a fixed set of columns.
+
+A run's row holds, in this order: the identity columns (:data:`ID_COLUMNS`), the columns
+the plan gives it (the sweep, base scenario, seed and repeat, the tuning set and gains, one
+``axis.KEY`` column per axis key, ``push_*`` for the push), the outcome columns
+(:data:`OUTCOME_COLUMNS`), every metric of :func:`wbc.metrics.run_metrics` (NaN in a row
+without a run), and the provenance columns (:data:`PROVENANCE_COLUMNS` and one
+``version_<package>`` per :data:`wbc.sweep.identity.RUN_PACKAGES`).
+
+``status`` says whether the run gave a result: ``ok``; ``exception`` (the run raised; the
+message and the end of the traceback are in ``error``), ``timeout`` (stopped after
+``timeout_s``), ``crashed`` (its process died) or ``refused`` (the worker runs other code).
+``outcome`` is the runner's label (``completed``, ``fell``, ``diverged``, ``error: ...``) when
+``status`` is ``ok``, else empty; a run *survived* when its outcome is in
+:data:`SURVIVED_OUTCOMES`.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from datetime import UTC, datetime
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from wbc.sweep.identity import host, run_versions
+
+__all__ = [
+    "ID_COLUMNS",
+    "NONDETERMINISTIC_COLUMNS",
+    "OUTCOME_COLUMNS",
+    "PROVENANCE_COLUMNS",
+    "SURVIVED_OUTCOMES",
+    "from_parquet",
+    "to_parquet",
+]
+
+SURVIVED_OUTCOMES = ("completed",)
+"""Outcomes that count as a survival."""
+
+ID_COLUMNS = ("run_id", "variant_id", "backend", "backend_name")
+OUTCOME_COLUMNS = (
+    "status",
+    "outcome",
+    "survived",
+    "fall_time_s",
+    "events",
+    "error",
+    "timeout_s",
+    "wall_time_s",
+    "task_time_s",
+)
+PROVENANCE_COLUMNS = ("scenario_hash", "code_version", "worker", "finished_at")
+
+NONDETERMINISTIC_COLUMNS = frozenset(
+    {
+        "wall_time_s",
+        "task_time_s",
+        "step_time_median_us",
+        "step_time_p99_us",
+        "step_time_max_us",
+        "worker",
+        "finished_at",
+    }
+)
+"""Columns measured on the machine (times, where and when): the others are the same for the
+same run wherever and however often it runs."""
+
+
+def survived(outcome: str) -> bool:
+    """Whether a run with this outcome survived."""
+    return outcome in SURVIVED_OUTCOMES
+
+
+def provenance(code_version: str, variant_id: str) -> dict[str, Any]:
+    """The provenance columns of a row made now, in this process (``git_sha``, the client's
+    commit, comes with the plan's columns)."""
+    row: dict[str, Any] = {
+        "scenario_hash": variant_id,
+        "code_version": code_version,
+        "worker": host(),
+        "finished_at": datetime.now(UTC).isoformat(),
+    }
+    row.update({f"version_{name}": version for name, version in run_versions().items()})
+    return row
+
+
+def to_parquet(rows: Sequence[dict[str, Any]] | pd.DataFrame) -> bytes:
+    """Rows (dicts, or a table) as one Parquet file (bytes)."""
+    frame = rows if isinstance(rows, pd.DataFrame) else pd.DataFrame(list(rows))
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    buffer = io.BytesIO()
+    pq.write_table(table, buffer)
+    return buffer.getvalue()
+
+
+def from_parquet(parts: Sequence[bytes | str], key: str) -> pd.DataFrame:
+    """The rows of several Parquet files (bytes or paths), columns unified (missing cells
+    null), one row per ``key`` (the one finished last)."""
+    tables = [pq.read_table(pa.BufferReader(p) if isinstance(p, bytes) else p) for p in parts]
+    if not tables:
+        return pd.DataFrame()
+    frame = pa.concat_tables(tables, promote_options="permissive").to_pandas()
+    frame = frame.sort_values("finished_at", kind="stable")
+    return frame.drop_duplicates(key, keep="last").reset_index(drop=True)
