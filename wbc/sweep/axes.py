@@ -41,7 +41,8 @@ class PhaseTimes(NamedTuple):
         lift_off: First switch from two feet to one (None: never).
         touch_down: First switch back to two feet after ``lift_off`` (None: never).
         end: Simulated duration of the run they were read from.
-        source: How they were found (``"settings"`` or the nominal run's id).
+        source: How they were found: ``"settings"``, the nominal run's id, or
+            ``"provisional"`` (not known yet: the phase windows are not checked).
     """
 
     lift_off: float | None
@@ -81,6 +82,8 @@ def push_start(times: PhaseTimes, phase: str, delay: float, spec: SweepSpec) -> 
             run or outside its phase.
     """
     where = f"{spec.source}: key 'push.delay_s'"
+    if times.source == "provisional" and phase != "two_feet":  # checked on the nominal times
+        return round(max(delay, 0.0), 9)
     if phase == "two_feet":
         start, end = 0.0, times.lift_off if times.lift_off is not None else times.end
     else:
@@ -95,7 +98,11 @@ def push_start(times: PhaseTimes, phase: str, delay: float, spec: SweepSpec) -> 
     at = round(start + delay, 9)
     if at < 0.0:
         raise SweepSpecError(f"{where}: a push {delay} s after {phase} starts before the run")
-    if phase in ("two_feet", "one_foot") and not start <= at < end:
+    if (
+        phase in ("two_feet", "one_foot")
+        and times.source != "provisional"
+        and not start <= at < end
+    ):
         raise SweepSpecError(
             f"{where}: a push {delay} s into {phase} starts at {at} s, outside that phase "
             f"({start} to {end} s)"

@@ -8,8 +8,8 @@ magnitude and one backend run, bisected (:mod:`wbc.sweep.limits`).
 Every variant is checked against the scenario schema (:func:`wbc.scenario.parse_scenario`,
 no model built); the checks that need the robot (feet, links, a disturbance ending after
 the run, backend options: :func:`wbc.scenario.load_scenario`) run on one variant per value
-of each grid axis (the others at their first value) and on the variant whose push ends
-last. An error names the spec file, the variant and the scenario key.
+of each grid axis (the others at their first value, the first seed) and on the variant whose
+push ends last: random draws change numbers only, which the schema checks for every variant. An error names the spec file, the variant and the scenario key.
 """
 
 from __future__ import annotations
@@ -130,7 +130,8 @@ class Variant(NamedTuple):
     Attributes:
         base: Its base scenario.
         overrides: Fixed, axis, seed and push overrides, in this order.
-        variant_id: Hash of the resolved document without backends.
+        variant_id: Hash of the resolved document without backends (and of the push's
+            direction and start, when the magnitude is left to a bisection).
         columns: Row columns: the axis values, the seed and repeat, the push.
         index: Index of each grid axis's value (to pick the variants checked in full).
         push: ``(direction_deg, start)`` of the push, or None without a push.
@@ -202,7 +203,7 @@ class SweepPlan:
         try:
             scenario = load_scenario(path, spec.fixed)
             if spec.backends:
-                scenario = scenario.with_backends(list(spec.backends))
+                scenario = scenario.with_backends(_chosen_labels(scenario, spec.backends))
         except ScenarioError as exc:
             raise SweepSpecError(f"{spec.source}: key 'scenarios' or 'set': {exc}") from exc
         raw = read_yaml(path, ScenarioError, "scenario")
@@ -310,7 +311,8 @@ class SweepPlan:
                 )
                 overrides.append(("disturbances", [*own, disturbance]))
         document = apply_overrides(base.document, overrides[len(spec.fixed) :], base.path)
-        variant_id = content_hash("variant", physical_content(document))
+        unset_push = push if spec.push is not None and "push.magnitude_N" not in values else None
+        variant_id = content_hash("variant", physical_content(document), unset_push)
         return Variant(base, tuple(overrides), variant_id, columns, index, push)
 
     def check(self, variants: Iterable[Variant]) -> None:
@@ -321,7 +323,9 @@ class SweepPlan:
                 and the scenario key.
         """
         variants = list(variants)
-        full = [v for v in variants if sum(i > 0 for i in v.index) <= 1]
+        full = [
+            v for v in variants if v.columns["repeat"] == 0 and sum(i > 0 for i in v.index) <= 1
+        ]
         pushed = [v for v in variants if v.push is not None]
         if pushed:
             full.append(max(pushed, key=lambda v: v.push[1]))
@@ -363,7 +367,7 @@ class SweepPlan:
         entry = document["backends"][base.entries[label]]
         run_id = content_hash("run", physical_content(document), entry, self.code_version)
         if variant_id is None:
-            variant_id = content_hash("variant", physical_content(document))
+            variant_id = content_hash("variant", physical_content(document), None)
         return RunTask(
             run_id=run_id,
             variant_id=variant_id,
@@ -447,6 +451,18 @@ class SweepPlan:
                     )
                 )
         return tasks
+
+
+def _chosen_labels(scenario: Scenario, names: Sequence[str]) -> list[str]:
+    """The run labels ``names`` select: a name that is a label selects that run alone, any
+    other name every run of that backend (``jerk`` is not ``jerk_radial``)."""
+    labels = [run.label for run in scenario.backends]
+    chosen = [
+        run.label
+        for run in scenario.backends
+        if run.label in names or (run.backend in names and run.backend not in labels)
+    ]
+    return chosen or list(names)  # nothing chosen: with_backends names what is there
 
 
 def _unravel(flat: int, sizes: Sequence[int]) -> tuple[int, ...]:

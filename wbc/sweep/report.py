@@ -41,48 +41,69 @@ PACKAGES = (*DEFAULT_PACKAGES, "dask", "distributed", "pyarrow", "tqdm")
 _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown")
 
 
-def _bins(values: pd.Series, count: int, circular: bool) -> np.ndarray:
-    """Bin edges: around the distinct values when there are few, else ``count`` even bins."""
-    distinct = np.unique(values.dropna().to_numpy(float))
-    if circular:
-        if len(distinct) <= 36:
-            step = 360.0 / max(len(distinct), 1) if len(distinct) > 1 else 360.0
-            return np.append(distinct - step / 2, distinct[-1] + step / 2)
-        return np.linspace(0.0, 360.0, count + 1)
-    if len(distinct) <= 24:
-        mids = (distinct[1:] + distinct[:-1]) / 2
-        first = distinct[0] - (mids[0] - distinct[0] if len(mids) else max(distinct[0], 1.0) / 2)
-        last = distinct[-1] + (distinct[-1] - mids[-1] if len(mids) else max(distinct[-1], 1.0) / 2)
-        return np.concatenate([[max(first, 0.0)], mids, [last]])
-    return np.linspace(distinct[0], distinct[-1], count + 1)
+def _sectors(directions: np.ndarray) -> tuple[np.ndarray, float]:
+    """Sector centres and width, deg: the distinct directions when there are few (width
+    their smallest spacing), else 12 sectors of 30 deg."""
+    distinct = np.unique(directions)
+    if len(distinct) > 36:
+        return np.arange(12) * 30.0, 30.0
+    if len(distinct) == 1:
+        return distinct, 360.0
+    gaps = np.diff(np.append(distinct, distinct[0] + 360.0))
+    return distinct, float(gaps.min())
+
+
+def _rings(magnitudes: np.ndarray) -> np.ndarray:
+    """Ring edges, N: around the distinct magnitudes when there are few, else 8 even rings."""
+    distinct = np.unique(magnitudes)
+    if len(distinct) > 24:
+        return np.linspace(distinct[0], distinct[-1], 9)
+    if len(distinct) == 1:
+        return np.array([0.0, max(distinct[0], 1.0) * 1.2])
+    mids = (distinct[1:] + distinct[:-1]) / 2
+    first = max(distinct[0] - (mids[0] - distinct[0]), 0.0)
+    return np.concatenate([[first], mids, [distinct[-1] + (distinct[-1] - mids[-1])]])
 
 
 def survival_map(rows: pd.DataFrame, backends: Sequence[str], phase: str) -> Figure:
     """Polar heat maps of the survival rate over push direction and magnitude, one per
-    backend (rows with a result only)."""
+    backend (rows with a result only; a cell without runs is left blank)."""
+    from matplotlib import cm, colors
+
     ok = rows[rows["status"] == "ok"]
-    directions = ok["push_direction_deg"] % 360.0
-    theta_edges = _bins(directions, 12, circular=True)
-    r_edges = _bins(ok["push_magnitude_N"], 8, circular=False)
-    fig = Figure(figsize=(4.2 * len(backends), 4.4))
+    directions = ok["push_direction_deg"].to_numpy(float) % 360.0
+    centres, width = _sectors(directions)
+    edges = _rings(ok["push_magnitude_N"].to_numpy(float))
+    offset = (directions[:, None] - centres[None, :] + 180.0) % 360.0 - 180.0
+    sector = np.abs(offset).argmin(axis=1)
+    ring = np.clip(
+        np.searchsorted(edges, ok["push_magnitude_N"].to_numpy(float)) - 1, 0, len(edges) - 2
+    )
+    colour_map, norm = matplotlib.colormaps["RdYlGn"], colors.Normalize(0.0, 1.0)
+    fig = Figure(figsize=(4.2 * len(backends) + 1.0, 4.4))
     for i, backend in enumerate(backends):
         ax = fig.add_subplot(1, len(backends), i + 1, projection="polar")
-        mine = ok[ok["backend"] == backend]
-        d = (mine["push_direction_deg"] % 360.0).to_numpy(float)
-        d = np.where(d >= theta_edges[-1], d - 360.0, d)
-        m = mine["push_magnitude_N"].to_numpy(float)
-        s = mine["survived"].astype(float).to_numpy()
-        total, _, _ = np.histogram2d(d, m, bins=[theta_edges, r_edges])
-        alive, _, _ = np.histogram2d(d, m, bins=[theta_edges, r_edges], weights=s)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rate = np.where(total > 0, alive / total, np.nan)
-        mesh = ax.pcolormesh(
-            np.radians(theta_edges), r_edges, rate.T, cmap="RdYlGn", vmin=0.0, vmax=1.0
-        )
+        mine = (ok["backend"] == backend).to_numpy()
+        survived = ok["survived"].astype(bool).to_numpy()
+        for s in range(len(centres)):
+            for r in range(len(edges) - 1):
+                cell = mine & (sector == s) & (ring == r)
+                if cell.any():
+                    ax.bar(
+                        np.radians(centres[s]),
+                        edges[r + 1] - edges[r],
+                        width=np.radians(width),
+                        bottom=edges[r],
+                        color=colour_map(norm(survived[cell].mean())),
+                        edgecolor="white",
+                        linewidth=0.5,
+                    )
+        ax.set_ylim(0.0, edges[-1])
         ax.set_title(f"{backend} ({phase})", pad=14)
         ax.set_theta_zero_location("N")  # forward (+x) up, left (+y) to the left
         ax.set_rlabel_position(200)
-    fig.colorbar(mesh, ax=fig.axes, shrink=0.7, label="survival rate")
+    mappable = cm.ScalarMappable(norm=norm, cmap=colour_map)
+    fig.colorbar(mappable, ax=fig.axes, shrink=0.7, label="survival rate")
     return fig
 
 

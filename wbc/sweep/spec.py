@@ -195,7 +195,8 @@ class SweepSpec(NamedTuple):
         source: The spec file.
         text: The spec file's text (copied into the output directory).
         scenarios: Base scenario files, resolved against the spec's folder.
-        backends: Run labels or backend names to run (None: every run of the scenarios).
+        backends: Run labels (that run alone) or backend names (every run of that backend);
+            None: every run of the scenarios.
         fixed: Overrides applied to every run first, in order.
         axes: Grid and random axes; the runs are every combination of the grid axes.
         push: The derived push axes, or None.

@@ -1,0 +1,104 @@
+"""Sweep specs: the shipped ones validate; a bad one is refused before any run, naming the
+file and the key, and nothing is written."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+import wbc.sweep.run as sweep_run
+from wbc.cli import main
+from wbc.sweep.plan import SweepPlan
+from wbc.sweep.spec import load_spec
+
+from .conftest import SWEEPS
+
+
+@pytest.mark.parametrize("path", sorted(SWEEPS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_shipped_sweeps_validate(path: Path) -> None:
+    plan = SweepPlan(load_spec(path))
+    assert plan.variants(plan.spec.repeats.seeds)
+
+
+PUSH = {
+    "direction_deg": {"values": [0]},
+    "magnitude_N": {"values": [60]},
+    "delay_s": {"values": [0.02]},
+    "duration": 0.1,
+}
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"axis": []}, r"key 'axis': unknown key"),
+        ({"name": "../evil"}, r"key 'name': must be 1-64"),
+        ({"axes": [{"key": "simulation.friction"}]}, r"axes\[0\]': give exactly one of values"),
+        (
+            {"axes": [{"key": "simulation.friction", "range": {"start": 0.5, "stop": 1.0}}]},
+            r"axes\[0\].range': give exactly one of num and step",
+        ),
+        (
+            {"axes": [{"key": "a.b", "random": {"distribution": "beta", "low": 0, "high": 1}}]},
+            r"axes\[0\].random.distribution': must be one of",
+        ),
+        ({"repeats": {"seeds": [1, 1]}}, r"repeats.seeds': has repeated seeds"),
+        ({"backends": ["nope"]}, r"no backend run named \['nope'\]"),
+        (
+            {"axes": [{"key": "simulation.frction", "values": [1.0]}]},
+            r"key 'simulation.frction': unknown key",
+        ),
+        (
+            {"axes": [{"key": "simulation.friction", "values": [1.0, -0.5]}]},
+            r"axis.simulation.friction=-0.5.*key 'simulation.friction': must be > 0",
+        ),
+        (
+            {"push": {**PUSH, "phase": {"values": ["swing"]}}},
+            r"key 'push.phase.values': must be among two_feet",
+        ),
+        (
+            {"push": {**PUSH, "phase": {"values": ["one_foot"]}}},
+            r"key 'push.phase': no one foot in the scenario's state machine",
+        ),
+        ({"push": {**PUSH, "delay_s": {"values": [0.1]}}}, r"ends after the simulation"),
+        ({"limits": {"unsafe": 100, "resolution": 1e-9}}, r"limits.resolution': needs more"),
+        (
+            {
+                "tune": {
+                    "budget": 2,
+                    "parameters": {"qp": [{"key": "controller.rate", "low": 50, "high": 200}]},
+                }
+            },
+            r"tune.parameters': every run of the sweep is tuned.*jerk, qp",
+        ),
+        (
+            {
+                "tune": {
+                    "budget": 2,
+                    "held_out": {"seeds": [2, 5]},
+                    "parameters": {
+                        "qp": [{"key": "controller.rate", "low": 50, "high": 200}],
+                        "jerk": [{"key": "controller.rate", "low": 50, "high": 200}],
+                    },
+                }
+            },
+            r"tune.held_out': the held-out seeds must differ.*\[2\]",
+        ),
+    ],
+)
+def test_a_bad_spec_is_refused_before_any_run(
+    write_spec, tmp_path: Path, monkeypatch, capsys, changes: dict, message: str
+) -> None:
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a cluster was started")
+
+    monkeypatch.setattr(sweep_run, "connect", no_cluster)
+    spec = write_spec(changes)
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("wbc: error: ") and str(spec) in error
+    assert re.search(message, error), error
+    assert not out.exists()

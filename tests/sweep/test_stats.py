@@ -1,0 +1,96 @@
+"""Statistics against independent formulas: scipy's Wilson interval and paired t-test."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats as scipy_stats
+
+from wbc.sweep.stats import pareto_front, paired_differences, survival_table, wilson_interval
+
+
+@pytest.mark.parametrize(("k", "n"), [(0, 10), (3, 10), (10, 10), (57, 120), (1, 1)])
+def test_wilson_interval_matches_scipy(k: int, n: int) -> None:
+    expected = scipy_stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    low, high = wilson_interval(k, n)
+    assert low == pytest.approx(expected.low, abs=1e-12)
+    assert high == pytest.approx(expected.high, abs=1e-12)
+
+
+def test_wilson_interval_of_no_success_has_the_closed_form_bound() -> None:
+    z = 1.959963984540054
+    assert wilson_interval(0, 20) == pytest.approx((0.0, z**2 / (20 + z**2)))
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+def test_survival_table_counts_runs_without_a_result_apart() -> None:
+    rows = pd.DataFrame(
+        {
+            "backend": ["a"] * 5 + ["b"] * 3,
+            "status": ["ok", "ok", "ok", "timeout", "ok", "ok", "exception", "ok"],
+            "survived": [True, False, True, False, True, False, False, False],
+        }
+    )
+    table = survival_table(rows, ["backend"]).set_index("backend")
+    assert table.loc["a", ["runs", "survived", "no_result"]].tolist() == [4, 3, 1]
+    assert table.loc["b", ["runs", "survived", "no_result"]].tolist() == [2, 0, 1]
+    assert (table.loc["a", "ci_low"], table.loc["a", "ci_high"]) == wilson_interval(3, 4)
+
+
+def _paired_rows(seed: int = 0) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for variant in range(40):
+        base = rng.normal(1.0, 0.3)
+        for backend, shift in (("qp", 0.0), ("jerk", 0.4)):
+            rows.append(
+                {
+                    "variant_id": f"v{variant}",
+                    "backend": backend,
+                    "status": "timeout" if (backend == "jerk" and variant == 7) else "ok",
+                    "survived": bool(rng.random() < (0.9 if backend == "qp" else 0.6)),
+                    "error_rms": base + shift + rng.normal(0.0, 0.1),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def test_paired_differences_match_a_paired_t_test() -> None:
+    rows = _paired_rows()
+    table = paired_differences(rows, ["survived", "error_rms"]).set_index("metric")
+    ok = rows[rows["status"] == "ok"].pivot(index="variant_id", columns="backend")
+    both = ok.dropna(subset=[("status", "jerk"), ("status", "qp")])
+    survived = both["survived"].astype(bool)
+    # the backends are in name order: a = jerk, b = qp
+    for metric, mask in (
+        ("survived", np.ones(len(both), bool)),
+        ("error_rms", (survived["jerk"] & survived["qp"]).to_numpy()),
+    ):
+        a = both[metric]["jerk"].to_numpy(float)[mask]
+        b = both[metric]["qp"].to_numpy(float)[mask]
+        ci = scipy_stats.ttest_rel(a, b).confidence_interval(0.95)
+        row = table.loc[metric]
+        assert (row["backend_a"], row["backend_b"], row["pairs"]) == ("jerk", "qp", len(a))
+        assert row["difference"] == pytest.approx(np.mean(a - b), abs=1e-12)
+        assert row["ci_low"] == pytest.approx(ci.low, abs=1e-12)
+        assert row["ci_high"] == pytest.approx(ci.high, abs=1e-12)
+    assert table.loc["survived", "a_only"] == int((survived["jerk"] & ~survived["qp"]).sum())
+    assert table.loc["survived", "b_only"] == int((survived["qp"] & ~survived["jerk"]).sum())
+    assert table.loc["survived", "pairs"] == 39  # the timed-out pair is left out
+
+
+def test_pareto_front_is_the_set_no_point_dominates() -> None:
+    points = np.random.default_rng(3).random((60, 2))
+    front = pareto_front(points)
+    for i, j in itertools.product(range(len(points)), repeat=2):
+        if front[i]:
+            assert not (np.all(points[j] <= points[i]) and np.any(points[j] < points[i]))
+    for i in np.flatnonzero(~front):
+        assert any(
+            np.all(points[j] <= points[i]) and np.any(points[j] < points[i])
+            for j in range(len(points))
+        )
