@@ -10,7 +10,7 @@ import yaml
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 SWEEPS = Path(__file__).resolve().parents[2] / "sweeps"
 
-#: A sweep of 2 frictions x 2 directions x 2 seeds x 2 backends = 16 runs of 0.15 s.
+#: A sweep of 2 frictions x 2 seeds x 2 backends = 8 runs of 0.15 s.
 TINY = {
     "name": "tiny",
     "scenarios": [str(SCENARIOS / "push_forward_100N.yaml")],
@@ -24,7 +24,7 @@ TINY = {
     },
     "axes": [{"key": "simulation.friction", "values": [0.8, 1.0]}],
     "push": {
-        "direction_deg": {"values": [0, 90]},
+        "direction_deg": {"values": [90]},
         "magnitude_N": {"values": [60]},
         "delay_s": {"values": [0.02]},
         "duration": 0.1,

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from scipy import stats as scipy_stats
 
-from wbc.sweep.stats import pareto_front, paired_differences, survival_table, wilson_interval
+from wbc.sweep.stats import paired_differences, pareto_front, survival_table, wilson_interval
 
 
 @pytest.mark.parametrize(("k", "n"), [(0, 10), (3, 10), (10, 10), (57, 120), (1, 1)])

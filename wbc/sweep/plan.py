@@ -9,7 +9,8 @@ Every variant is checked against the scenario schema (:func:`wbc.scenario.parse_
 no model built); the checks that need the robot (feet, links, a disturbance ending after
 the run, backend options: :func:`wbc.scenario.load_scenario`) run on one variant per value
 of each grid axis (the others at their first value, the first seed) and on the variant whose
-push ends last: random draws change numbers only, which the schema checks for every variant. An error names the spec file, the variant and the scenario key.
+push ends last: random draws change numbers only, which the schema checks for every variant.
+An error names the spec file, the variant and the scenario key.
 """
 
 from __future__ import annotations
