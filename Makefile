@@ -4,12 +4,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: help setup test lint compare bench instructions sensitivity clean
+.PHONY: help setup test lint compare bench instructions sensitivity sweep tune clean
 
 help:
 	@echo "make compare      run every backend on the shipped scenarios -> reports/compare/"
 	@echo "make test         run the test suite"
 	@echo "make sensitivity  CoP sensitivity analysis -> reports/sensitivity/"
+	@echo "make sweep        small push sweep on Dask (resumable) -> reports/sweep/"
+	@echo "make tune         the fair tuning protocol -> reports/tune/"
 	@echo "make bench        per-step cost of every backend -> reports/bench/"
 	@echo "make instructions instructions per step (callgrind; needs valgrind) -> reports/bench/"
 	@echo "make lint         ruff"
@@ -46,6 +48,15 @@ instructions: $(STAMP)
 
 sensitivity: $(STAMP)
 	$(BIN)/wbc sensitivity --out reports/sensitivity
+
+# Workers of the local Dask cluster (default: the cores); SCHEDULER=tcp://host:8786 for a cluster.
+SWEEP_WHERE = $(if $(SCHEDULER),--scheduler $(SCHEDULER),$(if $(WORKERS),--workers $(WORKERS)))
+
+sweep: $(STAMP)
+	$(BIN)/wbc sweep sweeps/default.yaml --out reports/sweep $(SWEEP_WHERE)
+
+tune: $(STAMP)
+	$(BIN)/wbc sweep sweeps/tune.yaml --out reports/tune $(SWEEP_WHERE)
 
 clean:
 	rm -rf $(VENV) $(PEER_VENV) build *.egg-info

@@ -3,7 +3,7 @@
 A *variant* is one base scenario with the spec's fixed overrides, one point of the grid
 axes, the random axes drawn from one repeat's seed, the seed keys and the push. A *run task*
 is one variant and one backend run; a *limit task* is one variant without the push
-magnitude and one backend run, bisected (:mod:`wbc.sweep.limits`).
+magnitude and one backend run, bisected (:func:`wbc.sweep.task.limit_in_worker`).
 
 Every variant is checked against the scenario schema (:func:`wbc.scenario.parse_scenario`,
 no model built); the checks that need the robot (feet, links, a disturbance ending after
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -204,7 +205,7 @@ class SweepPlan:
         try:
             scenario = load_scenario(path, spec.fixed)
             if spec.backends:
-                scenario = scenario.with_backends(_chosen_labels(scenario, spec.backends))
+                scenario = _with_runs(scenario, spec.backends)
         except ScenarioError as exc:
             raise SweepSpecError(f"{spec.source}: key 'scenarios' or 'set': {exc}") from exc
         raw = read_yaml(path, ScenarioError, "scenario")
@@ -454,16 +455,23 @@ class SweepPlan:
         return tasks
 
 
-def _chosen_labels(scenario: Scenario, names: Sequence[str]) -> list[str]:
-    """The run labels ``names`` select: a name that is a label selects that run alone, any
-    other name every run of that backend (``jerk`` is not ``jerk_radial``)."""
+def _with_runs(scenario: Scenario, names: Sequence[str]) -> Scenario:
+    """The scenario with the runs ``names`` select: a name that is a label selects that run
+    alone, any other name every run of that backend (``jerk`` is not ``jerk_radial``).
+
+    Raises:
+        ScenarioError: A name selects no run.
+    """
     labels = [run.label for run in scenario.backends]
-    chosen = [
-        run.label
+    for name in names:
+        if name not in labels and not any(run.backend == name for run in scenario.backends):
+            return scenario.with_backends([name])  # raises, naming the runs there are
+    chosen = tuple(
+        run
         for run in scenario.backends
         if run.label in names or (run.backend in names and run.backend not in labels)
-    ]
-    return chosen or list(names)  # nothing chosen: with_backends names what is there
+    )
+    return replace(scenario, backends=chosen)
 
 
 def _unravel(flat: int, sizes: Sequence[int]) -> tuple[int, ...]:
