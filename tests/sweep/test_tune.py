@@ -27,7 +27,9 @@ TUNE = {
                 "scale": [1, 1, 0.2],
             }
         ],
-        "jerk": [{"key": "backends.2.options.kp", "low": 10, "high": 60, "scale": [1, 1, 0.3, 1, 1, 1]}],
+        "jerk": [
+            {"key": "backends.2.options.kp", "low": 10, "high": 60, "scale": [1, 1, 0.3, 1, 1, 1]}
+        ],
     },
 }
 

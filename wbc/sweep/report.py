@@ -326,7 +326,10 @@ def _tuning(report: HtmlReport, store: SweepStore, runs: pd.DataFrame, spec) -> 
     top = ranking[(ranking["rank"] <= 5) | (ranking["gains_id"] == tuning.DEFAULT)]
     report.table(top, caption="Best five evaluations and the defaults per backend.")
     store.write_file("tuning_train.csv", ranking.to_csv(index=False))
-    report.figure(pareto_figure(ranking), "Training evaluations per backend.")
+    report.figure(
+        pareto_figure(ranking),
+        "Pareto front of momentum error against force continuity per backend (training).",
+    )
     test = runs[runs["set"] == "test"]
     report.section("Tuning: held-out variants")
     report.paragraph(

@@ -1,11 +1,15 @@
 """The results table: one row per run (or per bisection), with a fixed set of columns.
 
-A run's row holds, in this order: the identity columns (:data:`ID_COLUMNS`), the columns
-the plan gives it (the sweep, base scenario, seed and repeat, the tuning set and gains, one
-``axis.KEY`` column per axis key, ``push_*`` for the push), the outcome columns
-(:data:`OUTCOME_COLUMNS`), every metric of :func:`wbc.metrics.run_metrics` (NaN in a row
-without a run), and the provenance columns (:data:`PROVENANCE_COLUMNS` and one
-``version_<package>`` per :data:`wbc.sweep.identity.RUN_PACKAGES`).
+A run's row holds, in this order: ``run_id``, ``variant_id``, ``backend`` (the run label),
+``backend_name``; the columns the plan gives it (the sweep, commit, set, base scenario, seed
+and repeat, one ``axis.KEY`` column per axis key, ``push_*`` for the push, the tuning's
+``gains_id`` and ``gains``); ``status``, ``outcome``, ``survived``, ``fall_time_s``,
+``events``, ``error``, ``timeout_s``, ``wall_time_s`` (the runner's), ``cpu_time_s`` (the
+child's CPU time for loading, running and measuring); every metric of
+:func:`wbc.metrics.run_metrics` (absent, so null, in a row without a run); ``task_time_s``
+(the task's wall time) and the provenance (:func:`provenance`): ``scenario_hash``,
+``code_version``, ``worker``, ``finished_at`` and one ``version_<package>`` per
+:data:`wbc.sweep.identity.RUN_PACKAGES` and Python.
 
 ``status`` says whether the run gave a result: ``ok``; ``exception`` (the run raised; the
 message and the end of the traceback are in ``error``), ``timeout`` (stopped after
@@ -29,10 +33,7 @@ import pyarrow.parquet as pq
 from wbc.sweep.identity import host, run_versions
 
 __all__ = [
-    "ID_COLUMNS",
     "NONDETERMINISTIC_COLUMNS",
-    "OUTCOME_COLUMNS",
-    "PROVENANCE_COLUMNS",
     "SURVIVED_OUTCOMES",
     "from_parquet",
     "to_parquet",
@@ -41,23 +42,10 @@ __all__ = [
 SURVIVED_OUTCOMES = ("completed",)
 """Outcomes that count as a survival."""
 
-ID_COLUMNS = ("run_id", "variant_id", "backend", "backend_name")
-OUTCOME_COLUMNS = (
-    "status",
-    "outcome",
-    "survived",
-    "fall_time_s",
-    "events",
-    "error",
-    "timeout_s",
-    "wall_time_s",
-    "task_time_s",
-)
-PROVENANCE_COLUMNS = ("scenario_hash", "code_version", "worker", "finished_at")
-
 NONDETERMINISTIC_COLUMNS = frozenset(
     {
         "wall_time_s",
+        "cpu_time_s",
         "task_time_s",
         "step_time_median_us",
         "step_time_p99_us",

@@ -55,6 +55,8 @@ OWNED_DIRS: dict[str, re.Pattern | None] = {
 }
 #: Keys of the row that identify it, per table.
 TABLE_KEYS = {"results": "run_id", "limits": "limit_id"}
+#: Statuses of the rows that a rerun runs again.
+RETRIED = ("timeout", "crashed", "refused")
 _FILE_NAME = re.compile(r"[a-z0-9_]+\.(csv|html|json|yaml)")
 _TEMPORARY = re.compile(r"\.(?P<name>.+)\.[^.]+\.tmp")
 
@@ -221,11 +223,12 @@ class SweepStore:
 
     def finished(self, table: str) -> set[str]:
         """Ids of the rows of ``table`` that are final: every row but those of a run stopped
-        by its timeout or its process's death (rerun, since the machine may be to blame)."""
+        by its timeout or its process's death, or refused by a worker running other code
+        (rerun: the machine may be to blame)."""
         rows = self.read(table)
         if rows.empty:
             return set()
-        final = ~rows["status"].isin(("timeout", "crashed"))
+        final = ~rows["status"].isin(RETRIED)
         return set(rows.loc[final, TABLE_KEYS[table]])
 
     def compact(self, table: str) -> None:

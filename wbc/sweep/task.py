@@ -32,6 +32,7 @@ def execute_run(task: RunTask) -> tuple[dict[str, Any], bytes | None]:
     from wbc.scenario import load_scenario
     from wbc.sim.runner import run_backend
 
+    cpu_start = time.process_time()
     scenario = load_scenario(task.path, task.overrides)
     run = scenario.backend_run(task.label)
     result = run_backend(scenario, run)
@@ -62,6 +63,7 @@ def execute_run(task: RunTask) -> tuple[dict[str, Any], bytes | None]:
         "error": "",
         "timeout_s": task.timeout_s,
         "wall_time_s": result.wall_time,
+        "cpu_time_s": time.process_time() - cpu_start,
         **metrics,
     }
     log = None
@@ -88,6 +90,7 @@ def error_row(task: RunTask, status: str, message: str) -> dict[str, Any]:
         "error": message,
         "timeout_s": task.timeout_s,
         "wall_time_s": float("nan"),
+        "cpu_time_s": float("nan"),
     }
 
 
