@@ -16,7 +16,7 @@ from wbc.sweep.plan import SweepPlan
 from wbc.sweep.results import NONDETERMINISTIC_COLUMNS
 from wbc.sweep.run import run_sweep
 from wbc.sweep.spec import load_spec
-from wbc.sweep.task import execute_run, run_in_worker
+from wbc.sweep.task import execute_run, limit_in_worker, run_in_worker
 
 
 def test_a_sweep_on_two_workers_equals_the_runs_done_serially(write_spec, tmp_path: Path) -> None:
@@ -126,3 +126,26 @@ def test_one_seed_gives_every_backend_the_same_push_and_noise(write_spec, seed_p
     noise_1 = logs[seed_pair[0], "qp"][noise].to_numpy() - logs[seed_pair[0], "qp"][true].to_numpy()
     noise_2 = logs[seed_pair[1], "qp"][noise].to_numpy() - logs[seed_pair[1], "qp"][true].to_numpy()
     assert not np.allclose(noise_1, noise_2)
+
+
+def test_a_bisection_task_brackets_the_push_its_closed_loops_survive(write_spec) -> None:
+    changes = {
+        "set": {
+            "simulation.duration": 1.5,
+            "simulation.settle_time": 0.05,
+            "disturbances": [],
+        },
+        "axes": [],
+        "backends": ["qp"],
+        "limits": {"safe": 0, "unsafe": 800, "resolution": 200},
+    }
+    plan = SweepPlan(load_spec(write_spec(changes)))
+    (task,) = plan.limit_tasks()[:1]
+    row = limit_in_worker(task)
+    assert row["status"] == "ok", row["error"]
+    assert row["bracket"] == "bracketed" and row["failed_N"] - row["withstood_N"] <= 200
+    assert row["runs"] == 2 + 2  # the two ends, then two halvings of 800 N
+    for magnitude, survives in ((row["withstood_N"], True), (row["failed_N"], False)):
+        run = plan.run_tasks(plan.variants((1,)))[0]
+        run = run._replace(overrides=task.run_overrides(magnitude))
+        assert execute_run(run)[0]["survived"] is survives
