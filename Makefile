@@ -16,11 +16,14 @@ help:
 	@echo "make instructions instructions per step (callgrind; needs valgrind) -> reports/bench/"
 	@echo "make lint         ruff"
 
-# setup.py and the C source too: the editable install compiles wbc._kernels in place.
-$(STAMP): pyproject.toml setup.py wbc/_kernels.c
+# The example backend plug-in too: the suite runs it through `wbc compare`.
+EXAMPLE_PLUGIN := examples/wbc-example-backend
+
+$(STAMP): pyproject.toml $(EXAMPLE_PLUGIN)/pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	$(BIN)/python -m pip install --quiet --no-deps -e $(EXAMPLE_PLUGIN)
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -41,10 +44,10 @@ compare: $(STAMP)
 PEER_VENV := .venv-placo
 
 bench: $(STAMP)
-	$(BIN)/python -m wbc.bench --out reports/bench --peer-venv $(PEER_VENV)
+	$(BIN)/python -m benchmarks --out reports/bench --peer-venv $(PEER_VENV)
 
 instructions: $(STAMP)
-	$(BIN)/python -m wbc.bench.callgrind --out reports/bench --peer-venv $(PEER_VENV)
+	$(BIN)/python -m benchmarks.callgrind --out reports/bench --peer-venv $(PEER_VENV)
 
 sensitivity: $(STAMP)
 	$(BIN)/wbc sensitivity --out reports/sensitivity

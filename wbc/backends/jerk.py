@@ -24,33 +24,26 @@ the paper's ``N (Theta Phi N)^+ (...)`` for every orthonormal ``Z`` (``N = Z Z^T
 and ``Phi`` are evaluated together, once per step, at the integrated ``xi``. See
 ``docs/jerk.md`` for every choice where the paper is silent.
 
-A whole step (the law, ``xi_d`` when ``k_e > 0``, the saturation, the integration, ``phi``
-and ``Phi`` at the new ``xi``) is one call of the compiled ``wbc._kernels.jerk_step`` (the
-same Householder factorisations, no LAPACK call). Its arithmetic from ``H~`` to ``xi_dot``
-is also ``wbc._kernels.jerk_rate``. The rate kernel declines, and
-:meth:`JerkBackend.reference_rate` (scipy's LAPACK, the formulas above written out) decides
-instead, when ``lambda = 0`` and ``A Phi`` is singular or when ``Theta Phi Z`` is too
-ill-conditioned (1-norm condition number above 1e10) to be certainly of full column rank:
-that solve must then be the rank-revealing minimum-norm one. A declined step is computed in
-parts (the separate kernels, ``reference_rate``, numpy for ``xi_d``).
+With ``n_f <= 6`` force variables (one foot) ``A Phi`` is not wide: ``(A Phi)^+ r`` is then
+the damped least-squares solution itself and there is no null space.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import ClassVar, NamedTuple
 
 import numpy as np
 from scipy.linalg import lapack
 
-from wbc import _kernels
 from wbc.backends.base import Backend, WrenchDecision, WrenchRequest
 from wbc.closed_loop import LinearLoop
-from wbc.contacts import RectangularContact
-from wbc.linalg import minimum_norm_split, row_space_qr
-from wbc.parametrization import DEFAULT_FZ_FLOOR, TANGENTIAL_MAPS, Parametrization, phi_inv
+from wbc.contacts import Contact
+from wbc.exceptions import InvalidContactError
+from wbc.linalg import row_space_qr
+from wbc.parametrization import TANGENTIAL_MAPS, StackedParametrization
 from wbc.tasks import MomentumGains
 
 __all__ = ["JerkBackend", "JerkGains", "JerkStep"]
@@ -128,10 +121,10 @@ class JerkStep(NamedTuple):
     Attributes:
         feet: Active contacts, stacking order of every array below.
         xi: Parameters the law was evaluated at (after switching, before integration),
-            shape (6 nc,).
-        xi_dot: Applied rate (after saturation), 1/s, shape (6 nc,).
-        saturated: Components of ``xi_dot`` clipped at the bound, bool, shape (6 nc,).
-        xi_d: Regularisation target (eq. 24), shape (6 nc,); None when ``k_e == 0``.
+            shape (n_f,).
+        xi_dot: Applied rate (after saturation), 1/s, shape (n_f,).
+        saturated: Components of ``xi_dot`` clipped at the bound, bool, shape (n_f,).
+        xi_d: Regularisation target (eq. 24), shape (n_f,); None when ``k_e == 0``.
         integral: ``I`` used by the law, kg m and kg m^2 (momentum times s), shape (6,).
         error: ``H~ = H - H_d``, shape (6,).
         error_rate: ``H~_dot`` from the measured wrenches (eq. 16), N and N m, shape (6,).
@@ -175,11 +168,6 @@ def _positive(name: str, value: float, allow_zero: bool = False, allow_inf: bool
 
 
 _EPS = float(np.finfo(float).eps)
-#: Basis of the null space of an invertible 6x6 matrix.
-_NO_BASIS = np.zeros((6, 0))
-_ZERO6 = np.zeros(6)
-for _constant in (_NO_BASIS, _ZERO6):
-    _constant.setflags(write=False)
 
 
 def _damped_least_squares(
@@ -187,8 +175,10 @@ def _damped_least_squares(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``x = M^T (M M^T + lambda 1)^-1 rhs`` and an orthonormal basis of ``ker(M)``.
 
-    ``M`` (6, n), n >= 6, of full row rank; ``x`` minimises ``|M x - rhs|^2 + lambda |x|^2``.
-    A wide ``M`` is first reduced with ``M^T = Q [R; 0]`` (:func:`wbc.linalg.row_space_qr`):
+    ``M`` (6, n); ``x`` minimises ``|M x - rhs|^2 + lambda |x|^2``. For ``n <= 6`` that is the
+    least-squares problem ``[M; sqrt(lambda) 1] x = [rhs; 0]`` and ``ker(M)`` is taken as
+    empty (``M`` of full column rank, as ``A Phi`` of one contact). A wide ``M`` is first
+    reduced with ``M^T = Q [R; 0]`` (:func:`wbc.linalg.row_space_qr`):
     ``x = Q_1 z`` where ``z`` minimises ``|R^T z - rhs|^2 + lambda |z|^2``, and ``Q_2``
     spans ``ker(M)``. The 6-variable problem is the least-squares problem
     ``[R^T; sqrt(lambda) 1] z = [rhs; 0]``, solved by QR (LAPACK ``gels``). As accurate as the
@@ -201,26 +191,30 @@ def _damped_least_squares(
     Args:
         matrix: ``M``, shape (6, n).
         rhs: Shape (6,).
-        root_damping: ``sqrt(lambda) 1_6``, or None for ``lambda = 0``.
+        root_damping: ``sqrt(lambda)``, 0 for ``lambda = 0``.
 
     Returns:
-        ``x``, shape (n,), and the basis, shape (n, n - 6).
+        ``x``, shape (n,), and the basis, shape (n, max(n - 6, 0)).
     """
-    if matrix.shape[1] == 6:
+    size = matrix.shape[1]
+    if size <= 6:
         reduced, qr = matrix, None
     else:
         qr = row_space_qr(matrix)
         reduced = qr.r.T
-    if root_damping is None:
+    columns = reduced.shape[1]
+    if root_damping == 0.0:
         _, solution, info = lapack.dgels(reduced, rhs)
     else:
         _, solution, info = lapack.dgels(
-            np.concatenate((reduced, root_damping)), np.concatenate((rhs, _ZERO6))
+            np.vstack((reduced, root_damping * np.eye(columns))),
+            np.concatenate((rhs, np.zeros(columns))),
         )
-    basis = _NO_BASIS if qr is None else qr.null_basis
+    basis = np.zeros((size, 0)) if qr is None else qr.null_basis
     if info != 0:  # lambda = 0 and M exactly rank deficient
         return np.linalg.lstsq(matrix, rhs, rcond=None)[0], basis
-    return (solution[:6] if qr is None else qr.row_basis @ solution[:6]), basis
+    x = solution[:columns]
+    return (x if qr is None else qr.row_basis @ x), basis
 
 
 def _least_squares(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -290,6 +284,13 @@ class JerkBackend(Backend):
             tangential force or torsion) of a touch-down, N; must be
             ``>= fz_min + touchdown_margin``. At the first step after a reset the default
             normal force is instead the weight shared equally, ``m g / nc``.
+        k_limit: Rate at which a contact's normal force is brought under its bound while it is
+            released or loaded (:class:`wbc.contacts.ForceLimit`), 1/s: in the null space of
+            ``A Phi``, so the momentum law is untouched (docs/jerk.md, "Contact release").
+        transfer: At a contact switch, move the wrench of a removed contact (or of an added
+            one's measured start) onto the contacts that stay, so that their total, the
+            commanded momentum rate, does not jump; False keeps the staying contacts' ``xi``
+            as they are (the paper says nothing of it).
 
     Attributes:
         gains: The law's gains.
@@ -317,6 +318,8 @@ class JerkBackend(Backend):
         margin: float = 1e-3,
         touchdown_margin: float = 10.0,
         touchdown_fz: float = 50.0,
+        k_limit: float = 10.0,
+        transfer: bool = True,
     ) -> None:
         kp_diag = _diagonal("kp", kp)
         kd_diag = _diagonal("kd", 2.0 * np.sqrt(kp_diag) if kd is None else kd)
@@ -340,6 +343,10 @@ class JerkBackend(Backend):
             raise ValueError(f"margin must be in (0, 1), got {self.margin}")
         self.touchdown_margin = _positive("touchdown_margin", touchdown_margin)
         self.touchdown_fz = _positive("touchdown_fz", touchdown_fz)
+        self.k_limit = _positive("k_limit", k_limit)
+        if not isinstance(transfer, bool):
+            raise ValueError(f"transfer must be true or false, got {transfer!r}")
+        self.transfer = transfer
         g = self.gains
         # Constant coefficients of r = H_ddot_d - c1 H~_dot - c2 H~ - c3 I - A_dot f_m.
         self._c1, self._c2, self._c3 = g.rate_coefficients
@@ -349,8 +356,8 @@ class JerkBackend(Backend):
     def reset(self) -> None:
         """Forget ``xi``, the integral and the contact history (the next step restarts)."""
         self._feet: tuple[str, ...] | None = None
-        self._cones: tuple[RectangularContact, ...] = ()
-        self._parametrization: Parametrization | None = None
+        self._contacts: tuple[Contact, ...] = ()
+        self._parametrization: StackedParametrization | None = None
         self._xi = np.zeros(0)
         self._wrench = np.zeros(0)  # phi(xi)
         self._gradient = np.zeros((0, 0))  # Phi(xi)
@@ -358,68 +365,144 @@ class JerkBackend(Backend):
         self.saturation_events = 0
         self.last: JerkStep | None = None
 
+    def check_contacts(self, contacts: Mapping[str, Contact], weight: float) -> None:
+        """Each contact must have a parametrisation with this backend's map, and the default
+        start forces (``touchdown_fz``; ``weight / nc`` at the first step) must reach
+        ``fz_min + touchdown_margin`` of every contact.
+
+        Raises:
+            ValueError: The message names the option and the contact.
+        """
+        first = weight / max(len(contacts), 1)
+        for foot, contact in contacts.items():
+            try:
+                contact.parametrization(self.tangential)
+            except (InvalidContactError, NotImplementedError) as exc:
+                raise ValueError(f"contact {foot!r}: {exc}") from None
+            threshold = contact.fz_min + self.touchdown_margin
+            for option, force in (("touchdown_fz", self.touchdown_fz), ("m g / nc", first)):
+                if force < threshold:
+                    raise ValueError(
+                        f"{option} ({force:g} N), a default start force, must be >= fz_min + "
+                        f"touchdown_margin ({contact.fz_min:g} + {self.touchdown_margin:g} N) "
+                        f"of contact {foot!r}"
+                    )
+
     # ------------------------------------------------------------------ contact switching
     def _start(
-        self, cone: RectangularContact, measured: np.ndarray, default_fz: float
+        self, contact: Contact, measured: np.ndarray, default_fz: float, tangential: str
     ) -> tuple[np.ndarray, bool]:
         """Initial ``xi`` of a contact that becomes active, and whether it was defaulted.
 
         Args:
-            cone: The contact's K.
-            measured: Its measured wrench, shape (6,).
+            contact: The contact.
+            measured: Its measured force variables, shape (size,).
             default_fz: Normal force of the default wrench, N.
+            tangential: The tangential map.
         """
-        threshold = cone.fz_min + self.touchdown_margin
-        if measured[2] >= threshold:
-            return phi_inv(measured, cone, self.tangential, self.margin), False
+        parametrization = contact.parametrization(tangential)
+        threshold = contact.fz_min + self.touchdown_margin
+        if contact.normal_force(measured) >= threshold:
+            return parametrization.inverse(measured, self.margin), False
         if default_fz < threshold:
             raise ValueError(
                 f"the default start force ({default_fz} N: touchdown_fz, or m g / nc at the "
-                f"first step) must be >= fz_min + touchdown_margin ({cone.fz_min} + "
+                f"first step) must be >= fz_min + touchdown_margin ({contact.fz_min} + "
                 f"{self.touchdown_margin} N) of the contact"
             )
-        xi = np.zeros(6)
-        xi[2] = math.log(default_fz - cone.fz_min)
-        return xi, True
+        return parametrization.inverse(contact.nominal(default_fz), self.margin), True
 
     def _align(
-        self,
-        feet: tuple[str, ...],
-        cones: tuple[RectangularContact, ...],
-        measured: np.ndarray,
-        gravity_wrench: np.ndarray,
+        self, request: WrenchRequest, measured: np.ndarray
     ) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """Re-stack ``xi`` and ``f*`` for a new contact set; returns (started, defaulted).
 
         A contact that stays active (same foot, same K) keeps its ``xi``; a removed contact's
-        block is dropped; an added one starts from :meth:`_start`, whose default normal force
+        block is dropped; an added one starts from :meth:`_start` (its measured wrench, scaled
+        down to the contact's normal-force bound if it has one), whose default normal force
         is ``touchdown_fz`` for a touch-down and the weight shared equally among the contacts
-        (``m g / nc``, ``m g = gravity_wrench[2]``) at the first step after a reset.
-        ``phi(xi)`` and ``Phi(xi)`` are re-evaluated for the new stack.
+        (``m g / nc``, ``m g = gravity_wrench[2]``) at the first step after a reset. With
+        :attr:`transfer`, the staying contacts then take the removed contacts' wrench and give
+        up the added ones' (:meth:`_transfer`). ``phi(xi)`` and ``Phi(xi)`` are re-evaluated
+        for the new stack.
         """
-        if feet == self._feet and cones == self._cones:
+        contacts = request.contacts
+        feet, active = contacts.feet, contacts.contacts
+        if feet == self._feet and active == self._contacts:
             return (), ()
+        old: dict[str, tuple[Contact, np.ndarray, np.ndarray]] = {}
         if self._feet is None:
-            old, default_fz = {}, float(gravity_wrench[2]) / len(feet)
+            default_fz = float(request.gravity_wrench[2]) / len(feet)
         else:
-            old = {foot: k for k, foot in enumerate(self._feet)}
+            blocks = zip(self._blocks(self._xi), self._blocks(self._wrench), strict=True)
+            for foot, contact, (xi, wrench) in zip(self._feet, self._contacts, blocks, strict=True):
+                old[foot] = (contact, xi, wrench)
             default_fz = self.touchdown_fz
-        xi = np.empty(6 * len(feet))
-        started, defaulted = [], []
-        for k, (foot, cone) in enumerate(zip(feet, cones, strict=True)):
-            block = slice(6 * k, 6 * k + 6)
-            j = old.get(foot)
-            if j is not None and self._cones[j] == cone:
-                xi[block] = self._xi[6 * j : 6 * j + 6]
+        new_blocks, started, defaulted = [], [], []
+        starts = zip(feet, active, contacts.blocks(measured), request.limits, strict=True)
+        for foot, contact, block, limit in starts:
+            kept = old.pop(foot, None)
+            if kept is not None and kept[0] == contact:
+                new_blocks.append(kept[1])
                 continue
-            xi[block], is_default = self._start(cone, measured[block], default_fz)
+            fz = contact.normal_force(block)
+            if limit is not None and fz > limit.value:  # a contact under a bound starts at it
+                block = block * (limit.value / fz)
+            xi, is_default = self._start(contact, block, default_fz, self.tangential)
+            new_blocks.append(xi)
             started.append(foot)
             if is_default:
                 defaulted.append(foot)
-        self._feet, self._cones, self._xi = feet, cones, xi
-        self._parametrization = Parametrization(cones, self.tangential)
-        self._wrench, self._gradient = self._parametrization(xi)
+        had_contacts = self._feet is not None
+        self._feet, self._contacts, self._xi = feet, active, np.concatenate(new_blocks)
+        self._offsets = contacts.offsets
+        self._parametrization = StackedParametrization(active, self.tangential)
+        if self.transfer and had_contacts and len(started) < len(feet):
+            self._transfer(request, started, old)
+        self._wrench, self._gradient = self._parametrization(self._xi)
         return tuple(started), tuple(defaulted)
+
+    def _transfer(
+        self,
+        request: WrenchRequest,
+        started: list[str],
+        removed: dict[str, tuple[Contact, np.ndarray, np.ndarray]],
+    ) -> None:
+        """Keep the contacts' total wrench across a switch: the staying contacts ``S`` change
+        by ``A_S^+ (sum_removed A_k f_k - sum_added A_k f_k)`` (minimum norm), ``f_k`` the
+        removed contacts' last ``f*`` and the added ones' start, then ``xi_S = phi^-1``."""
+        assert self._parametrization is not None  # set by _align
+        contacts, state = request.contacts, request.state
+        wrench = self._parametrization(self._xi)[0]  # the added contacts' starts
+        moved = np.zeros(6)
+        for foot, (contact, _, last) in removed.items():
+            frame = state.feet[foot]
+            a_k = contact.restrict(
+                frame.jacobian, frame.jdot_v, frame.wrench_to_momentum, frame.wrench_to_momentum_dot
+            )[2]
+            moved += a_k @ last
+        staying = np.ones(contacts.size, dtype=bool)
+        for foot, start, end in zip(
+            contacts.feet, contacts.offsets, contacts.offsets[1:], strict=False
+        ):
+            if foot in started:
+                moved -= contacts.momentum_map[:, start:end] @ wrench[start:end]
+                staying[start:end] = False
+        wrench[staying] += np.linalg.lstsq(contacts.momentum_map[:, staying], moved, rcond=None)[0]
+        parts = zip(
+            contacts.feet,
+            self._parametrization.parts,
+            contacts.offsets,
+            contacts.offsets[1:],
+            strict=False,
+        )
+        for foot, part, start, end in parts:
+            if foot not in started:
+                self._xi[start:end] = part.inverse(wrench[start:end], self.margin)
+
+    def _blocks(self, values: np.ndarray) -> list[np.ndarray]:
+        """The blocks of the current contacts in stacked ``values``."""
+        return [values[a:b] for a, b in zip(self._offsets, self._offsets[1:], strict=False)]
 
     def momentum_loop(self, momentum_gains: MomentumGains) -> LinearLoop:
         """This law's loop (:meth:`JerkGains.momentum_loop`); the momentum task's gains do not
@@ -439,172 +522,151 @@ class JerkBackend(Backend):
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"the jerk backend needs a positive finite dt, got {dt!r}")
         measured = request.measured
-        if not _kernels.all_finite(measured):  # np.isfinite(measured).all(), ~1 us less
+        if not np.isfinite(measured).all():
             raise ValueError(f"measured wrenches must be finite, got {measured!r}")
-        contacts = request.contacts
-        started, defaulted = self._align(
-            contacts.feet, request.cones, measured, request.gravity_wrench
-        )
+        started, defaulted = self._align(request, measured)
+        assert self._parametrization is not None  # set by _align
         xi, integral = self._xi, self._integral
-
         build_time = time.perf_counter() - start
 
-        law = self._law_arguments(request)
-        assert self._parametrization is not None  # set by _align
-        # The whole step (rate, regularisation, saturation, integration, phi and Phi at the new
-        # xi) in one compiled call; None when the kernel declines.
-        step = _kernels.jerk_step(
-            *law,
-            xi,
-            self.xi_dot_bound,
-            dt,
-            self._parametrization.constants,
-            self._parametrization.radial,
-            self.gains.k_e,
-            self.margin,
-            DEFAULT_FZ_FLOOR,
-        )
-        if step is None:
-            step = self._step_in_parts(request, law)
-        (
-            clipped,
-            error,
-            error_rate,
-            zeta,
-            xi_dot,
-            saturated,
-            self._xi,
-            self._integral,
-            self._wrench,
-            self._gradient,
-            wrenches,
-            xi_d,
-        ) = step
-        any_saturated = clipped > 0
-        self.saturation_events += any_saturated
-        # tuple.__new__: the fields in order, no Python-level __new__ (docs/bench.md)
-        self.last = tuple.__new__(
-            JerkStep,
-            (
-                contacts.feet,
-                xi,
-                xi_dot,
-                saturated,
-                xi_d,
-                integral,
-                error,
-                error_rate,
-                zeta,
-                started,
-                defaulted,
-                self.gains,
-            ),
-        )
-        status = "saturated" if any_saturated else "solved"
-        solve_time = time.perf_counter() - start - build_time
-        return tuple.__new__(WrenchDecision, (wrenches, status, 0, build_time, solve_time, ""))
-
-    def _step_in_parts(self, request: WrenchRequest, law: tuple[object, ...]) -> tuple[object, ...]:
-        """What ``_kernels.jerk_step`` returns, computed in parts: the rate (compiled, or
-        :meth:`reference_rate` when the kernel declines), the regularisation of eq. 24 when
-        ``k_e > 0`` (numpy and LAPACK), then the saturation, the integration and ``phi``,
-        ``Phi`` at the new ``xi``. The path of the steps the one-call kernel declines, and its
-        reference in the tests: where it declined for the rate, the rate kernel declines too
-        and :meth:`reference_rate` decides; where ``A`` is rank deficient (``k_e > 0``),
-        ``minimum_norm_split`` raises."""
-        g, xi = self.gains, self._xi
-        error, error_rate, zeta, xi_dot = self._rate(request, law)
+        error, error_rate, zeta, primary, torque_term = self._rate_parts(request)
+        g = self.gains
         xi_d = None
-        if g.k_e > 0.0:
+        fallback = ""
+        if not (np.isfinite(primary + torque_term).all() and np.isfinite(error).all()):
+            # non-finite request data (a NaN reference or state): hold xi, f* = phi(xi)
+            fallback = "non-finite law (a NaN or inf in the request); held xi"
+            primary, torque_term, error = np.zeros_like(xi), np.zeros_like(xi), np.zeros(6)
+        elif g.k_e > 0.0:
             # Minimum-norm f_d = A^+ (H_dot_d + m g e3), as in the QP and SOCP problems.
-            _, rate_d, _ = request.reference.momentum(request.state.mass)
-            wrench_d, _ = minimum_norm_split(
-                request.contacts.momentum_map, rate_d + request.gravity_wrench
-            )
-            xi_d = phi_inv(wrench_d, request.cones, self.tangential, self.margin)
-            xi_dot -= g.k_e * (xi - xi_d)
-        # xi_dot clipped to the bound in place, xi and I integrated (explicit Euler)
-        clipped, xi_next, integral_next, saturated = _kernels.jerk_integrate(
-            xi, xi_dot, self.xi_dot_bound, request.dt, self._integral, error
+            target = request.momentum.reference.rate + request.gravity_wrench
+            wrench_d = np.linalg.lstsq(request.contacts.momentum_map, target, rcond=None)[0]
+            xi_d = self._parametrization.inverse(wrench_d, self.margin)
+            primary = primary - g.k_e * (xi - xi_d)
+        xi_dot, saturated = self._saturate(primary, torque_term)
+        self._xi = xi + dt * xi_dot
+        self._integral = integral + dt * error
+        self._wrench, self._gradient = self._parametrization(self._xi)
+        any_saturated = bool(saturated.any())
+        self.saturation_events += any_saturated
+        self.last = JerkStep(
+            feet=request.contacts.feet,
+            xi=xi,
+            xi_dot=xi_dot,
+            saturated=saturated,
+            xi_d=xi_d,
+            integral=integral,
+            error=error,
+            error_rate=error_rate,
+            zeta=zeta,
+            started=started,
+            defaulted=defaulted,
+            gains=g,
         )
-        assert self._parametrization is not None  # set by _align
-        wrench, gradient = self._parametrization(xi_next)
-        step = (clipped, error, error_rate, zeta, xi_dot, saturated, xi_next, integral_next)
-        return (*step, wrench, gradient, wrench.copy(), xi_d)
+        return WrenchDecision(
+            wrenches=self._wrench.copy(),
+            status="invalid request" if fallback else "saturated" if any_saturated else "solved",
+            build_time=build_time,
+            solve_time=time.perf_counter() - start - build_time,
+            fallback=fallback,
+        )
 
-    def _law_arguments(self, request: WrenchRequest) -> tuple[object, ...]:
-        """The arguments of ``_kernels.jerk_rate`` (the first ones of ``jerk_step``)."""
-        contacts, torques, g, state = request.contacts, request.torques, self.gains, request.state
-        reference = request.reference
-        return (
-            contacts.momentum_map,
-            contacts.momentum_map_dot,
-            request.measured,
-            request.gravity_wrench,
-            state.momentum,
-            float(state.mass),
-            reference.com_velocity,
-            reference.angular_momentum,
-            reference.com_acceleration,
-            reference.angular_momentum_rate,
-            reference.com_jerk,
-            self._integral,
-            g.kp,
-            g.kd,
-            self._c1,
-            self._c2,
-            self._c3,
-            self._gradient,
-            self._root_damping,
-            torques.gain,
-            torques.offset,
-            self._wrench,
-            g.k_tau,
-        )
+    def _saturate(
+        self, primary: np.ndarray, torque_term: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``xi_dot`` within ``+-xi_dot_bound``, the torque term giving way first.
+
+        The largest ``alpha`` in ``[0, 1]`` with ``|primary + alpha torque_term| <=`` the bound
+        (on the components that ``primary`` alone leaves inside it) scales the null-space torque
+        term; what ``primary`` still exceeds is clipped. While nothing is clipped, ``A Phi
+        xi_dot = r`` holds exactly: the momentum law is kept and the joint-torque decrease of
+        Appendix II is slowed instead (clipping the sum, component by component, would
+        break both).
+
+        Returns:
+            ``xi_dot`` and the components the unscaled sum would have exceeded the bound in.
+        """
+        bound = self.xi_dot_bound
+        total = primary + torque_term
+        saturated = np.abs(total) > bound
+        if not saturated.any():
+            return total, saturated
+        free = (np.abs(primary) <= bound) & (torque_term != 0.0)
+        room = np.where(torque_term > 0.0, bound - primary, -bound - primary)
+        alpha = min(1.0, float(np.min(room[free] / torque_term[free], initial=1.0)))
+        return np.clip(primary + max(alpha, 0.0) * torque_term, -bound, bound), saturated
 
     def rate(self, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(H~, H~_dot, zeta, xi_dot)`` of the law at the current ``xi`` and ``I`` (before
-        ``k_e`` and the saturation): the compiled kernel, or :meth:`reference_rate` when it
-        declines.
+        """``(H~, H~_dot, zeta, xi_dot)`` of the law (eq. 21, 31-33) at the current ``xi`` and
+        ``I``, before ``k_e`` and the saturation.
 
         Args:
-            request: The step's request (state, references, contacts, measured wrenches,
-                torque map).
+            request: The step's request (state, momentum reference, contacts, measured
+                wrenches, torque map).
         """
-        return self._rate(request, self._law_arguments(request))
+        error, error_rate, zeta, primary, torque_term = self._rate_parts(request)
+        return error, error_rate, zeta, primary + torque_term
 
-    def _rate(
-        self, request: WrenchRequest, law: tuple[object, ...]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        status, error, error_rate, zeta, xi_dot = _kernels.jerk_rate(*law)
-        if status == _kernels.DECLINED:
-            return self.reference_rate(request)
-        return error, error_rate, zeta, xi_dot
-
-    def reference_rate(
+    def _rate_parts(
         self, request: WrenchRequest
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """What :meth:`rate` computes, written out with numpy and LAPACK (``dgels``,
-        ``dgelsy``): the path for the cases the kernel declines, and its reference in the
-        tests. Same argument and returns as :meth:`rate`."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What :meth:`rate` computes, with ``xi_dot`` in two parts: the momentum law and the
+        normal-force bounds, and the null-space term of the joint torques (Appendix II)."""
         contacts, g, state = request.contacts, self.gains, request.state
         measured, a_map = request.measured, contacts.momentum_map
-        momentum_d, rate_d, jerk_d = request.reference.momentum(state.mass)
-        error = state.momentum - momentum_d
-        error_rate = a_map @ measured - request.gravity_wrench - rate_d
+        reference = request.momentum.reference
+        error = state.momentum - reference.momentum
+        error_rate = a_map @ measured - request.gravity_wrench - reference.rate
         zeta = error_rate + g.kd * error + g.kp * self._integral
         rhs = (
-            jerk_d
+            reference.jerk
             - self._c1 * error_rate
             - self._c2 * error
             - self._c3 * self._integral
             - contacts.momentum_map_dot @ measured
         )
-        root_damping = self._root_damping * np.eye(6) if self._root_damping > 0.0 else None
-        xi_dot, null_basis = _damped_least_squares(a_map @ self._gradient, rhs, root_damping)
-        if contacts.size > 6:
+        xi_dot, null_basis = _damped_least_squares(a_map @ self._gradient, rhs, self._root_damping)
+        if null_basis.shape[1]:
+            xi_dot, null_basis = self._limit_loads(request, xi_dot, null_basis)
+        torque_term = np.zeros_like(xi_dot)
+        if null_basis.shape[1]:
             theta_phi = request.torques.gain @ self._gradient
             torque_rate = theta_phi @ xi_dot + g.k_tau * request.torques.torques(self._wrench)
             # w = lstsq(Theta Phi Z, -torque_rate): the sign is moved out of the solve.
-            xi_dot -= null_basis @ _least_squares(theta_phi @ null_basis, torque_rate)
-        return error, error_rate, zeta, xi_dot
+            torque_term = -null_basis @ _least_squares(theta_phi @ null_basis, torque_rate)
+        return error, error_rate, zeta, xi_dot, torque_term
+
+    def _limit_loads(
+        self, request: WrenchRequest, xi_dot: np.ndarray, null_basis: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Bring the normal force of every contact above its bound down to it, in the null
+        space ``Z`` of ``A Phi`` (the momentum rate is untouched).
+
+        For the contacts ``j`` with ``f_z,j > L_j`` (:class:`wbc.contacts.ForceLimit`), with
+        ``c_j = e_j^T Phi`` the rate of ``f_z,j`` per unit ``xi_dot``: ``xi_dot += Z w``,
+        ``w`` the minimum-norm solution of ``(C Z) w = d - C xi_dot``,
+        ``d_j = L_dot_j - k_limit (f_z,j - L_j)``. The remaining freedom, ``Z`` times a basis
+        of ``ker(C Z)``, is returned for the torque term.
+        """
+        contacts, limits = request.contacts, request.limits
+        over = tuple(
+            limit is not None and contact.normal_force(block) > limit.value
+            for contact, block, limit in zip(
+                contacts.contacts, contacts.blocks(self._wrench), limits, strict=True
+            )
+        )
+        if not any(over):
+            return xi_dot, null_basis
+        rows = contacts.normal_rows(over)
+        bounds = [limit for limit, flag in zip(limits, over, strict=True) if flag]
+        force = rows @ self._wrench
+        target = np.array([b.rate for b in bounds]) - self.k_limit * (
+            force - np.array([b.value for b in bounds])
+        )
+        rate_rows = rows @ self._gradient
+        reduced = rate_rows @ null_basis
+        xi_dot = (
+            xi_dot
+            + null_basis @ np.linalg.lstsq(reduced, target - rate_rows @ xi_dot, rcond=None)[0]
+        )
+        return xi_dot, null_basis @ row_space_qr(reduced).null_basis

@@ -33,7 +33,6 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from wbc import _kernels
 from wbc.backends.base import BackendError
 from wbc.backends.wrench_problem import (
     ConeSolution,
@@ -44,12 +43,7 @@ from wbc.backends.wrench_problem import (
     stationarity,
     with_warnings,
 )
-from wbc.contacts import (
-    ExactConstraints,
-    RectangularContact,
-    stack_exact,
-    stack_margin_constants,
-)
+from wbc.contacts import Contact, ExactConstraints, stack_exact, stacked_violation
 from wbc.exceptions import BackendNotFoundError
 
 __all__ = ["SOCP_SOLVERS", "SOCPBackend"]
@@ -67,19 +61,30 @@ class _Structure:
     """What one active-contact set needs; the solver object is built at its first step.
 
     Attributes:
-        exact: The exact constraints on the stacked wrenches.
-        matrix: ``M = [G; A_soc]``, shape (10 nc, 6 nc).
-        bound: ``r = [h; b_soc]``, shape (10 nc,).
-        margin_constants: :func:`wbc.contacts.stack_margin_constants` of the contacts (the
-            check of ``f*`` against the same K).
+        exact: The exact constraints on the stacked wrenches, the normal-force bound rows
+            last among the linear rows ``G``.
+        matrix: ``M = [G; A_soc]``, shape (m, n_f).
+        bound: ``r = [h; b_soc]``, shape (m,).
+        contacts: The contacts (the check of ``f*`` against the same K).
         solver: ``clarabel.DefaultSolver`` or ``_CvxpyProblem`` (None before the first step).
     """
 
     exact: ExactConstraints
     matrix: np.ndarray
     bound: np.ndarray
-    margin_constants: np.ndarray
+    contacts: tuple[Contact, ...]
+    limit_rows: np.ndarray
     solver: Any = field(default=None)
+
+    def with_limits(self, limit_bound: np.ndarray) -> np.ndarray:
+        """``r`` with the step's normal-force bounds (the last linear rows)."""
+        limits = self.limit_rows.shape[0]
+        if not limits:
+            return self.bound
+        bound = self.bound.copy()
+        start = self.exact.h.size - limits
+        bound[start : start + limits] = limit_bound
+        return bound
 
 
 class SOCPBackend(WrenchBackend[_Structure]):
@@ -132,21 +137,33 @@ class SOCPBackend(WrenchBackend[_Structure]):
         if solver == "cvxpy":
             self._cvxpy = _import_cvxpy()
 
-    def _structure(self, cones: tuple[RectangularContact, ...]) -> _Structure:
-        exact = stack_exact(cones)
+    def _structure(self, cones: tuple[Contact, ...], limit_rows: np.ndarray) -> _Structure:
+        contact_rows = stack_exact(cones)
+        exact = contact_rows._replace(
+            G=np.vstack([contact_rows.G, limit_rows]),
+            h=np.concatenate([contact_rows.h, np.zeros(limit_rows.shape[0])]),
+        )
         return _Structure(
             exact=exact,
             matrix=np.vstack([exact.G, exact.A_soc]),
             bound=np.concatenate([exact.h, exact.b_soc]),
-            margin_constants=stack_margin_constants(cones),
+            contacts=cones,
+            limit_rows=limit_rows,
         )
 
-    def _violation(self, structure: _Structure, wrenches: np.ndarray) -> float:
-        # K's rows G f <= h and cones (mu f_z, f_x, f_y) in SOC(3) are its margins: compiled
-        return _kernels.k_violation(wrenches, structure.margin_constants)
+    def _violation(
+        self, structure: _Structure, wrenches: np.ndarray, limit_bound: np.ndarray
+    ) -> float:
+        # K's rows and cones: the contacts' margins; then the normal-force bounds
+        violation = stacked_violation(structure.contacts, wrenches)
+        if limit_bound.size:
+            violation = max(violation, float(np.max(structure.limit_rows @ wrenches - limit_bound)))
+        return violation
 
-    def _constraints(self, structure: _Structure) -> tuple[np.ndarray, np.ndarray]:
-        return structure.matrix, structure.bound
+    def _constraints(
+        self, structure: _Structure, limit_bound: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return structure.matrix, structure.with_limits(limit_bound)
 
     def _solve(
         self,
@@ -154,10 +171,11 @@ class SOCPBackend(WrenchBackend[_Structure]):
         problem: WrenchProblem,
         data: SolverData,
         warm: np.ndarray | None,
+        limit_bound: np.ndarray,
     ) -> ConeSolution:
         if self.solver == "clarabel":
             return self._solve_clarabel(structure, data)
-        return self._solve_cvxpy(structure, problem)
+        return self._solve_cvxpy(structure, problem, limit_bound)
 
     # ------------------------------------------------------------------ Clarabel, direct
     def _solve_clarabel(self, structure: _Structure, data: SolverData) -> ConeSolution:
@@ -183,13 +201,15 @@ class SOCPBackend(WrenchBackend[_Structure]):
         )
 
     # ------------------------------------------------------------------ cvxpy reference
-    def _solve_cvxpy(self, structure: _Structure, problem: WrenchProblem) -> ConeSolution:
+    def _solve_cvxpy(
+        self, structure: _Structure, problem: WrenchProblem, limit_bound: np.ndarray
+    ) -> ConeSolution:
         cp = self._cvxpy
         start = time.perf_counter()
         if structure.solver is None:
             structure.solver = _CvxpyProblem(cp, structure.exact, problem)
         handle: _CvxpyProblem = structure.solver
-        handle.set(problem)
+        handle.set(problem, structure.with_limits(limit_bound)[: structure.exact.h.size])
         setup_time = time.perf_counter() - start
         try:
             with warnings.catch_warnings(record=True) as caught:
@@ -213,9 +233,8 @@ class _ClarabelProblem:
 
     ``p_rows, p_cols`` (``a_rows, a_cols``) index the dense ``H`` (``M Z``) in the order of the
     CSC values of ``P`` (``A``), so ``H[p_rows, p_cols]`` is a full data update. With one
-    contact ``Z = 1_6`` at every step (:mod:`~wbc.backends.wrench_problem`), so ``A = M`` is
-    fixed (``fixed_rows``) and only ``P``, ``q`` and ``b`` are updated (updating ``A`` as well
-    cost ~3 us more per step).
+    foot ``Z = 1`` at every step (:mod:`~wbc.backends.wrench_problem`), so ``A = M`` is
+    fixed (``fixed_rows``) and only ``P``, ``q`` and ``b`` are updated.
     """
 
     def __init__(
@@ -226,15 +245,15 @@ class _ClarabelProblem:
         settings: clarabel.DefaultSettings,
     ) -> None:
         nx = hessian.shape[0]
-        n_contacts = structure.exact.A_soc.shape[0] // 3
+        size = structure.matrix.shape[1]
         self.p_rows, self.p_cols = _csc_order(np.triu(np.ones((nx, nx), dtype=bool)))
-        pattern = (structure.matrix != 0) @ basis_pattern(n_contacts)
+        pattern = (structure.matrix != 0) @ basis_pattern(size)
         self.a_rows, self.a_cols = _csc_order(pattern)
         p_matrix = _csc(hessian, self.p_rows, self.p_cols)
         a_matrix = _csc(rows, self.a_rows, self.a_cols)
-        self.fixed_rows = n_contacts == 1
+        self.fixed_rows = size <= 6
         cones = [clarabel.NonnegativeConeT(structure.exact.G.shape[0])]
-        cones += [clarabel.SecondOrderConeT(3)] * n_contacts
+        cones += [clarabel.SecondOrderConeT(d) for d in structure.exact.cone_sizes]
         self.solver = clarabel.DefaultSolver(
             p_matrix, np.zeros(nx), a_matrix, np.zeros(rows.shape[0]), cones, settings
         )
@@ -252,19 +271,23 @@ class _CvxpyProblem:
         self.cost_vector = cp.Parameter(problem.cost_vector.shape)
         self.offset = cp.Parameter(size)
         self.basis = cp.Parameter((size, nx))
+        self.linear_bound = cp.Parameter(exact.h.size)
         wrenches = self.offset + self.basis @ self.x
         slack = exact.b_soc - exact.A_soc @ wrenches
-        constraints = [exact.G @ wrenches <= exact.h]
-        constraints += [
-            cp.SOC(slack[3 * k], slack[3 * k + 1 : 3 * k + 3]) for k in range(size // 6)
-        ]
+        constraints = [exact.G @ wrenches <= self.linear_bound]
+        start = 0
+        for dimension in exact.cone_sizes:
+            constraints.append(cp.SOC(slack[start], slack[start + 1 : start + dimension]))
+            start += dimension
         objective = cp.sum_squares(self.cost_matrix @ self.x + self.cost_vector)
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         if not self.problem.is_dpp():
             raise BackendError("the cvxpy wrench problem is not DPP: it would recompile")
 
-    def set(self, problem: WrenchProblem) -> None:
-        """Load one step's data into the parameters."""
+    def set(self, problem: WrenchProblem, linear_bound: np.ndarray) -> None:
+        """Load one step's data into the parameters (``linear_bound``: ``h`` of the linear
+        rows, with the step's normal-force bounds)."""
+        self.linear_bound.value = linear_bound
         self.cost_matrix.value = problem.cost_matrix
         self.cost_vector.value = problem.cost_vector
         self.offset.value = problem.offset

@@ -8,10 +8,13 @@ and :mod:`wbc.robot.bridge` only.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 
 from wbc.robot.description import RobotDescription
 from wbc.robot.model import GRAVITY
@@ -40,8 +43,19 @@ class SceneOptions:
         torque_limit: Motor torque limit, N m; None takes the robot config's value.
         joint_damping: Viscous joint damping, N m s/rad (0: the controller's model is exact).
         sole_thickness: Height of the sole boxes, m (the box lies above the contact plane).
-        solref: MuJoCo contact ``solref`` (time constant s, damping ratio).
+        solref: MuJoCo contact ``solref``: ``(time constant s, damping ratio)``, both > 0
+            and the time constant at least two timesteps (MuJoCo would raise it to that),
+            or ``(-stiffness, -damping)``, both < 0.
         integrator: ``"implicitfast"``, ``"euler"`` or ``"rk4"``.
+        solimp: MuJoCo contact ``solimp``: ``(d_min, d_max, width m, midpoint, power)`` with
+            ``0 < d_min <= d_max < 1``, ``width > 0``, ``0 < midpoint < 1``, ``power >= 1``
+            (MuJoCo's default).
+        impratio: Ratio of the frictional to the normal constraint impedance (> 0).
+        armature: Reflected inertia per controlled joint, kg m^2 (None: the robot config's;
+            a mapping replaces it, joints not listed get 0).
+        frictionloss: Coulomb friction per controlled joint, N m (joints not listed: 0).
+        damping: Viscous friction per controlled joint, N m s/rad, added to
+            ``joint_damping`` (joints not listed: none).
     """
 
     timestep: float = 0.001
@@ -54,6 +68,11 @@ class SceneOptions:
     sole_thickness: float = 0.01
     solref: tuple[float, float] = field(default=(0.005, 1.0))
     integrator: str = "implicitfast"
+    solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
+    impratio: float = 1.0
+    armature: Mapping[str, float] | None = None
+    frictionloss: Mapping[str, float] = field(default_factory=dict)
+    damping: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.timestep > 0:
@@ -74,6 +93,39 @@ class SceneOptions:
             raise ValueError(
                 f"integrator must be one of {sorted(INTEGRATORS)}, got {self.integrator!r}"
             )
+        self._check_contact()
+        for name in ("armature", "frictionloss", "damping"):
+            for joint, value in (getattr(self, name) or {}).items():
+                if not (math.isfinite(value) and value >= 0):
+                    raise ValueError(f"{name} of {joint!r} must be >= 0, got {value}")
+
+    def _check_contact(self) -> None:
+        if len(self.solref) != 2 or not all(math.isfinite(v) for v in self.solref):
+            raise ValueError(f"solref must be 2 finite numbers, got {self.solref}")
+        timeconst, ratio = self.solref
+        if timeconst > 0 and ratio > 0:
+            if timeconst < 2 * self.timestep - 1e-12:
+                raise ValueError(
+                    f"solref time constant {timeconst} s is below two timesteps "
+                    f"({2 * self.timestep} s): MuJoCo would raise it to that"
+                )
+        elif not (timeconst < 0 and ratio <= 0):
+            raise ValueError(
+                f"solref must be (time constant, damping ratio), both > 0, or (-stiffness, "
+                f"-damping), both < 0; got {self.solref}"
+            )
+        if len(self.solimp) != 5 or not all(math.isfinite(v) for v in self.solimp):
+            raise ValueError(f"solimp must be 5 finite numbers, got {self.solimp}")
+        d_min, d_max, width, midpoint, power = self.solimp
+        if not (0 < d_min <= d_max < 1 and width > 0 and 0 < midpoint < 1 and power >= 1):
+            raise ValueError(
+                "solimp must satisfy 0 < d_min <= d_max < 1, width > 0, 0 < midpoint < 1, "
+                f"power >= 1; got {self.solimp}"
+            )
+        if not (math.isfinite(self.impratio) and self.impratio > 0):
+            raise ValueError(f"impratio must be > 0, got {self.impratio}")
+        if not (math.isfinite(self.torsional_friction) and self.torsional_friction >= 0):
+            raise ValueError(f"torsional_friction must be >= 0 m, got {self.torsional_friction}")
 
 
 @dataclass(frozen=True)
@@ -89,6 +141,8 @@ class MujocoScene:
         base_body: Name of the body carrying the free joint.
         geom_feet: The foot of each sole geom, by geom id.
         site_ids: Site id per foot.
+        sole_bodies: Per foot, the body its sole geom is attached to (MuJoCo merges the sole
+            link into its parent).
     """
 
     model: mujoco.MjModel
@@ -99,6 +153,7 @@ class MujocoScene:
     base_body: str
     geom_feet: dict[int, str]
     site_ids: dict[str, int]
+    sole_bodies: dict[str, int]
 
 
 def build_mujoco_scene(
@@ -121,6 +176,7 @@ def build_mujoco_scene(
     spec.option.gravity = [0.0, 0.0, -GRAVITY]
     spec.option.cone = CONE_TYPES[options.cone]
     spec.option.integrator = INTEGRATORS[options.integrator]
+    spec.option.impratio = options.impratio
 
     spec.body(config.base_link).add_freejoint(name="base")
     spec.worldbody.add_geom(
@@ -130,6 +186,7 @@ def build_mujoco_scene(
         friction=[options.friction, options.torsional_friction, 0.0001],
         condim=options.condim,
         solref=list(options.solref),
+        solimp=list(options.solimp),
     )
     sole_sites, sole_geoms = {}, {}
     for name, foot in config.feet.items():
@@ -155,14 +212,25 @@ def build_mujoco_scene(
             friction=[options.friction, options.torsional_friction, 0.0001],
             condim=options.condim,
             solref=list(options.solref),
+            solimp=list(options.solimp),
         )
         body.add_site(name=sole_sites[name], pos=[0.0, 0.0, 0.0])
 
+    armature = config.armature if options.armature is None else options.armature
+    for name, table in (
+        ("armature", armature),
+        ("frictionloss", options.frictionloss),
+        ("damping", options.damping),
+    ):
+        unknown = sorted(set(table) - set(config.controlled_joints))
+        if unknown:
+            raise ValueError(f"{name}: {unknown[0]!r} is not a controlled joint")
     for joint in spec.joints:
-        damping = 0.0 if joint.type == mujoco.mjtJoint.mjJNT_FREE else options.joint_damping
+        free = joint.type == mujoco.mjtJoint.mjJNT_FREE
+        damping = 0.0 if free else options.joint_damping + options.damping.get(joint.name, 0.0)
         joint.damping = [damping, 0.0, 0.0]
-        joint.armature = 0.0
-        joint.frictionloss = 0.0
+        joint.armature = armature.get(joint.name, 0.0)
+        joint.frictionloss = options.frictionloss.get(joint.name, 0.0)
     for joint_name in config.controlled_joints:
         spec.add_actuator(
             name=joint_name,
@@ -188,11 +256,20 @@ def build_mujoco_scene(
             name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
             for name, site in sole_sites.items()
         },
+        sole_bodies={
+            name: int(model.body_weldid[model.geom(geom).bodyid[0]])
+            for name, geom in sole_geoms.items()
+        },
     )
 
 
 def sole_wrenches(scene: MujocoScene, data: mujoco.MjData) -> dict[str, np.ndarray]:
     """Contact wrench that the ground exerts on each sole, from MuJoCo's contact forces.
+
+    ``mj_rnePostConstraint`` gives every body's external wrench ``cfrc_ext`` (torque about its
+    tree's CoM, then force, world axes): contact forces and the perturbations
+    ``xfrc_applied``. A sole's is that of its body (the only colliding geom there) less the
+    body's perturbation, moved to the sole frame (pinocchio's ``SE3.actInv``).
 
     Args:
         scene: The scene.
@@ -202,52 +279,16 @@ def sole_wrenches(scene: MujocoScene, data: mujoco.MjData) -> dict[str, np.ndarr
         Per foot, ``(f, M)`` in the sole frame with ``M`` about the sole origin, shape (6,);
         zero for a foot not in contact.
     """
-    model = scene.model
-    totals = {name: np.zeros(6) for name in scene.sole_geoms}
-    ncon = data.ncon
-    if ncon == 0:
-        return totals
-    geom_to_foot = scene.geom_feet
-    contacts = data.contact
-    geom1, geom2 = contacts.geom1.tolist(), contacts.geom2.tolist()
-    frames, positions = contacts.frame.tolist(), contacts.pos.tolist()
-    # Per foot, in world axes: sum of forces, sum of (torques + pos x force).
-    sums: dict[str, list[float]] = {}
-    contact_force = np.zeros(6)
-    for i in range(ncon):
-        if geom1[i] in geom_to_foot:
-            foot, sign = geom_to_foot[geom1[i]], -1.0
-        elif geom2[i] in geom_to_foot:
-            foot, sign = geom_to_foot[geom2[i]], 1.0
-        else:
-            continue
-        mujoco.mj_contactForce(model, data, i, contact_force)
-        f0, f1, f2, t0, t1, t2 = contact_force.tolist()
-        # The rows of the contact frame are its axes in world coordinates: world = frame^T local.
-        a0, a1, a2, b0, b1, b2, c0, c1, c2 = frames[i]
-        fx = sign * (a0 * f0 + b0 * f1 + c0 * f2)
-        fy = sign * (a1 * f0 + b1 * f1 + c1 * f2)
-        fz = sign * (a2 * f0 + b2 * f1 + c2 * f2)
-        px, py, pz = positions[i]
-        acc = sums.setdefault(foot, [0.0] * 6)
-        acc[0] += fx
-        acc[1] += fy
-        acc[2] += fz
-        acc[3] += sign * (a0 * t0 + b0 * t1 + c0 * t2) + py * fz - pz * fy
-        acc[4] += sign * (a1 * t0 + b1 * t1 + c1 * t2) + pz * fx - px * fz
-        acc[5] += sign * (a2 * t0 + b2 * t1 + c2 * t2) + px * fy - py * fx
-    for foot, acc in sums.items():
-        sid = scene.site_ids[foot]
-        rotation_t = data.site_xmat[sid].reshape(3, 3).T
-        fx, fy, fz = acc[:3]
-        ox, oy, oz = data.site_xpos[sid].tolist()
-        # Moment about the sole origin: sum (pos - origin) x f + torques.
-        moment = (
-            acc[3] - (oy * fz - oz * fy),
-            acc[4] - (oz * fx - ox * fz),
-            acc[5] - (ox * fy - oy * fx),
-        )
-        total = totals[foot]
-        total[:3] = rotation_t @ acc[:3]
-        total[3:] = rotation_t @ moment
+    mujoco.mj_rnePostConstraint(scene.model, data)
+    totals = {}
+    for name, body in scene.sole_bodies.items():
+        centre = data.subtree_com[scene.model.body_rootid[body]]
+        force, torque = data.cfrc_ext[body, 3:].copy(), data.cfrc_ext[body, :3].copy()
+        push = data.xfrc_applied[body]
+        if push.any():  # a perturbation at the body's CoM, moved to the tree's CoM
+            force -= push[:3]
+            torque -= push[3:] + np.cross(data.xipos[body] - centre, push[:3])
+        site = scene.site_ids[name]
+        sole = pin.SE3(data.site_xmat[site].reshape(3, 3), data.site_xpos[site] - centre)
+        totals[name] = sole.actInv(pin.Force(force, torque)).vector
     return totals

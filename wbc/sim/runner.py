@@ -8,11 +8,9 @@ a fall, a NaN, a backend error) are logged and counted, never hidden.
 
 from __future__ import annotations
 
-import functools
 import logging
 import sys
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,17 +21,44 @@ import pandas as pd
 from wbc.backends import Controller, make_backend
 from wbc.backends.base import BackendError
 from wbc.closed_loop import LinearLoop
-from wbc.contacts import RectangularContact
-from wbc.robot import FTMeasurementModel, Robot, SceneOptions, load_robot, sole_wrenches
+from wbc.contacts import RectangularContact, contact_set
+from wbc.plant import PlantInterface
+from wbc.robot import FTMeasurementModel, Robot, SceneOptions, load_robot, load_robot_config
 from wbc.robot.model import GRAVITY, standing_configuration
-from wbc.scenario import BackendRun, Disturbance, Scenario, resolve_joint_gains
+from wbc.scenario import BackendRun, Scenario, resolve_joint_gains
+from wbc.sim.chatter import ChatterMonitor
+from wbc.sim.disturbances import external_wrenches, link_schedule
+from wbc.sim.log import PUSH_COLUMNS, WRENCH_COMPONENTS, StepLog
 from wbc.sim.state_machine import STATE_MACHINES
-from wbc.tasks import MomentumGains, PostureGains, References
-from wbc.torques import contact_set, torque_map
+from wbc.tasks import (
+    BaseOrientationTask,
+    MomentumGains,
+    MomentumTask,
+    PostureGains,
+    PostureTask,
+    Task,
+)
+from wbc.torques import Eq23
+
+__all__ = [
+    "PUSH_COLUMNS",
+    "WRENCH_COMPONENTS",
+    "RunResult",
+    "build_controller",
+    "external_wrenches",
+    "foot_contacts",
+    "momentum_gains",
+    "momentum_loop",
+    "run_backend",
+    "scene_options",
+    "settle",
+    "simulation_fault",
+]
 
 logger = logging.getLogger("wbc.sim")
 
-WRENCH_COMPONENTS = ("fx", "fy", "fz", "mx", "my", "mz")
+_NO_PUSH = np.zeros(6)
+
 FALL_COM_HEIGHT_RATIO = 0.7
 """A run has fallen when the CoM drops below this fraction of its initial height ..."""
 FALL_BASE_TILT = 0.8
@@ -127,7 +152,24 @@ def scene_options(scenario: Scenario) -> SceneOptions:
         cone=s.cone,
         torque_limit=s.torque_limit,
         joint_damping=s.joint_damping,
+        **_plant_scene_options(scenario),
     )
+
+
+def _plant_scene_options(scenario: Scenario) -> dict[str, Any]:
+    """The scene options of ``simulation.contact`` and of the joints of ``actuation``."""
+    joints = load_robot_config(scenario.robot).controlled_joints
+    actuation = scenario.actuation
+
+    def per_joint(values) -> dict[str, float]:
+        return dict(zip(joints, resolve_joint_gains(values, joints).tolist(), strict=True))
+
+    return {
+        **scenario.simulation.contact.scene_options(),
+        "armature": None if actuation.armature is None else per_joint(actuation.armature),
+        "frictionloss": per_joint(actuation.coulomb_friction),
+        "damping": per_joint(actuation.viscous_friction),
+    }
 
 
 def momentum_gains(scenario: Scenario, run: BackendRun) -> MomentumGains:
@@ -144,16 +186,21 @@ def momentum_loop(scenario: Scenario, run: BackendRun) -> LinearLoop:
 
 
 def build_controller(scenario: Scenario, run: BackendRun, robot: Robot) -> Controller:
-    """The controller of one run: the backend with its options and the merged gains."""
+    """The controller of one run: the backend with its options, and its tasks: the momentum
+    and postural tasks with the merged gains, and the base-orientation task when the
+    scenario's ``controller.orientation_gain`` is positive."""
     posture = {**scenario.posture_gains, **run.posture_gains}
+    posture_gains = PostureGains(
+        **{k: resolve_joint_gains(v, robot.model.joint_names) for k, v in posture.items()}
+    )
+    tasks: list[Task] = [MomentumTask(momentum_gains(scenario, run)), PostureTask(posture_gains)]
+    if scenario.orientation_gain > 0.0:
+        tasks.append(BaseOrientationTask(robot.model, scenario.orientation_gain))
     return Controller(
         robot.model,
         make_backend(run.backend, **dict(run.options)),
         foot_contacts(scenario, robot),
-        momentum_gains=momentum_gains(scenario, run),
-        posture_gains=PostureGains(
-            **{k: resolve_joint_gains(v, robot.model.joint_names) for k, v in posture.items()}
-        ),
+        tasks,
     )
 
 
@@ -177,15 +224,15 @@ def settle(robot: Robot, data: mujoco.MjData, seconds: float) -> None:
         data: MuJoCo data, overwritten.
         seconds: Settling time, s (0: just place the robot).
     """
-    model = robot.model
+    model = robot.plant_model
     q0 = standing_configuration(model)
     v0 = np.zeros(model.nv)
     data.qpos[:], data.qvel[:] = robot.bridge.to_mujoco(q0, v0)
     state = model.snapshot(q0, v0)
-    contacts = contact_set(state, model.foot_names)
+    soles = {foot: RectangularContact() for foot in model.foot_names}  # only their frames count
+    contacts = contact_set(state, soles, model.foot_names)
     s_ref = model.joint_positions(q0)
-    hold = References.hold(state.com, s_ref)
-    static = torque_map(state, contacts, model.v_index, PostureGains(kp=0.0, kd=0.0), hold)
+    static = Eq23(state, contacts, model.v_index).torque_map(np.zeros(model.n))
     gravity = np.array([0.0, 0.0, state.mass * GRAVITY, 0.0, 0.0, 0.0])
     tau_static = static.torques(np.linalg.pinv(contacts.momentum_map) @ gravity)
     for _ in range(round(seconds / robot.scene.model.opt.timestep)):
@@ -206,45 +253,12 @@ def _fault_outcome(fault: tuple[str, str], t: float, events: list[str]) -> tuple
     return (outcome if outcome == "diverged" else f"{outcome}: {reason}"), t
 
 
-def _disturbance_wrench(disturbance: Disturbance, t: float) -> np.ndarray | None:
-    elapsed = t - disturbance.start
-    if not 0.0 <= elapsed < disturbance.duration:
-        return None
-    scale = 1.0
-    if disturbance.profile == "half_sine":
-        scale = float(np.sin(np.pi * elapsed / disturbance.duration))
-    return scale * np.concatenate([disturbance.force, disturbance.torque])
-
-
-def external_wrenches(disturbances: Sequence[Disturbance], times: np.ndarray) -> np.ndarray:
-    """The disturbances' wrenches summed at each time, as the runner applies them over the
-    physics step starting there, shape (n, 6): force, N, and torque, N m, world axes (each
-    applied at its link's centre of mass, so the torque is not the moment about the robot's
-    CoM)."""
-    total = np.zeros((len(times), 6))
-    for k, t in enumerate(times):
-        for disturbance in disturbances:
-            wrench = _disturbance_wrench(disturbance, float(t))
-            if wrench is not None:
-                total[k] += wrench
-    return total
-
-
-#: Log columns of the disturbances' total wrench at a control step: force, N, and its moment
-#: about the CoM, N m, world axes.
-PUSH_COLUMNS = tuple(f"push_{c}" for c in WRENCH_COMPONENTS)
-
-
-def _push_about_com(
-    applied: Sequence[tuple[int, np.ndarray]], data: mujoco.MjData, com: np.ndarray
-) -> list[float]:
-    """The total force and moment about ``com`` of the ``(body, wrench)`` pairs applied over
-    a physics step (each force acts at its body's centre of mass, ``data.xipos``)."""
-    total = np.zeros(6)
-    for body, wrench in applied:
-        total[:3] += wrench[:3]
-        total[3:] += np.cross(data.xipos[body] - com, wrench[:3]) + wrench[3:]
-    return total.tolist()
+def _push_about_com(wrenches: np.ndarray, positions: np.ndarray, com: np.ndarray) -> np.ndarray:
+    """The total force and moment about ``com`` of wrenches (links, 6) applied at the links'
+    centres of mass ``positions`` (links, 3), shape (6,)."""
+    force = wrenches[:, :3]
+    moment = wrenches[:, 3:] + np.cross(positions - com, force)
+    return np.concatenate([force.sum(axis=0), moment.sum(axis=0)])
 
 
 class _Progress:
@@ -282,10 +296,9 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     Returns:
         The run's log and outcome.
     """
-    robot = load_robot(scenario.robot, scene_options(scenario))
+    robot = load_robot(scenario.robot, scene_options(scenario), scenario.model_error)
     model, bridge, rmodel = robot.scene.model, robot.bridge, robot.model
     controller = build_controller(scenario, run, robot)
-    contacts = controller.contacts
     feet = rmodel.foot_names
     measurement = FTMeasurementModel(
         feet,
@@ -295,67 +308,72 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     )
     data = mujoco.MjData(model)
     settle(robot, data, scenario.simulation.settle_time)
+    plant = PlantInterface(robot, scenario.actuation, scenario.sensing)
+    plant.reset(data)
+    # the controller reads the plant's state exactly with its own model: log what it sees
+    exact = plant.reads_true_state and robot.plant_model is rmodel
     initial = rmodel.snapshot(*bridge.to_pinocchio(data.qpos, data.qvel))
+    initial_truth = initial if exact else robot.plant_model.snapshot(initial.q, initial.v)
+    chatter = ChatterMonitor(rmodel.joint_names, scenario.control_period)
     machine_class = STATE_MACHINES[scenario.state_machine.kind]
     machine = machine_class(scenario.state_machine.settings, rmodel, initial)
-    disturbed = [(d, model.body(d.link).id) for d in scenario.disturbances]
     base_body = model.body(robot.scene.base_body).id
-    initial_com_z = initial.com[2]
+    initial_com_z = initial_truth.com[2]
 
     dt, substeps = scenario.control_period, scenario.substeps
     timestep = scenario.simulation.timestep
     n_steps = round(scenario.simulation.duration / timestep)
-    rows: list[dict[str, Any]] = []
+    # the disturbances' wrenches per link and physics step, applied at the links' CoM
+    links, schedule = link_schedule(scenario.disturbances, timestep * np.arange(n_steps))
+    link_ids = np.array([model.body(link).id for link in links], dtype=int)
+    log = StepLog(feet, controller.contacts, rmodel.joint_names, -(-n_steps // substeps))
     events: list[str] = []
     outcome, fall_time = "completed", None
-    tau = np.zeros(rmodel.n)
     meter = _Progress(f"{scenario.name}/{run.label}", scenario.simulation.duration, progress)
     wall_start = time.perf_counter()
     t = 0.0
     for step in range(n_steps):
         t = step * timestep
-        applied = [  # (body, wrench) of the disturbances acting over this physics step
-            (body, wrench)
-            for disturbance, body in disturbed
-            if (wrench := _disturbance_wrench(disturbance, t)) is not None
-        ]
+        applied = schedule[:, step]
         if step % substeps == 0:
             fault = simulation_fault(data)
             if fault is not None:
                 outcome, fall_time = _fault_outcome(fault, t, events)
                 break
-            q, v = bridge.to_pinocchio(data.qpos, data.qvel)
+            reading = plant.sense(data)
             snapshot_start = time.perf_counter()
-            state = rmodel.snapshot(q, v)
+            state = rmodel.snapshot(reading.q, reading.v)
             dynamics_time = time.perf_counter() - snapshot_start
-            true_wrenches = sole_wrenches(robot.scene, data)
-            measured = measurement.measure(true_wrenches)
+            truth = state if exact else robot.plant_model.snapshot(reading.true.q, reading.true.v)
+            chatter.update(t, truth.s, truth.s_dot)
+            true_wrenches = reading.true.wrenches
+            measured = measurement.measure(reading.wrenches)
             phase = machine.update(t, state, measured)
             try:
-                output = controller.step(state, measured, phase.references, phase.active, dt, t)
+                output = controller.step(
+                    state, measured, phase.references, phase.active, dt, t, phase.force_limits
+                )
             except BackendError as exc:
                 outcome, fall_time = f"error: {exc}", t
                 logger.error("%s/%s: %s", scenario.name, run.label, exc)
                 break
-            tau = output.tau
-            bridge.write_torques(data, tau)
+            tau_applied = plant.act(data, output.tau)
             diag = output.diagnostics
             if diag.fallback and not any(e.startswith("first fallback") for e in events):
                 events.append(f"first fallback at {t:.3f} s: {diag.fallback_reason}")
-            row = _log_row(
-                t, phase, state, true_wrenches, measured, output, contacts, rmodel, dynamics_time
+            push = _push_about_com(applied, data.xipos[link_ids], truth.com) if links else _NO_PUSH
+            log.record(
+                t, phase, truth, true_wrenches, measured, output, dynamics_time, push, tau_applied
             )
-            push = _push_about_com(applied, data, state.com)
-            row.update(zip(PUSH_COLUMNS, push, strict=True))
-            rows.append(row)
             meter.update(t)
             base_tilt = np.arccos(np.clip(data.xmat[base_body][8], -1.0, 1.0))
-            if state.com[2] < FALL_COM_HEIGHT_RATIO * initial_com_z or base_tilt > FALL_BASE_TILT:
+            if truth.com[2] < FALL_COM_HEIGHT_RATIO * initial_com_z or base_tilt > FALL_BASE_TILT:
                 outcome, fall_time = "fell", t
                 break
-        data.xfrc_applied[:] = 0.0
-        for body, wrench in applied:  # two at once on one link add up
-            data.xfrc_applied[body] += wrench
+        else:
+            plant.tick(data)
+        if links:
+            data.xfrc_applied[link_ids] = applied
         mujoco.mj_step(model, data)
     if outcome == "completed" and (fault := simulation_fault(data)) is not None:
         outcome, fall_time = _fault_outcome(fault, t, events)  # after the last control step
@@ -363,13 +381,14 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
         f"{outcome} ({t:.2f} s simulated in {time.perf_counter() - wall_start:.1f} s)", progress
     )
     events.extend(f"state machine timeout in {name}" for name in getattr(machine, "timeouts", []))
+    events.extend(plant.events() + chatter.events())
     if outcome != "completed":
         logger.warning("%s/%s: %s at %.3f s", scenario.name, run.label, outcome, fall_time)
     return RunResult(
         scenario=scenario.name,
         label=run.label,
         backend=run.backend,
-        log=pd.DataFrame(rows),
+        log=log.frame(),
         fell=outcome != "completed",
         fall_time=fall_time,
         outcome=outcome,
@@ -377,81 +396,3 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
         wall_time=time.perf_counter() - wall_start,
         simulated_time=t,
     )
-
-
-@functools.cache
-def _foot_columns(foot: str) -> tuple[tuple[str, str, str], ...]:
-    """``({foot}_cmd_c, {foot}_meas_c, {foot}_true_c)`` per wrench component."""
-    return tuple(
-        (f"{foot}_cmd_{c}", f"{foot}_meas_{c}", f"{foot}_true_{c}") for c in WRENCH_COMPONENTS
-    )
-
-
-_MOMENTUM_COLUMNS = tuple(
-    (f"H_{c}", f"H_ref_{c}", f"H_err_{c}") for c in ("lx", "ly", "lz", "ax", "ay", "az")
-)
-_COM_COLUMNS = tuple((f"com_{c}", f"com_ref_{c}") for c in "xyz")
-_NO_WRENCH = (np.nan,) * 6
-
-
-@functools.cache
-def _torque_columns(joints: tuple[str, ...]) -> tuple[str, ...]:
-    return tuple(f"tau_{joint}" for joint in joints)
-
-
-def _log_row(
-    t, phase, state, true_wrenches, measured, output, contacts, rmodel, dynamics_time
-) -> dict[str, Any]:
-    diag = output.diagnostics
-    row: dict[str, Any] = {
-        "time": t,
-        "phase": phase.name,
-        "active": "+".join(phase.active),
-    }
-    for foot in rmodel.foot_names:
-        commanded = output.wrenches.get(foot)
-        wrench, contact = measured[foot], contacts[foot]
-        values = zip(
-            _foot_columns(foot),
-            _NO_WRENCH if commanded is None else commanded.tolist(),
-            wrench.tolist(),
-            true_wrenches[foot].tolist(),
-            strict=True,
-        )
-        for (cmd_column, meas_column, true_column), cmd, meas, true in values:
-            row[cmd_column], row[meas_column], row[true_column] = cmd, meas, true
-        fz = float(wrench[2])
-        loaded = fz > 1.0
-        cop_x = -float(wrench[4]) / fz if loaded else np.nan
-        cop_y = float(wrench[3]) / fz if loaded else np.nan
-        row[f"{foot}_cop_x"] = cop_x
-        row[f"{foot}_cop_y"] = cop_y
-        row[f"{foot}_meas_in_K"] = bool(contact.contains(wrench)) if foot in phase.active else True
-        row[f"{foot}_friction_use"] = float(contact.friction_use(wrench)) if loaded else np.nan
-        (x_min, x_max), (y_min, y_max) = contact.x, contact.y
-        row[f"{foot}_cop_margin"] = (  # distance to the nearest sole edge, m (< 0 outside)
-            min(cop_x - x_min, x_max - cop_x, cop_y - y_min, y_max - cop_y) if loaded else np.nan
-        )
-    momentum_ref, _, _ = phase.references.momentum(state.mass)
-    momentum = zip(_MOMENTUM_COLUMNS, state.momentum.tolist(), momentum_ref.tolist(), strict=True)
-    for (column, ref_column, err_column), value, ref in momentum:
-        row[column], row[ref_column], row[err_column] = value, ref, value - ref
-    com = zip(_COM_COLUMNS, state.com.tolist(), phase.references.com.tolist(), strict=True)
-    for (column, ref_column), value, ref in com:
-        row[column], row[ref_column] = value, ref
-    row["posture_error_norm"] = float(np.linalg.norm(state.s - phase.references.posture))
-    row["base_z"] = state.q[2]
-    row.update(zip(_torque_columns(rmodel.joint_names), output.tau.tolist(), strict=True))
-    row.update(
-        status=diag.status,
-        fallback=diag.fallback,
-        fallback_reason=diag.fallback_reason,
-        iterations=diag.iterations,
-        k_violation=diag.k_violation,
-        build_time=diag.build_time,
-        solve_time=diag.solve_time,
-        torque_time=diag.torque_time,
-        total_time=diag.total_time,
-        dynamics_time=dynamics_time,
-    )
-    return row
