@@ -5,11 +5,12 @@ axes, the random axes drawn from one repeat's seed, the seed keys and the push. 
 is one variant and one backend run; a *limit task* is one variant without the push
 magnitude and one backend run, bisected (:func:`wbc.sweep.task.limit_in_worker`).
 
-Every variant is checked against the scenario schema (:func:`wbc.scenario.parse_scenario`,
-no model built); the checks that need the robot (feet, links, a disturbance ending after
-the run, backend options: :func:`wbc.scenario.load_scenario`) run on one variant per value
-of each grid axis (the others at their first value, the first seed) and on the variant whose
-push ends last: random draws change numbers only, which the schema checks for every variant.
+Every distinct combination of the scenario keys the variants set is checked against the
+scenario schema (:func:`wbc.scenario.parse_scenario`, no model built; the pushes, built valid
+by :mod:`wbc.sweep.axes`, aside); the checks that need the robot (feet, links, a disturbance
+ending after the run, backend options: :func:`wbc.scenario.load_scenario`) run on one variant
+per value of each grid axis (the others at their first value, the first seed) and on the
+variant whose push ends last: random draws change numbers only, which the schema checks.
 An error names the spec file, the variant and the scenario key.
 """
 
@@ -331,9 +332,14 @@ class SweepPlan:
         pushed = [v for v in variants if v.push is not None]
         if pushed:
             full.append(max(pushed, key=lambda v: v.push[1]))
-        checked_full = set()
+        checked, checked_full = set(), set()
         for variant in variants:
             base = variant.base
+            without_push = [(k, v) for k, v in variant.overrides if k != "disturbances"]
+            key = json.dumps([str(base.path), without_push], sort_keys=True, default=str)
+            if key in checked:
+                continue
+            checked.add(key)
             try:
                 parse_scenario(
                     apply_overrides(base.document, variant.overrides, base.path), base.path
