@@ -6,6 +6,7 @@
     wbc compare SCENARIO.yaml [SCENARIO.yaml ...] [--backend LABEL ...] --out DIR [--no-video]
     wbc report DIR [--video]
     wbc sensitivity --out DIR
+    wbc sweep SPEC.yaml --out DIR [--scheduler ADDRESS | --workers N]
     wbc backends
     wbc --version
 
@@ -145,6 +146,24 @@ def _parser() -> argparse.ArgumentParser:
     sensitivity = sub.add_parser("sensitivity", parents=[output], help="CoP sensitivity analysis")
     sensitivity.add_argument("--out", type=Path, required=True, help=_OUT_HELP)
 
+    sweep = sub.add_parser(
+        "sweep",
+        help="run seeded variants of scenarios on Dask (resumable; see docs/sweeps.md)",
+        description="Run every variant of a sweep spec with every backend on a Dask cluster, "
+        "write the results as Parquet and DIR/index.html; a rerun into the same DIR skips the "
+        "runs already there.",
+    )
+    sweep.add_argument("spec", type=Path, help="sweep spec YAML file (see sweeps/)")
+    sweep.add_argument(
+        "--out", type=Path, required=True, help="output directory (new, or this sweep's)"
+    )
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler")
+    where.add_argument(
+        "--workers", type=_positive_int, help="local worker processes (default: the cores)"
+    )
+    sweep.add_argument("--no-progress", action="store_true", help=_PROGRESS_HELP)
+
     sub.add_parser("backends", help="list backends and installed QP solvers")
     return parser
 
@@ -259,6 +278,8 @@ def main(argv: list[str] | None = None) -> int:
 
             meter = Progress(4, "step", [20, 4, 1, 2], enabled=progress)
             print(f"report: {run_sensitivity(args.out, progress=meter) / 'index.html'}")
+        elif args.command == "sweep":
+            return _sweep(args)
         elif args.command == "backends":
             _list_backends()
     except (Exception, KeyboardInterrupt, _Terminated) as exc:  # not SystemExit (argparse)
@@ -369,6 +390,20 @@ def _bisect(args: argparse.Namespace, overrides: list, progress: bool | None) ->
             found = f"still completes at --unsafe {r.unsafe:g}"
         print(f"{r.scenario}/{r.backend}: {r.key} {found}; {r.runs} runs")
     return results
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from wbc.sweep import run_sweep
+
+    try:
+        out = run_sweep(
+            args.spec, args.out, args.scheduler, args.workers, progress=not args.no_progress
+        )
+    except KeyboardInterrupt:
+        print(f"wbc: interrupted; finished runs are kept in {args.out}", file=sys.stderr)
+        return 130
+    print(f"report: {out / 'index.html'}")
+    return 0
 
 
 def _list_backends() -> None:
