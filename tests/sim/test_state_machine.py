@@ -223,6 +223,24 @@ def test_a_lowered_foot_that_meets_the_ground_early_goes_to_touchdown(icub: Robo
     assert not machine.posture.done(starts["load"] - DT)  # lowering was cut short
 
 
+@pytest.mark.parametrize(("support", "swing"), [("left", "right"), ("right", "left")])
+def test_the_lift_keeps_the_swing_sole_level(icub: Robot, support: str, swing: str) -> None:
+    """The lifted pose (and the pressed one of the touch-down, its mirror) moves the swing sole
+    up and back without tilting it, so that the foot neither scrapes its toe nor lands on its
+    heel: the sole's pitch relative to the base changes by well under a degree."""
+    machine, initial = _machine(icub, support_foot=support, swing_foot=swing, lift=0.3)
+    model = icub.model
+
+    def sole(posture: np.ndarray) -> np.ndarray:
+        q = model.configuration(initial.q[:3], initial.q[3:7], posture)
+        return model.foot_poses(q)[swing]
+
+    home, lifted = sole(machine.home_posture), sole(machine.home_posture + machine.lift_offsets)
+    tilt = np.degrees(np.arccos(np.clip(home.rotation[:, 2] @ lifted.rotation[:, 2], -1, 1)))
+    assert tilt < 1.0
+    assert lifted.translation[2] - home.translation[2] > 0.03  # it is a lift
+
+
 @pytest.mark.parametrize(
     ("settings", "message"),
     [

@@ -147,7 +147,8 @@ class ContactSwitching(StateMachine):
        ``lift_force`` (``phase_timeout`` s at most).
     4. ``one_foot``: only the support foot is in contact. The joint positions measured at the
        switch are the *switching pose*; the swing leg is lifted from it by a posture change
-       (``lift``: hip pitch +a, knee -2a, ankle pitch +a keeps the sole level) over
+       (``lift``: hip pitch +a, knee -2a, and the ankle pitch that keeps the sole level: -a on
+       the iCub, whose ankle pitch turns the other way round) over
        ``lift_time`` s, then held for ``one_foot_time`` s.
     5. ``movements``: the dynamic movement, our own design: a sequence of swing-leg and torso
        postures (``movements``, each a joint-offset mapping added to the lifted pose, reached
@@ -288,6 +289,8 @@ class ContactSwitching(StateMachine):
         self.swing_index = [
             i for i, j in enumerate(robot.joint_names) if j.startswith(prefix + "_")
         ]
+        ankle = f"{prefix}_ankle_pitch"
+        lifted[ankle] = self._level_sole_ankle(initial.feet[self.swing].jacobian, lifted, ankle)
         self.lift_offsets = self._offsets(lifted)
         self.movement_offsets = [self._offsets(m) for m in movements]
         self.switching_posture = self.home_posture.copy()
@@ -305,6 +308,18 @@ class ContactSwitching(StateMachine):
         self.timeouts: list[str] = []
         self.weight = robot.mass * GRAVITY
         self.swing_limit: MinimumJerk | None = None  # the bound on the swing foot's f_z
+
+    def _level_sole_ankle(
+        self, jacobian: np.ndarray, offsets: Mapping[str, float], ankle: str
+    ) -> float:
+        """The ankle-pitch offset that cancels the pitch the lift's other offsets give the swing
+        sole, rad: ``-sum_j J_pitch,j q_j / J_pitch,ankle`` with ``J_pitch`` the sole's pitch
+        rate per joint rate (the LOCAL Jacobian's angular y row) at the initial state. On the
+        iCub the hip pitch and knee turn about -y and the ankle pitch about +y, so it is -lift
+        (+lift pitched the sole 2 lift toe down)."""
+        pitch = jacobian[4]
+        rate = {j: pitch[self.robot.v_index[self.robot.joint_names.index(j)]] for j in offsets}
+        return -sum(rate[j] * q for j, q in offsets.items() if j != ankle) / rate[ankle]
 
     def _offsets(self, offsets: Mapping[str, float]) -> np.ndarray:
         """Joint offsets by name (controlled joints: :meth:`swing_offsets`) as a vector in
