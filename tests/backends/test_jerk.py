@@ -260,7 +260,7 @@ def test_two_feet_rate_matches_paper_formula(scene) -> None:
     """Eq. 21 + Appendix II recomputed with the paper's projector and pseudo-inverses."""
     rng = np.random.default_rng(3)
     request = perturbed_request(scene, TWO_FEET, rng)
-    backend = JerkBackend(damping=0.0, xi_dot_bound=math.inf)
+    backend = JerkBackend(damping=0.0, null_damping=0.0, xi_dot_bound=math.inf)
     backend.choose(request)
     a_phi, rhs = law_terms(backend, request)
     pinv = np.linalg.pinv(a_phi)
@@ -350,11 +350,69 @@ def paper_rate(backend: JerkBackend, request: WrenchRequest) -> np.ndarray:
     null = np.eye(a_phi.shape[1]) - np.linalg.pinv(a_phi) @ a_phi
     theta_phi = request.torques.gain @ grad
     tau = request.torques.torques(phi(last.xi, request.contacts.contacts))
-    # The round-off singular values of Theta Phi N (rank <= 6) are cut.
-    xi_dot_0 = -np.linalg.pinv(theta_phi @ null, rcond=1e-10) @ (
-        theta_phi @ xi_dot_1 + g.k_tau * tau
-    )
+    torque_rate = theta_phi @ xi_dot_1 + g.k_tau * tau
+    m = theta_phi @ null
+    if backend.null_damping > 0.0:  # pinvDamped(Theta Phi N, lambda) as the public code has it
+        xi_dot_0 = -m.T @ np.linalg.solve(
+            m @ m.T + backend.null_damping * np.eye(len(m)), torque_rate
+        )
+    else:  # the round-off singular values of Theta Phi N (rank <= 6) are cut
+        xi_dot_0 = -np.linalg.pinv(m, rcond=1e-10) @ torque_rate
     return xi_dot_1 + null @ xi_dot_0
+
+
+def paper_split(backend: JerkBackend, request: WrenchRequest) -> tuple[np.ndarray, np.ndarray]:
+    """``(xi_dot_1, N xi_dot_0)`` of :func:`paper_rate`."""
+    last = backend.last
+    u, s, vt = np.linalg.svd(
+        request.contacts.momentum_map @ Phi(last.xi, request.contacts.contacts)
+    )
+    rhs = law_rhs(backend, request, last.integral)
+    xi_dot_1 = vt[:6].T @ (s / (s * s + backend.damping) * (u.T @ rhs))
+    return xi_dot_1, paper_rate(backend, request) - xi_dot_1
+
+
+def unloading_request(scene: Scene, right_fz: float) -> WrenchRequest:
+    """Both feet, the right one nearly unloaded (``f_z`` a few N above ``fz_min``) with its CoP
+    at the toe and its torsion at the limit, as a release or the torque minimisation leaves it:
+    ``xi`` of those components deep in the tanh tails (``margin=1e-6``: |xi| = 7.25; a backend
+    with ``touchdown_margin=0.5`` starts the right foot at this measurement)."""
+    measured = np.concatenate(
+        [
+            scene.balancing_wrench(("left",)),
+            [0.0, 0.0, right_fz, 0.0, -CONE.x[1] * right_fz, -CONE.mu_z * right_fz],
+        ]
+    )
+    return scene.request(TWO_FEET, measured, dt=0.01)
+
+
+@pytest.mark.parametrize("right_fz", [11.0, 50.0])
+def test_null_space_term_stays_bounded_in_the_tanh_tails(scene, right_fz) -> None:
+    """``Theta Phi N`` loses singular values as a contact unloads (every column of its ``Phi``
+    block scales with ``f_z``; ``exp(xi_3) = f_z - fz_min``) and as its CoP or torsion goes into
+    a tanh tail (``sech^2 xi``): the minimum-norm ``(Theta Phi N)^+`` of eq. 33 then asks for
+    rates of 1e5 1/s and more, which the saturation can only scale away, torque term and all.
+    The damped pseudo-inverse (``null_damping``, the public code's 0.1) keeps the rate of the
+    same order as for a centred contact, leaves the momentum law alone and still lowers the
+    torque rate."""
+    request = unloading_request(scene, right_fz)
+    options = {"xi_dot_bound": math.inf, "margin": 1e-6, "touchdown_margin": 0.5}
+    backend = JerkBackend(**options)
+    backend.choose(request)
+    last = backend.last
+    assert np.abs(last.xi[10:]).min() > 7.0  # CoP x and torsion of the right foot in the tails
+    primary, null_term = paper_split(backend, request)
+    np.testing.assert_allclose(last.xi_dot, primary + null_term, rtol=1e-7, atol=1e-7)
+    grad = Phi(last.xi, request.contacts.contacts)
+    a_phi = request.contacts.momentum_map @ grad
+    np.testing.assert_allclose(a_phi @ last.xi_dot, a_phi @ primary, atol=1e-7)
+    theta_phi = request.torques.gain @ grad
+    tau = request.torques.torques(phi(last.xi, request.contacts.contacts))
+    assert np.linalg.norm(theta_phi @ last.xi_dot + tau) < np.linalg.norm(theta_phi @ primary + tau)
+    assert np.abs(null_term).max() < 10.0  # inside the saturation bound: applied in full
+    undamped = JerkBackend(**options, null_damping=0.0)
+    undamped.choose(request)
+    assert np.abs(undamped.last.xi_dot).max() > 1e5
 
 
 @pytest.mark.parametrize("damping", [1e-5, 0.0])
@@ -386,7 +444,7 @@ def test_rank_deficient_torque_map_gets_the_minimum_norm_null_space_term(scene) 
     torques = request.torques
     gain = rng.normal(0.0, 0.1, (torques.gain.shape[0], 3)) @ rng.normal(0.0, 1.0, (3, 12))
     request = request._replace(torques=torques._replace(gain=gain))
-    backend = JerkBackend(xi_dot_bound=math.inf)
+    backend = JerkBackend(null_damping=0.0, xi_dot_bound=math.inf)
     backend.choose(request)
     np.testing.assert_allclose(
         backend.last.xi_dot, paper_rate(backend, request), rtol=1e-7, atol=1e-9
@@ -734,6 +792,7 @@ def test_runs_through_registry_and_controller(icub, scene) -> None:
         ("k_e", -0.1),
         ("k_e", math.inf),
         ("xi_dot_bound", 0.0),
+        ("null_damping", -0.1),
         ("xi_dot_bound", "fast"),
         ("damping", -1e-5),
         ("tangential", "sqrt"),

@@ -91,4 +91,4 @@ def test_the_jerk_push_limit_from_the_command_line(tmp_path: Path, capsys) -> No
         100.0,
         4,
     )
-    assert row.failure.startswith("fell at ")
+    assert row.failure.startswith(("fell at ", "collapsed at "))  # the run's outcome label

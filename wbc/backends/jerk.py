@@ -18,9 +18,11 @@ measured wrenches ``f_m`` of the active contacts (eq. 16, 20, 21, 24, 31-33)::
 SVD ``A Phi = U S V^T``); ``(A Phi)^+ r`` is computed as the least-squares solution of
 ``[A Phi; sqrt(lambda) 1] x = [r; 0]`` (QR). The null-space term uses an orthonormal basis
 ``Z`` of ``ker(A Phi)`` (the last ``6 nc - 6`` columns of the Q factor of ``(A Phi)^T``):
-``N xi_dot_0 = Z w`` with ``w`` the minimum-norm least-squares solution of
-``Theta Phi Z w = -(Theta Phi (A Phi)^+ r + K_tau tau*)`` (rank-revealing QR), which equals
-the paper's ``N (Theta Phi N)^+ (...)`` for every orthonormal ``Z`` (``N = Z Z^T``). ``phi``
+``N xi_dot_0 = Z w`` with ``w`` the damped least-squares solution of
+``Theta Phi Z w = -(Theta Phi (A Phi)^+ r + K_tau tau*)`` (damping ``null_damping``; QR), which
+equals the paper's ``N (Theta Phi N)^+ (...)`` with the damped pseudo-inverse of the public code
+for every orthonormal ``Z`` (``N = Z Z^T``; ``null_damping=0``: the minimum-norm solution by a
+rank-revealing QR). ``phi``
 and ``Phi`` are evaluated together, once per step, at the integrated ``xi``. See
 ``docs/jerk.md`` for every choice where the paper is silent.
 
@@ -241,6 +243,20 @@ def _least_squares(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return solution[:cols, 0]
 
 
+def _ridge(matrix: np.ndarray, rhs: np.ndarray, root_damping: float) -> np.ndarray:
+    """``x`` minimising ``|matrix x - rhs|^2 + lambda |x|^2``, ``root_damping = sqrt(lambda)``.
+
+    The least-squares problem ``[matrix; sqrt(lambda) 1] x = [rhs; 0]`` (LAPACK ``gels``), of
+    full column rank for ``lambda > 0``; with ``lambda = 0`` the minimum-norm least-squares
+    solution (:func:`_least_squares`).
+    """
+    if root_damping == 0.0:
+        return _least_squares(matrix, rhs)
+    cols = matrix.shape[1]
+    stacked = np.vstack((matrix, root_damping * np.eye(cols)))
+    return lapack.dgels(stacked, np.concatenate((rhs, np.zeros(cols))))[1][:cols]
+
+
 def _diagonal(name: str, value: float | Sequence[float] | np.ndarray) -> np.ndarray:
     try:
         out = np.array(np.broadcast_to(np.asarray(value, dtype=float), (6,)))
@@ -275,6 +291,11 @@ class JerkBackend(Backend):
         xi_dot_bound: Component-wise saturation of ``xi_dot``, 1/s (``math.inf``: none).
         damping: Tikhonov damping ``lambda`` of ``(A Phi)^+``, added to ``(A Phi)(A Phi)^T``
             (units of its entries, N^2 per unit xi^2), >= 0 (0: exact pseudo-inverse).
+        null_damping: Tikhonov damping ``mu`` of ``(Theta Phi N)^+`` in the joint-torque
+            minimisation (eq. 33), (N m)^2 per unit xi^2, >= 0; 0.1 as the public code. It
+            keeps the null-space rate bounded where a contact unloads or a parameter is deep
+            in a tanh tail (``Theta Phi N`` nearly singular there); 0 gives the minimum-norm
+            pseudo-inverse.
         tangential: Tangential map of ``phi``, one of ``"paper"``, ``"radial"``.
         margin: Saturation margin of ``phi^-1`` (tanh arguments clamped to ``+-(1 - margin)``),
             in (0, 1).
@@ -314,6 +335,7 @@ class JerkBackend(Backend):
         k_zeta: float | Sequence[float] | np.ndarray = 1.0,
         xi_dot_bound: float = 10.0,
         damping: float = 1e-5,
+        null_damping: float = 0.1,
         tangential: str = "paper",
         margin: float = 1e-3,
         touchdown_margin: float = 10.0,
@@ -333,6 +355,7 @@ class JerkBackend(Backend):
         )
         self.xi_dot_bound = _positive("xi_dot_bound", xi_dot_bound, allow_inf=True)
         self.damping = _positive("damping", damping, allow_zero=True)
+        self.null_damping = _positive("null_damping", null_damping, allow_zero=True)
         if tangential not in TANGENTIAL_MAPS:
             raise ValueError(
                 f"tangential must be one of {', '.join(TANGENTIAL_MAPS)}, got {tangential!r}"
@@ -351,6 +374,7 @@ class JerkBackend(Backend):
         # Constant coefficients of r = H_ddot_d - c1 H~_dot - c2 H~ - c3 I - A_dot f_m.
         self._c1, self._c2, self._c3 = g.rate_coefficients
         self._root_damping = math.sqrt(self.damping)
+        self._root_null_damping = math.sqrt(self.null_damping)
         self.reset()
 
     def reset(self) -> None:
@@ -631,7 +655,9 @@ class JerkBackend(Backend):
             theta_phi = request.torques.gain @ self._gradient
             torque_rate = theta_phi @ xi_dot + g.k_tau * request.torques.torques(self._wrench)
             # w = lstsq(Theta Phi Z, -torque_rate): the sign is moved out of the solve.
-            torque_term = -null_basis @ _least_squares(theta_phi @ null_basis, torque_rate)
+            torque_term = -null_basis @ _ridge(
+                theta_phi @ null_basis, torque_rate, self._root_null_damping
+            )
         return error, error_rate, zeta, xi_dot, torque_term
 
     def _limit_loads(
