@@ -682,7 +682,9 @@ class JerkBackend(Backend):
         if not any(over):
             return xi_dot, null_basis
         rows = contacts.normal_rows(over)
-        bounds = [limit for limit, flag in zip(limits, over, strict=True) if flag]
+        bounds = [
+            limit for limit, flag in zip(limits, over, strict=True) if flag and limit is not None
+        ]
         force = rows @ self._wrench
         target = np.array([b.rate for b in bounds]) - self.k_limit * (
             force - np.array([b.value for b in bounds])
