@@ -656,7 +656,7 @@ class JerkBackend(Backend):
         if not any(over):
             return xi_dot, null_basis
         rows = contacts.normal_rows(over)
-        bounds = [limit for limit, flag in zip(limits, over, strict=True) if flag]
+        bounds = [b for b, flag in zip(limits, over, strict=True) if flag and b is not None]
         force = rows @ self._wrench
         target = np.array([b.rate for b in bounds]) - self.k_limit * (
             force - np.array([b.value for b in bounds])

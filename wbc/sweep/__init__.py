@@ -17,12 +17,23 @@
 * :mod:`wbc.sweep.report` - ``index.html``;
 * :mod:`wbc.sweep.run` - the order of it all (:func:`run_sweep`).
 
-Importing this package imports none of them (a worker's child process stays light).
+Importing this package imports none of them (a worker's child process stays light):
+``wbc.sweep.run_sweep`` imports :mod:`wbc.sweep.run` on first use.
 """
 
+from __future__ import annotations
 
-def run_sweep(*args, **kwargs):
-    """:func:`wbc.sweep.run.run_sweep`."""
-    from wbc.sweep.run import run_sweep as run
+from typing import TYPE_CHECKING, Any
 
-    return run(*args, **kwargs)
+if TYPE_CHECKING:
+    from wbc.sweep.run import run_sweep
+
+__all__ = ["run_sweep"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "run_sweep":
+        from wbc.sweep.run import run_sweep
+
+        return run_sweep
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

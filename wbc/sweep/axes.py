@@ -51,7 +51,9 @@ class PhaseTimes(NamedTuple):
     source: str
 
     @classmethod
-    def from_log(cls, times: np.ndarray, feet_active: np.ndarray, end: float, source: str):
+    def from_log(
+        cls, times: np.ndarray, feet_active: np.ndarray, end: float, source: str
+    ) -> PhaseTimes:
         """The switches of a run's log: ``times``, s, and the number of active feet at each
         control step, shape (steps,) each."""
         lift_off = touch_down = None
@@ -110,7 +112,9 @@ def push_start(times: PhaseTimes, phase: str, delay: float, spec: SweepSpec) -> 
     return at
 
 
-def push_disturbance(push: PushSpec, direction_deg: float, magnitude: float, start: float):
+def push_disturbance(
+    push: PushSpec, direction_deg: float, magnitude: float, start: float
+) -> dict[str, Any]:
     """The push as a scenario disturbance (a mapping of the ``disturbances`` list)."""
     angle = math.radians(direction_deg)
     force = [round(magnitude * math.cos(angle), 9), round(magnitude * math.sin(angle), 9), 0.0]

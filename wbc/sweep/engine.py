@@ -18,13 +18,22 @@ import os
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NoReturn, TypeVar
 
 from wbc.exceptions import WbcError
+
+if TYPE_CHECKING:
+    from dask.typing import Key
+    from distributed import Client, Future
+    from tqdm import tqdm
 
 __all__ = ["WINDOW_PER_THREAD", "connect", "stream"]
 
 WINDOW_PER_THREAD = 4
+
+Task = TypeVar("Task", bound=tuple[Any, ...])
+"""A task: a named tuple whose first field is its id."""
+Result = TypeVar("Result")
 
 
 def default_workers() -> int:
@@ -38,7 +47,7 @@ def default_workers() -> int:
 @contextlib.contextmanager
 def connect(
     scheduler: str | None = None, workers: int | None = None, scratch: Path | None = None
-) -> Iterator[Any]:
+) -> Iterator[Client]:
     """A Dask client on a new local cluster, or on the scheduler at ``scheduler``.
 
     Args:
@@ -79,8 +88,10 @@ def connect(
         yield client
 
 
-def _progress(total: int, done: int, description: str, enabled: bool):
+def _progress(total: int, done: int, description: str, enabled: bool | None) -> tqdm[NoReturn]:
     from tqdm import tqdm
+
+    from wbc.progress import progress_enabled
 
     return tqdm(
         total=total,
@@ -88,20 +99,20 @@ def _progress(total: int, done: int, description: str, enabled: bool):
         desc=description,
         unit="run",
         file=sys.stderr,
-        disable=not (enabled and sys.stderr.isatty()),
+        disable=not progress_enabled(enabled),
         smoothing=0.05,
     )
 
 
 def stream(
-    client: Any,
-    function: Callable[[Any], Any],
-    tasks: Sequence[Any],
-    on_batch: Callable[[list[tuple[Any, Any]]], None],
-    on_failure: Callable[[Any, str], Any],
+    client: Client,
+    function: Callable[[Task], Result],
+    tasks: Sequence[Task],
+    on_batch: Callable[[list[tuple[Task, Result]]], None],
+    on_failure: Callable[[Task, str], Result],
     description: str,
     skipped: int = 0,
-    progress: bool = True,
+    progress: bool | None = None,
 ) -> None:
     """Run ``function(task)`` for every task on the cluster; hand over ``(task, result)``
     pairs in batches as they finish.
@@ -114,7 +125,8 @@ def stream(
         on_failure: The result of a task whose worker died: ``on_failure(task, message)``.
         description: Label of the progress bar.
         skipped: Tasks already done before (counted in the progress bar's total).
-        progress: Show a progress bar (count, rate and ETA) on a terminal.
+        progress: Show a progress bar (count, rate and ETA): True or False to force, None
+            for "on a terminal" (:func:`wbc.progress.progress_enabled`).
     """
     from distributed import as_completed
 
@@ -123,16 +135,16 @@ def stream(
     threads = sum(client.nthreads().values()) or 1
     window = WINDOW_PER_THREAD * threads
     pending = iter(tasks)
-    by_key: dict[str, Any] = {}
+    by_key: dict[Key, Task] = {}
 
-    def submit(task: Any):
+    def submit(task: Task) -> Future:
         future = client.submit(function, task, key=f"{description}-{task[0]}", pure=False)
         by_key[future.key] = task
         return future
 
     first = [submit(task) for _, task in zip(range(window), pending, strict=False)]
     finished = as_completed(first)
-    batch: list[tuple[Any, Any]] = []
+    batch: list[tuple[Task, Result]] = []
     with _progress(len(tasks) + skipped, skipped, description, progress) as bar:
         for future in finished:
             task = by_key.pop(future.key)

@@ -73,14 +73,14 @@ class IsolatedRunner:
     """One child process serving calls, one at a time (not thread-safe: one per thread)."""
 
     def __init__(self) -> None:
-        self._process: subprocess.Popen | None = None
+        self._process: subprocess.Popen[bytes] | None = None
         self._to_child = self._from_child = -1
 
-    def _start(self) -> None:
+    def _start(self) -> subprocess.Popen[bytes]:
         to_child_r, to_child_w = os.pipe()
         from_child_r, from_child_w = os.pipe()
         scratch = os.environ.get(SCRATCH_VARIABLE)
-        self._process = subprocess.Popen(
+        process = subprocess.Popen(
             [sys.executable, "-m", "wbc.sweep.isolation", str(to_child_r), str(from_child_w)],
             pass_fds=(to_child_r, from_child_w),
             stdin=subprocess.DEVNULL,
@@ -90,6 +90,7 @@ class IsolatedRunner:
         os.close(to_child_r)
         os.close(from_child_w)
         self._to_child, self._from_child = to_child_w, from_child_r
+        return process
 
     def stop(self) -> None:
         """Kill the child (if any) and close the pipes."""
@@ -105,7 +106,8 @@ class IsolatedRunner:
         if self._process is not None and self._process.poll() is not None:
             self.stop()
         if self._process is None:
-            self._start()
+            self._process = self._start()
+        process = self._process
         try:
             _send(self._to_child, (function, args))
             status, value = _receive(self._from_child, time.monotonic() + timeout)
@@ -114,7 +116,7 @@ class IsolatedRunner:
             self.stop()
             return CallResult("timeout", f"stopped after the timeout of {timeout:g} s")
         except (EOFError, BrokenPipeError):
-            code = self._process.wait()
+            code = process.wait()
             self.stop()
             return CallResult("crashed", f"the run's process died (exit status {code})")
 

@@ -136,7 +136,7 @@ class Variant(NamedTuple):
         variant_id: Hash of the resolved document without backends (and of the push's
             direction and start, when the magnitude is left to a bisection).
         columns: Row columns: the axis values, the seed and repeat, the push.
-        index: Index of each grid axis's value (to pick the variants checked in full).
+        grid_index: Index of each grid axis's value (to pick the variants checked in full).
         push: ``(direction_deg, start)`` of the push, or None without a push.
     """
 
@@ -144,7 +144,7 @@ class Variant(NamedTuple):
     overrides: Overrides
     variant_id: str
     columns: dict[str, Any]
-    index: tuple[int, ...]
+    grid_index: tuple[int, ...]
     push: tuple[float, float] | None
 
 
@@ -237,7 +237,8 @@ class SweepPlan:
         """The nominal run of ``base`` (fixed overrides, the file's own duration, no push)."""
         duration = load_scenario(base.path).simulation.duration
         overrides = (*self.spec.fixed, ("simulation.duration", duration))
-        label = self.spec.push.phase_backend or base.labels[0]
+        push = self.spec.push
+        label = (push.phase_backend if push is not None else None) or base.labels[0]
         return self._task(base, overrides, label, {"set": "nominal"}, keep_log=True)
 
     def set_phases(self, phases: dict[Path, PhaseTimes]) -> None:
@@ -264,18 +265,19 @@ class SweepPlan:
             for a in spec.grid_axes()
             if with_magnitude or spec.push is None or a is not spec.push.magnitude
         ]
-        random_axes = [a for a in spec.axes if a.random is not None]
+        random_axes = list(spec.axes)
         if spec.push is not None:
             random_axes += [
                 a
                 for a in (spec.push.direction, spec.push.magnitude, spec.push.delay)
-                if a.random is not None and (with_magnitude or a is not spec.push.magnitude)
+                if with_magnitude or a is not spec.push.magnitude
             ]
+        draws = [(a.keys[0], a.random) for a in random_axes if a.random is not None]
         sizes = [len(a.values) for a in grid_axes]
         variants = []
         for base in self.bases:
             for repeat, seed in enumerate(seeds):
-                drawn = {a.keys[0]: draw(a.random, seed, a.keys[0]) for a in random_axes}
+                drawn = {key: draw(random, seed, key) for key, random in draws}
                 for flat, point in enumerate(grid_points(tuple(grid_axes))):
                     values = {**point, **drawn}
                     variants.append(
@@ -327,11 +329,13 @@ class SweepPlan:
         """
         variants = list(variants)
         full = [
-            v for v in variants if v.columns["repeat"] == 0 and sum(i > 0 for i in v.index) <= 1
+            v
+            for v in variants
+            if v.columns["repeat"] == 0 and sum(i > 0 for i in v.grid_index) <= 1
         ]
         pushed = [v for v in variants if v.push is not None]
         if pushed:
-            full.append(max(pushed, key=lambda v: v.push[1]))
+            full.append(max(pushed, key=lambda v: v.columns["push_start_s"]))
         checked, checked_full = set(), set()
         for variant in variants:
             base = variant.base
@@ -422,9 +426,12 @@ class SweepPlan:
 
     def limit_tasks(self) -> list[LimitTask]:
         """One bisection per variant without the magnitude, backend and limit seed."""
-        spec, limits = self.spec, self.spec.limits
+        spec, push, limits = self.spec, self.spec.push, self.spec.limits
+        if push is None or limits is None:
+            return []
         tasks = []
         for variant in self.variants(spec.repeats.seeds[: limits.seeds], with_magnitude=False):
+            assert variant.push is not None  # every variant of a spec with a push has one
             direction, start = variant.push
             own = tuple(variant.base.document.get("disturbances") or [])
             document = apply_overrides(
@@ -432,10 +439,10 @@ class SweepPlan:
             )
             for label in variant.base.labels:
                 entry = document["backends"][variant.base.entries[label]]
-                push = (spec.push.link, spec.push.duration, spec.push.profile)
+                shape = (push.link, push.duration, push.profile)
                 bracket = (limits.safe, limits.unsafe, limits.resolution)
                 limit_id = content_hash(
-                    "limit", variant.variant_id, entry, push, bracket, self.code_version
+                    "limit", variant.variant_id, entry, shape, bracket, self.code_version
                 )
                 tasks.append(
                     LimitTask(
@@ -444,7 +451,7 @@ class SweepPlan:
                         path=str(variant.base.path),
                         overrides=variant.overrides,
                         disturbances=own,
-                        push=spec.push,
+                        push=push,
                         direction_deg=direction,
                         start=start,
                         label=label,

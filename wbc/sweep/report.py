@@ -12,6 +12,7 @@ Pareto front of momentum error against force continuity; the runs without a resu
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import cast
 
 import matplotlib
 
@@ -20,11 +21,13 @@ matplotlib.use("Agg")
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.projections.polar import PolarAxes
 
 from wbc.report.html import DEFAULT_PACKAGES, HtmlReport, collect_run_header
 from wbc.sweep import stats
 from wbc.sweep import tune as tuning
 from wbc.sweep.plan import LimitTask, RunTask, SweepPlan
+from wbc.sweep.spec import SweepSpec
 from wbc.sweep.store import SweepStore
 
 __all__ = ["DISTRIBUTION_METRICS", "write_report"]
@@ -82,7 +85,7 @@ def survival_map(rows: pd.DataFrame, backends: Sequence[str], phase: str) -> Fig
     colour_map, norm = matplotlib.colormaps["RdYlGn"], colors.Normalize(0.0, 1.0)
     fig = Figure(figsize=(4.2 * len(backends) + 1.0, 4.4))
     for i, backend in enumerate(backends):
-        ax = fig.add_subplot(1, len(backends), i + 1, projection="polar")
+        ax = cast(PolarAxes, fig.add_subplot(1, len(backends), i + 1, projection="polar"))
         mine = (ok["backend"] == backend).to_numpy()
         survived = ok["survived"].astype(bool).to_numpy()
         for s in range(len(centres)):
@@ -111,7 +114,7 @@ def limits_figure(limits: pd.DataFrame, backends: Sequence[str], phase: str) -> 
     """Largest survived push (N) per direction and backend: the median over the bisections
     of each direction (seeds, other axes), every bisection as a dot."""
     fig = Figure(figsize=(5.2, 5.0))
-    ax = fig.add_subplot(projection="polar")
+    ax = cast(PolarAxes, fig.add_subplot(projection="polar"))
     ok = limits[limits["status"] == "ok"]
     for i, backend in enumerate(backends):
         mine = ok[ok["backend"] == backend]
@@ -212,7 +215,7 @@ def write_report(
         report.preformatted(phases)
 
     if spec.tune is None and len(runs):
-        _survival_sections(report, store, runs, spec)
+        _survival_sections(report, store, runs)
         if spec.push is not None:
             _maps(report, runs, backends)
         if limit_tasks:
@@ -246,7 +249,7 @@ def write_report(
     store.write_file("index.html", report.render())
 
 
-def _survival_sections(report: HtmlReport, store: SweepStore, runs: pd.DataFrame, spec) -> None:
+def _survival_sections(report: HtmlReport, store: SweepStore, runs: pd.DataFrame) -> None:
     report.section("Survival per backend")
     table = stats.survival_table(runs, ["backend"])
     report.table(table, caption="Survival rate with its Wilson 95 % interval, over every run.")
@@ -271,7 +274,12 @@ def _maps(report: HtmlReport, runs: pd.DataFrame, backends: Sequence[str]) -> No
         report.figure(survival_map(group, backends, str(phase)), f"Phase {phase}.")
 
 
-def _limits(report: HtmlReport, store: SweepStore, limit_tasks, backends) -> None:
+def _limits(
+    report: HtmlReport,
+    store: SweepStore,
+    limit_tasks: Sequence[LimitTask],
+    backends: Sequence[str],
+) -> None:
     limits = store.read("limits")
     ids = {t.limit_id for t in limit_tasks}
     limits = limits[limits["limit_id"].isin(ids)] if len(limits) else limits
@@ -309,8 +317,10 @@ def _limits(report: HtmlReport, store: SweepStore, limit_tasks, backends) -> Non
     store.write_file("limits.csv", table.to_csv(index=False))
 
 
-def _tuning(report: HtmlReport, store: SweepStore, runs: pd.DataFrame, spec) -> None:
+def _tuning(report: HtmlReport, store: SweepStore, runs: pd.DataFrame, spec: SweepSpec) -> None:
     tune = spec.tune
+    if tune is None:
+        return
     train = runs[runs["set"] == "train"]
     ranking = tuning.rank_evaluations(train, tune)
     chosen = tuning.best(ranking)

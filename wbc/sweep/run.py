@@ -16,6 +16,7 @@ import io
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
@@ -28,31 +29,43 @@ from wbc.sweep.spec import SweepSpecError, load_spec
 from wbc.sweep.store import SweepStore
 from wbc.sweep.task import error_row, limit_error_row, limit_in_worker, run_in_worker
 
+if TYPE_CHECKING:
+    from distributed import Client
+
 __all__ = ["execute_limits", "execute_runs", "nominal_phases", "plan_frame", "run_sweep"]
 
 PHASES_FILE = "phases.json"
 
+RunResult = tuple[dict[str, Any], bytes | None]
+"""What a run task gives: its row and, when it keeps one, its per-step log (Parquet)."""
 
-def _failed_run(task: RunTask, message: str):
+
+def _failed_run(task: RunTask, message: str) -> RunResult:
     return {
         **error_row(task, "crashed", message),
         **provenance(task.code_version, task.variant_id),
     }, None
 
 
-def _failed_limit(task: LimitTask, message: str):
+def _failed_limit(task: LimitTask, message: str) -> dict[str, Any]:
     return {
         **limit_error_row(task, "crashed", message),
         **provenance(task.code_version, task.variant_id),
     }
 
 
-def execute_runs(client, store: SweepStore, tasks: Sequence[RunTask], progress: bool, what: str):
+def execute_runs(
+    client: Client,
+    store: SweepStore,
+    tasks: Sequence[RunTask],
+    progress: bool | None,
+    what: str,
+) -> None:
     """Run the tasks whose results the directory lacks; write each batch as it finishes."""
     done = store.finished("results")
     todo = list({t.run_id: t for t in tasks if t.run_id not in done}.values())
 
-    def write(batch) -> None:
+    def write(batch: list[tuple[RunTask, RunResult]]) -> None:
         for task, (_, log) in batch:
             if log is not None:
                 store.write_log(task.run_id, log)
@@ -62,12 +75,14 @@ def execute_runs(client, store: SweepStore, tasks: Sequence[RunTask], progress: 
     stream(client, run_in_worker, todo, write, _failed_run, what, skipped, progress)
 
 
-def execute_limits(client, store: SweepStore, tasks: Sequence[LimitTask], progress: bool) -> None:
+def execute_limits(
+    client: Client, store: SweepStore, tasks: Sequence[LimitTask], progress: bool | None
+) -> None:
     """Bisect the limits the directory lacks."""
     done = store.finished("limits")
     todo = list({t.limit_id: t for t in tasks if t.limit_id not in done}.values())
 
-    def write(batch) -> None:
+    def write(batch: list[tuple[LimitTask, dict[str, Any]]]) -> None:
         store.append("limits", [row for _, row in batch])
 
     stream(
@@ -82,7 +97,9 @@ def execute_limits(client, store: SweepStore, tasks: Sequence[LimitTask], progre
     )
 
 
-def nominal_phases(plan: SweepPlan, store: SweepStore, client, progress: bool) -> list[RunTask]:
+def nominal_phases(
+    plan: SweepPlan, store: SweepStore, client: Client, progress: bool | None
+) -> list[RunTask]:
     """Time the push phases of every contact-switching base from its nominal run.
 
     Returns:
@@ -97,9 +114,9 @@ def nominal_phases(plan: SweepPlan, store: SweepStore, client, progress: bool) -
     cached = json.loads(store.read_file(PHASES_FILE) or "{}")
     tasks = {b.path: plan.nominal_task(b) for b in bases}
     missing = [t for t in tasks.values() if t.run_id not in cached]
-    logs: dict[str, tuple[dict, bytes | None]] = {}
+    logs: dict[str, RunResult] = {}
 
-    def write(batch) -> None:
+    def write(batch: list[tuple[RunTask, RunResult]]) -> None:
         for task, (row, log) in batch:
             logs[task.run_id] = (row, log)
             if log is not None:
@@ -128,15 +145,19 @@ def nominal_phases(plan: SweepPlan, store: SweepStore, client, progress: bool) -
     return list(tasks.values())
 
 
-def run_tuning(plan: SweepPlan, store: SweepStore, client, progress: bool) -> list[RunTask]:
+def run_tuning(
+    plan: SweepPlan, store: SweepStore, client: Client, progress: bool | None
+) -> list[RunTask]:
     """The tuning protocol (:mod:`wbc.sweep.tune`): every evaluation on the training
     variants, then the defaults and the chosen gains on the held-out ones.
 
     Returns:
-        Every run task of the protocol.
+        Every run task of the protocol (none when the spec has no ``tune`` section).
     """
     spec = plan.spec
     tune = spec.tune
+    if tune is None:
+        return []
     designs = {label: tuning.design(tune, label) for label in tune.parameters}
     train = plan.variants(spec.repeats.seeds)
     tasks = []

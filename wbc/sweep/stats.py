@@ -20,7 +20,9 @@ __all__ = ["paired_differences", "pareto_front", "survival_table", "wilson_inter
 CONFIDENCE = 0.95
 
 
-def wilson_interval(successes: int, trials: int, confidence: float = CONFIDENCE):
+def wilson_interval(
+    successes: int, trials: int, confidence: float = CONFIDENCE
+) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion.
 
     Args:
@@ -73,7 +75,7 @@ def survival_table(rows: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-def mean_interval(values: np.ndarray, confidence: float = CONFIDENCE):
+def mean_interval(values: np.ndarray, confidence: float = CONFIDENCE) -> tuple[float, float, float]:
     """Mean of ``values`` and its Student-t interval, ``(mean, low, high)`` (NaN bounds
     below two values; zero width when every value is equal)."""
     n = len(values)

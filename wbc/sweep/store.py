@@ -47,7 +47,7 @@ TOOL = "wbc sweep"
 _HASH_PARQUET = re.compile(r"[0-9a-f]{32}\.parquet")
 _PART = re.compile(r"(part|compact)-[0-9a-f]{32}\.parquet")
 #: Owned folders and the names allowed inside (None: the tool's scratch space, any name).
-OWNED_DIRS: dict[str, re.Pattern | None] = {
+OWNED_DIRS: dict[str, re.Pattern[str] | None] = {
     "results": _PART,
     "limits": _PART,
     "logs": _HASH_PARQUET,
@@ -146,14 +146,18 @@ class SweepStore:
         listed = {MANIFEST, LOCK, *self._manifest["files"]}
         for entry in self.root.iterdir():
             self._check_entry(entry, entry.name in listed or entry.name in OWNED_DIRS, listed)
-            if entry.name in OWNED_DIRS and entry.is_dir() and not entry.is_symlink():
-                pattern = OWNED_DIRS[entry.name]
-                for inner in entry.iterdir() if pattern is not None else ():
+            pattern = OWNED_DIRS.get(entry.name)
+            if pattern is not None and entry.is_dir() and not entry.is_symlink():
+                for inner in entry.iterdir():
                     allowed = bool(pattern.fullmatch(inner.name)) and inner.is_file()
                     self._check_entry(inner, allowed, None, pattern)
 
     def _check_entry(
-        self, entry: Path, allowed: bool, listed: set[str] | None, pattern=None
+        self,
+        entry: Path,
+        allowed: bool,
+        listed: set[str] | None,
+        pattern: re.Pattern[str] | None = None,
     ) -> None:
         if entry.is_symlink():
             raise _refuse(self.root, f"{entry} is a symbolic link")
