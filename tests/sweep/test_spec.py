@@ -45,7 +45,16 @@ PUSH = {
             r"axes\[0\].random.distribution': must be one of",
         ),
         ({"repeats": {"seeds": [1, 1]}}, r"repeats.seeds': has repeated seeds"),
-        ({"backends": ["nope"]}, r"no backend run named \['nope'\]"),
+        (
+            {"backends": ["nope"]},
+            r"key 'backends': .*push_forward_100N.yaml: no run labelled 'nope'; labels: qp, socp, "
+            r"jerk$",
+        ),
+        (
+            {"backends": ["jerk_radial"], "set": {"backends.2.label": "jerk_ke0"}},
+            r"key 'backends': .*no run labelled 'jerk_radial'; labels: qp, socp, jerk_ke0; "
+            r"backends: qp, socp, jerk$",
+        ),
         (
             {"axes": [{"key": "simulation.frction", "values": [1.0]}]},
             r"key 'simulation.frction': unknown key",

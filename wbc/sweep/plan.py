@@ -205,10 +205,13 @@ class SweepPlan:
         spec = self.spec
         try:
             scenario = load_scenario(path, spec.fixed)
-            if spec.backends:
-                scenario = _with_runs(scenario, spec.backends)
         except ScenarioError as exc:
             raise SweepSpecError(f"{spec.source}: key 'scenarios' or 'set': {exc}") from exc
+        if spec.backends:
+            try:
+                scenario = _with_runs(scenario, spec.backends)
+            except ScenarioError as exc:
+                raise SweepSpecError(f"{spec.source}: key 'backends': {exc}") from exc
         raw = read_yaml(path, ScenarioError, "scenario")
         document = apply_overrides(raw, spec.fixed, path)
         if spec.push is not None:
@@ -473,12 +476,19 @@ def _with_runs(scenario: Scenario, names: Sequence[str]) -> Scenario:
     alone, any other name every run of that backend (``jerk`` is not ``jerk_radial``).
 
     Raises:
-        ScenarioError: A name selects no run.
+        ScenarioError: A name selects no run (:meth:`wbc.scenario.Scenario.with_backends`'s
+            message, naming the labels there are, and the backends when they differ).
     """
     labels = [run.label for run in scenario.backends]
+    backends = list(dict.fromkeys(run.backend for run in scenario.backends))
     for name in names:
-        if name not in labels and not any(run.backend == name for run in scenario.backends):
-            return scenario.with_backends([name])  # raises, naming the runs there are
+        if name not in labels and name not in backends:
+            try:
+                scenario.with_backends([name])
+            except ScenarioError as exc:
+                if backends == labels:
+                    raise
+                raise ScenarioError(f"{exc}; backends: {', '.join(backends)}") from None
     chosen = tuple(
         run
         for run in scenario.backends
