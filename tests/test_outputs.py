@@ -30,6 +30,7 @@ from wbc.outputs import (
     make_public,
     read_manifest,
     resolve_target,
+    temporary_directory,
     write_atomic,
 )
 
@@ -306,6 +307,35 @@ def test_a_resumable_directory_lists_before_it_writes(tmp_path: Path) -> None:
     with pytest.raises(OutputError, match="no such directory"):
         ResumableDirectory(tmp_path / "none", "sweep", create=False).__enter__()
     assert sorted(os.listdir(tmp_path)) == ["sweep"]
+
+
+def test_a_resumable_directory_may_be_empty_and_removes_what_it_listed(tmp_path: Path) -> None:
+    """An existing empty directory is taken (not one holding anything unlisted); remove()
+    deletes listed files only, then unlists them; a killed writer's temporary directory is
+    removed by the next writer."""
+    target = tmp_path / "empty"
+    target.mkdir()
+    with ResumableDirectory(target, "sweep") as out:
+        out.write("parts/a.parquet", "a")
+        out.write("parts/b.parquet", "b")
+        out.remove(["parts/a.parquet"])
+        assert out.files == frozenset({"parts/b.parquet"})
+        with pytest.raises(OutputError, match=r"will not remove .*c\.parquet: it is not listed"):
+            out.remove(["parts/c.parquet"])
+        scratch = temporary_directory(target)
+        (scratch / "worker" / "spill").mkdir(parents=True)
+    manifest = read_manifest(target)
+    assert manifest is not None and manifest.files == frozenset({"parts/b.parquet"})
+    assert sorted(os.listdir(target / "parts")) == ["b.parquet"]
+    with ResumableDirectory(target, "sweep"):
+        assert not scratch.exists()  # a killed writer's scratch is removed on opening
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "thesis.tex").write_text("years of work")
+    with pytest.raises(OutputError, match=r"no wbc-manifest\.json.*not empty: give a new or"):
+        ResumableDirectory(foreign, "sweep").__enter__()
+    assert os.listdir(foreign) == ["thesis.tex"]
+    assert sorted(os.listdir(tmp_path)) == ["empty", "foreign"]
 
 
 def test_names_are_safe_file_names() -> None:

@@ -32,9 +32,11 @@ engine) and ``wbc report DIR`` write through this module. Two modes:
 **In place** (:class:`ResumableDirectory`: the sweep engine, ``wbc report``): a directory
 written file by file and kept across runs, so that an interrupted writer can resume::
 
-    with ResumableDirectory(out, kind="sweep") as output:   # made if missing; locked
+    with ResumableDirectory(out, kind="sweep") as output:   # made if missing or empty; locked
         done = output.files                  # what earlier writers listed and wrote
         output.write("runs/000123.parquet", data)
+        output.remove(["runs/000001.parquet"])  # deleted, then unlisted
+        scratch = temporary_directory(output.path)  # other programs' files (Dask's)
 
 The lock is held while the object is open (the leftovers of step 3 are removed on opening,
 so an interrupted swap is undone first). Each file is first listed in the manifest, then
@@ -43,6 +45,9 @@ missing, never an unlisted one or a partial one; several files can be listed at 
 (:meth:`ResumableDirectory.add`) before they are written by other means into
 :meth:`ResumableDirectory.file` (atomically: a temporary name, then a rename). A directory of
 another kind is refused, and so is overwriting a file that is not listed. No staging.
+Temporary files and directories (``.NAME.XXXX.wbc-tmp``: :func:`temporary_file`,
+:func:`temporary_directory`) are never listed: a writer removes its own, and the next
+:class:`ResumableDirectory` of the directory removes those a killed writer left.
 
 **Manifest** (:data:`MANIFEST`, JSON): the kind of output and every file and directory the
 command wrote, relative to the directory. It alone decides whether a directory may be
@@ -95,6 +100,7 @@ __all__ = [
     "mujoco_log",
     "read_manifest",
     "resolve_target",
+    "temporary_directory",
     "temporary_file",
     "write_atomic",
 ]
@@ -191,6 +197,15 @@ def temporary_file(path: Path | str) -> Path:
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TEMPORARY_SUFFIX, dir=path.parent)
     os.close(fd)
     return Path(name)
+
+
+def temporary_directory(parent: Path | str, name: str = "scratch") -> Path:
+    """A new empty directory in ``parent``, named as the temporary files
+    (``.NAME.XXXX.wbc-tmp``), for files of other programs that are not part of the output
+    (a Dask worker's): never listed in a manifest, removed by the caller when done, or else by
+    the next :class:`ResumableDirectory` of ``parent``. Private (mode ``0o700``).
+    """
+    return Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=_TEMPORARY_SUFFIX, dir=parent))
 
 
 def move_into_place(temporary: Path | str, path: Path | str) -> Path:
@@ -518,12 +533,17 @@ def _clean_leftovers(target: Path) -> None:
 
 
 def _clean_temporaries(directory: Path) -> None:
-    """Remove the temporary files :func:`write_atomic` left below ``directory`` (call with
-    the lock held)."""
+    """Remove the temporary files (:func:`write_atomic`) and directories
+    (:func:`temporary_directory`) killed writers left below ``directory`` (call with the lock
+    held)."""
     with contextlib.suppress(OSError):
         for relative, entry in list(_entries(directory)):
             name = PurePosixPath(relative).name
-            if name.startswith(".") and name.endswith(_TEMPORARY_SUFFIX) and entry.is_file():
+            if not (name.startswith(".") and name.endswith(_TEMPORARY_SUFFIX)):
+                continue
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(entry.path, ignore_errors=True)
+            elif entry.is_file(follow_symlinks=False):
                 os.unlink(entry.path)
 
 
@@ -714,17 +734,18 @@ class ResumableDirectory:
 
     Args:
         target: The output directory (see :func:`resolve_target`; being, or containing, the
-            current directory is allowed here: nothing is ever removed).
-        kind: The kind of output; an existing directory must have a manifest of this kind.
-        create: Make the directory when missing (else refuse it).
+            current directory is allowed here: nothing but what wbc listed is ever removed).
+        kind: The kind of output; an existing directory must have a manifest of this kind,
+            or be empty (with ``create``).
+        create: Make the directory when missing, or use it when empty (else refuse it).
 
     Attributes:
         target: The resolved directory; ``path`` is the same.
         files: The listed files that exist (finished by earlier writers or by this one).
 
     Raises:
-        OutputError: (on entering) The directory is missing (``create=False``), not wbc's or
-            of another kind, or locked by another writer.
+        OutputError: (on entering) The directory is missing (``create=False``), not empty
+            and not wbc's, of another kind, or locked by another writer.
     """
 
     def __init__(self, target: Path | str, kind: str, create: bool = True) -> None:
@@ -738,7 +759,7 @@ class ResumableDirectory:
         if not self.create and not target.parent.is_dir():
             raise OutputError(f"{target}: no such directory")
         made = _make_parents(target)
-        created = False
+        created = began = False
         try:
             self._lock = TargetLock(target).acquire()
             _clean_leftovers(target)  # an interrupted swap's old copy is put back first
@@ -752,11 +773,14 @@ class ResumableDirectory:
                 except OSError as exc:
                     raise OutputError(f"cannot make {target}: {exc.strerror}") from exc
                 created = True
+            if self.create and not os.listdir(target):
+                began = True
                 _write_manifest(target, self._manifest)
             manifest = read_manifest(target)
             if manifest is None:
                 raise OutputError(
                     f"{target} is not a {self.kind} directory written by wbc (no {MANIFEST})"
+                    + ("; it is not empty: give a new or empty directory" if self.create else "")
                 )
             if manifest.kind != self.kind:
                 raise OutputError(
@@ -765,9 +789,10 @@ class ResumableDirectory:
             self._manifest = manifest
             _clean_temporaries(target)
         except BaseException:
-            if created:
+            if began:
                 with contextlib.suppress(OSError):
                     (target / MANIFEST).unlink()
+            if created:
                 _remove_empty([target])
             self.close()
             _remove_empty(made)
@@ -817,6 +842,33 @@ class ResumableDirectory:
         """List one file, then write it atomically (:func:`write_atomic`)."""
         self.add([relative])
         return write_atomic(self.file(relative), data)
+
+    def remove(self, relatives: Iterable[str | Path]) -> None:
+        """Delete listed files, then unlist them (a writer killed in between leaves a listed
+        file missing, never an unlisted one).
+
+        Raises:
+            OutputError: A path is not a listed file, or cannot be deleted, or the manifest
+                cannot be written.
+        """
+        files = set(self._manifest.files)
+        for relative in relatives:
+            path = _resolved_path(self.target, relative)
+            posix = path.relative_to(self.target).as_posix()
+            if posix not in files:
+                raise OutputError(f"will not remove {path}: it is not listed in {MANIFEST}")
+            try:
+                path.unlink(missing_ok=True)
+            except OSError as exc:
+                raise OutputError(f"cannot remove {path}: {exc.strerror}") from exc
+            files.discard(posix)
+        manifest = self._manifest._replace(files=frozenset(files))
+        if manifest != self._manifest:
+            try:
+                _write_manifest(self.target, manifest)
+            except OSError as exc:
+                raise OutputError(f"cannot write {self.target / MANIFEST}: {exc}") from exc
+            self._manifest = manifest
 
     def close(self) -> None:
         if self._lock is not None:
