@@ -1,6 +1,7 @@
 """Resumable sweeps: a sweep killed mid-way (a real subprocess, SIGKILL or SIGINT), rerun,
 has every run exactly once, keeps every run finished before the kill, and runs only the
-others."""
+others; every file of the directory is then in its manifest, and nothing the killed sweep
+left (its scratch folder, its lock) remains."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
+from wbc.outputs import MANIFEST, read_manifest
 from wbc.sweep.plan import SweepPlan
 from wbc.sweep.run import run_sweep
 from wbc.sweep.spec import load_spec
@@ -63,4 +65,11 @@ def test_a_killed_sweep_rerun_has_every_run_once(write_spec, tmp_path: Path, sig
     assert sorted(ids) == sorted(planned)  # every run exactly once (the parts merged)
     finished = {row["run_id"]: row["finished_at"] for row in after}
     assert all(finished[run_id] == at for run_id, at in before.items())  # none rerun
-    assert not any(out.rglob("*.tmp")) and not (out / "scratch").exists()
+    manifest = read_manifest(out)
+    assert manifest is not None and manifest.kind == "sweep"
+    on_disk = {
+        p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() and p.name != MANIFEST
+    }
+    assert on_disk == set(manifest.files)  # every file listed, every listed file there
+    assert {"index.html", "spec.yaml", "sweep.json", "survival.csv"} < on_disk
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "spec.yaml"]  # no lock left

@@ -66,10 +66,8 @@ def execute_runs(
     todo = list({t.run_id: t for t in tasks if t.run_id not in done}.values())
 
     def write(batch: list[tuple[RunTask, RunResult]]) -> None:
-        for task, (_, log) in batch:
-            if log is not None:
-                store.write_log(task.run_id, log)
-        store.append("results", [row for _, (row, _) in batch])
+        logs = {task.run_id: log for task, (_, log) in batch if log is not None}
+        store.append("results", [row for _, (row, _) in batch], logs)
 
     skipped = len({t.run_id for t in tasks}) - len(todo)
     stream(client, run_in_worker, todo, write, _failed_run, what, skipped, progress)
@@ -117,11 +115,9 @@ def nominal_phases(
     logs: dict[str, RunResult] = {}
 
     def write(batch: list[tuple[RunTask, RunResult]]) -> None:
-        for task, (row, log) in batch:
-            logs[task.run_id] = (row, log)
-            if log is not None:
-                store.write_log(task.run_id, log)
-        store.append("results", [row for _, (row, _) in batch])
+        logs.update((task.run_id, result) for task, result in batch)
+        kept = {task.run_id: log for task, (_, log) in batch if log is not None}
+        store.append("results", [row for _, (row, _) in batch], kept)
 
     stream(client, run_in_worker, missing, write, _failed_run, "nominal", 0, progress)
     for task in missing:
