@@ -6,7 +6,7 @@
     wbc compare SCENARIO.yaml [SCENARIO.yaml ...] [--backend LABEL ...] --out DIR [--no-video]
     wbc report DIR [--video]
     wbc sensitivity --out DIR
-    wbc sweep SPEC.yaml --out DIR [--scheduler ADDRESS | --workers N]
+    wbc sweep SPEC.yaml --out DIR [--scheduler ADDRESS | --workers N]  (resumable)
     wbc backends
     wbc --version
 
@@ -148,6 +148,7 @@ def _parser() -> argparse.ArgumentParser:
 
     sweep = sub.add_parser(
         "sweep",
+        parents=[output],
         help="run seeded variants of scenarios on Dask (resumable; see docs/sweeps.md)",
         description="Run every variant of a sweep spec with every backend on a Dask cluster, "
         "write the results as Parquet and DIR/index.html; a rerun into the same DIR skips the "
@@ -155,7 +156,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("spec", type=Path, help="sweep spec YAML file (see sweeps/)")
     sweep.add_argument(
-        "--out", type=Path, required=True, help="output directory (new, or this sweep's)"
+        "--out",
+        type=Path,
+        required=True,
+        help="output directory, written in place and resumed by a rerun: it must be new, "
+        "empty or this sweep's (see docs/sweeps.md)",
     )
     where = sweep.add_mutually_exclusive_group()
     where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler")
@@ -219,13 +224,20 @@ def _stop(signum: int, frame: object) -> None:
 def _failure(exc: BaseException) -> int:
     """The exit status of a command stopped by ``exc``, after a line on stderr: 130 or 143
     when a signal stopped it (whatever the exception it became, e.g. the ImportError of a C
-    extension interrupted while it loads), 2 for a wbc or system error; a bug is re-raised."""
+    extension interrupted while it loads; the exception's notes follow, one line each), 2 for
+    a wbc or system error; a bug is re-raised."""
+    notes = [f"wbc: {note}" for note in getattr(exc, "__notes__", ())]
     if _stopped_by:
         word = "interrupted" if _stopped_by[0] == signal.SIGINT else "terminated"
-        print(f"wbc: {word} ({signal.Signals(_stopped_by[0]).name})", file=sys.stderr)
+        print(
+            f"wbc: {word} ({signal.Signals(_stopped_by[0]).name})",
+            *notes,
+            sep="\n",
+            file=sys.stderr,
+        )
         return 128 + _stopped_by[0]
     if isinstance(exc, KeyboardInterrupt):  # SIGINT without our handler (another thread)
-        print("wbc: interrupted (SIGINT)", file=sys.stderr)
+        print("wbc: interrupted (SIGINT)", *notes, sep="\n", file=sys.stderr)
         return 128 + signal.SIGINT
     if isinstance(exc, WbcError | OSError):  # OSError: a full disk, a permission, ...
         print(f"wbc: error: {exc}", file=sys.stderr)
@@ -279,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
             meter = Progress(4, "step", [20, 4, 1, 2], enabled=progress)
             print(f"report: {run_sensitivity(args.out, progress=meter) / 'index.html'}")
         elif args.command == "sweep":
-            return _sweep(args)
+            _sweep(args, progress)
         elif args.command == "backends":
             _list_backends()
     except (Exception, KeyboardInterrupt, _Terminated) as exc:  # not SystemExit (argparse)
@@ -392,18 +404,17 @@ def _bisect(args: argparse.Namespace, overrides: list, progress: bool | None) ->
     return results
 
 
-def _sweep(args: argparse.Namespace) -> int:
+def _sweep(args: argparse.Namespace, progress: bool | None) -> None:
     from wbc.sweep import run_sweep
+    from wbc.sweep.store import IDENTITY
 
     try:
-        out = run_sweep(
-            args.spec, args.out, args.scheduler, args.workers, progress=not args.no_progress
-        )
-    except KeyboardInterrupt:
-        print(f"wbc: interrupted; finished runs are kept in {args.out}", file=sys.stderr)
-        return 130
+        out = run_sweep(args.spec, args.out, args.scheduler, args.workers, progress=progress)
+    except (KeyboardInterrupt, _Terminated) as exc:
+        if (args.out / IDENTITY).is_file():
+            exc.add_note(f"the finished runs are kept in {args.out}; the same command resumes")
+        raise
     print(f"report: {out / 'index.html'}")
-    return 0
 
 
 def _list_backends() -> None:

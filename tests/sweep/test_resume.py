@@ -36,7 +36,9 @@ def _wait_for_parts(out: Path, process: subprocess.Popen, timeout: float = 240.0
     pytest.fail("no part was written")
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
+@pytest.mark.parametrize(
+    "sig", [signal.SIGKILL, signal.SIGINT, signal.SIGTERM], ids=["SIGKILL", "SIGINT", "SIGTERM"]
+)
 def test_a_killed_sweep_rerun_has_every_run_once(write_spec, tmp_path: Path, sig) -> None:
     spec_path = write_spec(
         {"repeats": {"count": 6, "seed": 1}, "axes": [], "backends": ["qp"]}
@@ -52,9 +54,13 @@ def test_a_killed_sweep_rerun_has_every_run_once(write_spec, tmp_path: Path, sig
     _wait_for_parts(out, process)
     process.send_signal(sig)
     _, stderr = process.communicate(timeout=60)
-    if sig == signal.SIGINT:
-        assert process.returncode == 130 and "Traceback" not in stderr, stderr
-        assert "interrupted; finished runs are kept" in stderr
+    if sig != signal.SIGKILL:  # the command's own handling: exit 128 + signal, no traceback
+        word = "interrupted" if sig == signal.SIGINT else "terminated"
+        assert process.returncode == 128 + sig and "Traceback" not in stderr, stderr
+        assert stderr.endswith(
+            f"wbc: {word} ({sig.name})\n"
+            f"wbc: the finished runs are kept in {out}; the same command resumes\n"
+        ), stderr
     before = {row["run_id"]: row["finished_at"] for row in _rows(out)}
     plan = SweepPlan(load_spec(spec_path))
     planned = {t.run_id for t in plan.run_tasks(plan.variants(plan.spec.repeats.seeds))}

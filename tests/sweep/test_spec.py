@@ -111,3 +111,19 @@ def test_a_bad_spec_is_refused_before_any_run(
     assert error.startswith("wbc: error: ") and str(spec) in error
     assert re.search(message, error), error
     assert not out.exists()
+
+
+@pytest.mark.parametrize("options", [["-q"], ["--progress"], ["--no-progress"]])
+def test_the_common_options_are_taken_and_a_bad_spec_still_refused(
+    write_spec, tmp_path: Path, monkeypatch, capsys, options: list[str]
+) -> None:
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a cluster was started")
+
+    monkeypatch.setattr(sweep_run, "connect", no_cluster)
+    spec, out = write_spec({"timeout_s": 0}), tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), *options]) == 2
+    assert capsys.readouterr().err == (
+        f"wbc: error: {spec}: key 'timeout_s': must be > 0.0, got 0\n"
+    )
+    assert not out.exists()

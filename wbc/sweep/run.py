@@ -211,7 +211,7 @@ def run_sweep(
     out: str | Path,
     scheduler: str | None = None,
     workers: int | None = None,
-    progress: bool = True,
+    progress: bool | None = None,
 ) -> Path:
     """Run a sweep (see the module docstring).
 
@@ -220,7 +220,7 @@ def run_sweep(
         out: Output directory (new, empty, or this sweep's: then resumed).
         scheduler: Address of a running Dask scheduler; None starts a local cluster.
         workers: Worker processes of the local cluster (default: the cores).
-        progress: Progress bars on a terminal.
+        progress: Progress bars on stderr: True or False to force, None on a terminal.
 
     Returns:
         The output directory.
