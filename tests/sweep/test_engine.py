@@ -20,7 +20,8 @@ from wbc.sweep.task import execute_run, limit_in_worker, run_in_worker
 
 
 def test_a_sweep_on_two_workers_equals_the_runs_done_serially(write_spec, tmp_path: Path) -> None:
-    spec_path = write_spec()
+    # a torque limit of 10 N m saturates every step: those runs stand, degraded
+    spec_path = write_spec({"axes": [{"key": "simulation.torque_limit", "values": [10.0, 60.0]}]})
     out = run_sweep(spec_path, tmp_path / "out", workers=2, progress=False)
     rows = pd.read_parquet(out / "results").set_index("run_id")
     plan = SweepPlan(load_spec(spec_path))
@@ -40,6 +41,16 @@ def test_a_sweep_on_two_workers_equals_the_runs_done_serially(write_spec, tmp_pa
         assert (out / name).is_file()
     html = (out / "index.html").read_text()
     assert "Survival per backend" in html and "Paired differences" in html
+    limited = rows["axis.simulation.torque_limit"] == 10.0
+    assert rows.loc[limited, "outcome"].eq("degraded").all(), rows.loc[limited, "outcome"]
+    assert rows.loc[limited, "outcome_reason"].str.contains("saturated torque").all()
+    assert rows.loc[~limited, "outcome"].eq("completed").all()
+    survival = pd.read_csv(out / "survival.csv").set_index("backend")
+    for backend in ("qp", "jerk"):  # degraded runs survive, and are counted on their own
+        counts = survival.loc[backend, ["runs", "survived", "degraded", "no_result"]]
+        assert counts.tolist() == [4, 4, 2, 0]
+        assert survival.loc[backend, "degraded_rate"] == 0.5
+    assert "by outcome: completed 4, degraded 4" in html
 
 
 def test_a_run_that_fails_is_a_row_with_the_error(write_spec, tmp_path: Path) -> None:

@@ -1,4 +1,5 @@
-"""Statistics against independent formulas: scipy's Wilson interval and paired t-test."""
+"""Statistics against independent formulas: scipy's Wilson interval and paired t-test; what
+counts as a survival."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ import pandas as pd
 import pytest
 from scipy import stats as scipy_stats
 
+from wbc.sim.outcome import FAILED, OUTCOMES
+from wbc.sweep.results import SURVIVED_OUTCOMES, survived
 from wbc.sweep.stats import paired_differences, pareto_front, survival_table, wilson_interval
 
 
@@ -27,18 +30,31 @@ def test_wilson_interval_of_no_success_has_the_closed_form_bound() -> None:
     assert all(math.isnan(v) for v in wilson_interval(0, 0))
 
 
-def test_survival_table_counts_runs_without_a_result_apart() -> None:
+def test_a_run_survives_when_it_did_not_fail_degraded_included() -> None:
+    assert survived("completed") and survived("degraded")
+    assert not any(survived(label) for label in ("fell", "collapsed", "diverged", "error", ""))
+    assert set(SURVIVED_OUTCOMES) | FAILED == set(OUTCOMES)  # every label is one or the other
+
+
+def test_survival_table_counts_degraded_runs_and_runs_without_a_result_apart() -> None:
+    outcomes = ["completed", "fell", "degraded", "", "degraded", "collapsed", "", "diverged"]
     rows = pd.DataFrame(
         {
             "backend": ["a"] * 5 + ["b"] * 3,
             "status": ["ok", "ok", "ok", "timeout", "ok", "ok", "exception", "ok"],
-            "survived": [True, False, True, False, True, False, False, False],
+            "outcome": outcomes,
+            "survived": [survived(o) for o in outcomes],
         }
     )
     table = survival_table(rows, ["backend"]).set_index("backend")
-    assert table.loc["a", ["runs", "survived", "no_result"]].tolist() == [4, 3, 1]
-    assert table.loc["b", ["runs", "survived", "no_result"]].tolist() == [2, 0, 1]
+    columns = ["runs", "survived", "degraded", "no_result"]
+    assert table.loc["a", columns].tolist() == [4, 3, 2, 1]
+    assert table.loc["b", columns].tolist() == [2, 0, 0, 1]
     assert (table.loc["a", "ci_low"], table.loc["a", "ci_high"]) == wilson_interval(3, 4)
+    assert table.loc["a", "degraded_rate"] == 0.5
+    expected = scipy_stats.binomtest(2, 4).proportion_ci(confidence_level=0.95, method="wilson")
+    assert table.loc["a", "degraded_ci_low"] == pytest.approx(expected.low, abs=1e-12)
+    assert table.loc["a", "degraded_ci_high"] == pytest.approx(expected.high, abs=1e-12)
 
 
 def _paired_rows(seed: int = 0) -> pd.DataFrame:

@@ -53,6 +53,7 @@ def test_the_objective_puts_survival_first() -> None:
             "gains_id": ["e000"] * 3 + ["e001"] * 3,
             "gains": ["{}"] * 6,
             "status": ["ok"] * 6,
+            "outcome": ["completed", "degraded", "fell", "completed", "completed", "completed"],
             "survived": [True, True, False, True, True, True],
             "momentum_linear_rms_kgm_per_s": [0.01, 0.01, 0.01, 0.5, 0.5, 0.5],
             "left_cmd_max_force_rate_N_per_s": [10.0] * 6,
@@ -61,6 +62,7 @@ def test_the_objective_puts_survival_first() -> None:
     tune = TuneSpec(2, "sobol", 0, {}, (9,), 0.1, 1000.0)
     table = rank_evaluations(rows, tune).set_index("gains_id")
     assert table.loc["e001", "rank"] == 1  # 3 survived beat 2, however small the error
+    assert table.loc["e000", ["survived", "degraded"]].tolist() == [2, 1]
     assert table.loc["e000", "score"] == pytest.approx(0.01 / 0.1 + 10.0 / 1000.0)
 
 

@@ -24,6 +24,7 @@ from matplotlib.figure import Figure
 from matplotlib.projections.polar import PolarAxes
 
 from wbc.report.html import DEFAULT_PACKAGES, HtmlReport, collect_run_header
+from wbc.sim.outcome import OUTCOMES
 from wbc.sweep import stats
 from wbc.sweep import tune as tuning
 from wbc.sweep.plan import LimitTask, RunTask, SweepPlan
@@ -41,6 +42,8 @@ DISTRIBUTION_METRICS = (
     ("min_cop_margin_m", "smallest CoP margin to a sole edge, m"),
 )
 PACKAGES = (*DEFAULT_PACKAGES, "dask", "distributed", "pyarrow", "tqdm")
+#: The outcome labels, from the best to the worst.
+_OUTCOMES = tuple(reversed(OUTCOMES))
 _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown")
 
 
@@ -198,13 +201,17 @@ def write_report(
     if spec.description:
         report.paragraph(spec.description.strip())
     counts = runs["status"].value_counts().to_dict() if len(runs) else {}
+    outcomes = runs.loc[runs["status"] == "ok", "outcome"].value_counts() if len(runs) else {}
     report.paragraph(
         f"{len(runs)} runs planned ({len(spec.scenarios)} base scenario(s), backends "
         f"{', '.join(backends)}, seeds {', '.join(map(str, plan.all_seeds()))}); by status: "
         + ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
-        + ". A run survived when its outcome is 'completed'; runs without a result "
-        "(exception, timeout, crashed, refused, missing) are left out of every rate and "
-        "listed at the end."
+        + "; by outcome: "
+        + (", ".join(f"{label} {outcomes[label]}" for label in _OUTCOMES if label in outcomes))
+        + ". A run survived when it did not fail: its outcome is 'completed' or 'degraded' "
+        "(it stood to the end, but not well); the degraded runs are also counted on their "
+        "own. Runs without a result (exception, timeout, crashed, refused, missing) are left "
+        "out of every rate and listed at the end."
     )
     phases = store.read_file("phases.json")
     if phases:
@@ -252,8 +259,17 @@ def write_report(
 def _survival_sections(report: HtmlReport, store: SweepStore, runs: pd.DataFrame) -> None:
     report.section("Survival per backend")
     table = stats.survival_table(runs, ["backend"])
-    report.table(table, caption="Survival rate with its Wilson 95 % interval, over every run.")
+    report.table(
+        table,
+        caption="Survival rate (completed or degraded) and degraded rate, each with its "
+        "Wilson 95 % interval, over the runs with a result.",
+    )
     store.write_file("survival.csv", table.to_csv(index=False))
+    ok = runs[runs["status"] == "ok"]
+    if len(ok):
+        counts = pd.crosstab(ok["backend"], ok["outcome"])
+        counts = counts[[label for label in _OUTCOMES if label in counts.columns]]
+        report.table(counts.reset_index(), caption="Runs per outcome label.")
     if "push_phase" in runs:
         report.table(
             stats.survival_table(runs, ["backend", "push_phase"]), caption="Per push phase."

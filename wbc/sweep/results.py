@@ -4,9 +4,10 @@ A run's row holds, in this order: ``run_id``, ``variant_id``, ``backend`` (the r
 ``backend_name``; the columns the plan gives it (the sweep, commit, set, base scenario, seed
 and repeat, one ``axis.KEY`` column per axis key, ``push_*`` for the push, the tuning's
 ``gains_id`` and ``gains``); ``status``, ``outcome``, ``survived``, ``fall_time_s``,
-``events``, ``error``, ``timeout_s``, ``wall_time_s`` (the runner's), ``cpu_time_s`` (the
-child's CPU time for loading, running and measuring); every metric of
-:func:`wbc.metrics.run_metrics` (absent, so null, in a row without a run); ``task_time_s``
+``outcome_time_s``, ``outcome_reason``, ``events``, ``error``, ``timeout_s``, ``wall_time_s``
+(the runner's), ``cpu_time_s`` (the child's CPU time for loading, running and measuring);
+every metric of :func:`wbc.metrics.run_metrics` (absent, so null, in a row without a run);
+``task_time_s``
 (the task's wall time) and the provenance (:func:`provenance`): ``scenario_hash``,
 ``code_version``, ``worker``, ``finished_at`` and one ``version_<package>`` per
 :data:`wbc.sweep.identity.RUN_PACKAGES` and Python.
@@ -14,9 +15,11 @@ child's CPU time for loading, running and measuring); every metric of
 ``status`` says whether the run gave a result: ``ok``; ``exception`` (the run raised; the
 message and the end of the traceback are in ``error``), ``timeout`` (stopped after
 ``timeout_s``), ``crashed`` (its process died) or ``refused`` (the worker runs other code).
-``outcome`` is the runner's label (``completed``, ``fell``, ``diverged``, ``error: ...``) when
-``status`` is ``ok``, else empty; a run *survived* when its outcome is in
-:data:`SURVIVED_OUTCOMES`.
+``outcome`` is the runner's label (:data:`wbc.sim.outcome.OUTCOMES`: ``completed``,
+``degraded``, ``fell``, ``collapsed``, ``diverged``, ``error``) when ``status`` is ``ok``, else
+empty, with when it was decided (``outcome_time_s``, NaN for ``completed``) and why
+(``outcome_reason``); a run *survived* when it did not fail (:data:`SURVIVED_OUTCOMES`:
+``completed`` or ``degraded``, as ``wbc limit`` counts a run that stood).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from wbc.sim.outcome import FAILED, OUTCOMES
 from wbc.sweep.identity import host, run_versions
 
 __all__ = [
@@ -39,8 +43,8 @@ __all__ = [
     "to_parquet",
 ]
 
-SURVIVED_OUTCOMES = ("completed",)
-"""Outcomes that count as a survival."""
+SURVIVED_OUTCOMES = tuple(label for label in OUTCOMES if label not in FAILED)
+"""Outcomes that count as a survival: the run stood to the end (``degraded``, ``completed``)."""
 
 NONDETERMINISTIC_COLUMNS = frozenset(
     {

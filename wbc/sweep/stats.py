@@ -1,8 +1,11 @@
 """Statistics of a sweep: survival rates with Wilson intervals, paired differences between
 backends over seeds, and Pareto fronts.
 
-Rows without a result (``status`` other than ``ok``) are counted apart (``no_result``) and
-left out of every rate and difference; they are listed in the report, never dropped.
+A run survived when it did not fail (``survived``: outcome ``completed`` or ``degraded``,
+:data:`wbc.sweep.results.SURVIVED_OUTCOMES`); the degraded runs are counted again on their
+own, with their rate and its interval, so that a survival never hides them. Rows without a
+result (``status`` other than ``ok``) are counted apart (``no_result``) and left out of every
+rate and difference; they are listed in the report, never dropped.
 """
 
 from __future__ import annotations
@@ -44,22 +47,25 @@ def wilson_interval(
 
 
 def survival_table(rows: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
-    """Survival rate with its Wilson interval per group.
+    """Survival rate and degraded rate, each with its Wilson interval, per group.
 
     Args:
-        rows: Run rows (``status``, ``survived``).
+        rows: Run rows (``status``, ``survived``, ``outcome``).
         by: Grouping columns (``["backend"]``, ``["backend", "push_phase"]``).
 
     Returns:
-        One row per group: ``by``, ``runs`` (with a result), ``survived``, ``rate``,
-        ``ci_low``, ``ci_high``, ``no_result``.
+        One row per group: ``by``, ``runs`` (with a result), ``survived`` (degraded
+        included), ``rate``, ``ci_low``, ``ci_high``, ``degraded``, ``degraded_rate``,
+        ``degraded_ci_low``, ``degraded_ci_high`` (of the same runs), ``no_result``.
     """
     out = []
     for key, group in rows.groupby(list(by), sort=True, dropna=False):
         ok = group["status"] == "ok"
         survived = int(group.loc[ok, "survived"].astype(bool).sum())
+        degraded = int((group.loc[ok, "outcome"] == "degraded").sum())
         runs = int(ok.sum())
         low, high = wilson_interval(survived, runs)
+        degraded_low, degraded_high = wilson_interval(degraded, runs)
         keys = key if isinstance(key, tuple) else (key,)
         out.append(
             {
@@ -69,6 +75,10 @@ def survival_table(rows: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
                 "rate": survived / runs if runs else math.nan,
                 "ci_low": low,
                 "ci_high": high,
+                "degraded": degraded,
+                "degraded_rate": degraded / runs if runs else math.nan,
+                "degraded_ci_low": degraded_low,
+                "degraded_ci_high": degraded_high,
                 "no_result": int((~ok).sum()),
             }
         )

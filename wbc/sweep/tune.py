@@ -6,7 +6,8 @@ Sobol points of the spec's seed, or an even grid), each one run on every *traini
 outside the budget. One objective ranks the evaluations of every backend alike, survival
 first, then momentum error and force continuity:
 
-1. more survived training runs;
+1. more survived training runs (that did not fail: ``completed`` or ``degraded``; the
+   degraded ones are counted in the table too);
 2. then a lower ``momentum / momentum_scale + continuity / continuity_scale``, with
    ``momentum`` the median RMS of the linear momentum error (kg m/s) and ``continuity`` the
    median over the runs of the largest commanded force rate of any foot (N/s), both over the
@@ -104,13 +105,14 @@ def rank_evaluations(rows: pd.DataFrame, tune: TuneSpec) -> pd.DataFrame:
     """The objective of every evaluation (see the module docstring), ranked per backend.
 
     Args:
-        rows: Training rows (``backend``, ``gains_id``, ``gains``, ``status``, ``survived``
-            and the metrics).
+        rows: Training rows (``backend``, ``gains_id``, ``gains``, ``status``, ``survived``,
+            ``outcome`` and the metrics).
 
     Returns:
-        One row per backend and evaluation: ``backend``, ``gains_id``, ``gains``, ``runs``,
-        ``survived``, ``momentum``, ``continuity``, ``score``, ``rank`` (1: the best; the
-        defaults are ranked with the others but cannot be chosen: ``in_budget`` False).
+        One row per backend and evaluation: ``backend``, ``gains_id``, ``gains``,
+        ``in_budget``, ``runs``, ``no_result``, ``survived``, ``degraded`` (of the survived),
+        ``momentum``, ``continuity``, ``score``, ``rank`` (1: the best; the defaults are
+        ranked with the others but cannot be chosen: ``in_budget`` False).
     """
     ok = rows[rows["status"] == "ok"].copy()
     ok["continuity"] = continuity(ok)
@@ -130,6 +132,7 @@ def rank_evaluations(rows: pd.DataFrame, tune: TuneSpec) -> pd.DataFrame:
                 "runs": len(group),
                 "no_result": int((group["status"] != "ok").sum()),
                 "survived": len(alive),
+                "degraded": int((alive["outcome"] == "degraded").sum()),
                 "momentum": momentum,
                 "continuity": rate,
                 "score": score if math.isfinite(score) else math.inf,
