@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 from pathlib import Path
 
 import pandas as pd
 import pytest
+import yaml
 
 from wbc.backends import (
     Backend,
@@ -81,6 +83,52 @@ def test_register_backend_refuses_a_taken_name() -> None:
         register_backend("qp", HoldMeasured)
     with pytest.raises(ValueError, match="non-empty and without ':'"):
         register_backend("a:b", HoldMeasured)
+
+
+def test_entry_points_are_read_once_and_a_later_plug_in_is_still_found(monkeypatch) -> None:
+    """parse_scenario asks the registry about every run: the installed packages' entry points
+    are read once per process, and read again for a name they lacked, so a backend registered
+    or a package installed after the first reading is still found."""
+    from wbc.backends import registry
+    from wbc.scenario import ScenarioError, parse_scenario
+
+    readings = []
+    installed: list[importlib.metadata.EntryPoint] = []  # packages installed meanwhile
+    real = importlib.metadata.entry_points
+
+    def entry_points(**selection):
+        readings.append(selection)
+        return [*real(**selection), *installed]
+
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "two_feet_balancing.yaml"
+
+    def scenario(backend: str) -> dict:
+        raw = yaml.safe_load(path.read_text())
+        raw["backends"][0]["backend"] = backend
+        return raw
+
+    monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
+    registry._entry_points.cache_clear()
+    try:
+        for _ in range(3):
+            parse_scenario(scenario("qp"), path)
+        assert readings == [{"group": registry.ENTRY_POINT_GROUP}]  # once, not per run
+        with pytest.raises(ScenarioError, match=r"must be one of .*got 'later_registered'"):
+            parse_scenario(scenario("later_registered"), path)
+        register_backend("later_registered", HoldMeasured)
+        assert parse_scenario(scenario("later_registered"), path).backends[0].backend == (
+            "later_registered"
+        )
+        installed.append(
+            importlib.metadata.EntryPoint(
+                "later_installed", "tests.test_plugins:HoldMeasured", registry.ENTRY_POINT_GROUP
+            )
+        )
+        parse_scenario(scenario("later_installed"), path)
+        assert get_backend_class("later_installed") is HoldMeasured
+        assert "later_installed" in backend_names()
+    finally:
+        registry._entry_points.cache_clear()  # forget the installed-meanwhile entry point
 
 
 def test_a_scenario_names_a_backend_by_path(tmp_path: Path) -> None:

@@ -515,7 +515,7 @@ def load_scenario(path: str | Path, overrides: Sequence[tuple[str, Any]] = ()) -
 def parse_scenario(raw: Any, source: Path) -> Scenario:
     """Validate the scenario mapping (types, ranges, unknown keys); no model is built."""
     from wbc.backends import backend_names
-    from wbc.backends.registry import is_backend_path
+    from wbc.backends.registry import is_backend_path, is_known_backend
     from wbc.sim.state_machine import STATE_MACHINES
 
     top = Section(raw, "", source)
@@ -624,7 +624,7 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
     for i, item in enumerate(raw_backends):
         sec = Section(item, f"backends[{i}]", source)
         backend = sec.text("backend")
-        if backend not in backend_names() and not is_backend_path(backend):
+        if not is_known_backend(backend) and not is_backend_path(backend):
             raise sec.error(
                 "backend",
                 f"must be one of {', '.join(backend_names())} or a module:Class path; "

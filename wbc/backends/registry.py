@@ -6,7 +6,9 @@ Three sources, in this order:
    process with :func:`register_backend`;
 2. installed packages that declare an entry point in the group ``wbc.backends``
    (``[project.entry-points."wbc.backends"] mine = "my_package.backend:MyBackend"``, see
-   ``examples/wbc-example-backend``);
+   ``examples/wbc-example-backend``), read once per process (reading the installed packages'
+   metadata costs about 20 ms, and every scenario checks its runs' backends) and read again
+   by :func:`register_backend` and when a name is not found (a package installed since);
 3. a ``module:Class`` path (``backend: my_package.backend:MyBackend`` in a scenario), imported
    on demand.
 
@@ -18,6 +20,7 @@ rest.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.metadata
 import re
@@ -31,6 +34,7 @@ __all__ = [
     "backend_names",
     "get_backend_class",
     "is_backend_path",
+    "is_known_backend",
     "make_backend",
     "register_backend",
 ]
@@ -59,18 +63,28 @@ def register_backend(name: str, backend: str | type[Backend]) -> None:
     """
     if not name or ":" in name:
         raise ValueError(f"a backend name must be non-empty and without ':', got {name!r}")
+    _entry_points.cache_clear()
     known = _known()
     if name in known and known[name] != backend:
         raise ValueError(f"backend name {name!r} is taken by {known[name]!r}")
     _REGISTERED[name] = backend
 
 
+@functools.cache
 def _entry_points() -> dict[str, str]:
+    """The installed packages' backends, by name (cached: see the module docstring; callers
+    must not change the dict)."""
     return {ep.name: ep.value for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
 
 
-def _known() -> dict[str, str | type[Backend]]:
-    return {**_entry_points(), **_BUILT_IN, **_REGISTERED}
+def _known(name: str | None = None) -> dict[str, str | type[Backend]]:
+    """Every backend known by name; the entry points are read again when ``name`` is not
+    among them."""
+    known = {**_entry_points(), **_BUILT_IN, **_REGISTERED}
+    if name is not None and name not in known:
+        _entry_points.cache_clear()
+        known = {**_entry_points(), **_BUILT_IN, **_REGISTERED}
+    return known
 
 
 def backend_names() -> list[str]:
@@ -94,6 +108,12 @@ def _load(target: str, what: str) -> type[Backend]:
     return cls
 
 
+def is_known_backend(name: str) -> bool:
+    """Whether ``name`` is a backend known by name (built in, registered, or an installed
+    entry point, read again when ``name`` is not among those read before)."""
+    return name in _known(name)
+
+
 def is_backend_path(name: str) -> bool:
     """Whether ``name`` has the form ``module.path:Class``."""
     return bool(_PATH.match(name))
@@ -106,7 +126,7 @@ def get_backend_class(name: str) -> type[Backend]:
         BackendNotFoundError: Unknown name, a module that cannot be imported, or a class that
             is not a :class:`~wbc.backends.Backend`.
     """
-    known = _known()
+    known = _known(name)
     if name in known:
         target = known[name]
         cls = target if isinstance(target, type) else _load(target, f"backend {name!r}")
