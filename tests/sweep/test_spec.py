@@ -45,7 +45,16 @@ PUSH = {
             r"axes\[0\].random.distribution': must be one of",
         ),
         ({"repeats": {"seeds": [1, 1]}}, r"repeats.seeds': has repeated seeds"),
-        ({"backends": ["nope"]}, r"no backend run named \['nope'\]"),
+        (
+            {"backends": ["nope"]},
+            r"key 'backends': .*push_forward_100N.yaml: no run labelled 'nope'; labels: qp, socp, "
+            r"jerk$",
+        ),
+        (
+            {"backends": ["jerk_radial"], "set": {"backends.2.label": "jerk_ke0"}},
+            r"key 'backends': .*no run labelled 'jerk_radial'; labels: qp, socp, jerk_ke0; "
+            r"backends: qp, socp, jerk$",
+        ),
         (
             {"axes": [{"key": "simulation.frction", "values": [1.0]}]},
             r"key 'simulation.frction': unknown key",
@@ -101,4 +110,20 @@ def test_a_bad_spec_is_refused_before_any_run(
     error = capsys.readouterr().err
     assert error.startswith("wbc: error: ") and str(spec) in error
     assert re.search(message, error), error
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("options", [["-q"], ["--progress"], ["--no-progress"]])
+def test_the_common_options_are_taken_and_a_bad_spec_still_refused(
+    write_spec, tmp_path: Path, monkeypatch, capsys, options: list[str]
+) -> None:
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a cluster was started")
+
+    monkeypatch.setattr(sweep_run, "connect", no_cluster)
+    spec, out = write_spec({"timeout_s": 0}), tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), *options]) == 2
+    assert capsys.readouterr().err == (
+        f"wbc: error: {spec}: key 'timeout_s': must be > 0.0, got 0\n"
+    )
     assert not out.exists()
