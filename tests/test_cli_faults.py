@@ -249,3 +249,32 @@ def test_a_second_compare_into_the_same_out_fails_at_once(
     first.communicate(timeout=10)
     assert _content(out) == before
     assert not lock.exists() and not staging_dirs(out)
+
+
+def test_a_stop_that_python_dropped_is_sent_again(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A signal that arrives while a weakref callback runs (as in an import under load) raises
+    there, and Python only prints that exception; the command must stop all the same."""
+    import weakref
+
+    import wbc.cli as cli
+
+    class Owner:
+        pass
+
+    def stopped_in_callback(_: object) -> None:
+        cli._stop(signal.SIGINT, None)
+
+    previous = signal.getsignal(signal.SIGINT)
+    monkeypatch.setattr(cli, "_stopped_by", [])
+    monkeypatch.setattr("sys.unraisablehook", cli._redeliver)
+    owner = Owner()
+    reference = weakref.ref(owner, stopped_in_callback)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            del owner  # the callback's KeyboardInterrupt is dropped, then sent again
+            for _ in range(100):
+                time.sleep(0.01)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert reference() is None
+    assert cli._stopped_by[0] == signal.SIGINT

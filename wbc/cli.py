@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import signal
 import sys
 import threading
@@ -221,6 +222,20 @@ def _stop(signum: int, frame: object) -> None:
     raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
 
 
+def _redeliver(unraisable: sys.UnraisableHookArgs) -> None:
+    """Python drops an exception raised where it cannot propagate (a weakref callback during
+    an import, a ``__del__``): when that is the stop raised by :func:`_stop`, send the signal
+    again, so that it stops the command after all. Anything else goes to Python's hook."""
+    if _stopped_by and isinstance(unraisable.exc_value, KeyboardInterrupt | _Terminated):
+        signal.signal(_stopped_by[0], _stop)
+        # from another thread, so that the handler runs after this hook has returned
+        resend = threading.Timer(0.01, os.kill, (os.getpid(), _stopped_by[0]))
+        resend.daemon = True
+        resend.start()
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def _failure(exc: BaseException) -> int:
     """The exit status of a command stopped by ``exc``, after a line on stderr: 130 or 143
     when a signal stopped it (whatever the exception it became, e.g. the ImportError of a C
@@ -249,8 +264,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``wbc`` console script; returns the exit status."""
     _stopped_by.clear()
     previous = {}
+    unraisable_hook = sys.unraisablehook
     if threading.current_thread() is threading.main_thread():
         previous = {n: signal.signal(n, _stop) for n in (signal.SIGINT, signal.SIGTERM)}
+        sys.unraisablehook = _redeliver
     levels = {name: logging.getLogger(name).level for name in _EXPECTED_WARNINGS}
     try:
         args = _parser().parse_args(argv)
@@ -299,6 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
+        sys.unraisablehook = unraisable_hook
         for name, level in levels.items():
             logging.getLogger(name).setLevel(level)
     return 0
