@@ -26,5 +26,7 @@ disturbances:
   - {link: chest, force: [80.0, 0.0, 0.0], start: 11.0, duration: 0.2, profile: half_sine}
 backends:
   - {backend: qp, label: qp, options: {solver: daqp, n_facets: 12}}
+  # the field's usual remedy for the steps the paper's problem cannot solve (docs/backends.md)
+  - {backend: qp, label: qp_soft, options: {solver: daqp, n_facets: 12, momentum: soft, torque_limit: 60.0}}
   - {backend: socp, label: socp, options: {solver: clarabel}}
   - {backend: jerk, label: jerk, options: {kp: [30, 30, 10, 30, 30, 30], touchdown_margin: 0.5, k_e: 0.0}}
