@@ -151,7 +151,7 @@ class Section:
         unknown = sorted(set(self.raw) - set(self.known), key=str)
         if unknown:
             raise self.error(
-                unknown[0], f"unknown key; allowed keys: {', '.join(sorted(self.known))}"
+                unknown[0], f"unknown key; allowed keys: {', '.join(sorted(set(self.known)))}"
             )
 
 

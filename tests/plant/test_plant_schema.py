@@ -140,6 +140,15 @@ def test_bad_values_name_the_file_and_the_key(tmp_path: Path, sections, key, hin
     assert re.search(re.escape(hint), message), message
 
 
+def test_an_unknown_key_lists_each_allowed_key_once(tmp_path: Path) -> None:
+    """actuation's joint-valued keys are read twice (a number or a table of patterns)."""
+    with pytest.raises(ScenarioError) as error:
+        load_scenario(write(tmp_path, actuation={"viscous_frction": 1.0}))
+    allowed = str(error.value).split("allowed keys: ")[1].split(", ")
+    assert "viscous_friction" in allowed and "coulomb_friction" in allowed
+    assert len(allowed) == len(set(allowed)), allowed
+
+
 def test_plant_keys_are_sweepable_with_overrides(tmp_path: Path) -> None:
     scenario = load_scenario(
         write(tmp_path),
