@@ -838,10 +838,11 @@ def _contact(sec: Section, timestep: float) -> SimulationContact:
         raise sec.error("torsional_friction", "acts only with condim 4 or 6 (condim is 3)")
     from wbc.robot.mujoco_scene import SceneOptions
 
-    try:  # the scene's own checks (solref against the timestep, solimp's ranges)
-        SceneOptions(timestep=timestep, **contact.scene_options())
-    except ValueError as exc:
-        raise sec.error("", str(exc)) from exc
+    for key in ("solref", "solimp"):  # the scene's own checks (solref against the timestep)
+        try:
+            SceneOptions(timestep=timestep, **{key: getattr(contact, key)})
+        except ValueError as exc:
+            raise sec.error(key, str(exc)) from exc
     return contact
 
 

@@ -108,18 +108,23 @@ def test_actuation_joint_properties_reach_the_scene(tmp_path: Path) -> None:
         ({"sensing": {"noise_std": {"joints": 0.1}}}, "sensing.noise_std.joints", "unknown"),
         (
             {"simulation": {"contact": {"solref": [0.001, 1.0]}}},
-            "simulation.contact",
+            "simulation.contact.solref",
             "two timesteps",
         ),
         (
             {"simulation": {"contact": {"solref": [0.01, -1.0]}}},
-            "simulation.contact",
+            "simulation.contact.solref",
             "both > 0",
         ),
         (
             {"simulation": {"contact": {"solimp": [0.9, 0.8, 0.001, 0.5, 2]}}},
-            "simulation.contact",
+            "simulation.contact.solimp",
             "d_min",
+        ),
+        (
+            {"simulation": {"timestep": 0.005}},
+            "simulation.contact.solref",
+            "0.005 s is below two timesteps",
         ),
         ({"simulation": {"contact": {"condim": 5}}}, "simulation.contact.condim", "3, 4 or 6"),
         (
