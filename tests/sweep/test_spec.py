@@ -10,6 +10,7 @@ import pytest
 
 import wbc.sweep.run as sweep_run
 from wbc.cli import main
+from wbc.scenario import load_scenario
 from wbc.sweep.plan import SweepPlan
 from wbc.sweep.spec import load_spec
 
@@ -74,6 +75,10 @@ PUSH = {
         ({"push": {**PUSH, "delay_s": {"values": [0.1]}}}, r"ends after the simulation"),
         ({"limits": {"unsafe": 100, "resolution": 1e-9}}, r"limits.resolution': needs more"),
         (
+            {"axes": [{"key": "sensing.latency", "values": [0.0, 0.0005]}]},
+            r"axis.sensing.latency=0.0005.*key 'sensing.latency': .*not a whole number",
+        ),
+        (
             {
                 "tune": {
                     "budget": 2,
@@ -111,6 +116,35 @@ def test_a_bad_spec_is_refused_before_any_run(
     assert error.startswith("wbc: error: ") and str(spec) in error
     assert re.search(message, error), error
     assert not out.exists()
+
+
+def test_the_plant_keys_sweep_and_their_seeds_follow_the_repeats(write_spec) -> None:
+    """docs/sweeps.md, "The plant's keys": axes over model_error and sensing, and the plant's
+    seeds among the seed keys, reach every variant's scenario."""
+    spec = write_spec(
+        {
+            "axes": [
+                {"key": "model_error.mass_scale", "values": [0.95, 1.05]},
+                {"key": "sensing.latency", "values": [0.0, 0.005]},
+            ],
+            "repeats": {
+                "count": 2,
+                "seed": 3,
+                "seed_keys": ["model_error.links.seed", "actuation.seed", "sensing.seed"],
+            },
+        }
+    )
+    plan = SweepPlan(load_spec(spec))
+    variants = plan.variants(plan.spec.repeats.seeds)
+    assert len(variants) == 2 * 2 * 2
+    for variant in variants:
+        scenario = load_scenario(variant.base.path, variant.overrides)
+        seed = variant.columns["seed"]
+        assert scenario.model_error.links.seed == scenario.actuation.seed == seed
+        assert scenario.sensing.seed == seed
+        assert scenario.model_error.mass_scale == variant.columns["axis.model_error.mass_scale"]
+        assert scenario.sensing.latency == variant.columns["axis.sensing.latency"]
+    assert {v.columns["seed"] for v in variants} == {3, 4}
 
 
 @pytest.mark.parametrize("options", [["-q"], ["--progress"], ["--no-progress"]])
