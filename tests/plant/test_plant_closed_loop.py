@@ -34,14 +34,55 @@ def nominal() -> RunResult:
 
 
 def test_explicit_defaults_change_nothing(nominal: RunResult) -> None:
+    """Every key of the four sections given at its default: the log of the file without them."""
+    links = {"mass_std": 0.0, "com_std": 0.0, "inertia_std": 0.0, "seed": 7}
+    noise = dict.fromkeys(
+        (
+            "base_position",
+            "base_orientation",
+            "base_linear_velocity",
+            "base_angular_velocity",
+            "joint_position",
+            "joint_velocity",
+        ),
+        0.0,
+    )
     explicit = run(
-        ("model_error", {"mass_scale": 1.0, "dynamics_scale": 1.0, "links": {"mass_std": 0.0}}),
-        ("actuation", {"coulomb_friction": 0.0, "viscous_friction": 0.0, "delay_steps": 0}),
-        ("sensing", {"latency": 0.0, "ft_delay": 0.0, "noise_std": {"joint_position": 0.0}}),
-        ("simulation.contact", {"solref": [0.005, 1.0], "condim": 3, "impratio": 1.0}),
+        (
+            "model_error",
+            {"mass_scale": 1.0, "dynamics_scale": 1.0, "links": links, "payload": None},
+        ),
+        (
+            "actuation",
+            {
+                "armature": None,
+                "coulomb_friction": 0.0,
+                "viscous_friction": {"*": 0.0},
+                "bandwidth": None,
+                "rate_limit": None,
+                "noise_std": 0.0,
+                "delay_steps": 0,
+                "seed": 7,
+            },
+        ),
+        (
+            "sensing",
+            {"latency": 0.0, "ft_delay": 0.0, "ft_cutoff": None, "noise_std": noise, "seed": 7},
+        ),
+        (
+            "simulation.contact",
+            {
+                "solref": [0.005, 1.0],
+                "solimp": [0.9, 0.95, 0.001, 0.5, 2],
+                "condim": 3,
+                "impratio": 1.0,
+            },
+        ),
     )
     pd.testing.assert_frame_equal(
-        explicit.log.drop(columns=list(TIMING)), nominal.log.drop(columns=list(TIMING))
+        explicit.log.drop(columns=list(TIMING)),
+        nominal.log.drop(columns=list(TIMING)),
+        check_exact=True,
     )
 
 
@@ -95,7 +136,7 @@ def test_the_controller_reads_estimates_and_the_log_keeps_the_truth(nominal: Run
     assert first["tau_l_knee"] != reference["tau_l_knee"]  # the controller read otherwise
     again = run(("sensing.noise_std", {"joint_position": 0.002, "base_angular_velocity": 0.01}))
     pd.testing.assert_frame_equal(
-        again.log.drop(columns=list(TIMING)), noisy.log.drop(columns=list(TIMING))
+        again.log.drop(columns=list(TIMING)), noisy.log.drop(columns=list(TIMING)), check_exact=True
     )
 
 
