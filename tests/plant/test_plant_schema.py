@@ -108,18 +108,23 @@ def test_actuation_joint_properties_reach_the_scene(tmp_path: Path) -> None:
         ({"sensing": {"noise_std": {"joints": 0.1}}}, "sensing.noise_std.joints", "unknown"),
         (
             {"simulation": {"contact": {"solref": [0.001, 1.0]}}},
-            "simulation.contact",
+            "simulation.contact.solref",
             "two timesteps",
         ),
         (
             {"simulation": {"contact": {"solref": [0.01, -1.0]}}},
-            "simulation.contact",
+            "simulation.contact.solref",
             "both > 0",
         ),
         (
             {"simulation": {"contact": {"solimp": [0.9, 0.8, 0.001, 0.5, 2]}}},
-            "simulation.contact",
+            "simulation.contact.solimp",
             "d_min",
+        ),
+        (
+            {"simulation": {"timestep": 0.005}},
+            "simulation.contact.solref",
+            "0.005 s is below two timesteps",
         ),
         ({"simulation": {"contact": {"condim": 5}}}, "simulation.contact.condim", "3, 4 or 6"),
         (
@@ -138,6 +143,15 @@ def test_bad_values_name_the_file_and_the_key(tmp_path: Path, sections, key, hin
     assert str(path) in message
     assert f"key '{key}'" in message
     assert re.search(re.escape(hint), message), message
+
+
+def test_an_unknown_key_lists_each_allowed_key_once(tmp_path: Path) -> None:
+    """actuation's joint-valued keys are read twice (a number or a table of patterns)."""
+    with pytest.raises(ScenarioError) as error:
+        load_scenario(write(tmp_path, actuation={"viscous_frction": 1.0}))
+    allowed = str(error.value).split("allowed keys: ")[1].split(", ")
+    assert "viscous_friction" in allowed and "coulomb_friction" in allowed
+    assert len(allowed) == len(set(allowed)), allowed
 
 
 def test_plant_keys_are_sweepable_with_overrides(tmp_path: Path) -> None:
