@@ -11,7 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wbc.sweep.isolation import IsolatedRunner
+import wbc
+from wbc.sweep.isolation import SCRATCH_VARIABLE, IsolatedRunner
 from wbc.sweep.plan import SweepPlan
 from wbc.sweep.results import NONDETERMINISTIC_COLUMNS
 from wbc.sweep.run import run_sweep
@@ -80,6 +81,26 @@ def test_a_child_that_dies_is_reported_crashed() -> None:
         result = runner.call(os._exit, (3,), 30.0)
         assert result == ("crashed", "the run's process died (exit status 3)")
         assert runner.call(pow, (2, 10), 30.0) == ("ok", 1024)
+    finally:
+        runner.stop()
+
+
+def test_the_child_imports_what_its_parent_imports(tmp_path: Path, monkeypatch) -> None:
+    # the worker checks its own code version: the child that computes the run must run the
+    # same modules, though it works in the scratch folder
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "wbc_probe_module.py").write_text("WHERE = 'the parent path'\n")
+    monkeypatch.syspath_prepend(str(site))
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setenv(SCRATCH_VARIABLE, str(scratch))
+    runner = IsolatedRunner()
+    try:
+        assert runner.call(os.getcwd, (), 30.0) == ("ok", str(scratch))
+        probe = runner.call(eval, ("__import__('wbc_probe_module').WHERE",), 30.0)
+        assert probe == ("ok", "the parent path"), probe
+        assert runner.call(eval, ("__import__('wbc').__file__",), 30.0) == ("ok", wbc.__file__)
     finally:
         runner.stop()
 

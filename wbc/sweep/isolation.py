@@ -7,7 +7,9 @@ one call at a time over a pair of pipes. A call that exceeds its timeout kills t
 next call starts a new one); a child that dies is reported with its exit status. The child
 exits when its pipe closes or its parent dies; its standard output is discarded (MuJoCo
 prints there) and its working directory is the sweep's scratch directory when the
-``WBC_SWEEP_SCRATCH`` variable names one (MuJoCo writes its log file there).
+``WBC_SWEEP_SCRATCH`` variable names one (MuJoCo writes its log file there). The child gets its
+parent's import path (``PYTHONPATH``), so that it runs the very modules whose code version the
+worker checked, whatever its working directory.
 """
 
 from __future__ import annotations
@@ -80,12 +82,14 @@ class IsolatedRunner:
         to_child_r, to_child_w = os.pipe()
         from_child_r, from_child_w = os.pipe()
         scratch = os.environ.get(SCRATCH_VARIABLE)
+        path = [entry or os.getcwd() for entry in sys.path]
         process = subprocess.Popen(
             [sys.executable, "-m", "wbc.sweep.isolation", str(to_child_r), str(from_child_w)],
             pass_fds=(to_child_r, from_child_w),
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             cwd=scratch if scratch and os.path.isdir(scratch) else None,
+            env={**os.environ, "PYTHONPATH": os.pathsep.join(path)},
         )
         os.close(to_child_r)
         os.close(from_child_w)
