@@ -29,9 +29,9 @@ tune:
       - {key: backends.0.momentum_gains.kp_com, low: 20, high: 120, log: true, scale: [1, 1, 0.2]}
       - {key: backends.0.momentum_gains.kd_com, low: 5, high: 30, log: true, scale: [1, 1, 0.45]}
     socp:
-      - {key: backends.1.momentum_gains.kp_com, low: 20, high: 120, log: true, scale: [1, 1, 0.2]}
-      - {key: backends.1.momentum_gains.kd_com, low: 5, high: 30, log: true, scale: [1, 1, 0.45]}
+      - {key: backends.2.momentum_gains.kp_com, low: 20, high: 120, log: true, scale: [1, 1, 0.2]}
+      - {key: backends.2.momentum_gains.kd_com, low: 5, high: 30, log: true, scale: [1, 1, 0.45]}
     jerk:
-      - {key: backends.2.options.kp, low: 10, high: 80, log: true, scale: [1, 1, 0.333, 1, 1, 1]}
-      - {key: backends.2.options.ko, low: 0.3, high: 3, log: true}
+      - {key: backends.3.options.kp, low: 10, high: 80, log: true, scale: [1, 1, 0.333, 1, 1, 1]}
+      - {key: backends.3.options.ko, low: 0.3, high: 3, log: true}
 timeout_s: 120
