@@ -22,6 +22,16 @@ def test_shipped_sweeps_validate(path: Path) -> None:
     assert plan.variants(plan.spec.repeats.seeds)
 
 
+def _tune(qp_key: str, jerk_key: str) -> dict:
+    return {
+        "budget": 2,
+        "parameters": {
+            "qp": [{"key": qp_key, "low": 20, "high": 80, "scale": [1, 1, 0.2]}],
+            "jerk": [{"key": jerk_key, "low": 10, "high": 60, "scale": [1, 1, 0.3, 1, 1, 1]}],
+        },
+    }
+
+
 PUSH = {
     "direction_deg": {"values": [0]},
     "magnitude_N": {"values": [60]},
@@ -94,6 +104,22 @@ PUSH = {
                 }
             },
             r"tune.held_out': the held-out seeds must differ.*\[2\]",
+        ),
+        (  # push_forward_100N lists qp, socp, jerk; the sweep runs qp and jerk
+            {"axes": [{"key": "backends.1.options.solver", "values": ["clarabel", "ecos"]}]},
+            r"key 'axes\[0\]': backends.1.options.solver sets the run 'socp' of "
+            r"push_forward_100N.yaml, which the sweep does not run \(qp is backends.0, jerk is "
+            r"backends.2\)",
+        ),
+        (
+            {"tune": _tune("backends.2.momentum_gains.kp_com", "backends.2.options.kp")},
+            r"key 'tune.parameters.qp\[0\].key': backends.2.momentum_gains.kp_com sets the run "
+            r"'jerk' of push_forward_100N.yaml, not 'qp'",
+        ),
+        (
+            {"tune": _tune("backends.0.momentum_gains.kp_com", "backends.2.options.kq")},
+            r"key 'tune.parameters.jerk': the gains e000 \{'backends.2.options.kq': .*\}: "
+            r".*push_forward_100N.yaml: key 'backends\[2\].options': .*'kq'",
         ),
     ],
 )

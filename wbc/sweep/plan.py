@@ -197,6 +197,35 @@ class SweepPlan:
                     f"{', '.join(sorted(spec.tune.parameters))})"
                 )
         self.check(self.variants(self.all_seeds()))
+        self._check_gains()
+
+    def _check_gains(self) -> None:
+        """Check every tuned gain of the design against the scenario schema on the first
+        variant, and the first evaluation of each run label in full (backend options).
+
+        Raises:
+            SweepSpecError: A gain is invalid; the message names the label and the gains.
+        """
+        from wbc.sweep.tune import design
+
+        spec = self.spec
+        if spec.tune is None:
+            return
+        variant = self.variants(spec.repeats.seeds[:1])[0]
+        base = variant.base
+        for label in spec.tune.parameters:
+            for k, evaluation in enumerate(design(spec.tune, label)[1:]):
+                overrides = (*variant.overrides, *evaluation.overrides)
+                try:
+                    document = apply_overrides(base.document, overrides, base.path)
+                    parse_scenario(document, base.path)
+                    if k == 0:
+                        load_scenario(base.path, overrides)
+                except ScenarioError as exc:
+                    raise SweepSpecError(
+                        f"{spec.source}: key 'tune.parameters.{label}': the gains "
+                        f"{evaluation.gains_id} {evaluation.values}: {exc}"
+                    ) from exc
 
     # -- bases and phases ------------------------------------------------------------------
     def _base(self, path: Path) -> Base:
@@ -222,7 +251,41 @@ class SweepPlan:
                     f"in {path.name} ({', '.join(labels)})"
                 )
         entries = {run.label: i for i, run in enumerate(parse_scenario(document, path).backends)}
-        return Base(path, document, scenario, tuple(b.label for b in scenario.backends), entries)
+        base = Base(path, document, scenario, tuple(b.label for b in scenario.backends), entries)
+        self._check_run_keys(base)
+        return base
+
+    def _check_run_keys(self, base: Base) -> None:
+        """Refuse an axis key that sets a run the sweep does not run, and a tuned key that
+        sets another run than its own (``backends.N`` counts every run of the file)."""
+        spec = self.spec
+        by_index = {i: label for label, i in base.entries.items()}
+        where = ", ".join(f"{label} is backends.{base.entries[label]}" for label in base.labels)
+
+        def run_of(key: str) -> str | None:
+            parts = key.split(".")
+            if len(parts) > 1 and parts[0] == "backends" and parts[1].isdigit():
+                return by_index.get(int(parts[1]))
+            return None
+
+        keys = [(a.where, k) for a in spec.axes for k in a.keys]
+        keys += [(f"repeats.seed_keys.{i}", k) for i, k in enumerate(spec.repeats.seed_keys)]
+        for at, key in keys:
+            label = run_of(key)
+            if label is not None and label not in base.labels:
+                raise SweepSpecError(
+                    f"{spec.source}: key '{at}': {key} sets the run {label!r} of "
+                    f"{base.path.name}, which the sweep does not run ({where})"
+                )
+        for label, parameters in (spec.tune.parameters if spec.tune is not None else {}).items():
+            for i, parameter in enumerate(parameters):
+                target = run_of(parameter.key)
+                if target is not None and target != label:
+                    raise SweepSpecError(
+                        f"{spec.source}: key 'tune.parameters.{label}[{i}].key': "
+                        f"{parameter.key} sets the run {target!r} of {base.path.name}, not "
+                        f"{label!r} ({where})"
+                    )
 
     def _settings_phases(self, base: Base) -> PhaseTimes:
         """Phase times known without a run: a balancing scenario never switches; a contact-
