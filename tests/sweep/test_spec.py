@@ -153,3 +153,23 @@ def test_the_common_options_are_taken_and_a_bad_spec_still_refused(
         f"wbc: error: {spec}: key 'timeout_s': must be > 0.0, got 0\n"
     )
     assert not out.exists()
+
+
+def test_an_axis_over_one_runs_gains_pairs_each_of_its_values_once(write_spec) -> None:
+    # push_forward_100N's jerk is backends.2: its K_p changes the jerk's runs alone
+    kp = [[15, 15, 5, 15, 15, 15], [30, 30, 10, 30, 30, 30]]
+    plan = SweepPlan(
+        load_spec(write_spec({"axes": [{"key": "backends.2.options.kp", "values": kp}]}))
+    )
+    tasks = plan.run_tasks(plan.variants(plan.spec.repeats.seeds))
+    qp = [t for t in tasks if t.label == "qp"]
+    jerk = [t for t in tasks if t.label == "jerk"]
+    assert len(qp) == len(jerk) == 4  # 2 values x 2 seeds
+    assert len({t.run_id for t in qp}) == 2  # one qp run per seed, computed once
+    assert len({t.run_id for t in jerk}) == 4
+    # every jerk run has a variant of its own, paired with exactly one qp row of its seed
+    assert len({t.variant_id for t in jerk}) == 4
+    assert sorted(t.variant_id for t in qp) == sorted(t.variant_id for t in jerk)
+    for task in jerk:
+        (partner,) = [t for t in qp if t.variant_id == task.variant_id]
+        assert dict(partner.columns) == dict(task.columns)

@@ -57,6 +57,26 @@ def test_survival_table_counts_degraded_runs_and_runs_without_a_result_apart() -
     assert table.loc["a", "degraded_ci_high"] == pytest.approx(expected.high, abs=1e-12)
 
 
+def test_survival_table_counts_a_run_repeated_in_the_plan_once_per_group() -> None:
+    # an axis over the jerk's gains repeats each qp run once per value of that axis
+    rows = pd.DataFrame(
+        {
+            "run_id": ["q1", "q1", "q2", "q2", "j1", "j2", "j3", "j4"],
+            "backend": ["qp"] * 4 + ["jerk"] * 4,
+            "axis.kp": [15.0, 30.0, 15.0, 30.0, 15.0, 30.0, 15.0, 30.0],
+            "status": ["ok"] * 8,
+            "outcome": ["completed"] * 2 + ["fell"] * 2 + ["completed"] * 4,
+            "survived": [True] * 2 + [False] * 2 + [True] * 4,
+        }
+    )
+    table = survival_table(rows, ["backend"]).set_index("backend")
+    assert table.loc["qp", ["runs", "survived"]].tolist() == [2, 1]
+    assert (table.loc["qp", "ci_low"], table.loc["qp", "ci_high"]) == wilson_interval(1, 2)
+    assert table.loc["jerk", ["runs", "survived"]].tolist() == [4, 4]
+    per_value = survival_table(rows, ["backend", "axis.kp"])
+    assert per_value.loc[per_value["backend"] == "qp", "runs"].tolist() == [2, 2]
+
+
 def _paired_rows(seed: int = 0) -> pd.DataFrame:
     rng = np.random.default_rng(seed)
     rows = []

@@ -6,8 +6,11 @@ entry of its backend run, and the code version. The code version hashes every so
 of the ``wbc`` package (``.py``, ``.c``, the bundled robot configs) and the versions of the
 packages a run's numbers depend on: a change of either gives new ids, so a rerun computes
 the runs again instead of mixing versions; a change to the docs, the tests or a spec's
-comments keeps them. The variant id hashes the document without any backend: the runs of
-every backend on one variant and seed share it (the pairing key of the statistics).
+comments keeps them. The variant id hashes the document with every backend entry (it is the
+same for every run of one variant and seed): the runs of every backend on one variant and seed
+share it (the pairing key of the statistics), and an axis over one run's options (the jerk's
+gains) gives variants of their own, each paired with the runs of the other backends, whose
+ids it leaves unchanged (they are computed once).
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ RUN_PACKAGES = (
 )
 
 _SOURCE_SUFFIXES = (".py", ".c", ".yaml")
-_LEFT_OUT = ("name", "description", "backends")
+_DESCRIPTIVE = ("name", "description")
 
 
 def content_hash(*parts: Any) -> str:
@@ -50,9 +53,11 @@ def content_hash(*parts: Any) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:32]
 
 
-def physical_content(document: dict[str, Any]) -> dict[str, Any]:
-    """A scenario document without its name, description and backends."""
-    return {k: v for k, v in document.items() if k not in _LEFT_OUT}
+def physical_content(document: dict[str, Any], backends: bool = False) -> dict[str, Any]:
+    """A scenario document without its name and description, and without its backends
+    unless ``backends``."""
+    left_out = _DESCRIPTIVE if backends else (*_DESCRIPTIVE, "backends")
+    return {k: v for k, v in document.items() if k not in left_out}
 
 
 @functools.cache

@@ -133,8 +133,8 @@ class Variant(NamedTuple):
     Attributes:
         base: Its base scenario.
         overrides: Fixed, axis, seed and push overrides, in this order.
-        variant_id: Hash of the resolved document without backends (and of the push's
-            direction and start, when the magnitude is left to a bisection).
+        variant_id: Hash of the resolved document, every backend entry included (and of the
+            push's direction and start, when the magnitude is left to a bisection).
         columns: Row columns: the axis values, the seed and repeat, the push.
         grid_index: Index of each grid axis's value (to pick the variants checked in full).
         push: ``(direction_deg, start)`` of the push, or None without a push.
@@ -383,7 +383,7 @@ class SweepPlan:
                 overrides.append(("disturbances", [*own, disturbance]))
         document = apply_overrides(base.document, overrides[len(spec.fixed) :], base.path)
         unset_push = push if spec.push is not None and "push.magnitude_N" not in values else None
-        variant_id = content_hash("variant", physical_content(document), unset_push)
+        variant_id = content_hash("variant", physical_content(document, True), unset_push)
         return Variant(base, tuple(overrides), variant_id, columns, index, push)
 
     def check(self, variants: Iterable[Variant]) -> None:
@@ -445,7 +445,7 @@ class SweepPlan:
         entry = document["backends"][base.entries[label]]
         run_id = content_hash("run", physical_content(document), entry, self.code_version)
         if variant_id is None:
-            variant_id = content_hash("variant", physical_content(document), None)
+            variant_id = content_hash("variant", physical_content(document, True), None)
         return RunTask(
             run_id=run_id,
             variant_id=variant_id,

@@ -196,14 +196,18 @@ def write_report(
     frame = _with_force_rate(plan_frame(tasks, store.read("results")))
     runs = frame[frame["set"] != "nominal"] if len(frame) else frame
     backends = sorted(runs["backend"].unique()) if len(runs) else []
+    # an axis over another run's options repeats that run in the plan: count it once
+    distinct = runs.drop_duplicates("run_id") if len(runs) else runs
     report = HtmlReport(f"Sweep {spec.name}", collect_run_header(PACKAGES))
     report.section("What ran")
     if spec.description:
         report.paragraph(spec.description.strip())
-    counts = runs["status"].value_counts().to_dict() if len(runs) else {}
-    outcomes = runs.loc[runs["status"] == "ok", "outcome"].value_counts() if len(runs) else {}
+    counts = distinct["status"].value_counts().to_dict() if len(runs) else {}
+    outcomes = (
+        distinct.loc[distinct["status"] == "ok", "outcome"].value_counts() if len(runs) else {}
+    )
     report.paragraph(
-        f"{len(runs)} runs planned ({len(spec.scenarios)} base scenario(s), backends "
+        f"{len(distinct)} runs planned ({len(spec.scenarios)} base scenario(s), backends "
         f"{', '.join(backends)}, seeds {', '.join(map(str, plan.all_seeds()))}); by status: "
         + ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
         + "; by outcome: "
@@ -240,11 +244,11 @@ def write_report(
         report.table(paired)
         store.write_file("paired.csv", paired.to_csv(index=False))
         report.section("Metric distributions")
-        report.figure(distributions_figure(runs, backends), "Over the survived runs.")
+        report.figure(distributions_figure(distinct, backends), "Over the survived runs.")
     elif spec.tune is not None and len(runs):
         _tuning(report, store, runs, spec)
 
-    failed = runs[runs["status"] != "ok"] if len(runs) else runs
+    failed = distinct[distinct["status"] != "ok"] if len(runs) else runs
     report.section("Runs without a result")
     if len(failed):
         columns = [c for c in ("run_id", "backend", "seed", "status", "error") if c in failed]
@@ -265,7 +269,7 @@ def _survival_sections(report: HtmlReport, store: SweepStore, runs: pd.DataFrame
         "Wilson 95 % interval, over the runs with a result.",
     )
     store.write_file("survival.csv", table.to_csv(index=False))
-    ok = runs[runs["status"] == "ok"]
+    ok = runs[runs["status"] == "ok"].drop_duplicates("run_id")
     if len(ok):
         counts = pd.crosstab(ok["backend"], ok["outcome"])
         counts = counts[[label for label in _OUTCOMES if label in counts.columns]]

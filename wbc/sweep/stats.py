@@ -49,8 +49,12 @@ def wilson_interval(
 def survival_table(rows: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
     """Survival rate and degraded rate, each with its Wilson interval, per group.
 
+    A run is counted once per group: an axis over another run's options repeats a run in
+    the plan (the same ``run_id`` for every value of that axis).
+
     Args:
-        rows: Run rows (``status``, ``survived``, ``outcome``).
+        rows: Run rows (``status``, ``survived``, ``outcome``; ``run_id`` when a run may
+            appear more than once).
         by: Grouping columns (``["backend"]``, ``["backend", "push_phase"]``).
 
     Returns:
@@ -58,6 +62,8 @@ def survival_table(rows: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
         included), ``rate``, ``ci_low``, ``ci_high``, ``degraded``, ``degraded_rate``,
         ``degraded_ci_low``, ``degraded_ci_high`` (of the same runs), ``no_result``.
     """
+    if "run_id" in rows:
+        rows = rows.drop_duplicates([*by, "run_id"])
     out = []
     for key, group in rows.groupby(list(by), sort=True, dropna=False):
         ok = group["status"] == "ok"
