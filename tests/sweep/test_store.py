@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -127,3 +128,26 @@ def test_a_foreign_directory_is_refused_before_any_run(
     assert error.startswith(f"wbc: error: {out} is not a sweep directory written by wbc"), error
     assert os.listdir(out) == ["thesis.tex"] and (out / "thesis.tex").read_text() == "years of work"
     assert sorted(os.listdir(tmp_path)) == ["spec.yaml", "thesis"]  # no lock left beside
+
+
+@pytest.mark.parametrize(
+    ("address", "message"),
+    [
+        ("nonsense", r"missing port number in address 'nonsense'"),
+        ("tcp://host", r"missing port number"),
+        ("foo://host:8786", r"unknown address scheme 'foo'"),
+    ],
+)
+def test_a_bad_scheduler_address_is_refused_before_anything_is_written(
+    write_spec, tmp_path: Path, monkeypatch, capsys, address: str, message: str
+) -> None:
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a cluster was contacted")
+
+    monkeypatch.setattr(sweep_run, "connect", no_cluster)
+    spec, out = write_spec(), tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--scheduler", address]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"wbc: error: --scheduler {address}: not a Dask scheduler "), error
+    assert re.search(message, error) and error.endswith("give tcp://HOST:PORT\n"), error
+    assert sorted(os.listdir(tmp_path)) == ["spec.yaml"]

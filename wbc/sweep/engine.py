@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from distributed import Client, Future
     from tqdm import tqdm
 
-__all__ = ["WINDOW_PER_THREAD", "connect", "stream"]
+__all__ = ["WINDOW_PER_THREAD", "check_scheduler", "connect", "stream"]
 
 WINDOW_PER_THREAD = 4
 
@@ -44,6 +44,26 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def check_scheduler(address: str) -> None:
+    """Refuse a scheduler address Dask cannot read (checked before anything is written).
+
+    Raises:
+        WbcError: No scheme Dask knows, or a ``tcp``/``tls`` address without a port.
+    """
+    from distributed.comm.addressing import parse_address
+    from distributed.comm.registry import get_backend
+
+    try:
+        scheme, location = parse_address(address)
+        backend = get_backend(scheme)
+        if scheme in ("tcp", "tls"):
+            backend.get_address_host_port(location)
+    except ValueError as exc:
+        raise WbcError(
+            f"--scheduler {address}: not a Dask scheduler address ({exc}); give tcp://HOST:PORT"
+        ) from None
+
+
 @contextlib.contextmanager
 def connect(
     scheduler: str | None = None, workers: int | None = None, scratch: Path | None = None
@@ -57,7 +77,7 @@ def connect(
             directory).
 
     Raises:
-        WbcError: The scheduler cannot be reached.
+        WbcError: The scheduler address is invalid or cannot be reached.
     """
     from distributed import Client, LocalCluster
 
@@ -69,7 +89,7 @@ def connect(
     if scheduler is not None:
         try:
             client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise WbcError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
         with client:
             yield client

@@ -22,7 +22,7 @@ import pandas as pd
 
 from wbc.sweep import tune as tuning
 from wbc.sweep.axes import PhaseTimes
-from wbc.sweep.engine import connect, stream
+from wbc.sweep.engine import check_scheduler, connect, stream
 from wbc.sweep.plan import LimitTask, RunTask, SweepPlan
 from wbc.sweep.results import provenance
 from wbc.sweep.spec import SweepSpecError, load_spec
@@ -228,10 +228,12 @@ def run_sweep(
     Raises:
         SweepSpecError: The spec or a variant is invalid (nothing run, nothing written).
         OutputError: The output directory is refused (nothing run).
-        WbcError: The scheduler cannot be reached.
+        WbcError: The scheduler address is invalid (nothing written) or cannot be reached.
     """
     from wbc.sweep.report import write_report
 
+    if scheduler is not None:
+        check_scheduler(scheduler)
     spec = load_spec(spec_path)
     plan = SweepPlan(spec)
     with SweepStore.open(out, spec.name) as store:
