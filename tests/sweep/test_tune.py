@@ -3,12 +3,14 @@ order, and held-out variants the tuning never ran."""
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from wbc.sweep.report import pareto_figure
 from wbc.sweep.run import run_sweep
 from wbc.sweep.spec import TuneSpec, load_spec
 from wbc.sweep.tune import DEFAULT, design, rank_evaluations
@@ -64,6 +66,24 @@ def test_the_objective_puts_survival_first() -> None:
     assert table.loc["e001", "rank"] == 1  # 3 survived beat 2, however small the error
     assert table.loc["e000", ["survived", "degraded"]].tolist() == [2, 1]
     assert table.loc["e000", "score"] == pytest.approx(0.01 / 0.1 + 10.0 / 1000.0)
+
+
+def test_the_pareto_figure_draws_a_tuning_without_a_survived_run() -> None:
+    # every run refused (a worker running other code): the report must still be written
+    rows = pd.DataFrame(
+        {
+            "backend": ["qp", "qp", "jerk", "jerk"],
+            "gains_id": [DEFAULT, "e000"] * 2,
+            "gains": ["{}"] * 4,
+            "status": ["refused"] * 4,
+            "outcome": [""] * 4,
+            "survived": [False] * 4,
+            "momentum_linear_rms_kgm_per_s": [math.nan] * 4,
+        }
+    )
+    table = rank_evaluations(rows, TuneSpec(1, "sobol", 0, {}, (9,), 0.1, 1000.0))
+    assert table["no_result"].tolist() == [1, 1, 1, 1]
+    pareto_figure(table).savefig(io.BytesIO(), format="png")
 
 
 def test_the_protocol_tunes_on_training_variants_and_tests_on_held_out_ones(

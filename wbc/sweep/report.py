@@ -173,9 +173,13 @@ def pareto_figure(ranking: pd.DataFrame) -> Figure:
         ax.scatter(default["continuity"], default["momentum"], marker="x", s=50, color=colour)
     ax.set_xlabel("largest commanded force rate, N/s (median over survived runs)")
     ax.set_ylabel("linear momentum error RMS, kg m/s (median)")
-    ax.set_xscale("log")
+    if (ranking["continuity"] > 0).any():
+        ax.set_xscale("log")
+    else:  # no evaluation has a survived run (or a result): the tables say why
+        ax.text(0.5, 0.5, "no evaluation with a survived run", ha="center", transform=ax.transAxes)
     ax.set_title("tuning: evaluations (dots), Pareto front (line), defaults (x)", fontsize=9)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
 
