@@ -23,6 +23,16 @@ def test_shipped_sweeps_validate(path: Path) -> None:
     assert plan.variants(plan.spec.repeats.seeds)
 
 
+def _tune(qp_key: str, jerk_key: str) -> dict:
+    return {
+        "budget": 2,
+        "parameters": {
+            "qp": [{"key": qp_key, "low": 20, "high": 80, "scale": [1, 1, 0.2]}],
+            "jerk": [{"key": jerk_key, "low": 10, "high": 60, "scale": [1, 1, 0.3, 1, 1, 1]}],
+        },
+    }
+
+
 PUSH = {
     "direction_deg": {"values": [0]},
     "magnitude_N": {"values": [60]},
@@ -100,6 +110,22 @@ PUSH = {
             },
             r"tune.held_out': the held-out seeds must differ.*\[2\]",
         ),
+        (  # push_forward_100N lists qp, socp, jerk; the sweep runs qp and jerk
+            {"axes": [{"key": "backends.1.options.solver", "values": ["clarabel", "ecos"]}]},
+            r"key 'axes\[0\]': backends.1.options.solver sets the run 'socp' of "
+            r"push_forward_100N.yaml, which the sweep does not run \(qp is backends.0, jerk is "
+            r"backends.2\)",
+        ),
+        (
+            {"tune": _tune("backends.2.momentum_gains.kp_com", "backends.2.options.kp")},
+            r"key 'tune.parameters.qp\[0\].key': backends.2.momentum_gains.kp_com sets the run "
+            r"'jerk' of push_forward_100N.yaml, not 'qp'",
+        ),
+        (
+            {"tune": _tune("backends.0.momentum_gains.kp_com", "backends.2.options.kq")},
+            r"key 'tune.parameters.jerk': the gains e000 \{'backends.2.options.kq': .*\}: "
+            r".*push_forward_100N.yaml: key 'backends\[2\].options': .*'kq'",
+        ),
     ],
 )
 def test_a_bad_spec_is_refused_before_any_run(
@@ -161,3 +187,23 @@ def test_the_common_options_are_taken_and_a_bad_spec_still_refused(
         f"wbc: error: {spec}: key 'timeout_s': must be > 0.0, got 0\n"
     )
     assert not out.exists()
+
+
+def test_an_axis_over_one_runs_gains_pairs_each_of_its_values_once(write_spec) -> None:
+    # push_forward_100N's jerk is backends.2: its K_p changes the jerk's runs alone
+    kp = [[15, 15, 5, 15, 15, 15], [30, 30, 10, 30, 30, 30]]
+    plan = SweepPlan(
+        load_spec(write_spec({"axes": [{"key": "backends.2.options.kp", "values": kp}]}))
+    )
+    tasks = plan.run_tasks(plan.variants(plan.spec.repeats.seeds))
+    qp = [t for t in tasks if t.label == "qp"]
+    jerk = [t for t in tasks if t.label == "jerk"]
+    assert len(qp) == len(jerk) == 4  # 2 values x 2 seeds
+    assert len({t.run_id for t in qp}) == 2  # one qp run per seed, computed once
+    assert len({t.run_id for t in jerk}) == 4
+    # every jerk run has a variant of its own, paired with exactly one qp row of its seed
+    assert len({t.variant_id for t in jerk}) == 4
+    assert sorted(t.variant_id for t in qp) == sorted(t.variant_id for t in jerk)
+    for task in jerk:
+        (partner,) = [t for t in qp if t.variant_id == task.variant_id]
+        assert dict(partner.columns) == dict(task.columns)

@@ -133,8 +133,8 @@ class Variant(NamedTuple):
     Attributes:
         base: Its base scenario.
         overrides: Fixed, axis, seed and push overrides, in this order.
-        variant_id: Hash of the resolved document without backends (and of the push's
-            direction and start, when the magnitude is left to a bisection).
+        variant_id: Hash of the resolved document, every backend entry included (and of the
+            push's direction and start, when the magnitude is left to a bisection).
         columns: Row columns: the axis values, the seed and repeat, the push.
         grid_index: Index of each grid axis's value (to pick the variants checked in full).
         push: ``(direction_deg, start)`` of the push, or None without a push.
@@ -197,6 +197,35 @@ class SweepPlan:
                     f"{', '.join(sorted(spec.tune.parameters))})"
                 )
         self.check(self.variants(self.all_seeds()))
+        self._check_gains()
+
+    def _check_gains(self) -> None:
+        """Check every tuned gain of the design against the scenario schema on the first
+        variant, and the first evaluation of each run label in full (backend options).
+
+        Raises:
+            SweepSpecError: A gain is invalid; the message names the label and the gains.
+        """
+        from wbc.sweep.tune import design
+
+        spec = self.spec
+        if spec.tune is None:
+            return
+        variant = self.variants(spec.repeats.seeds[:1])[0]
+        base = variant.base
+        for label in spec.tune.parameters:
+            for k, evaluation in enumerate(design(spec.tune, label)[1:]):
+                overrides = (*variant.overrides, *evaluation.overrides)
+                try:
+                    document = apply_overrides(base.document, overrides, base.path)
+                    parse_scenario(document, base.path)
+                    if k == 0:
+                        load_scenario(base.path, overrides)
+                except ScenarioError as exc:
+                    raise SweepSpecError(
+                        f"{spec.source}: key 'tune.parameters.{label}': the gains "
+                        f"{evaluation.gains_id} {evaluation.values}: {exc}"
+                    ) from exc
 
     # -- bases and phases ------------------------------------------------------------------
     def _base(self, path: Path) -> Base:
@@ -222,7 +251,41 @@ class SweepPlan:
                     f"in {path.name} ({', '.join(labels)})"
                 )
         entries = {run.label: i for i, run in enumerate(parse_scenario(document, path).backends)}
-        return Base(path, document, scenario, tuple(b.label for b in scenario.backends), entries)
+        base = Base(path, document, scenario, tuple(b.label for b in scenario.backends), entries)
+        self._check_run_keys(base)
+        return base
+
+    def _check_run_keys(self, base: Base) -> None:
+        """Refuse an axis key that sets a run the sweep does not run, and a tuned key that
+        sets another run than its own (``backends.N`` counts every run of the file)."""
+        spec = self.spec
+        by_index = {i: label for label, i in base.entries.items()}
+        where = ", ".join(f"{label} is backends.{base.entries[label]}" for label in base.labels)
+
+        def run_of(key: str) -> str | None:
+            parts = key.split(".")
+            if len(parts) > 1 and parts[0] == "backends" and parts[1].isdigit():
+                return by_index.get(int(parts[1]))
+            return None
+
+        keys = [(a.where, k) for a in spec.axes for k in a.keys]
+        keys += [(f"repeats.seed_keys.{i}", k) for i, k in enumerate(spec.repeats.seed_keys)]
+        for at, key in keys:
+            label = run_of(key)
+            if label is not None and label not in base.labels:
+                raise SweepSpecError(
+                    f"{spec.source}: key '{at}': {key} sets the run {label!r} of "
+                    f"{base.path.name}, which the sweep does not run ({where})"
+                )
+        for label, parameters in (spec.tune.parameters if spec.tune is not None else {}).items():
+            for i, parameter in enumerate(parameters):
+                target = run_of(parameter.key)
+                if target is not None and target != label:
+                    raise SweepSpecError(
+                        f"{spec.source}: key 'tune.parameters.{label}[{i}].key': "
+                        f"{parameter.key} sets the run {target!r} of {base.path.name}, not "
+                        f"{label!r} ({where})"
+                    )
 
     def _settings_phases(self, base: Base) -> PhaseTimes:
         """Phase times known without a run: a balancing scenario never switches; a contact-
@@ -320,7 +383,7 @@ class SweepPlan:
                 overrides.append(("disturbances", [*own, disturbance]))
         document = apply_overrides(base.document, overrides[len(spec.fixed) :], base.path)
         unset_push = push if spec.push is not None and "push.magnitude_N" not in values else None
-        variant_id = content_hash("variant", physical_content(document), unset_push)
+        variant_id = content_hash("variant", physical_content(document, True), unset_push)
         return Variant(base, tuple(overrides), variant_id, columns, index, push)
 
     def check(self, variants: Iterable[Variant]) -> None:
@@ -382,7 +445,7 @@ class SweepPlan:
         entry = document["backends"][base.entries[label]]
         run_id = content_hash("run", physical_content(document), entry, self.code_version)
         if variant_id is None:
-            variant_id = content_hash("variant", physical_content(document), None)
+            variant_id = content_hash("variant", physical_content(document, True), None)
         return RunTask(
             run_id=run_id,
             variant_id=variant_id,
