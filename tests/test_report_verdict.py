@@ -36,6 +36,7 @@ def _scenario(
     logs: dict[str, pd.DataFrame],
     outcomes: dict[str, str],
     backends: dict[str, str],
+    outside_k: dict[str, int] | None = None,
     **recorded: dict[str, object],
 ):
     """The verdict of one scenario; ``recorded``: more columns of runs.csv, by run label."""
@@ -54,7 +55,7 @@ def _scenario(
         ]
     )
     fallbacks = {label: int(log["fallback"].sum()) for label, log in logs.items()}
-    return scenario_verdict("s", runs, fallbacks, events, logs, FEET)
+    return scenario_verdict("s", runs, fallbacks, events, logs, FEET, outside_k)
 
 
 def test_a_fallen_run_is_compared_over_the_common_window() -> None:
@@ -97,6 +98,33 @@ def test_a_fallback_dominated_run_is_named() -> None:
     log.loc[:5, "fallback"] = True
     verdict = _scenario({"socp": log}, {"socp": "completed"}, {"socp": "socp"})
     assert "mostly fallbacks" not in verdict.line
+
+
+def test_every_failure_is_counted_beside_the_outcome_and_in_the_line() -> None:
+    """Fallbacks too few to dominate, saturated torques and wrenches outside K, and the events
+    of runs.csv (a state-machine timeout) are shown for a run that completed."""
+    qp, jerk = synthetic_log(), synthetic_log()
+    qp.loc[10:14, "fallback"] = True  # 5 of 101 steps: not "mostly fallbacks"
+    verdict = _scenario(
+        {"qp": qp, "jerk": jerk},
+        {"qp": "completed", "jerk": "completed"},
+        {"qp": "qp", "jerk": "jerk"},
+        outside_k={"qp": 24, "jerk": 0},
+        saturated_steps={"qp": 0, "jerk": 3},
+        events={"qp": "", "jerk": "state machine timeout in return"},
+    )
+    assert "all 2 runs completed; counted: qp 5 fallback steps, 24 steps with a measured " in (
+        verdict.line
+    )
+    assert "; jerk 3 steps with a saturated torque;" in verdict.line
+    assert "mostly fallbacks" not in verdict.line
+    html = verdict_matrix([verdict], FEET)
+    assert '24 steps with a measured wrench outside K">5 / 0 / 24</span>' in html
+    assert 'saturated torque">0 / 3 / 0</span>' in html
+    assert "events: state machine timeout in return</span>" in html
+    quiet = _scenario({"qp": synthetic_log()}, {"qp": "completed"}, {"qp": "qp"})
+    assert "counted" not in quiet.line
+    assert '<td class="num">0 / 0 / 0</td>' in verdict_matrix([quiet], FEET)
 
 
 def test_qp_and_socp_identity_is_measured() -> None:

@@ -291,9 +291,10 @@ def _swatches(styles: Mapping[str, figures.Style]) -> str:
 
 def verdict_matrix(verdicts: Sequence[ScenarioVerdict], feet: tuple[str, ...]) -> str:
     """The verdict matrix as trusted HTML: per scenario a row with its sentence, then a row per
-    run with its outcome and the numbers that decide."""
+    run with its outcome (its events below it), its counted failures and the numbers that
+    decide."""
     window = round(metrics.CHANGE_WINDOW * 1000)
-    head = ["run", "outcome"]
+    head = ["run", "outcome", "fallback / saturated / outside-K steps"]
     head += [
         f"{kind} {foot}: f* / f change over {window} ms [N]"
         for kind in EVENT_KINDS
@@ -324,7 +325,19 @@ def verdict_matrix(verdicts: Sequence[ScenarioVerdict], feet: tuple[str, ...]) -
                     f' <span class="badge warn">mostly fallbacks: {run.fallbacks} of '
                     f"{run.steps} steps</span>"
                 )
+            if run.events:
+                outcome += (
+                    f'<br><span class="caption" title="{html.escape(run.events, quote=True)}">'
+                    f"events: {html.escape(shorten(run.events, REASON_LENGTH))}</span>"
+                )
             cells.append(f"<td>{outcome}</td>")
+            counts = f"{run.fallbacks} / {run.saturated} / {run.outside_k}"
+            if run.counted:
+                counts = (
+                    f'<span class="badge warn" title="{html.escape(run.counted, quote=True)}">'
+                    f"{counts}</span>"
+                )
+            cells.append(f'<td class="num">{counts}</td>')
             if not verdict.kinds:
                 cells.append(
                     f'<td colspan="{len(EVENT_KINDS) * (len(feet) + 1)}" style="color:#777">'
@@ -479,22 +492,16 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
     outcomes = dict(zip(runs["scenario"] + "/" + runs["backend"], runs["outcome"], strict=True))
     verdicts = []
     for scenario in scenarios:
-        table = runs[runs["scenario"] == scenario]
-        fallbacks = dict(
-            zip(
-                metrics_table.loc[metrics_table["scenario"] == scenario, "backend"],
-                metrics_table.loc[metrics_table["scenario"] == scenario, "fallbacks"].fillna(0),
-                strict=True,
-            )
-        )
+        rows = metrics_table[metrics_table["scenario"] == scenario].set_index("backend")
         verdicts.append(
             scenario_verdict(
                 scenario,
-                table,
-                fallbacks,
+                runs[runs["scenario"] == scenario],
+                rows["fallbacks"].fillna(0).to_dict(),
                 events[events["scenario"] == scenario],
                 logs_by_scenario[scenario],
                 feet_of[scenario],
+                rows.get("steps_meas_outside_K", pd.Series(dtype=float)).fillna(0).to_dict(),
             )
         )
 
@@ -512,7 +519,11 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
         "0 s to the first run's end), so a run that fell early is compared over the same "
         "time. Outcomes are those of runs.csv; a label this report does not know counts as a "
         f"failure. A run is 'mostly fallbacks' when more than {metrics.FALLBACK_DOMINATED:.0%} "
-        "of its steps fell back (its backend did not choose those wrenches)."
+        "of its steps fell back (its backend did not choose those wrenches). The failures "
+        "counted for every run are its fallback steps, its steps with a saturated torque "
+        "(runs.csv) and its steps with a measured wrench of a foot in contact outside K "
+        "(metrics.csv); its events (runs.csv: state-machine timeouts, the first fallback, "
+        "MuJoCo's warnings) are below its outcome."
     )
 
     report.section("Contact events")

@@ -14,7 +14,10 @@ and one sentence per scenario, all computed from the comparison's tables and log
   (:func:`wbc.metrics.common_window_errors`), so that a run that fell early is not set beside
   the others' whole runs.
 * A run whose steps were mostly fallbacks (:func:`wbc.metrics.fallback_dominated`) is named
-  as such, whatever its outcome.
+  as such, whatever its outcome. Every run's fallback steps, steps with a saturated torque
+  and steps with a measured wrench outside K are counted beside its outcome, a completed
+  run's too, and its notable events (``runs.csv``: state-machine timeouts, MuJoCo's warnings)
+  are shown under it.
 * qp and socp runs whose commanded wrenches agree to :data:`wbc.metrics.IDENTICAL` at every
   common step are stated identical ("no cone bound"), measured from the logs.
 """
@@ -67,6 +70,10 @@ class RunVerdict(NamedTuple):
         reason: Why, in a few words (``""``: completed, or not recorded).
         end_s: Last logged time, s (NaN without a log).
         fallbacks: Steps that fell back.
+        saturated: Steps with a saturated torque (``runs.csv``; 0 when not recorded).
+        outside_k: Steps with a measured wrench of a foot in contact outside K
+            (``metrics.csv``; 0 when not recorded).
+        events: Its notable events, ``"; "``-separated (``runs.csv``; ``""``: none).
         steps: Logged control steps.
         changes: ``(event kind, foot) -> (commanded, measured)`` largest force change over
             the change window, N (absent: no such event in this run).
@@ -82,6 +89,9 @@ class RunVerdict(NamedTuple):
     reason: str
     end_s: float
     fallbacks: int
+    saturated: int
+    outside_k: int
+    events: str
     steps: int
     changes: dict[tuple[str, str], tuple[float, float]]
     load: dict[str, float]
@@ -97,6 +107,16 @@ class RunVerdict(NamedTuple):
     def dominated(self) -> bool:
         """Whether most of its steps were fallbacks."""
         return metrics.fallback_dominated(self.fallbacks, self.steps)
+
+    @property
+    def counted(self) -> str:
+        """Its counted failures in words (``""``: none)."""
+        counts = (
+            (self.fallbacks, "fallback steps"),
+            (self.saturated, "steps with a saturated torque"),
+            (self.outside_k, "steps with a measured wrench outside K"),
+        )
+        return ", ".join(f"{n} {what}" for n, what in counts if n)
 
 
 class ScenarioVerdict(NamedTuple):
@@ -125,7 +145,8 @@ def _run_verdict(
     outcome: str,
     outcome_time: float,
     reason: str,
-    fallbacks: int,
+    counts: tuple[int, int, int],
+    events_text: str,
     log: pd.DataFrame,
     events: pd.DataFrame,
     momentum: Mapping[str, float],
@@ -148,7 +169,10 @@ def _run_verdict(
         outcome_time=outcome_time,
         reason=reason,
         end_s=float(log["time"].iloc[-1]) if len(log) else float("nan"),
-        fallbacks=fallbacks,
+        fallbacks=counts[0],
+        saturated=counts[1],
+        outside_k=counts[2],
+        events=events_text,
         steps=len(log),
         changes=changes,
         load=load,
@@ -182,21 +206,28 @@ def scenario_verdict(
     events: pd.DataFrame,
     logs: Mapping[str, pd.DataFrame],
     feet: tuple[str, ...],
+    outside_k: Mapping[str, int] | None = None,
 ) -> ScenarioVerdict:
     """The verdict of one scenario.
 
     Args:
         scenario: Its name.
         runs: Its rows of ``runs.csv`` (``backend`` = label, ``backend_name``, ``outcome``;
-            ``outcome_time_s`` and ``outcome_reason`` when recorded).
+            ``outcome_time_s``, ``outcome_reason``, ``saturated_steps`` and ``events`` when
+            recorded).
         fallbacks: Fallback steps per run label (``metrics.csv``).
         events: Its rows of ``metrics_events.csv``.
         logs: Per-step log per run label.
         feet: The robot's feet.
+        outside_k: Steps with a measured wrench outside K per run label (``metrics.csv``
+            ``steps_meas_outside_K``; None: not recorded).
     """
+    outside_k = {} if outside_k is None else outside_k
     momentum = metrics.common_window_errors(logs)
     times = runs.get("outcome_time_s", pd.Series(np.nan, index=runs.index))
     reasons = runs.get("outcome_reason", pd.Series("", index=runs.index))
+    saturated = runs.get("saturated_steps", pd.Series(0, index=runs.index)).fillna(0)
+    notes = runs.get("events", pd.Series("", index=runs.index)).fillna("")
     verdicts = [
         _run_verdict(
             r.backend,
@@ -204,12 +235,15 @@ def scenario_verdict(
             str(r.outcome),
             float(time),
             str(reason),
-            int(fallbacks.get(r.backend, 0)),
+            (int(fallbacks.get(r.backend, 0)), int(clipped), int(outside_k.get(r.backend, 0))),
+            str(note),
             logs[r.backend],
             events[events["backend"] == r.backend],
             momentum[r.backend],
         )
-        for r, time, reason in zip(runs.itertuples(), times, reasons, strict=True)
+        for r, time, reason, clipped, note in zip(
+            runs.itertuples(), times, reasons, saturated, notes, strict=True
+        )
     ]
     kinds = tuple(k for k in EVENT_KINDS if k in set(events["event"]))
     pairs = qp_socp_pairs(list(zip(runs["backend"], runs["backend_name"], strict=True)), logs, feet)
@@ -240,6 +274,9 @@ def _outcomes(runs: Sequence[RunVerdict]) -> str:
             f"{r.label}'s wrenches were mostly fallbacks ({r.fallbacks} of {r.steps} steps)"
             for r in dominated
         )
+    counted = [f"{r.label} {r.counted}" for r in runs if r.counted]
+    if counted:
+        text += "; counted: " + "; ".join(counted)
     return text
 
 
@@ -251,9 +288,10 @@ def verdict_line(
     window_end: float,
     events: pd.DataFrame,
 ) -> str:
-    """The scenario's sentence: outcomes (fallback-dominated runs named), the commanded force
-    change of the switching foot and the total load at each event kind, the momentum errors
-    over the common window, and whether qp and socp chose the same wrenches."""
+    """The scenario's sentence: outcomes (fallback-dominated runs named, the counted failures
+    of every run), the commanded force change of the switching foot and the total load at each
+    event kind, the momentum errors over the common window, and whether qp and socp chose the
+    same wrenches."""
     parts = [_outcomes(runs)]
     for kind in kinds:
         switching = events.loc[events["event"] == kind, "switching_foot"]
