@@ -127,6 +127,21 @@ def test_every_failure_is_counted_beside_the_outcome_and_in_the_line() -> None:
     assert '<td class="num">0 / 0 / 0</td>' in verdict_matrix([quiet], FEET)
 
 
+def test_the_line_states_the_stance_foot_as_well_as_the_switching_one() -> None:
+    qp, jerk = synthetic_log(), synthetic_log()
+    jerk.loc[40:, "left_cmd_fz"] = 180.0  # a 30 N jump of the stance foot at the lift-off
+    verdict = _scenario(
+        {"qp": qp, "jerk": jerk},
+        {"qp": "completed", "jerk": "completed"},
+        {"qp": "qp", "jerk": "jerk"},
+    )
+    assert "lift-off of right: smallest change of the commanded right-foot force" in verdict.line
+    assert (
+        "of the commanded left-foot (stance) force: smallest qp 0 N, largest jerk 30 N"
+        in verdict.line
+    )
+
+
 def test_qp_and_socp_identity_is_measured() -> None:
     qp = synthetic_log()
     socp = qp.copy()

@@ -280,6 +280,16 @@ def _outcomes(runs: Sequence[RunVerdict]) -> str:
     return text
 
 
+def _extremes(runs: Sequence[RunVerdict], kind: str, foot: str) -> str:
+    """``"qp 11.6 N, largest jerk 13 N"``: the runs of the smallest and the largest commanded
+    force change of ``foot`` at events of ``kind`` (``""``: no run has one)."""
+    values = [(r.changes[(kind, foot)][0], r.label) for r in runs if (kind, foot) in r.changes]
+    if not values:
+        return ""
+    best, worst = min(values, key=lambda v: v[0]), max(values, key=lambda v: v[0])
+    return f"{best[1]} {_fmt(best[0])} N, largest {worst[1]} {_fmt(worst[0])} N"
+
+
 def verdict_line(
     scenario: str,
     runs: Sequence[RunVerdict],
@@ -289,27 +299,29 @@ def verdict_line(
     events: pd.DataFrame,
 ) -> str:
     """The scenario's sentence: outcomes (fallback-dominated runs named, the counted failures
-    of every run), the commanded force change of the switching foot and the total load at each
-    event kind, the momentum errors over the common window, and whether qp and socp chose the
-    same wrenches."""
+    of every run), the commanded force change of the switching foot and of the other feet and
+    the total load at each event kind, the momentum errors over the common window, and whether
+    qp and socp chose the same wrenches."""
+    window = round(metrics.CHANGE_WINDOW * 1000)
     parts = [_outcomes(runs)]
     for kind in kinds:
         switching = events.loc[events["event"] == kind, "switching_foot"]
-        feet = sorted(set(switching))
-        for foot in feet:
-            values = [(r.changes[(kind, foot)][0], r) for r in runs if (kind, foot) in r.changes]
-            if not values:
+        load = max(
+            (r for r in runs if kind in r.load), key=lambda r: abs(r.load[kind]), default=None
+        )
+        for foot in sorted(set(switching)):
+            extremes = _extremes(runs, kind, foot)
+            if not extremes:
                 continue
-            best = min(values, key=lambda v: v[0])
-            worst = max(values, key=lambda v: v[0])
-            load = max(
-                (r for r in runs if kind in r.load), key=lambda r: abs(r.load[kind]), default=None
-            )
             text = (
                 f"{kind} of {foot}: smallest change of the commanded {foot}-foot force over "
-                f"{round(metrics.CHANGE_WINDOW * 1000)} ms {best[1].label} {_fmt(best[0])} N, "
-                f"largest {worst[1].label} {_fmt(worst[0])} N"
+                f"{window} ms {extremes}"
             )
+            others = sorted({f for r in runs for k, f in r.changes if k == kind and f != foot})
+            for other in others:
+                text += f"; of the commanded {other}-foot (stance) force: smallest " + (
+                    _extremes(runs, kind, other)
+                )
             if load is not None:
                 text += (
                     f"; largest change of the total commanded load {load.label} "
