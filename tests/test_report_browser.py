@@ -7,6 +7,7 @@ Skips, saying why, where Chromium or Playwright is missing (``.ci/run`` installs
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -64,6 +65,21 @@ def page_report(tiny_comparison: Path, tmp_path_factory):
                     clientWidth: document.documentElement.clientWidth,
                     verdict: document.getElementById('verdict-matrix')
                         .getBoundingClientRect().toJSON(),
+                    verdictBox: (box => [box.clientWidth, box.scrollWidth])(
+                        document.getElementById('verdict-matrix').parentElement),
+                    verdictHead: Array.from(
+                        document.querySelectorAll('#verdict-matrix tr:first-child th'))
+                        .map(th => th.textContent),
+                    tables: Array.from(document.querySelectorAll('table')).map(t => {
+                        const box = t.parentElement;
+                        return [t.getBoundingClientRect().right,
+                                getComputedStyle(box).overflowX,
+                                box.getBoundingClientRect().right];
+                    }),
+                    header: (h => [h.textContent, h.getBoundingClientRect().bottom])(
+                        document.querySelector('details.header summary')),
+                    headerRows: Array.from(document.querySelectorAll('details.header th'))
+                        .map(th => th.textContent),
                     ids: Array.from(document.querySelectorAll('[id]')).map(e => e.id),
                     innerHeight: window.innerHeight,
                 })"""
@@ -100,6 +116,38 @@ def test_the_verdict_matrix_is_in_the_first_screen(page_report) -> None:
 def test_no_horizontal_scroll_at_1400_px(page_report) -> None:
     _, measures, _ = page_report
     assert measures["scrollWidth"] <= measures["clientWidth"] <= VIEWPORT["width"]
+
+
+def test_the_verdict_matrix_fits_and_counts_the_failures(page_report) -> None:
+    _, measures, _ = page_report
+    client, scroll = measures["verdictBox"]
+    assert scroll <= client, "the verdict matrix is cut off: it scrolls in its box"
+    assert "fallback / saturated / outside-K steps" in measures["verdictHead"]
+
+
+def test_no_table_is_cut_off(page_report) -> None:
+    """A table wider than the page scrolls inside its own box, which fits the page."""
+    _, measures, _ = page_report
+    width = measures["clientWidth"]
+    assert len(measures["tables"]) >= 4  # the matrix, events, metrics, runs (and the header)
+    for right, overflow, box_right in measures["tables"]:
+        assert right <= width or (overflow in ("auto", "scroll") and box_right <= width)
+
+
+def test_the_report_is_headed_by_versions_date_and_machine(page_report) -> None:
+    _, measures, _ = page_report
+    summary, bottom = measures["header"]
+    assert bottom < measures["verdict"]["top"]  # above the answer, in the first screen
+    found = re.fullmatch(
+        r"wbc \S+, commit ([0-9a-f]{10}|unknown), (\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00), "
+        r"(.+) \((\d+|None) cores\): versions and machine",
+        summary,
+    )
+    assert found, summary
+    assert found.group(3).strip()  # the CPU model ("unknown" where the system hides it)
+    for row in ("wbc", "git commit", "date (UTC)", "python", "numpy", "mujoco", "platform"):
+        assert row in measures["headerRows"], row
+    assert {"CPU", "logical cores"} <= set(measures["headerRows"])
 
 
 def test_the_screenshot_is_saved_and_shows_the_page(page_report) -> None:
