@@ -90,7 +90,7 @@ def test_the_expected_warnings_are_counted_with_where_to_look(tmp_path: Path, ca
                 "first fallback at 2.1 s: infeasible",
                 "",
                 "MuJoCo warned BADQACC (1x)",
-                "",
+                "state machine timeout in return",
             ],
         }
     ).to_csv(tmp_path / "runs.csv", index=False)
@@ -107,8 +107,9 @@ def test_the_expected_warnings_are_counted_with_where_to_look(tmp_path: Path, ca
         "'outcome_time_s', 'outcome_reason'"
     )
     assert error[4] == "  1 runs completed degraded: runs.csv 'outcome_reason'"
-    assert error[5] == "  1 runs had MuJoCo warnings: runs.csv 'events', MUJOCO_LOG.TXT"
-    assert len(error) == 6
+    assert error[5] == "  1 runs hit a state-machine timeout: runs.csv 'events'"
+    assert error[6] == "  1 runs had MuJoCo warnings: runs.csv 'events', MUJOCO_LOG.TXT"
+    assert len(error) == 7
 
 
 @pytest.mark.parametrize("verbose", [[], ["-v"]], ids=["summary", "verbose"])

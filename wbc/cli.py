@@ -19,8 +19,9 @@ with status 130 and 143, without a traceback.
 
 The long commands print "run k of N" with an estimate of the time left on stderr when it is
 a terminal (or with ``--progress``), and nothing but errors with ``--quiet``; the expected
-warnings (solver fallbacks, runs that did not complete, MuJoCo's warnings) are counted in one
-summary at the end, with the files that hold the details (``-v`` logs each as it happens).
+warnings (solver fallbacks, runs that did not complete, state-machine timeouts, MuJoCo's
+warnings) are counted in one summary at the end, with the files that hold the details
+(``-v`` logs each as it happens).
 """
 
 from __future__ import annotations
@@ -364,6 +365,9 @@ def _warnings_summary(directory: Path) -> None:
     degraded = classes.count("warn")
     if degraded:
         lines.append(f"{degraded} runs completed degraded: runs.csv 'outcome_reason'")
+    timed_out = runs[runs["events"].astype(str).str.contains("state machine timeout")]
+    if len(timed_out):
+        lines.append(f"{len(timed_out)} runs hit a state-machine timeout: runs.csv 'events'")
     warned = runs[runs["events"].astype(str).str.contains("MuJoCo warned")]
     if len(warned) or (directory / "MUJOCO_LOG.TXT").is_file():
         lines.append(f"{len(warned)} runs had MuJoCo warnings: runs.csv 'events', MUJOCO_LOG.TXT")
