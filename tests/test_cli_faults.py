@@ -10,6 +10,7 @@ import os
 import resource
 import shutil
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -219,6 +220,22 @@ def test_a_signal_stops_the_runs_and_their_workers_at_once(
     wait_for(lambda: not [pid for pid in helpers if alive(pid)], "the resource tracker", 10)
     assert _content(out) == before
     assert not staging_dirs(out)
+
+
+def test_the_sensitivity_module_handles_a_signal_as_the_command(tmp_path: Path) -> None:
+    """``python -m wbc.sensitivity`` (documented as ``wbc sensitivity``) stopped by SIGTERM
+    while it computes: exit status 143 without a traceback, no staging directory or lock left
+    (Python's default action for SIGTERM left both)."""
+    out = tmp_path / "sensitivity"
+    process = start([sys.executable, "-m", "wbc.sensitivity", "--out", str(out)])
+    wait_for(lambda: staging_dirs(out) or process.poll() is not None, "the staging directory")
+    assert process.poll() is None, process.communicate()
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 143, stderr
+    assert stderr.strip().endswith("(SIGTERM)"), stderr
+    _no_traceback(stderr)
+    assert os.listdir(tmp_path) == []
 
 
 def test_a_killed_run_s_staging_is_removed_by_the_next(earlier: Path, tmp_path: Path) -> None:

@@ -1,32 +1,17 @@
-"""``python -m wbc.sensitivity --out DIR``: run the four-bar CoP-sensitivity study."""
+"""``python -m wbc.sensitivity [--quiet | --progress] --out DIR``: ``wbc sensitivity``, with its
+errors (``wbc: error: ...``, exit status 2) and its handling of SIGINT and SIGTERM (exit
+status 130 and 143, the output directory left as it was, no staging directory left)."""
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from wbc.exceptions import WbcError
-from wbc.sensitivity.report import run_sensitivity
+from wbc.cli import main as wbc
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Parse the arguments, run the study and print the report path; returns the exit status."""
-    parser = argparse.ArgumentParser(
-        prog="python -m wbc.sensitivity", description="CoP sensitivity of the four-bar linkage"
-    )
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
-    args = parser.parse_args(argv)
-    try:
-        out = run_sensitivity(args.out)
-    except WbcError as exc:
-        print(f"wbc sensitivity: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"wbc sensitivity: cannot write {args.out}: {exc}", file=sys.stderr)
-        return 1
-    print(f"report: {out / 'index.html'}")
-    return 0
+    """Run ``wbc sensitivity`` with these arguments; returns the exit status."""
+    return wbc(["sensitivity", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
