@@ -131,6 +131,19 @@ def test_entry_points_are_read_once_and_a_later_plug_in_is_still_found(monkeypat
         registry._entry_points.cache_clear()  # forget the installed-meanwhile entry point
 
 
+def test_a_backend_by_path_is_labelled_by_its_class(tmp_path: Path) -> None:
+    """A label names files, and a module:Class path is not a safe file name: without a label
+    the run is labelled by the class."""
+    from wbc.scenario import load_scenario
+
+    path = tmp_path / "by_path.yaml"
+    path.write_text("backends: [{backend: qp}, {backend: 'tests.test_plugins:HoldMeasured'}]\n")
+    scenario = load_scenario(path)
+    assert [run.label for run in scenario.backends] == ["qp", "HoldMeasured"]
+    (run,) = scenario.with_backends(["HoldMeasured"]).backends
+    assert run.backend == "tests.test_plugins:HoldMeasured"
+
+
 def test_a_scenario_names_a_backend_by_path(tmp_path: Path) -> None:
     from wbc.scenario import ScenarioError, load_scenario
 

@@ -290,7 +290,8 @@ class BackendRun:
     """One backend to run on the scenario.
 
     Attributes:
-        label: Unique name of the run in logs and reports (defaults to the backend name).
+        label: Unique name of the run in logs and reports (defaults to the backend name;
+            for a ``module:Class`` path, to the class name).
         backend: Registered backend name.
         options: Keyword options of the backend's constructor.
         momentum_gains: Overrides of the momentum-task gains for this run.
@@ -630,7 +631,7 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
                 f"must be one of {', '.join(backend_names())} or a module:Class path; "
                 f"got {backend!r}",
             )
-        label = sec.name("label", backend)
+        label = sec.name("label", backend.rpartition(":")[2])  # module:Class: the class
         options = sec.value("options", {})
         if not isinstance(options, dict):
             raise sec.error("options", "must be a mapping of backend options")
