@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wbc.exceptions import brief
 from wbc.metrics import EVENT_COLUMNS, event_metrics, metrics_by_phase, run_metrics
 from wbc.outputs import OutputDirectory, check_name, mujoco_log, set_mujoco_log
 from wbc.progress import Progress, progress_enabled
@@ -131,7 +132,7 @@ def run_comparison(
         unknown = [label for label in backends if label not in labels]
         if unknown:
             raise ScenarioError(
-                f"--backend {unknown[0]!r}: no run of the scenarios has this label; labels: "
+                f"--backend {brief(unknown[0])}: no run of the scenarios has this label; labels: "
                 + ", ".join(labels)
             )
         chosen = [s for s in scenarios if any(run.label in backends for run in s.backends)]

@@ -386,7 +386,8 @@ class Scenario:
         unknown = [label for label in labels if label not in available]
         if unknown:
             raise ScenarioError(
-                f"{self.source}: no run labelled {unknown[0]!r}; labels: {', '.join(available)}"
+                f"{self.source}: no run labelled {brief(unknown[0])}; labels: "
+                + ", ".join(available)
             )
         return replace(self, backends=tuple(b for b in self.backends if b.label in labels))
 

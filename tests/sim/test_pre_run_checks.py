@@ -192,6 +192,20 @@ def test_huge_documents_and_values_give_short_errors(tmp_path: Path) -> None:
     assert f"{big}: {50 * 2**20} bytes; a scenario file may hold at most {MAX_YAML_BYTES}" in error
 
 
+def test_a_long_backend_label_gives_a_short_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], no_run: None
+) -> None:
+    """``--backend`` of ``run``/``compare`` and of ``limit`` (which selects in the scenario)."""
+    label = "x" * 100_000
+    out = str(tmp_path / "out")
+    limit = ["limit", str(BALANCING), "--key", "contacts.mu", "--safe", "0.3", "--unsafe", "0.5"]
+    for arguments in (["run", str(BALANCING), "--out", out], limit):
+        assert main([*arguments, "--backend", label]) == 2
+        error = capsys.readouterr().err
+        assert error.startswith("wbc: error: ") and "xxx..." in error and len(error) < 400
+    assert os.listdir(tmp_path) == []
+
+
 def test_yaml_is_read_without_surprises(tmp_path: Path) -> None:
     """A duplicated key is an error naming the file, line and key; 1e-6 is a number; --set
     KEY= is refused; a directory, a loop of symbolic links or a dangling one is named as such."""
