@@ -11,6 +11,7 @@ import pytest
 
 from wbc.robot import load_robot
 from wbc.scenario import load_scenario
+from wbc.sim.outcome import saturated_steps
 from wbc.sim.runner import RunResult, run_backend, scene_options, settle
 
 BALANCING = Path(__file__).resolve().parents[2] / "scenarios" / "two_feet_balancing.yaml"
@@ -126,6 +127,24 @@ def test_torque_saturation_is_logged_and_counted() -> None:
         saturated += int((commanded.abs() > 11.5).sum())
     assert saturated > 0
     assert any(e.startswith("torque limit reached in ") for e in result.events)
+    clipped = (log[[f"tau_{j}" for j in joints(log)]].abs() > 11.5).any(axis=1)
+    np.testing.assert_array_equal(saturated_steps(log), clipped)
+
+
+@pytest.mark.parametrize(
+    "motor", [("actuation.delay_steps", 1), ("actuation.noise_std", 0.01)], ids=str
+)
+def test_a_motor_that_is_not_ideal_is_not_saturated(motor: tuple[str, float]) -> None:
+    """A delayed or noisy motor applies other torques than commanded, within its limit: no
+    step is saturated, and the run is not degraded for it."""
+    result = run(motor)
+    log = result.log
+    commanded, applied = (
+        log.filter(regex=rf"^tau_{kind}") for kind in ("(?!applied_)", "applied_")
+    )
+    assert (commanded.to_numpy() != applied.to_numpy()).any()
+    assert not saturated_steps(log).any()
+    assert result.outcome == "completed", result.outcome_reason
 
 
 def test_the_controller_reads_estimates_and_the_log_keeps_the_truth(nominal: RunResult) -> None:

@@ -50,6 +50,7 @@ def _record(log: StepLog, measured: dict[str, np.ndarray], active: tuple[str, ..
         0.0,
         np.zeros(6),
         np.zeros(2),
+        False,
         qpos,
     )
     qpos[:] = np.nan  # the log keeps its own copy

@@ -21,7 +21,7 @@ DT = 0.01
 
 
 def quiet_log(steps: int = 500) -> pd.DataFrame:
-    """A run that stood well: small errors, no fallback, torques applied as commanded."""
+    """A run that stood well: small errors, no fallback, no torque clipped."""
     time = DT * np.arange(steps)
     return pd.DataFrame(
         {
@@ -34,6 +34,7 @@ def quiet_log(steps: int = 500) -> pd.DataFrame:
             "fallback": False,
             "tau_knee": 10.0,
             "tau_applied_knee": 10.0,
+            "torque_saturated": False,
         }
     )
 
@@ -72,7 +73,7 @@ def test_mostly_fallbacks_or_saturated_torques_is_degraded() -> None:
     outcome = degradation(log, DT)
     assert outcome is not None and "60% of the steps solved by a fallback" in outcome.reason
     log = quiet_log()
-    log.loc[log.index[200:], "tau_knee"] = 80.0  # commanded beyond what was applied
+    log.loc[log.index[200:], "torque_saturated"] = True
     assert saturated_steps(log).sum() == 300
     outcome = degradation(log, DT)
     assert outcome is not None and "with a saturated torque" in outcome.reason

@@ -105,6 +105,11 @@ class PlantInterface:
         self.actuators.command(tau)
         return self._actuate(data)
 
+    @property
+    def saturated(self) -> bool:
+        """Whether the torque limit clipped a joint at the last physics step."""
+        return self.actuators.any_saturated
+
     def tick(self, data: mujoco.MjData) -> None:
         """A physics step between control steps: the sensors sample, the motors act."""
         if self.sensors.every_step:

@@ -78,6 +78,7 @@ class StepLog:
         self.base_z = np.empty(n)
         self.tau = np.empty((n, len(self.joints)))
         self.tau_applied = np.empty((n, len(self.joints)))
+        self.torque_saturated = np.empty(n, dtype=bool)
         self.fallback = np.empty(n, dtype=bool)
         self.iterations = np.empty(n, dtype=np.int64)
         self.diagnostics = np.empty((n, len(_DIAGNOSTICS) + 1))  # + dynamics_time
@@ -95,6 +96,7 @@ class StepLog:
         dynamics_time: float,
         push: np.ndarray,
         tau_applied: np.ndarray,
+        torque_saturated: bool,
         qpos: np.ndarray,
     ) -> None:
         """Append the row of one control step.
@@ -109,6 +111,7 @@ class StepLog:
             dynamics_time: Time of the snapshot, s.
             push: The disturbances' force and moment about the CoM, shape (6,).
             tau_applied: The torques the motors applied, N m, shape (n,).
+            torque_saturated: Whether the torque limit clipped a joint at this physics step.
             qpos: MuJoCo's ``data.qpos`` (copied), shape (nq,).
         """
         row = self.rows
@@ -140,6 +143,7 @@ class StepLog:
         self.base_z[row] = state.q[2]
         self.tau[row] = output.tau
         self.tau_applied[row] = tau_applied
+        self.torque_saturated[row] = torque_saturated
         self.fallback[row] = diagnostics.fallback
         self.iterations[row] = diagnostics.iterations
         self.diagnostics[row, :-1] = [getattr(diagnostics, name) for name in _DIAGNOSTICS]
@@ -202,6 +206,7 @@ class StepLog:
             columns[f"tau_{joint}"] = self.tau[:n, i]
         for i, joint in enumerate(self.joints):
             columns[f"tau_applied_{joint}"] = self.tau_applied[:n, i]
+        columns["torque_saturated"] = self.torque_saturated[:n]
         columns["status"] = self.text["status"]
         columns["fallback"] = self.fallback[:n]
         columns["fallback_reason"] = self.fallback_reason

@@ -79,12 +79,10 @@ class Outcome(NamedTuple):
 
 
 def saturated_steps(log: pd.DataFrame) -> np.ndarray:
-    """Whether the motors applied less than commanded at each step (a clipped torque)."""
-    commanded = log.filter(regex=r"^tau_(?!applied_)").to_numpy()
-    applied = log.filter(regex=r"^tau_applied_").to_numpy()
-    if commanded.shape != applied.shape or not commanded.size:
-        return np.zeros(len(log), dtype=bool)
-    return (np.abs(applied - commanded) > 1e-9 * np.maximum(1.0, np.abs(commanded))).any(axis=1)
+    """Whether the torque limit clipped a joint at each step (the log's ``torque_saturated``:
+    a delayed, lagging or noisy motor applies other torques than commanded without being
+    saturated)."""
+    return log["torque_saturated"].to_numpy(dtype=bool)
 
 
 def degradation(log: pd.DataFrame, dt: float) -> Outcome | None:

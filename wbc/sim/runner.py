@@ -402,6 +402,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 dynamics_time,
                 push,
                 tau_applied,
+                plant.saturated,
                 data.qpos,
             )
             meter.update(t)
