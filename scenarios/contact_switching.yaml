@@ -1,12 +1,12 @@
 name: contact_switching
 description: >
   The jerk paper's Fig. 3-5 experiment: two feet -> CoM over the left foot -> right foot
-  lifted -> dynamic movements on the left foot (swing-leg forward/back/sideways swings, a torso
-  pitch/roll/yaw and arm sequence, CoM raised 2 cm on every other posture) -> right foot back
-  down -> two feet. Thresholds and timings of the public demo where they work here (see
-  wbc.sim.state_machine and docs/scenarios.md). Measured: the jerk's completion is marginal;
-  one changed setting (CoP margin 1.2 cm, 0.8 s settling, K_p = 50, touchdown_margin 10 N)
-  makes it fall after the touch-down, while qp and socp complete in all of them.
+  released (its force ramped down) and lifted -> dynamic movements on the left foot (swing-leg
+  forward/back/sideways swings, a torso pitch/roll/yaw and arm sequence, CoM raised 2 cm on
+  every other posture) -> right foot lowered until it touches, then loaded -> two feet.
+  Thresholds and timings of the public demo where they work here (wbc.sim.state_machine,
+  docs/scenarios.md); contact_switching_right.yaml is its mirror. Measured: every backend
+  completes both; the variants each law survives are in docs/scenarios.md.
 robot: iCubGazeboV2_5
 contacts: {mu: 0.3333333333, mu_z: 0.0133333333, fz_min: 10.0, cop_margin: 0.01}
 simulation: {timestep: 0.001, duration: 24.0, friction: 1.0, cone: elliptic}
@@ -24,13 +24,13 @@ controller:
 state_machine:
   kind: contact_switching
   touchdown_shift: 0.05
-  touchdown_force: 10.0
+  touchdown_force: 1.0  # a touch; the load ramp then takes the foot from 11 N to the weight
   support_foot: left
   swing_foot: right
 backends:
   - {backend: qp, label: qp, options: {solver: daqp, n_facets: 12}}
   - {backend: socp, label: socp, options: {solver: clarabel}}
-  - {backend: jerk, label: jerk, options: {kp: [30, 30, 10, 30, 30, 30], touchdown_margin: 0.5, k_e: 0.0}}
+  - {backend: jerk, label: jerk, options: {kp: [30, 30, 10, 30, 30, 30], touchdown_margin: 0.5, touchdown_fz: 11.0, k_e: 0.0}}
   # The same jerk controller with the radial tangential map that reaches the whole friction
   # disc (the paper's map reaches 95.6 % of mu f_z in the worst direction; docs/parametrization.md).
-  - {backend: jerk, label: jerk_radial, options: {kp: [30, 30, 10, 30, 30, 30], touchdown_margin: 0.5, k_e: 0.0, tangential: radial}}
+  - {backend: jerk, label: jerk_radial, options: {kp: [30, 30, 10, 30, 30, 30], touchdown_margin: 0.5, touchdown_fz: 11.0, k_e: 0.0, tangential: radial}}

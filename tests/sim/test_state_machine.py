@@ -47,7 +47,7 @@ SEQUENCE = (
 )
 BINARY = {"release_time": 0.0, "load_time": 0.0}  # the public demo's one-step switches
 BOTH_FEET = ("two_feet", "shift", "release", "load", "two_feet_final")
-# N: below lift_force (20) and unload_force (100), above touchdown_force (50)
+# N: below lift_force (20) and unload_force (100), above touchdown_force (1)
 UNLOADED, LOADED = 15.0, 300.0
 
 SwingForce = Callable[[str, float], float]
@@ -197,7 +197,7 @@ def test_a_foot_that_stays_loaded_after_its_release_is_lifted_at_the_timeout(icu
 
 def _meets_the_ground_while_lowered() -> SwingForce:
     """The swing foot reads the ground in the first step of the lowering: its posture
-    transition is cut short by the touch-down, and then by the final shift."""
+    transition is cut short by the touch-down and the final shift, no lean."""
     base = _unloads_then_touches_down()
     return lambda phase, t: LOADED if phase == "lower" else base(phase, t)
 
@@ -213,6 +213,9 @@ def test_references_are_continuous_through_every_switch(
     same instant. A CoM velocity step would be a momentum-error step for every backend."""
     machine, initial = _machine(icub)
     steps = _drive(machine, initial, 7.0, swing_force())
+    sequence = [name for name, _ in _phases(steps)]
+    lean = swing_force is _unloads_then_touches_down
+    assert sequence == [p for p in SEQUENCE if lean or p != "touchdown"]
     switches = 0
     for k, (t, phase, sampled) in enumerate(steps):
         r = phase.references
@@ -222,7 +225,7 @@ def test_references_are_continuous_through_every_switch(
         ):
             np.testing.assert_allclose(after, before, atol=1e-12, err_msg=f"{name} at {t:.2f}s")
         switches += k > 0 and phase.name != steps[k - 1][1].name
-    assert switches == len(SEQUENCE) - 1
+    assert switches == len(sequence) - 1
 
 
 def test_a_foot_that_does_not_unload_ends_the_shift_at_the_timeout(icub: Robot) -> None:
@@ -235,20 +238,30 @@ def test_a_foot_that_does_not_unload_ends_the_shift_at_the_timeout(icub: Robot) 
 
 
 def test_touchdown_waits_for_the_sensor_however_long(icub: Robot) -> None:
-    """The swing foot is never declared in contact before its sensor reads the ground."""
+    """The swing foot is never declared in contact before its sensor reads the ground; a wait
+    longer than phase_timeout is reported as stalled, since the touchdown began."""
     machine, initial = _machine(icub)
     steps = _drive(machine, initial, 12.0, _unloads_then_touches_down(touchdown_after=1e9))
     assert steps[-1][1].name == "touchdown"
     assert steps[-1][1].active == ("left",)
     assert machine.timeouts == []
+    start = dict(_phases(steps))["touchdown"]
+    assert machine.stalled(start + 0.9 * SHORT["phase_timeout"]) is None
+    since, reason = machine.stalled(steps[-1][0]) or (None, "")
+    assert since == pytest.approx(start)
+    assert "no touch-down" in reason and "touchdown_force (1 N)" in reason
 
 
-def test_a_lowered_foot_that_meets_the_ground_early_goes_to_touchdown(icub: Robot) -> None:
+def test_a_lowered_foot_that_meets_the_ground_is_loaded_at_once(icub: Robot) -> None:
+    """A touch while lowering is the touch-down: the next step loads the foot, with no lean of
+    the CoM toward it, and the lowering is cut short."""
     machine, initial = _machine(icub)
     steps = _drive(machine, initial, 7.0, _meets_the_ground_while_lowered())
     starts = dict(_phases(steps))
-    assert starts["touchdown"] - starts["lower"] == pytest.approx(DT)  # the next step
+    assert "touchdown" not in starts
+    assert starts["load"] - starts["lower"] == pytest.approx(DT)  # the next step
     assert not machine.posture.done(starts["load"] - DT)  # lowering was cut short
+    assert machine.stalled(steps[-1][0]) is None
 
 
 @pytest.mark.parametrize(("support", "swing"), [("left", "right"), ("right", "left")])

@@ -363,7 +363,7 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     wall_start = time.perf_counter()
     t = 0.0
     for step in range(n_steps):
-        t = step * timestep
+        t = round(step * timestep, 9)  # no float noise in the logged times
         applied = schedule[:, step]
         if step % substeps == 0:
             fault = simulation_fault(data)
@@ -421,6 +421,8 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
     if outcome is None and chatter.onset is not None:
         onset, joint = chatter.onset
         outcome = Outcome("diverged", onset, f"chatter ({joint}; events)")
+    if outcome is None and (stall := machine.stalled(t)) is not None:
+        outcome = Outcome("degraded", *stall)
     if outcome is None:
         outcome = degradation(frame, dt) or Outcome("completed")
     meter.close(

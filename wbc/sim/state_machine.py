@@ -95,6 +95,12 @@ class StateMachine(abc.ABC):
     def update(self, t: float, state: RobotState, measured: Mapping[str, np.ndarray]) -> Phase:
         """The phase, active feet and references at time ``t`` (s)."""
 
+    def stalled(self, t: float) -> tuple[float, str] | None:
+        """Since when and why the sequence is stuck at ``t`` (s), waiting for an event that
+        did not come; None when it is not. A run that ends standing but stalled is
+        ``degraded`` (:mod:`wbc.sim.outcome`): it did not do what the scenario asks."""
+        return None
+
 
 def _references(com: MinimumJerk, posture: MinimumJerk, t: float) -> References:
     c, p = com(t), posture(t)
@@ -161,9 +167,11 @@ class ContactSwitching(StateMachine):
        ``return_tolerance`` rad of it.
     7. ``lower``: swing leg back toward the switching pose (both soles were flat there) and
        ``touchdown_press`` times the lift beyond it, so that the sole keeps descending until it
-       meets the ground, in ``touchdown_time`` s. Then ``touchdown``: the CoM reference moves
-       ``touchdown_shift`` m toward the swing foot in ``touchdown_time`` s, until the swing
-       foot's measured f_z exceeds ``touchdown_force``.
+       meets the ground, in ``touchdown_time`` s. The first step at which the swing foot
+       measures f_z above ``touchdown_force`` (a touch: 1 N by default, above the sensor's
+       noise) is the touch-down: on to ``load``. A foot that has not touched when the lowering
+       ends goes to ``touchdown``: the CoM reference moves ``touchdown_shift`` m toward it in
+       ``touchdown_time`` s (the public demo's lean) until it measures ``touchdown_force``.
     8. ``load`` (when ``load_time > 0``): both feet; the swing foot's normal force is bounded
        by a ramp from ``release_force`` up to the robot's weight in ``load_time`` s (a landing
        foot starts carrying little, whatever its impact); the CoM reference starts back to its
@@ -172,7 +180,8 @@ class ContactSwitching(StateMachine):
 
     ``shift``, ``release`` and ``return`` give up waiting after ``phase_timeout`` s (recorded
     in :attr:`timeouts` and in the run's events) and move on; ``touchdown`` never declares a
-    contact that the force sensor has not seen, and waits for as long as it takes. With
+    contact that the force sensor has not seen: a run that waits there for longer than
+    ``phase_timeout`` s is :meth:`stalled` (``degraded`` if it ends standing). With
     ``release_time = load_time = 0`` the contacts switch in one step, as in the public demo
     (a binary contact flag).
     """
@@ -204,7 +213,7 @@ class ContactSwitching(StateMachine):
             "touchdown_shift": section.number("touchdown_shift", 0.05, low=0.0, high=0.2),
             "touchdown_press": section.number("touchdown_press", 0.3, low=0.0, high=1.0),
             "touchdown_time": section.number("touchdown_time", 1.5, low=0.0, strict_low=True),
-            "touchdown_force": section.number("touchdown_force", 50.0, low=0.0, strict_low=True),
+            "touchdown_force": section.number("touchdown_force", 1.0, low=0.0, strict_low=True),
             "release_time": section.number("release_time", 1.0, low=0.0),
             "release_force": section.number("release_force", 11.0, low=0.0),
             "lift_force": section.number("lift_force", 20.0, low=0.0, strict_low=True),
@@ -375,19 +384,11 @@ class ContactSwitching(StateMachine):
             if swing_fz < s["lift_force"] or self._timed_out(t):
                 self._lift(state, t)
         elif self.phase == "one_foot" and elapsed >= s["lift_time"] + s["one_foot_time"]:
-            self.movement_index = 0
-            self._start_movement(t)
+            self.movement_index = -1
             self._go("movements", t)
+            self._next_movement(t)
         elif self.phase == "movements" and self.posture.done(t):
-            self.movement_index += 1
-            if self.movement_index < len(self.movement_offsets):
-                self._start_movement(t)
-            else:
-                self._move_posture(self.lifted_posture, t, s["movement_time"])
-                goal = self.com(t).position.copy()
-                goal[2] = self.initial_com[2]
-                self._move_com(goal, t, s["movement_time"])
-                self._go("return", t)
+            self._next_movement(t)
         elif self.phase == "return" and self.posture.done(t):
             index = self.swing_index
             error = np.abs(state.s[index] - self.lifted_posture[index]).max()
@@ -395,21 +396,16 @@ class ContactSwitching(StateMachine):
                 pressed = self.switching_posture - s["touchdown_press"] * self.lift_offsets
                 self._move_posture(pressed, t, s["touchdown_time"])
                 self._go("lower", t)
-        elif self.phase == "lower" and (self.posture.done(t) or swing_fz > s["touchdown_force"]):
+        elif self.phase == "lower" and swing_fz > s["touchdown_force"]:
+            self._land(t)
+        elif self.phase == "lower" and self.posture.done(t):
             direction = self.feet_mid[:2] - self.support_xy
             goal = self.com(t).position.copy()
             goal[:2] += s["touchdown_shift"] * direction / np.linalg.norm(direction)
             self._move_com(goal, t, s["touchdown_time"])
             self._go("touchdown", t)
-        elif self.phase == "touchdown":
-            if swing_fz > s["touchdown_force"]:
-                self._move_com(self.initial_com, t, s["final_shift_time"])
-                self._move_posture(self.home_posture, t, s["final_shift_time"])
-                if s["load_time"] > 0.0:
-                    self._ramp_swing(s["release_force"], self.weight, t, s["load_time"])
-                    self._go("load", t)
-                else:
-                    self._go("two_feet_final", t)
+        elif self.phase == "touchdown" and swing_fz > s["touchdown_force"]:
+            self._land(t)
         elif self.phase == "load" and self.swing_limit is not None and self.swing_limit.done(t):
             self.swing_limit = None
             self._go("two_feet_final", t)
@@ -420,6 +416,28 @@ class ContactSwitching(StateMachine):
             bound = self.swing_limit(t)
             limits[self.swing] = ForceLimit(float(bound.position[0]), float(bound.velocity[0]))
         return Phase(self.phase, active, _references(self.com, self.posture, t), limits)
+
+    def stalled(self, t: float) -> tuple[float, str] | None:
+        """Stuck in ``touchdown`` for more than ``phase_timeout`` s: the swing foot never
+        measured ``touchdown_force``, so the contact was never added."""
+        waited = t - self.phase_start
+        if self.phase == "touchdown" and waited > self.settings["phase_timeout"]:
+            return self.phase_start, (
+                f"no touch-down: the swing foot stayed below touchdown_force "
+                f"({self.settings['touchdown_force']:g} N) for {waited:.1f} s"
+            )
+        return None
+
+    def _land(self, t: float) -> None:
+        """Add the swing contact (its force ramped up by ``load``) and head back home."""
+        s = self.settings
+        self._move_com(self.initial_com, t, s["final_shift_time"])
+        self._move_posture(self.home_posture, t, s["final_shift_time"])
+        if s["load_time"] > 0.0:
+            self._ramp_swing(s["release_force"], self.weight, t, s["load_time"])
+            self._go("load", t)
+        else:
+            self._go("two_feet_final", t)
 
     def _ramp_swing(self, start: float, end: float, t: float, duration: float) -> None:
         """Bound the swing foot's normal force by a minimum-jerk ramp ``start`` -> ``end`` N."""
@@ -432,6 +450,19 @@ class ContactSwitching(StateMachine):
         self.posture = MinimumJerk.hold(self.switching_posture)
         self._move_posture(self.lifted_posture, t, self.settings["lift_time"])
         self._go("one_foot", t)
+
+    def _next_movement(self, t: float) -> None:
+        """Start the next movement, or the return to the lifted pose after the last one."""
+        s = self.settings
+        self.movement_index += 1
+        if self.movement_index < len(self.movement_offsets):
+            self._start_movement(t)
+            return
+        self._move_posture(self.lifted_posture, t, s["movement_time"])
+        goal = self.com(t).position.copy()
+        goal[2] = self.initial_com[2]
+        self._move_com(goal, t, s["movement_time"])
+        self._go("return", t)
 
     def _start_movement(self, t: float) -> None:
         s = self.settings
