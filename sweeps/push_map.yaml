@@ -8,7 +8,7 @@ description: >
 scenarios: [../scenarios/contact_switching.yaml]
 backends: [qp, socp, jerk]
 set:
-  simulation.duration: 5.5
+  simulation.duration: 6.5  # 1.8 s after the one-foot push ends (lift-off at 4.0 s)
   measurement.noise_std.left: [1.0, 1.0, 2.0, 0.02, 0.02, 0.005]
   measurement.noise_std.right: [1.0, 1.0, 2.0, 0.02, 0.02, 0.005]
 push:

@@ -8,7 +8,7 @@ description: >
 scenarios: [../scenarios/contact_switching.yaml]
 backends: [qp, socp, jerk]
 set:
-  simulation.duration: 16.0
+  simulation.duration: 17.0  # 2 s after the latest push at touch-down (about 14.4 s)
   measurement.noise_std.left: [1.0, 1.0, 2.0, 0.02, 0.02, 0.005]
   measurement.noise_std.right: [1.0, 1.0, 2.0, 0.02, 0.02, 0.005]
 push:
