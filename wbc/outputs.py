@@ -822,13 +822,7 @@ class ResumableDirectory:
                 )
             files.add(posix)
             directories.update(p.as_posix() for p in PurePosixPath(posix).parents if p.parts)
-        manifest = Manifest(self.kind, frozenset(files), frozenset(directories))
-        if manifest != self._manifest:
-            try:
-                _write_manifest(self.target, manifest)
-            except OSError as exc:
-                raise OutputError(f"cannot write {self.target / MANIFEST}: {exc}") from exc
-            self._manifest = manifest
+        self._record(Manifest(self.kind, frozenset(files), frozenset(directories)))
 
     def file(self, relative: str | Path) -> Path:
         """The path of a listed file (its parents made), for a writer of its own."""
@@ -862,7 +856,10 @@ class ResumableDirectory:
             except OSError as exc:
                 raise OutputError(f"cannot remove {path}: {exc.strerror}") from exc
             files.discard(posix)
-        manifest = self._manifest._replace(files=frozenset(files))
+        self._record(self._manifest._replace(files=frozenset(files)))
+
+    def _record(self, manifest: Manifest) -> None:
+        """Write ``manifest`` if it differs from the one on disk."""
         if manifest != self._manifest:
             try:
                 _write_manifest(self.target, manifest)

@@ -17,7 +17,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import yaml
@@ -627,7 +626,6 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
                 caption=f"Normal forces ±{figures.ZOOM:g} s around each contact event, each run "
                 f"on its own event time (dashed line), {scenario}",
             )
-            plt.close(fig)
         ft_offsets = (doc.get("measurement") or {}).get("offsets")
         fig_name = "Fig. 2-like" if ft_offsets else "Fig. 4-like"
         for foot in feet:
@@ -636,22 +634,18 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
                 fig,
                 caption=f"Fig. 3-like: {foot}-foot commanded force and moment norms, {scenario}",
             )
-            plt.close(fig)
         fig = figures.momentum_error_norms(logs, styles, ended)
         report.figure(
             fig, caption=f"{fig_name}: linear and angular momentum error norms, {scenario}"
         )
-        plt.close(fig)
         fig = figures.posture_error(logs, styles, ended)
         report.figure(fig, caption=f"Fig. 5-like: joint position error norm, {scenario}")
-        plt.close(fig)
         fig = figures.cop_traces(logs, _rectangles(doc, feet), styles, ended)
         report.figure(
             fig,
             caption=f"Measured CoP in the sole frames with the contact rectangles, where the "
             f"foot carries more than {metrics.LOADED_FZ:g} N, {scenario}",
         )
-        plt.close(fig)
         if push is not None:
             fig = figures.push_response(logs, push.predicted, push.axes, push.start, styles, ended)
             report.figure(
@@ -659,7 +653,6 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
                 caption="CoM error from the first push on: MuJoCo (lines) and the linear "
                 f"momentum loop of each run's law (dots), {scenario}",
             )
-            plt.close(fig)
         if near_cone(table):
             mu = float((doc.get("contacts") or {}).get("mu", ContactParameters().mu))
             fig = figures.commanded_friction_use(logs, feet, mu, styles, ended)
@@ -668,7 +661,6 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
                 caption=f"Commanded friction use (a run's f* came within {1 - FRICTION_FIGURE:.0%} "
                 f"of the cone), {scenario}",
             )
-            plt.close(fig)
         if progress is not None:
             progress.done()
 
@@ -703,7 +695,6 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
             table = read_table(long_table, ("backend", "xi"), ("backend", "status"))
             fig = figure_backend_cop(table)
             report.figure(fig, caption="Left-foot CoP_y and f_z, and eta of both feet, vs xi")
-            plt.close(fig)
 
     report.section("Appendix: scenario files")
     report.paragraph(

@@ -31,6 +31,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import NamedTuple
 
+import matplotlib.pyplot as plt
 import pandas as pd
 from matplotlib.figure import Figure
 
@@ -355,16 +356,18 @@ class HtmlReport:
         )
 
     def figure(self, fig: Figure, caption: str | None = None) -> bytes:
-        """Embed a matplotlib figure inline as an SVG data URI.
+        """Embed a matplotlib figure inline as an SVG data URI, then close it (pyplot keeps
+        every open figure alive).
 
         Args:
-            fig: The figure (left open; closing it is the caller's choice).
+            fig: The figure.
             caption: Optional caption, also used as the image's alt text.
 
         Returns:
             The SVG document, for callers that also want it as a file.
         """
         svg = figure_svg(fig)
+        plt.close(fig)
         uri = "data:image/svg+xml;base64," + base64.b64encode(svg).decode("ascii")
         alt = html.escape(caption or "figure", quote=True)
         cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""

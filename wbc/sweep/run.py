@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import io
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -23,7 +23,7 @@ import pandas as pd
 from wbc.sweep import tune as tuning
 from wbc.sweep.axes import PhaseTimes
 from wbc.sweep.engine import check_scheduler, connect, stream
-from wbc.sweep.plan import LimitTask, RunTask, SweepPlan
+from wbc.sweep.plan import LimitTask, RunTask, SweepPlan, Variant
 from wbc.sweep.results import provenance
 from wbc.sweep.spec import SweepSpecError, load_spec
 from wbc.sweep.store import SweepStore
@@ -155,39 +155,40 @@ def run_tuning(
     if tune is None:
         return []
     designs = {label: tuning.design(tune, label) for label in tune.parameters}
-    train = plan.variants(spec.repeats.seeds)
-    tasks = []
-    for label, evaluations in designs.items():
-        for evaluation in evaluations:
-            tasks += plan.run_tasks(
-                train,
-                {label: evaluation.overrides},
-                {
-                    "set": "train",
-                    "gains_id": evaluation.gains_id,
-                    "gains": tuning.gains_json(evaluation),
-                },
-                labels=[label],
-            )
+    tasks = _evaluation_tasks(plan, designs, plan.variants(spec.repeats.seeds), "train")
     execute_runs(client, store, tasks, progress, "training")
     ranking = tuning.rank_evaluations(plan_frame(tasks, store.read("results")), tune)
     chosen = tuning.best(ranking)
-    held_out = plan.variants(tune.held_out)
+    kept = {
+        label: [e for e in evaluations if e.gains_id in (tuning.DEFAULT, chosen.get(label))]
+        for label, evaluations in designs.items()
+    }
+    tasks += _evaluation_tasks(plan, kept, plan.variants(tune.held_out), "test")
+    execute_runs(client, store, tasks, progress, "held-out")
+    return tasks
+
+
+def _evaluation_tasks(
+    plan: SweepPlan,
+    designs: Mapping[str, Sequence[tuning.Evaluation]],
+    variants: Sequence[Variant],
+    which: str,
+) -> list[RunTask]:
+    """The run tasks of every evaluation of each label's design on ``variants``, their rows
+    marked with the set (``which``: ``"train"`` or ``"test"``) and the gains."""
+    tasks: list[RunTask] = []
     for label, evaluations in designs.items():
         for evaluation in evaluations:
-            if evaluation.gains_id not in (tuning.DEFAULT, chosen.get(label)):
-                continue
             tasks += plan.run_tasks(
-                held_out,
+                variants,
                 {label: evaluation.overrides},
                 {
-                    "set": "test",
+                    "set": which,
                     "gains_id": evaluation.gains_id,
                     "gains": tuning.gains_json(evaluation),
                 },
                 labels=[label],
             )
-    execute_runs(client, store, tasks, progress, "held-out")
     return tasks
 
 
