@@ -176,6 +176,12 @@ def measure_closed_loop(
     return rows
 
 
+def _control_time(result: RunResult) -> float:
+    """Time a run spent in its control steps (dynamics snapshot + ``Controller.step``), s."""
+    log = result.log
+    return float(log["dynamics_time"].sum() + log["total_time"].sum()) if len(log) else 0.0
+
+
 def closed_loop_row(
     scenario: Scenario,
     run: BackendRun,
@@ -188,10 +194,17 @@ def closed_loop_row(
     The per-step statistics (``median_us``, ``p99_us``, ``max_us``: the dynamics snapshot +
     ``Controller.step`` of every logged step, as in the per-step cells) are of the first
     run; the runs are deterministic, so the repeats differ only in their times.
+    ``runner_ratio_to_plant_floor`` is, pair by pair, the run's wall time less its control
+    steps over the replay's: what the run would take with a controller that cost nothing,
+    the bound the runner's own work (sensing, sole wrenches, state machine, log, checks) puts
+    on any backend.
     """
     nan = float("nan")
     first, first_floor = pairs[0]
     ratios = np.array([r.wall_time / max(f.wall_time, 1e-12) for r, f in pairs])
+    runner_ratios = np.array(
+        [(r.wall_time - _control_time(r)) / max(f.wall_time, 1e-12) for r, f in pairs]
+    )
     walls = np.array([r.wall_time for r, _ in pairs])
     floors = np.array([f.wall_time for _, f in pairs])
     steps = first.log
@@ -227,6 +240,7 @@ def closed_loop_row(
         "ratio_to_plant_floor": float(np.median(ratios)),
         "ratio_to_plant_floor_min": float(ratios.min()),
         "ratio_to_plant_floor_max": float(ratios.max()),
+        "runner_ratio_to_plant_floor": float(np.median(runner_ratios)),
         "realtime_factor": first.simulated_time / wall if wall > 0 else nan,
         "step_share": float(total.sum() / first.wall_time) if first.wall_time > 0 else nan,
         "replay_max_base_z_error_m": float(replay_error.max()) if rows else nan,

@@ -265,6 +265,8 @@ def _plant_floor_target(loops: Sequence[Mapping[str, Any]], rate: float, limit: 
         f"-{r['ratio_to_plant_floor_max']:.2f}; {r['outcome']})"
         for r in chosen
     )
+    runner = [r["runner_ratio_to_plant_floor"] for r in chosen]
+    measured += f"; the runner alone {min(runner):.2f}-{max(runner):.2f}x"
     ok = all(r["ratio_to_plant_floor"] <= limit for r in chosen)
     return Target(name, measured, "met" if ok else "not met")
 
@@ -462,6 +464,7 @@ def closed_loop_table(
             f"{r['plant_floor_wall_s']:.3f}",
             f"{r['ratio_to_plant_floor']:.2f} ({r['ratio_to_plant_floor_min']:.2f}-"
             f"{r['ratio_to_plant_floor_max']:.2f}, {r['repeats']} pairs)",
+            f"{r['runner_ratio_to_plant_floor']:.2f}",
             f"{r['realtime_factor']:.2f}",
             r["samples"],
             r["fallbacks"],
@@ -483,6 +486,7 @@ def closed_loop_table(
             "wall (s)",
             "plant floor (s)",
             "wall / plant floor: median (range, pairs)",
+            "runner alone / plant floor",
             "x real time",
             "control steps",
             "fallbacks",

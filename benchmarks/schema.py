@@ -83,6 +83,7 @@ CLOSED_LOOP_COLUMNS = (
     "ratio_to_plant_floor",
     "ratio_to_plant_floor_min",
     "ratio_to_plant_floor_max",
+    "runner_ratio_to_plant_floor",
     "realtime_factor",
     "step_share",
     "replay_max_base_z_error_m",

@@ -116,6 +116,7 @@ def _loop(label: str, backend: str, solver: str, rate: float, p99: float) -> dic
         "ratio_to_plant_floor": 1.5,
         "ratio_to_plant_floor_min": 1.4,
         "ratio_to_plant_floor_max": 1.6,
+        "runner_ratio_to_plant_floor": 1.2,
         "model": "iCubGazeboV2_5",
         "simulated_s": 6.0,
         "wall_s": 1.0,
@@ -248,6 +249,7 @@ def test_the_closed_loop_table_shows_the_same_backend_per_step() -> None:
         "ratio_to_plant_floor": 3.0,
         "ratio_to_plant_floor_min": 2.9,
         "ratio_to_plant_floor_max": 3.2,
+        "runner_ratio_to_plant_floor": 1.8,
         "realtime_factor": 13.3,
         "repeats": 3,
         "samples": 600,
@@ -390,6 +392,9 @@ def test_closed_loop_rows_take_the_ratio_pair_by_pair(tmp_path: Path) -> None:
     assert row["median_us"] == pytest.approx(1e6 * step.median())
     assert row["max_us"] == pytest.approx(120.0)
     assert row["step_share"] == pytest.approx(step.sum() / 0.4)
+    # the wall time less the control steps, over the replay's, pair by pair
+    runner = [(wall - step.sum()) / floor for wall, floor in ((0.4, 0.1), (0.6, 0.2), (1.0, 0.2))]
+    assert row["runner_ratio_to_plant_floor"] == pytest.approx(np.median(runner))
 
 
 def test_the_closed_loop_budget_is_judged_per_rate_on_every_run() -> None:
@@ -403,12 +408,14 @@ def test_the_closed_loop_budget_is_judged_per_rate_on_every_run() -> None:
     loops[0]["ratio_to_plant_floor"] = 2.5  # qp at 100 Hz over its 2x
     loops[1]["ratio_to_plant_floor"] = 4.9  # qp at 1 kHz within its 5x
     loops[3]["ratio_to_plant_floor"] = 5.0  # jerk at 1 kHz: at the limit
+    loops[2]["runner_ratio_to_plant_floor"] = 1.9  # jerk at 100 Hz with a free controller
     targets = {t.name: t for t in evaluate_targets(loops) if "plant floor" in t.name}
     every = "its plant floor (every backend run)"
     at_100 = targets[f"contact_switching at 100 Hz control <= 2x {every}"]
     at_1k = targets[f"contact_switching at 1000 Hz control <= 5x {every}"]
     assert (at_100.status, at_1k.status) == ("not met", "met")
     assert "qp 2.50x (pairs 1.40-1.60; completed)" in at_100.measured
+    assert at_100.measured.endswith("; the runner alone 1.20-1.90x")
     assert [t.status for t in evaluate_targets([]) if "plant floor" in t.name] == [
         "not measured",
         "not measured",
