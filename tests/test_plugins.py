@@ -33,6 +33,31 @@ class HoldMeasured(Backend):
         return WrenchDecision(request.measured.copy(), "measured")
 
 
+class Nameless(HoldMeasured):
+    """A user's backend that forgot its ``name``."""
+
+    name = ""
+
+
+class NotABackend:
+    """A class that does not derive from Backend."""
+
+
+class Crashing(HoldMeasured):
+    """A user's backend with a bug after some steps."""
+
+    name = "crashing"
+
+    def __init__(self) -> None:
+        self.steps = 0
+
+    def choose(self, request: WrenchRequest) -> WrenchDecision:
+        self.steps += 1
+        if self.steps > 5:
+            raise ZeroDivisionError("a bug in choose")
+        return super().choose(request)
+
+
 def test_the_example_plug_in_is_found_by_its_entry_point() -> None:
     pytest.importorskip("wbc_example_backend", reason="make setup installs it (pip install -e)")
     assert "minimum_norm" in backend_names()
@@ -156,9 +181,50 @@ def test_a_scenario_names_a_backend_by_path(tmp_path: Path) -> None:
     assert scenario.backends[1].backend == "tests.test_plugins:HoldMeasured"
     bad = tmp_path / "bad.yaml"
     bad.write_text(text.replace("backend: minimum_norm", "backend: tests.test_plugins:Missing"))
-    with pytest.raises(ScenarioError, match=r"backends\[1\].options.*has no 'Missing'"):
+    with pytest.raises(ScenarioError, match=r"backends\[1\].backend.*has no 'Missing'"):
         load_scenario(bad)
     typo = tmp_path / "typo.yaml"
     typo.write_text(text.replace("backend: minimum_norm", "backend: minimum-norm"))
     with pytest.raises(ScenarioError, match="or a module:Class path"):
         load_scenario(typo)
+
+
+@pytest.mark.parametrize(
+    ("backend", "key", "message"),
+    [
+        ("tests.test_plugins:Nameless", "backend", "Nameless has no class attribute 'name'"),
+        ("tests.test_plugins:NotABackend", "backend", "not a wbc.backends.Backend"),
+        ("no_such_module:Backend", "backend", "check the module path"),
+        ("qp", "options", "solver"),
+    ],
+)
+def test_a_bad_backend_is_refused_at_the_key_that_is_wrong(
+    tmp_path: Path, backend: str, key: str, message: str
+) -> None:
+    """The class is looked up first (a wrong path or class names ``backend``), then built
+    with its options (a bad option names ``options``)."""
+    from wbc.scenario import ScenarioError, load_scenario
+
+    path = tmp_path / "bad.yaml"
+    options = "{solver: no_such_solver}" if key == "options" else "{}"
+    path.write_text(f"backends: [{{backend: '{backend}', label: mine, options: {options}}}]\n")
+    with pytest.raises(ScenarioError, match=rf"backends\[0\]\.{key}': .*{message}"):
+        load_scenario(path)
+
+
+def test_a_backend_that_raises_ends_its_run_only(tmp_path: Path) -> None:
+    """An exception of a plug-in's choose() labels its run ``error`` with the exception, and
+    the other runs of the compare complete and are written."""
+    path = tmp_path / "crash.yaml"
+    path.write_text(
+        "simulation: {duration: 0.3}\n"
+        "backends: [{backend: qp}, {backend: 'tests.test_plugins:Crashing', label: crashing}]\n"
+    )
+    out = tmp_path / "out"
+    options = ["--out", str(out), "--no-sensitivity", "--no-progress", "--no-video"]
+    assert main(["compare", str(path), *options]) == 0
+    runs = pd.read_csv(out / "runs.csv").set_index("backend")  # by label
+    assert runs.loc["qp", "outcome"] == "completed"
+    assert runs.loc["crashing", "outcome"] == "error"
+    reason = runs.loc["crashing", "outcome_reason"]
+    assert reason == "ZeroDivisionError in the controller: a bug in choose"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from wbc.robot import Robot
-from wbc.tasks import MomentumGains, MomentumTask, References, TaskContext
+from wbc.tasks import MomentumGains, MomentumReference, MomentumTask, References, TaskContext
 
 
 def step(task: MomentumTask, state, reference: References, dt: float):
@@ -74,6 +74,42 @@ def test_momentum_task_is_the_pd_and_pi_law(icub: Robot) -> None:
         np.testing.assert_allclose(task.angular_integral, integral, rtol=1e-14)
     task.reset()
     np.testing.assert_array_equal(task.angular_integral, 0.0)
+
+
+def test_momentum_task_tracks_every_tasks_linear_reference(icub: Robot) -> None:
+    """Another task's part of ``H_d`` reaches the linear command: ``H_dot*_lin = H_dot_d -
+    Kp m (x - x_d) - Kd (m x_dot - H_d)`` with the sums (the QP and SOCP realise it), as the
+    angular part already did."""
+    model = icub.model
+    rng = np.random.default_rng(5)
+    state = model.snapshot(model.home_configuration(), rng.standard_normal(model.nv))
+    gains = MomentumGains(kp_com=rng.uniform(1, 60, 3), kd_com=rng.uniform(0.1, 5, 3))
+    reference = References.hold(state.com + 0.01 * rng.standard_normal(3), state.s)._replace(
+        com_velocity=rng.standard_normal(3), com_acceleration=rng.standard_normal(3)
+    )
+    task = MomentumTask(gains)
+    own = task.reference(state, reference)
+    other = MomentumReference(
+        momentum=np.concatenate([rng.standard_normal(3), np.zeros(3)]),
+        rate=np.concatenate([rng.standard_normal(3), np.zeros(3)]),
+        jerk=np.zeros(6),
+    )
+    summed = own + other
+    command = task.command(TaskContext(state, reference, summed, None, 0.01))
+    m = state.mass
+    expected = (
+        summed.rate[:3]
+        - gains.kp_com * m * (state.com - reference.com)
+        - gains.kd_com * (m * state.com_velocity - summed.momentum[:3])
+    )
+    np.testing.assert_allclose(command.momentum_rate[:3], expected, rtol=1e-12, atol=1e-10)
+    alone = task.command(TaskContext(state, reference, own, None, 0.01))
+    np.testing.assert_allclose(
+        command.momentum_rate[:3] - alone.momentum_rate[:3],
+        other.rate[:3] + gains.kd_com * other.momentum[:3],
+        rtol=1e-12,
+        atol=1e-10,
+    )
 
 
 def test_momentum_task_rejects_a_reference_of_the_wrong_size(icub: Robot) -> None:

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from wbc.exceptions import ConfigError, InvalidContactError, brief, shorten
+from wbc.exceptions import BackendNotFoundError, ConfigError, InvalidContactError, brief, shorten
 from wbc.plant.actuation import ActuationParameters, JointValues
 from wbc.plant.model_error import LinkPerturbation, ModelError, Payload
 from wbc.plant.sensing import EstimationNoise, SensingParameters, whole_steps
@@ -750,7 +750,7 @@ def _per_foot(sec: Section) -> dict[str, tuple[float, ...]]:
 def _check_against_robot(scenario: Scenario) -> None:
     """Checks that need the robot: feet names, the state machine's feet and joints, disturbed
     bodies, posture gains, the contact rectangles, backend options and start forces."""
-    from wbc.backends import make_backend
+    from wbc.backends import get_backend_class
     from wbc.robot import load_robot
     from wbc.robot.model import GRAVITY
     from wbc.sim.runner import foot_contacts
@@ -812,7 +812,13 @@ def _check_against_robot(scenario: Scenario) -> None:
     weight = robot.model.mass * GRAVITY
     for i, run in enumerate(scenario.backends):
         try:
-            make_backend(run.backend, **dict(run.options)).check_contacts(contacts, weight)
+            backend_class = get_backend_class(run.backend)
+        except BackendNotFoundError as exc:
+            raise ScenarioError(
+                f"{source}: key 'backends[{i}].backend': {shorten(str(exc))}"
+            ) from None
+        try:
+            backend_class(**dict(run.options)).check_contacts(contacts, weight)
         except (TypeError, ValueError, LookupError) as exc:
             raise ScenarioError(
                 f"{source}: key 'backends[{i}].options': {shorten(str(exc))}"

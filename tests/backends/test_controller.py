@@ -102,9 +102,16 @@ def test_every_tasks_terms_are_added(icub: Robot) -> None:
             rtol=1e-12,
             atol=1e-12,
         )
-    # the momentum task's rate depends on the angular reference, which the extra task moved
+    # the momentum task's rate follows the whole reference, which the extra task moved: on
+    # the linear axes its rate fed forward and its momentum tracked with the task's damping
     rate_change = added.momentum.rate - base.momentum.rate
-    np.testing.assert_allclose(rate_change[:3], extra.rate[:3], rtol=1e-12, atol=1e-9)
+    kd = MomentumTask().gains.kd_com
+    np.testing.assert_allclose(
+        rate_change[:3],
+        extra.rate[:3] + extra.part.rate[:3] + kd * extra.part.momentum[:3],
+        rtol=1e-12,
+        atol=1e-9,
+    )
     np.testing.assert_allclose(
         added.momentum.error, state.momentum - added.momentum.reference.momentum, atol=1e-12
     )
@@ -131,3 +138,20 @@ def test_controller_contacts_cannot_change_under_its_cache(icub: Robot) -> None:
     controller = Controller(icub.model, FixedWrenches(np.zeros(12)), foot_cones(icub))
     with pytest.raises(TypeError):
         controller.contacts["left"] = RectangularContact(mu=0.1)  # type: ignore[index]
+
+
+class UnparametrizedSole(RectangularContact):
+    """A user's contact shape that has no wrench parametrisation yet."""
+
+    def parametrization(self, tangential: str = "paper"):
+        raise NotImplementedError(f"{type(self).__name__} has no wrench parametrisation")
+
+
+def test_the_controller_refuses_contacts_its_backend_cannot_use(icub: Robot) -> None:
+    """At construction, with the backend's own words (not at the first step)."""
+    from wbc.backends import make_backend
+
+    contacts = {foot: UnparametrizedSole() for foot in icub.model.foot_names}
+    with pytest.raises(ValueError, match="UnparametrizedSole has no wrench parametrisation"):
+        Controller(icub.model, make_backend("jerk"), contacts)
+    Controller(icub.model, make_backend("qp"), contacts)  # the QP needs only K

@@ -229,7 +229,8 @@ class Controller:
             their default gains.
 
     Raises:
-        ValueError: A foot of ``contacts`` is not a foot of the robot.
+        ValueError: A foot of ``contacts`` is not a foot of the robot, or the backend cannot
+            work with one of them (:meth:`Backend.check_contacts`).
     """
 
     def __init__(
@@ -245,6 +246,7 @@ class Controller:
                 f"contacts {sorted(unknown)} are not feet of the robot "
                 f"({', '.join(robot.foot_names)})"
             )
+        backend.check_contacts(contacts, robot.mass * GRAVITY)
         self.robot = robot
         self.backend = backend
         self.contacts: Mapping[str, Contact] = MappingProxyType(dict(contacts))

@@ -99,8 +99,8 @@ def _load(target: str, what: str) -> type[Backend]:
         module = importlib.import_module(module_name)
     except ImportError as exc:
         raise BackendNotFoundError(
-            f"{what} cannot be loaded ({exc}); install its package (the built-in backends' "
-            "dependencies come with `pip install -e .`)"
+            f"{what} cannot be loaded ({exc}): check the module path, or install its package "
+            "(the built-in backends' dependencies come with `pip install -e .`)"
         ) from exc
     cls = getattr(module, class_name, None)
     if cls is None:
@@ -124,7 +124,7 @@ def get_backend_class(name: str) -> type[Backend]:
 
     Raises:
         BackendNotFoundError: Unknown name, a module that cannot be imported, or a class that
-            is not a :class:`~wbc.backends.Backend`.
+            is not a :class:`~wbc.backends.Backend` or has no ``name``.
     """
     known = _known(name)
     if name in known:
@@ -139,6 +139,10 @@ def get_backend_class(name: str) -> type[Backend]:
         )
     if not (isinstance(cls, type) and issubclass(cls, Backend)):
         raise BackendNotFoundError(f"backend {name!r} is {cls!r}, not a wbc.backends.Backend")
+    if not (isinstance(getattr(cls, "name", None), str) and cls.name):
+        raise BackendNotFoundError(
+            f"backend {name!r}: {cls.__name__} has no class attribute 'name' (a non-empty str)"
+        )
     return cls
 
 

@@ -387,6 +387,12 @@ def run_backend(scenario: Scenario, run: BackendRun, progress: bool = False) -> 
                 outcome = Outcome("error", t, str(exc))
                 logger.error("%s/%s: %s", scenario.name, run.label, exc)
                 break
+            except Exception as exc:  # a plug-in's bug ends its run, not the others
+                outcome = Outcome("error", t, f"{type(exc).__name__} in the controller: {exc}")
+                logger.exception(
+                    "%s/%s: the controller raised at %.3f s", scenario.name, run.label, t
+                )
+                break
             tau_applied = plant.act(data, output.tau)
             diag = output.diagnostics
             if diag.fallback and not any(e.startswith("first fallback") for e in events):

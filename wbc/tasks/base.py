@@ -8,8 +8,8 @@ A momentum-based balancing controller has two places where a task can act
    every backend tracks their sum;
 2. the step's commands (:meth:`Task.command`), once the momentum reference is known: a
    desired momentum rate ``H_dot*`` (the momentum task's feedback, what the QP and SOCP
-   realise), and a torque ``u_0`` in the null space of the contact constraints (eq. 23's
-   postural term).
+   realise; the jerk law does not read it), and a torque ``u_0`` in the null space of the
+   contact constraints (eq. 23's postural term, in every backend's torques).
 
 A task contributes to either, both or neither; the controller adds the contributions of all
 its tasks. A new task is a new subclass in its own module.

@@ -82,11 +82,16 @@ class MomentumTask(Task):
     ``H_ddot_d = (m x_dddot_d, 0)`` (the angular reference's second derivative is taken as
     zero), with ``L_d`` the references' angular momentum.
 
-    Command, with ``L~ = L - L_d`` the angular momentum about the CoM minus the step's whole
-    angular reference (every task's)::
+    Command, with ``H~ = H - H_d`` the momentum about the CoM minus the step's whole momentum
+    reference (every task's :meth:`~wbc.tasks.Task.reference` summed, so ``H_d``, ``H_dot_d``
+    below are the sums) and ``L~`` its angular part::
 
-        H_dot*_lin = m (x_ddot_d - Kp (x - x_d) - Kd (x_dot - x_dot_d))
-        H_dot*_ang = L_dot_d - Kp_ang L~ - Ki_ang int(L~)
+        H_dot*_lin = H_dot_d,lin - Kp m (x - x_d) - Kd H~_lin      (H_lin = m x_dot)
+        H_dot*_ang = H_dot_d,ang - Kp_ang L~ - Ki_ang int(L~)
+
+    With this task's reference alone, ``H_dot*_lin = m (x_ddot_d - Kp (x - x_d) - Kd (x_dot -
+    x_dot_d))``, the CoM PD with feed-forward, and it is evaluated so: the other tasks' parts
+    are added to it.
 
     The integral advances by ``L~ dt`` before it is used (forward Euler).
 
@@ -128,10 +133,16 @@ class MomentumTask(Task):
         g = self.gains
         angular_error = state.momentum[3:] - reference.momentum[3:]
         self._angular_integral += angular_error * context.dt
-        linear = state.mass * (
+        mass = state.mass
+        linear = mass * (
             references.com_acceleration
             - g.kp_com * (state.com - references.com)
             - g.kd_com * (state.com_velocity - references.com_velocity)
+        )
+        # the other tasks' parts of the linear reference: their rate fed forward, their
+        # momentum tracked with the same damping (zero when this task's reference is alone)
+        linear += (reference.rate[:3] - mass * references.com_acceleration) + g.kd_com * (
+            reference.momentum[:3] - mass * references.com_velocity
         )
         angular = (
             reference.rate[3:]
