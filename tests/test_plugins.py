@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.metadata
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
@@ -20,6 +21,7 @@ from wbc.backends import (
 )
 from wbc.cli import main
 from wbc.exceptions import BackendNotFoundError
+from wbc.tasks import MomentumReference, Task
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "wbc-example-backend"
 
@@ -31,6 +33,27 @@ class HoldMeasured(Backend):
 
     def choose(self, request: WrenchRequest) -> WrenchDecision:
         return WrenchDecision(request.measured.copy(), "measured")
+
+
+class LowerCom(Task):
+    """A user's task: a vertical momentum reference that takes the CoM ``drop`` m down."""
+
+    def __init__(self, robot, drop: float, gain: float = 2.0) -> None:
+        if not drop > 0.0:
+            raise ValueError(f"drop must be > 0, got {drop!r}")
+        self.robot, self.drop, self.gain = robot, float(drop), float(gain)
+        self.reset()
+
+    def reset(self) -> None:
+        self.target: float | None = None
+
+    def reference(self, state, references) -> MomentumReference:
+        if self.target is None:
+            self.target = float(state.com[2]) - self.drop
+        momentum, rate = np.zeros(6), np.zeros(6)
+        momentum[2] = state.mass * self.gain * (self.target - state.com[2])
+        rate[2] = -state.mass * self.gain * state.com_velocity[2]  # its time derivative
+        return MomentumReference(momentum=momentum, rate=rate, jerk=np.zeros(6))
 
 
 class Nameless(HoldMeasured):
@@ -96,7 +119,9 @@ def test_a_module_class_path_needs_no_registration() -> None:
         get_backend_class("tests.test_plugins:Missing")
     with pytest.raises(BackendNotFoundError, match="cannot be loaded"):
         get_backend_class("no_such_module_anywhere:Backend")
-    with pytest.raises(BackendNotFoundError, match=r"not a wbc\.backends\.Backend"):
+    with pytest.raises(
+        BackendNotFoundError, match=r"not a subclass of wbc\.backends\.base\.Backend"
+    ):
         get_backend_class("pathlib:Path")
 
 
@@ -193,7 +218,11 @@ def test_a_scenario_names_a_backend_by_path(tmp_path: Path) -> None:
     ("backend", "key", "message"),
     [
         ("tests.test_plugins:Nameless", "backend", "Nameless has no class attribute 'name'"),
-        ("tests.test_plugins:NotABackend", "backend", "not a wbc.backends.Backend"),
+        (
+            "tests.test_plugins:NotABackend",
+            "backend",
+            "not a subclass of wbc.backends.base.Backend",
+        ),
         ("no_such_module:Backend", "backend", "check the module path"),
         ("qp", "options", "solver"),
     ],
@@ -228,3 +257,55 @@ def test_a_backend_that_raises_ends_its_run_only(tmp_path: Path) -> None:
     assert runs.loc["crashing", "outcome"] == "error"
     reason = runs.loc["crashing", "outcome_reason"]
     assert reason == "ZeroDivisionError in the controller: a bug in choose"
+
+
+def test_a_scenarios_own_task_acts_on_every_backend(tmp_path: Path) -> None:
+    """``controller.tasks`` adds a user's task to every run. Its vertical momentum reference
+    ``m k (z_t - z)`` takes the CoM down with every backend: with the QP and SOCP to the
+    equilibrium of the momentum task's PD, ``Kp (z - z_d) = Kd k (z_t - z)``, i.e. a drop of
+    ``Kd k / (Kp + Kd k)`` of the task's; the jerk law tracks the momentum reference itself."""
+    from wbc.scenario import load_scenario
+    from wbc.sim.outcome import FAILED
+    from wbc.sim.runner import run_backend
+    from wbc.tasks import MomentumGains
+
+    drop, gain = 0.03, 5.0
+    runs = "backends: [{backend: qp}, {backend: socp}, {backend: jerk}]\n"
+    task = f"{{task: 'tests.test_plugins:LowerCom', options: {{drop: {drop}, gain: {gain}}}}}"
+    heights = {}
+    for name, controller in (("plain", ""), ("lowered", f"controller: {{tasks: [{task}]}}\n")):
+        path = tmp_path / f"{name}.yaml"
+        path.write_text("simulation: {duration: 3.0}\n" + runs + controller)
+        scenario = load_scenario(path)
+        for run in scenario.backends:
+            result = run_backend(scenario, run)
+            assert result.outcome not in FAILED, (name, run.label, result.outcome_reason)
+            heights[name, run.label] = result.log["com_z"].iloc[-1]
+    gains = MomentumGains()
+    kp, kd = gains.kp_com[2], gains.kd_com[2]
+    expected = drop * kd * gain / (kp + kd * gain)
+    for label in ("qp", "socp"):
+        lowered = heights["plain", label] - heights["lowered", label]
+        assert lowered == pytest.approx(expected, rel=0.25), label
+    assert heights["plain", "jerk"] - heights["lowered", "jerk"] > drop / 2
+
+
+@pytest.mark.parametrize(
+    ("entry", "key", "message"),
+    [
+        ("{task: 'tests.test_plugins:Missing'}", "task", "has no 'Missing'"),
+        ("{task: 'tests.test_plugins:HoldMeasured'}", "task", "not a subclass of wbc.tasks"),
+        ("{task: 'lower_com'}", "task", "must be a module:Class path"),
+        ("{task: 'tests.test_plugins:LowerCom'}", "options", "missing 1 required"),
+        ("{task: 'tests.test_plugins:LowerCom', options: {drop: -1}}", "options", "drop must"),
+        ("{task: 'tests.test_plugins:LowerCom', option: {}}", "option", "unknown key"),
+    ],
+)
+def test_a_bad_task_is_refused_at_load(tmp_path: Path, entry: str, key: str, message: str) -> None:
+    from wbc.scenario import ScenarioError, load_scenario
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(f"backends: [{{backend: qp}}]\ncontroller: {{tasks: [{entry}]}}\n")
+    with pytest.raises(ScenarioError, match=rf"controller\.tasks\[0\].*{message}") as caught:
+        load_scenario(path)
+    assert f"tasks[0].{key}" in str(caught.value) or key == "option"

@@ -33,7 +33,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -42,6 +42,11 @@ from wbc.exceptions import BackendNotFoundError, ConfigError, InvalidContactErro
 from wbc.plant.actuation import ActuationParameters, JointValues
 from wbc.plant.model_error import LinkPerturbation, ModelError, Payload
 from wbc.plant.sensing import EstimationNoise, SensingParameters, whole_steps
+from wbc.plugins import is_class_path, load_class
+
+if TYPE_CHECKING:
+    from wbc.robot.model import RobotModel
+    from wbc.tasks import Task
 
 _REQUIRED = object()
 
@@ -286,6 +291,32 @@ class MeasurementParameters:
 
 
 @dataclass(frozen=True)
+class TaskSpec:
+    """A task of the scenario's own, added to every run's controller (``controller.tasks``).
+
+    Attributes:
+        task: ``module:Class`` of a :class:`wbc.tasks.Task` subclass, built as
+            ``Class(robot, **options)`` with the controller's :class:`wbc.robot.RobotModel`.
+        options: Its keyword options.
+    """
+
+    task: str
+    options: Mapping[str, Any]
+
+    def build(self, robot: RobotModel) -> Task:
+        """A new instance of the task for ``robot``.
+
+        Raises:
+            ConfigError: The class cannot be imported or is not a :class:`wbc.tasks.Task`.
+            TypeError, ValueError: The options do not fit its constructor (its own words).
+        """
+        from wbc.tasks import Task
+
+        cls = load_class(self.task, Task, f"task {self.task!r}", ConfigError)
+        return cls(robot, **dict(self.options))
+
+
+@dataclass(frozen=True)
 class BackendRun:
     """One backend to run on the scenario.
 
@@ -319,6 +350,7 @@ class Scenario:
         control_rate: Controller rate, Hz (the simulation step must divide its period).
         orientation_gain: Gain of the base-orientation task, 1/s (0: no such task, the
             paper; :class:`wbc.tasks.BaseOrientationTask`).
+        tasks: The scenario's own tasks, added to every run's controller after wbc's.
         momentum_gains: Momentum-task gains (``kp_com``, ``kd_com``, ``kp_angular``,
             ``ki_angular``) shared by every run unless overridden.
         posture_gains: Postural gains (``kp``, ``kd``) shared by every run unless overridden.
@@ -350,6 +382,7 @@ class Scenario:
     model_error: ModelError = field(default_factory=ModelError)
     actuation: ActuationParameters = field(default_factory=ActuationParameters)
     sensing: SensingParameters = field(default_factory=SensingParameters)
+    tasks: tuple[TaskSpec, ...] = ()
 
     @property
     def control_period(self) -> float:
@@ -558,6 +591,7 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
     orientation_gain = sec.number("orientation_gain", 0.0, low=0.0)
     momentum_gains = _gains(sec.section("momentum_gains"), _MOMENTUM_GAIN_KEYS)
     posture_gains = _posture_gains(sec.section("posture_gains"))
+    tasks = _tasks(sec, source)
     sec.done()
     period_steps = (1.0 / control_rate) / simulation.timestep
     if abs(period_steps - round(period_steps)) > 1e-9 or round(period_steps) < 1:
@@ -669,8 +703,30 @@ def parse_scenario(raw: Any, source: Path) -> Scenario:
         disturbances=tuple(disturbances),
         measurement=measurement,
         backends=tuple(runs),
+        tasks=tasks,
         **plant,
     )
+
+
+def _tasks(controller: Section, source: Path) -> tuple[TaskSpec, ...]:
+    """``controller.tasks``: a list of ``{task: module:Class, options: {...}}``."""
+    raw = controller.value("tasks", [])
+    if not isinstance(raw, list):
+        raise controller.error("tasks", "must be a list of {task: module:Class, options: {...}}")
+    specs = []
+    for i, item in enumerate(raw):
+        sec = Section(item, f"controller.tasks[{i}]", source)
+        path = sec.text("task")
+        if not is_class_path(path):
+            raise sec.error(
+                "task", f"must be a module:Class path of a wbc.tasks.Task, got {brief(path)}"
+            )
+        options = sec.value("options", {})
+        if not isinstance(options, dict):
+            raise sec.error("options", "must be a mapping of the task's keyword options")
+        sec.done()
+        specs.append(TaskSpec(path, options))
+    return tuple(specs)
 
 
 _MOMENTUM_GAIN_KEYS = {"kp_com": 3, "kd_com": 3, "kp_angular": 3, "ki_angular": 3}
@@ -809,6 +865,17 @@ def _check_against_robot(scenario: Scenario) -> None:
             f"leaves no contact rectangle on the soles of {config.name} ({config.source}: "
             f"{soles}): {exc}"
         ) from None
+    for i, spec in enumerate(scenario.tasks):
+        try:
+            spec.build(robot.model)
+        except ConfigError as exc:
+            raise ScenarioError(
+                f"{source}: key 'controller.tasks[{i}].task': {shorten(str(exc))}"
+            ) from None
+        except (TypeError, ValueError, LookupError) as exc:
+            raise ScenarioError(
+                f"{source}: key 'controller.tasks[{i}].options': {shorten(str(exc))}"
+            ) from None
     weight = robot.model.mass * GRAVITY
     for i, run in enumerate(scenario.backends):
         try:

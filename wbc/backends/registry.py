@@ -21,13 +21,12 @@ rest.
 from __future__ import annotations
 
 import functools
-import importlib
 import importlib.metadata
-import re
 from typing import Any
 
 from wbc.backends.base import Backend
 from wbc.exceptions import BackendNotFoundError
+from wbc.plugins import is_class_path, load_class
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -48,7 +47,6 @@ _BUILT_IN: dict[str, str] = {
     "jerk": "wbc.backends.jerk:JerkBackend",
 }
 _REGISTERED: dict[str, str | type[Backend]] = {}
-_PATH = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
 
 def register_backend(name: str, backend: str | type[Backend]) -> None:
@@ -93,21 +91,6 @@ def backend_names() -> list[str]:
     return sorted(_known())
 
 
-def _load(target: str, what: str) -> type[Backend]:
-    module_name, _, class_name = target.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise BackendNotFoundError(
-            f"{what} cannot be loaded ({exc}): check the module path, or install its package "
-            "(the built-in backends' dependencies come with `pip install -e .`)"
-        ) from exc
-    cls = getattr(module, class_name, None)
-    if cls is None:
-        raise BackendNotFoundError(f"{what}: module {module_name!r} has no {class_name!r}")
-    return cls
-
-
 def is_known_backend(name: str) -> bool:
     """Whether ``name`` is a backend known by name (built in, registered, or an installed
     entry point, read again when ``name`` is not among those read before)."""
@@ -116,7 +99,7 @@ def is_known_backend(name: str) -> bool:
 
 def is_backend_path(name: str) -> bool:
     """Whether ``name`` has the form ``module.path:Class``."""
-    return bool(_PATH.match(name))
+    return is_class_path(name)
 
 
 def get_backend_class(name: str) -> type[Backend]:
@@ -127,18 +110,17 @@ def get_backend_class(name: str) -> type[Backend]:
             is not a :class:`~wbc.backends.Backend` or has no ``name``.
     """
     known = _known(name)
-    if name in known:
-        target = known[name]
-        cls = target if isinstance(target, type) else _load(target, f"backend {name!r}")
-    elif is_backend_path(name):
-        cls = _load(name, f"backend {name!r}")
+    target = known.get(name, name)
+    cls: type[Backend]
+    if isinstance(target, type):
+        cls = target
+    elif name in known or is_backend_path(name):
+        cls = load_class(target, Backend, f"backend {name!r}", BackendNotFoundError)
     else:
         raise BackendNotFoundError(
             f"unknown backend {name!r}; available backends: {', '.join(backend_names())} "
             "(or a module:Class path)"
         )
-    if not (isinstance(cls, type) and issubclass(cls, Backend)):
-        raise BackendNotFoundError(f"backend {name!r} is {cls!r}, not a wbc.backends.Backend")
     if not (isinstance(getattr(cls, "name", None), str) and cls.name):
         raise BackendNotFoundError(
             f"backend {name!r}: {cls.__name__} has no class attribute 'name' (a non-empty str)"

@@ -202,8 +202,8 @@ def momentum_loop(scenario: Scenario, run: BackendRun) -> LinearLoop:
 
 def build_controller(scenario: Scenario, run: BackendRun, robot: Robot) -> Controller:
     """The controller of one run: the backend with its options, and its tasks: the momentum
-    and postural tasks with the merged gains, and the base-orientation task when the
-    scenario's ``controller.orientation_gain`` is positive."""
+    and postural tasks with the merged gains, the base-orientation task when the scenario's
+    ``controller.orientation_gain`` is positive, then the scenario's ``controller.tasks``."""
     posture = {**scenario.posture_gains, **run.posture_gains}
     posture_gains = PostureGains(
         **{k: resolve_joint_gains(v, robot.model.joint_names) for k, v in posture.items()}
@@ -211,6 +211,7 @@ def build_controller(scenario: Scenario, run: BackendRun, robot: Robot) -> Contr
     tasks: list[Task] = [MomentumTask(momentum_gains(scenario, run)), PostureTask(posture_gains)]
     if scenario.orientation_gain > 0.0:
         tasks.append(BaseOrientationTask(robot.model, scenario.orientation_gain))
+    tasks.extend(spec.build(robot.model) for spec in scenario.tasks)
     return Controller(
         robot.model,
         make_backend(run.backend, **dict(run.options)),
