@@ -47,7 +47,7 @@ def test_the_documented_task_adds_its_torque_in_the_null_space(icub: Robot) -> N
     case = make_case(icub.model, "two_feet", cones, n_states=1)
     state = icub.model.snapshot(case.qs[0], case.vs[0])
     taus = []
-    for extra in ([], [damping(2.0)]):
+    for extra in ([], [damping(icub.model, 2.0)]):
         tasks = [MomentumTask(), PostureTask(), *extra]
         controller = Controller(icub.model, backend(), cones, tasks)
         taus.append(controller.step(state, case.measured, case.reference, case.active, 0.01).tau)

@@ -56,6 +56,22 @@ class LowerCom(Task):
         return MomentumReference(momentum=momentum, rate=rate, jerk=np.zeros(6))
 
 
+class FailsAtOnce(HoldMeasured):
+    """A user's backend that raises at its first step."""
+
+    name = "fails_at_once"
+
+    def choose(self, request: WrenchRequest) -> WrenchDecision:
+        raise ZeroDivisionError("a bug at the first step")
+
+
+class ExplodingTask(Task):
+    """A task whose constructor raises something no refusal would."""
+
+    def __init__(self, robot) -> None:
+        raise RuntimeError("boom in the constructor")
+
+
 class Nameless(HoldMeasured):
     """A user's backend that forgot its ``name``."""
 
@@ -309,3 +325,52 @@ def test_a_bad_task_is_refused_at_load(tmp_path: Path, entry: str, key: str, mes
     with pytest.raises(ScenarioError, match=rf"controller\.tasks\[0\].*{message}") as caught:
         load_scenario(path)
     assert f"tasks[0].{key}" in str(caught.value) or key == "option"
+
+
+def test_a_compare_whose_every_run_fails_at_once_is_written(tmp_path: Path) -> None:
+    """No run logged a step: the tables have their headers and no rows, the report says
+    ``error`` for each run, and the command succeeds (the input was valid)."""
+    path = tmp_path / "crash.yaml"
+    path.write_text(
+        "simulation: {duration: 0.3}\n"
+        "backends: [{backend: 'tests.test_plugins:FailsAtOnce', label: first},"
+        " {backend: 'tests.test_plugins:FailsAtOnce', label: second}]\n"
+    )
+    out = tmp_path / "out"
+    options = ["--out", str(out), "--no-sensitivity", "--no-progress", "--no-video"]
+    assert main(["compare", str(path), *options]) == 0
+    runs = pd.read_csv(out / "runs.csv").set_index("backend")
+    assert list(runs["outcome"]) == ["error", "error"]
+    assert set(runs["outcome_reason"]) == {
+        "ZeroDivisionError in the controller: a bug at the first step"
+    }
+    assert pd.read_csv(out / "metrics_by_phase.csv").empty
+    page = (out / "index.html").read_text()
+    assert "ZeroDivisionError in the controller" in page
+
+
+def test_a_broken_plug_in_module_or_constructor_is_refused_at_load(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from wbc.scenario import ScenarioError, load_scenario
+
+    (tmp_path / "broken_module.py").write_text("def x(:\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    cases = {
+        "controller: {tasks: [{task: 'broken_module:Task'}]}\nbackends: [{backend: qp}]\n": (
+            r"controller\.tasks\[0\]\.task': task 'broken_module:Task': importing "
+            r"'broken_module' raised SyntaxError"
+        ),
+        "backends: [{backend: 'broken_module:Backend'}]\n": (
+            r"backends\[0\]\.backend': .*importing 'broken_module' raised SyntaxError"
+        ),
+        "controller: {tasks: [{task: 'tests.test_plugins:ExplodingTask'}]}\n"
+        "backends: [{backend: qp}]\n": (
+            r"controller\.tasks\[0\]\.options': RuntimeError: boom in the constructor"
+        ),
+    }
+    for i, (text, message) in enumerate(cases.items()):
+        path = tmp_path / f"case{i}.yaml"
+        path.write_text(text)
+        with pytest.raises(ScenarioError, match=message):
+            load_scenario(path)

@@ -284,13 +284,26 @@ def fallback_dominated(fallbacks: float, steps: float) -> bool:
     return bool(steps) and fallbacks / steps > FALLBACK_DOMINATED
 
 
+_MOMENTUM_PARTS = (
+    ("linear", ("lx", "ly", "lz"), "kgm_per_s"),
+    ("angular", ("ax", "ay", "az"), "kgm2_per_s"),
+)
+
+#: The columns of :func:`momentum_errors`.
+MOMENTUM_ERROR_COLUMNS = tuple(
+    f"momentum_{part}_{statistic}_{unit}"
+    for part, _, unit in _MOMENTUM_PARTS
+    for statistic in ("rms", "max")
+)
+
+#: The columns of ``metrics_by_phase.csv`` (:func:`metrics_by_phase`).
+PHASE_COLUMNS = ("scenario", "backend", "phase", "duration_s", *MOMENTUM_ERROR_COLUMNS)
+
+
 def momentum_errors(log: pd.DataFrame) -> dict[str, float]:
     """RMS and max of the linear and angular momentum error norms over the log's rows."""
     out = {}
-    for part, axes, unit in (
-        ("linear", ("lx", "ly", "lz"), "kgm_per_s"),
-        ("angular", ("ax", "ay", "az"), "kgm2_per_s"),
-    ):
+    for part, axes, unit in _MOMENTUM_PARTS:
         error = (
             log[[f"H_{a}" for a in axes]].to_numpy() - log[[f"H_ref_{a}" for a in axes]].to_numpy()
         )
@@ -457,4 +470,4 @@ def metrics_by_phase(log: pd.DataFrame, scenario: str, label: str) -> pd.DataFra
                 **momentum_errors(part),
             }
         )
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=list(PHASE_COLUMNS))  # a run that logged no step: none

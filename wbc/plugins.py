@@ -26,16 +26,22 @@ def load_class(path: str, base: type, what: str, error: type[Exception]) -> type
         error: The exception raised when it cannot be had.
 
     Raises:
-        error: The module cannot be imported, has no such attribute, or it is not a subclass
-            of ``base``.
+        error: The module cannot be imported (or raises when it is), has no such attribute,
+            or it is not a subclass of ``base``.
     """
     module_name, _, class_name = path.partition(":")
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
+        hint = (
+            "wbc's own dependencies come with `pip install -e .`"
+            if module_name.split(".")[0] == "wbc"
+            else "check the module path, or install its package"
+        )
+        raise error(f"{what} cannot be loaded ({exc}): {hint}") from exc
+    except Exception as exc:  # the module itself is broken: a SyntaxError, a NameError, ...
         raise error(
-            f"{what} cannot be loaded ({exc}): check the module path, or install its package "
-            "(wbc's own dependencies come with `pip install -e .`)"
+            f"{what}: importing {module_name!r} raised {type(exc).__name__}: {exc}"
         ) from exc
     cls = getattr(module, class_name, None)
     if cls is None:

@@ -178,6 +178,14 @@ class ContactParameters:
     cop_margin: float = 0.0
 
 
+def _raised(exc: Exception) -> str:
+    """A plug-in's exception for a message: its words, with its type unless it is one of the
+    refusals a constructor is expected to raise."""
+    words = shorten(str(exc))
+    expected = isinstance(exc, TypeError | ValueError | LookupError)
+    return words if expected else f"{type(exc).__name__}: {words}"
+
+
 # --- The plant is not the model (model_error, actuation, sensing, simulation.contact) ----------
 # Their parsing and checks are the block at the end of this module.
 
@@ -872,9 +880,9 @@ def _check_against_robot(scenario: Scenario) -> None:
             raise ScenarioError(
                 f"{source}: key 'controller.tasks[{i}].task': {shorten(str(exc))}"
             ) from None
-        except (TypeError, ValueError, LookupError) as exc:
+        except Exception as exc:  # the user's constructor refused its options, in its words
             raise ScenarioError(
-                f"{source}: key 'controller.tasks[{i}].options': {shorten(str(exc))}"
+                f"{source}: key 'controller.tasks[{i}].options': {_raised(exc)}"
             ) from None
     weight = robot.model.mass * GRAVITY
     for i, run in enumerate(scenario.backends):
@@ -886,10 +894,8 @@ def _check_against_robot(scenario: Scenario) -> None:
             ) from None
         try:
             backend_class(**dict(run.options)).check_contacts(contacts, weight)
-        except (TypeError, ValueError, LookupError) as exc:
-            raise ScenarioError(
-                f"{source}: key 'backends[{i}].options': {shorten(str(exc))}"
-            ) from None
+        except Exception as exc:  # the backend refused its options, in its words
+            raise ScenarioError(f"{source}: key 'backends[{i}].options': {_raised(exc)}") from None
     _check_plant_against_robot(scenario, robot)
 
 

@@ -438,7 +438,10 @@ def read_comparison(directory: str | Path) -> Comparison:
         (*names, "outcome"),
         (*names, "backend_name", "outcome", "outcome_reason", "events"),
     )
-    by_phase = read_table(directory / "metrics_by_phase.csv", (*names, "phase"), (*names, "phase"))
+    # no rows when no run logged a step (each failed at its first)
+    by_phase = read_table(
+        directory / "metrics_by_phase.csv", (*names, "phase"), (*names, "phase"), rows=False
+    )
     videos_file = directory / VIDEO_TABLE
     videos = (
         read_table(videos_file, VIDEO_COLUMNS, _VIDEO_TEXT, rows=False)
@@ -496,7 +499,7 @@ def write_compare_report(directory: str | Path, progress: Progress | None = None
             scenario_verdict(
                 scenario,
                 runs[runs["scenario"] == scenario],
-                rows["fallbacks"].fillna(0).to_dict(),
+                rows.get("fallbacks", pd.Series(dtype=float)).fillna(0).to_dict(),
                 events[events["scenario"] == scenario],
                 logs_by_scenario[scenario],
                 feet_of[scenario],
