@@ -374,3 +374,30 @@ def test_a_broken_plug_in_module_or_constructor_is_refused_at_load(
         path.write_text(text)
         with pytest.raises(ScenarioError, match=message):
             load_scenario(path)
+
+
+def test_wbc_backends_says_which_backends_cannot_be_used(monkeypatch, capsys) -> None:
+    """An entry point whose class does not load, and one a built-in name takes, are listed
+    with why, so that a user sees it before a scenario asks for them."""
+    from wbc.backends import registry
+
+    real = importlib.metadata.entry_points
+    extra = [
+        importlib.metadata.EntryPoint("broken_plugin", "no_such_module:Backend", "wbc.backends"),
+        importlib.metadata.EntryPoint("qp", "tests.test_plugins:HoldMeasured", "wbc.backends"),
+    ]
+
+    def entry_points(**selection):
+        found = list(real(**selection))
+        return [*found, *extra] if selection.get("group") == "wbc.backends" else found
+
+    monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
+    registry._entry_points.cache_clear()
+    try:
+        assert main(["backends"]) == 0
+    finally:
+        registry._entry_points.cache_clear()
+    out = capsys.readouterr().out
+    assert "broken_plugin: cannot be used: backend 'broken_plugin' cannot be loaded" in out
+    assert "entry point qp = tests.test_plugins:HoldMeasured: never used" in out
+    assert "  qp: cannot be used" not in out and "  socp: cannot be used" not in out

@@ -440,11 +440,22 @@ def _sweep(args: argparse.Namespace, progress: bool | None) -> None:
 
 
 def _list_backends() -> None:
+    """Every backend name, with why one cannot be used (its module does not load, or a
+    built-in name takes its entry point), and the installed QP solvers."""
     import qpsolvers
 
-    from wbc.backends import backend_names
+    from wbc.backends import backend_names, get_backend_class
+    from wbc.backends.registry import shadowed_entry_points
+    from wbc.exceptions import BackendNotFoundError, shorten
 
     print("backends:", ", ".join(backend_names()))
+    for name in backend_names():
+        try:
+            get_backend_class(name)
+        except BackendNotFoundError as exc:
+            print(f"  {name}: cannot be used: {shorten(str(exc))}")
+    for name, path in shadowed_entry_points().items():
+        print(f"  entry point {name} = {path}: never used, the name is wbc's (rename it)")
     print("installed QP solvers (qp backend):", ", ".join(sorted(qpsolvers.available_solvers)))
 
 

@@ -36,6 +36,7 @@ __all__ = [
     "is_known_backend",
     "make_backend",
     "register_backend",
+    "shadowed_entry_points",
 ]
 
 #: The entry-point group installed packages declare their backends in.
@@ -89,6 +90,13 @@ def backend_names() -> list[str]:
     """Names of every backend known by name (built in, registered, or an installed entry
     point), sorted; ``module:Class`` paths are accepted too."""
     return sorted(_known())
+
+
+def shadowed_entry_points() -> dict[str, str]:
+    """Installed entry points whose name a built-in or registered backend takes (so they are
+    never used), by name: their ``module:Class``."""
+    own = {**_BUILT_IN, **_REGISTERED}
+    return {name: path for name, path in _entry_points().items() if name in own}
 
 
 def is_known_backend(name: str) -> bool:
