@@ -178,14 +178,6 @@ class ContactParameters:
     cop_margin: float = 0.0
 
 
-def _raised(exc: Exception) -> str:
-    """A plug-in's exception for a message: its words, with its type unless it is one of the
-    refusals a constructor is expected to raise."""
-    words = shorten(str(exc))
-    expected = isinstance(exc, TypeError | ValueError | LookupError)
-    return words if expected else f"{type(exc).__name__}: {words}"
-
-
 # --- The plant is not the model (model_error, actuation, sensing, simulation.contact) ----------
 # Their parsing and checks are the block at the end of this module.
 
@@ -316,7 +308,7 @@ class TaskSpec:
 
         Raises:
             ConfigError: The class cannot be imported or is not a :class:`wbc.tasks.Task`.
-            TypeError, ValueError: The options do not fit its constructor (its own words).
+            Exception: Whatever its constructor raises for options it refuses.
         """
         from wbc.tasks import Task
 
@@ -809,6 +801,14 @@ def resolve_joint_gains(gains: float | Mapping[str, float], joints: Sequence[str
 def _per_foot(sec: Section) -> dict[str, tuple[float, ...]]:
     out = {foot: sec.vector(foot, 6) for foot in list(sec.raw)}
     return out
+
+
+def _raised(exc: Exception) -> str:
+    """A plug-in's exception for a message: its words, with its type unless it is one of the
+    refusals a constructor is expected to raise."""
+    words = shorten(str(exc))
+    expected = isinstance(exc, TypeError | ValueError | LookupError)
+    return words if expected else f"{type(exc).__name__}: {words}"
 
 
 def _check_against_robot(scenario: Scenario) -> None:
